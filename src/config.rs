@@ -1,0 +1,350 @@
+//! The configuration, read from TOML. `Config::default()` is the study's setup; every
+//! section rejects unknown keys, and [`Config::validate`] rejects values out of range.
+//! Each section's field docs give the default and the unit.
+
+use crate::error::{Error, Result};
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// Root of the configuration file.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct Config {
+    /// Root seed: every random stream of a run derives from it. Default 0.
+    pub seed: u64,
+    pub robot: RobotConfig,
+    pub sim: SimConfig,
+    pub task: TaskConfig,
+    pub env: EnvConfig,
+}
+
+/// Which robot to load.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct RobotConfig {
+    /// URDF path; empty = the bundled KR 50 R2500 + 2FGP20-like gripper. Default "".
+    pub urdf: String,
+    /// Name of the tool-centre-point link. Default "tcp".
+    pub tcp_link: String,
+}
+
+impl Default for RobotConfig {
+    fn default() -> Self {
+        RobotConfig {
+            urdf: String::new(),
+            tcp_link: "tcp".into(),
+        }
+    }
+}
+
+/// Physics parameters.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct SimConfig {
+    /// Physics time step, seconds. Default 1/240.
+    pub dt: f32,
+    /// Solver iterations per physics step. Default 4.
+    pub solver_iterations: usize,
+    /// Position-motor stiffness (acceleration based, 1/s^2). Default 20000.
+    pub motor_stiffness: f32,
+    /// Position-motor damping (1/s); 0 = critical, 2*sqrt(stiffness). Default 0.
+    pub motor_damping: f32,
+    /// Gravity along -z, m/s^2. Default 9.81.
+    pub gravity: f32,
+    /// A link speed above this (m/s) means the state blew up. Default 50.
+    pub max_link_speed: f32,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        SimConfig {
+            dt: 1.0 / 240.0,
+            solver_iterations: 4,
+            motor_stiffness: 20_000.0,
+            motor_damping: 0.0,
+            gravity: 9.81,
+            max_link_speed: 50.0,
+        }
+    }
+}
+
+/// How orientation error is measured.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RotationMetric {
+    /// Geodesic angle on SO(3) between TCP and target orientation.
+    #[default]
+    Geodesic,
+    /// The study's measure: |azimuth difference| + |altitude difference| of the approach axis.
+    StudyAzimuthAltitude,
+}
+
+/// What to do when the arm touches something.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum CollisionResponse {
+    /// Report it in the step info only (the study's behaviour).
+    #[default]
+    Ignore,
+    /// Subtract `collision_penalty` from the reward.
+    Penalty,
+    /// Subtract the penalty and end the episode (terminated).
+    Terminate,
+}
+
+/// The study's reach task. Angles in degrees, lengths in millimetres.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TaskConfig {
+    /// Brick base-corner x range, mm. Default [800, 2000].
+    pub corner_x_mm: [f64; 2],
+    /// Brick base-corner y range, mm. Default [400, 1400].
+    pub corner_y_mm: [f64; 2],
+    /// Brick base-corner z range, mm. Default [200, 600].
+    pub corner_z_mm: [f64; 2],
+    /// Brick rotation about world z (azimuth), deg. Default [-90, 0].
+    pub azimuth_deg: [f64; 2],
+    /// Brick rotation about its x axis (altitude), deg. Default [0, 90].
+    pub altitude_deg: [f64; 2],
+    /// Grasp point in the brick frame from the base corner, mm. Default [0, 0, 200].
+    pub grasp_offset_mm: [f64; 3],
+    /// Brick size (x, y, z), mm. Default [215, 102.5, 65].
+    pub brick_size_mm: [f64; 3],
+    /// Success distance, mm. Default 10.
+    pub success_distance_mm: f64,
+    /// Success rotation, deg. Default 15.
+    pub success_rotation_deg: f64,
+    /// Episode length limit, control steps. Default 384.
+    pub max_steps: usize,
+    /// Control period, seconds (physics steps per control step = period / dt). Default 0.05.
+    pub control_period_s: f64,
+    /// Joint angle change at action 1.0, deg per control step. Default 2.
+    pub action_scale_deg: f64,
+    /// Initial joint angles A1..A6, deg. Default [0, -90, 90, 0, 90, 0].
+    pub initial_joints_deg: [f64; 6],
+    /// Distance length scale of the exponential reward, mm. Default 250.
+    pub reward_distance_scale_mm: f64,
+    /// Rotation scale of the exponential reward, deg. Default 30.
+    pub reward_rotation_scale_deg: f64,
+    /// Bonus within the success thresholds. Default 0.2.
+    pub success_bonus: f64,
+    /// Bonus when both the distance and the rotation parts are positive. Default 1.
+    pub near_bonus: f64,
+    /// Penalty when a joint command leaves its range. Default 1.
+    pub joint_limit_penalty: f64,
+    /// Rotation error measure. Default "geodesic".
+    pub rotation_metric: RotationMetric,
+    /// Response to contacts. Default "ignore".
+    pub collision: CollisionResponse,
+    /// Penalty used by `collision = "penalty" | "terminate"`. Default 1.
+    pub collision_penalty: f64,
+}
+
+impl Default for TaskConfig {
+    fn default() -> Self {
+        TaskConfig {
+            corner_x_mm: [800.0, 2000.0],
+            corner_y_mm: [400.0, 1400.0],
+            corner_z_mm: [200.0, 600.0],
+            azimuth_deg: [-90.0, 0.0],
+            altitude_deg: [0.0, 90.0],
+            grasp_offset_mm: [0.0, 0.0, 200.0],
+            brick_size_mm: [215.0, 102.5, 65.0],
+            success_distance_mm: 10.0,
+            success_rotation_deg: 15.0,
+            max_steps: 384,
+            control_period_s: 0.05,
+            action_scale_deg: 2.0,
+            initial_joints_deg: [0.0, -90.0, 90.0, 0.0, 90.0, 0.0],
+            reward_distance_scale_mm: 250.0,
+            reward_rotation_scale_deg: 30.0,
+            success_bonus: 0.2,
+            near_bonus: 1.0,
+            joint_limit_penalty: 1.0,
+            rotation_metric: RotationMetric::Geodesic,
+            collision: CollisionResponse::Ignore,
+            collision_penalty: 1.0,
+        }
+    }
+}
+
+/// Vectorised environment settings.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct EnvConfig {
+    /// Number of parallel worlds. Default 8.
+    pub worlds: usize,
+    /// Threads stepping the worlds (0 = all cores). Default 0.
+    pub threads: usize,
+}
+
+impl Default for EnvConfig {
+    fn default() -> Self {
+        EnvConfig {
+            worlds: 8,
+            threads: 0,
+        }
+    }
+}
+
+fn check(ok: bool, key: &str, reason: impl FnOnce() -> String) -> Result<()> {
+    if ok {
+        Ok(())
+    } else {
+        Err(Error::config(key, reason()))
+    }
+}
+
+fn check_range(key: &str, r: [f64; 2]) -> Result<()> {
+    check(
+        r[0].is_finite() && r[1].is_finite() && r[0] <= r[1],
+        key,
+        || format!("range [{}, {}] is empty or not finite", r[0], r[1]),
+    )
+}
+
+fn check_positive(key: &str, v: f64) -> Result<()> {
+    check(v.is_finite() && v > 0.0, key, || {
+        format!("{v} must be positive")
+    })
+}
+
+impl Config {
+    /// Parse a TOML string (`origin` names it in errors) and validate it.
+    pub fn from_toml_str(text: &str, origin: &str) -> Result<Self> {
+        let cfg: Config = toml::from_str(text).map_err(|e| Error::ConfigParse {
+            path: origin.to_string(),
+            message: e.message().to_string(),
+        })?;
+        cfg.validate()?;
+        Ok(cfg)
+    }
+
+    /// Read and validate a TOML file.
+    pub fn load(path: &Path) -> Result<Self> {
+        let text = std::fs::read_to_string(path).map_err(|e| Error::io("read config", path, e))?;
+        Self::from_toml_str(&text, &path.display().to_string())
+    }
+
+    /// The configuration as TOML (what a run folder saves).
+    pub fn to_toml(&self) -> Result<String> {
+        toml::to_string_pretty(self).map_err(|e| Error::ConfigParse {
+            path: "<serialise>".into(),
+            message: e.to_string(),
+        })
+    }
+
+    /// Reject values out of range with the key that is wrong.
+    pub fn validate(&self) -> Result<()> {
+        let s = &self.sim;
+        check_positive("sim.dt", f64::from(s.dt))?;
+        check(s.solver_iterations >= 1, "sim.solver_iterations", || {
+            "must be at least 1".into()
+        })?;
+        check_positive("sim.motor_stiffness", f64::from(s.motor_stiffness))?;
+        check(
+            s.motor_damping >= 0.0 && s.motor_damping.is_finite(),
+            "sim.motor_damping",
+            || format!("{} must be >= 0", s.motor_damping),
+        )?;
+        check(s.gravity.is_finite(), "sim.gravity", || {
+            "must be finite".into()
+        })?;
+        check_positive("sim.max_link_speed", f64::from(s.max_link_speed))?;
+        let t = &self.task;
+        check_range("task.corner_x_mm", t.corner_x_mm)?;
+        check_range("task.corner_y_mm", t.corner_y_mm)?;
+        check_range("task.corner_z_mm", t.corner_z_mm)?;
+        check_range("task.azimuth_deg", t.azimuth_deg)?;
+        check_range("task.altitude_deg", t.altitude_deg)?;
+        for (i, v) in t.brick_size_mm.iter().enumerate() {
+            check_positive(&format!("task.brick_size_mm[{i}]"), *v)?;
+        }
+        for (i, v) in t.grasp_offset_mm.iter().enumerate() {
+            check(v.is_finite(), &format!("task.grasp_offset_mm[{i}]"), || {
+                "must be finite".into()
+            })?;
+        }
+        check_positive("task.success_distance_mm", t.success_distance_mm)?;
+        check_positive("task.success_rotation_deg", t.success_rotation_deg)?;
+        check(t.max_steps >= 1, "task.max_steps", || {
+            "must be at least 1".into()
+        })?;
+        check_positive("task.control_period_s", t.control_period_s)?;
+        check(
+            t.control_period_s >= f64::from(s.dt) * 0.999,
+            "task.control_period_s",
+            || format!("{} is shorter than sim.dt = {}", t.control_period_s, s.dt),
+        )?;
+        check_positive("task.action_scale_deg", t.action_scale_deg)?;
+        check_positive("task.reward_distance_scale_mm", t.reward_distance_scale_mm)?;
+        check_positive(
+            "task.reward_rotation_scale_deg",
+            t.reward_rotation_scale_deg,
+        )?;
+        for (key, v) in [
+            ("task.success_bonus", t.success_bonus),
+            ("task.near_bonus", t.near_bonus),
+            ("task.joint_limit_penalty", t.joint_limit_penalty),
+            ("task.collision_penalty", t.collision_penalty),
+        ] {
+            check(v.is_finite() && v >= 0.0, key, || {
+                format!("{v} must be >= 0")
+            })?;
+        }
+        for (i, v) in t.initial_joints_deg.iter().enumerate() {
+            check(
+                v.is_finite(),
+                &format!("task.initial_joints_deg[{i}]"),
+                || "must be finite".into(),
+            )?;
+        }
+        check(self.env.worlds >= 1, "env.worlds", || {
+            "must be at least 1".into()
+        })?;
+        Ok(())
+    }
+
+    /// Physics steps per control step.
+    pub fn substeps(&self) -> usize {
+        ((self.task.control_period_s / f64::from(self.sim.dt)).round() as usize).max(1)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn default_round_trips_through_toml() {
+        let cfg = Config::default();
+        let text = cfg.to_toml().expect("serialise");
+        let back = Config::from_toml_str(&text, "test").expect("parse");
+        assert_eq!(cfg, back);
+    }
+
+    #[test]
+    fn unknown_key_is_rejected_with_its_name() {
+        let err = Config::from_toml_str("[task]\nmax_stepz = 3\n", "t.toml").unwrap_err();
+        assert!(err.to_string().contains("max_stepz"), "{err}");
+    }
+
+    #[test]
+    fn bad_values_name_their_key() {
+        for (text, key) in [
+            (
+                "[task]\nsuccess_distance_mm = -1.0\n",
+                "task.success_distance_mm",
+            ),
+            (
+                "[task]\ncorner_x_mm = [2000.0, 800.0]\n",
+                "task.corner_x_mm",
+            ),
+            ("[env]\nworlds = 0\n", "env.worlds"),
+            ("[sim]\ndt = 0.0\n", "sim.dt"),
+        ] {
+            let err = Config::from_toml_str(text, "t.toml").unwrap_err();
+            assert!(err.to_string().contains(key), "{text}: {err}");
+        }
+    }
+}

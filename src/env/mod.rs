@@ -1,0 +1,238 @@
+//! Environments: the [`Env`] interface every task implements, and [`VecEnv`], N
+//! independent worlds stepped in parallel with auto-reset.
+
+pub mod point;
+
+use crate::error::{Error, Result};
+
+/// Per-step diagnostics. Fields a task has no use for stay at their defaults.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct StepInfo {
+    /// Within the success thresholds (distance and rotation).
+    pub success: bool,
+    /// Distance from the end effector to the target, millimetres.
+    pub distance_mm: f32,
+    /// Orientation error, degrees.
+    pub rotation_deg: f32,
+    /// A contact of the arm/gripper with ground, brick or another link occurred.
+    pub collision: bool,
+    /// A joint target was pushed outside its range (and clamped).
+    pub joint_limit: bool,
+    /// The physics state blew up (NaN or runaway velocity); the episode was cut.
+    pub unstable: bool,
+}
+
+/// The result of one step of one environment.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Step {
+    /// Observation after the step (the final observation if the episode ended).
+    pub obs: Vec<f32>,
+    pub reward: f32,
+    /// The episode reached a terminal state (success, or a configured failure):
+    /// no bootstrapping past it.
+    pub terminated: bool,
+    /// The episode hit its time limit: not a terminal state, bootstrap through it.
+    pub truncated: bool,
+    pub info: StepInfo,
+}
+
+/// A single-world episodic task with continuous observations and actions.
+pub trait Env: Send {
+    /// Length of the observation vector.
+    fn obs_dim(&self) -> usize;
+    /// Length of the action vector; actions live in `[-1, 1]`.
+    fn act_dim(&self) -> usize;
+    /// Start a new episode, drawing its randomness from the env's own seeded stream.
+    fn reset(&mut self) -> Vec<f32>;
+    /// Apply one action (clipped to `[-1, 1]`).
+    fn step(&mut self, action: &[f32]) -> Step;
+}
+
+/// Return and length of a finished episode.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct EpisodeStats {
+    pub episode_return: f32,
+    pub length: usize,
+    pub success: bool,
+    pub info: StepInfo,
+}
+
+/// The result of stepping every world once.
+#[derive(Clone, Debug, Default)]
+pub struct VecStep {
+    /// Observations to act on next, `[num_envs * obs_dim]`; for a world whose episode
+    /// just ended this is the first observation of its new episode.
+    pub obs: Vec<f32>,
+    /// For each world, the true next observation of this transition, `[num_envs * obs_dim]`
+    /// (equal to `obs` except where an episode ended; store this in replay).
+    pub next_obs: Vec<f32>,
+    pub rewards: Vec<f32>,
+    pub terminated: Vec<bool>,
+    pub truncated: Vec<bool>,
+    pub infos: Vec<StepInfo>,
+    /// `Some` for each world whose episode ended on this step.
+    pub finished: Vec<Option<EpisodeStats>>,
+}
+
+struct Slot<E> {
+    env: E,
+    episode_return: f32,
+    length: usize,
+}
+
+/// N independent worlds stepped in parallel on a dedicated rayon pool.
+///
+/// Each world owns its seeded random stream, so the results do not depend on the
+/// number of threads or on the order in which rayon schedules the worlds.
+pub struct VecEnv<E: Env> {
+    slots: Vec<Slot<E>>,
+    pool: Option<rayon::ThreadPool>,
+    obs: Vec<f32>,
+    obs_dim: usize,
+    act_dim: usize,
+}
+
+impl<E: Env> VecEnv<E> {
+    /// Wrap `envs` (at least one). `threads == 1` steps them on the calling thread;
+    /// otherwise a private pool of `threads` workers is built (0 = rayon's default).
+    pub fn new(envs: Vec<E>, threads: usize) -> Result<Self> {
+        let first = envs
+            .first()
+            .ok_or_else(|| Error::config("env.worlds", "must be at least 1"))?;
+        let (obs_dim, act_dim) = (first.obs_dim(), first.act_dim());
+        let pool = if threads == 1 {
+            None
+        } else {
+            Some(
+                rayon::ThreadPoolBuilder::new()
+                    .num_threads(threads)
+                    .thread_name(|i| format!("brickgrasp-env-{i}"))
+                    .build()
+                    .map_err(|e| Error::config("env.threads", e.to_string()))?,
+            )
+        };
+        let slots = envs
+            .into_iter()
+            .map(|env| Slot {
+                env,
+                episode_return: 0.0,
+                length: 0,
+            })
+            .collect::<Vec<_>>();
+        Ok(VecEnv {
+            obs: vec![0.0; slots.len() * obs_dim],
+            slots,
+            pool,
+            obs_dim,
+            act_dim,
+        })
+    }
+
+    pub fn num_envs(&self) -> usize {
+        self.slots.len()
+    }
+    pub fn obs_dim(&self) -> usize {
+        self.obs_dim
+    }
+    pub fn act_dim(&self) -> usize {
+        self.act_dim
+    }
+    /// The current observations, `[num_envs * obs_dim]`.
+    pub fn observations(&self) -> &[f32] {
+        &self.obs
+    }
+    /// Access to world `i` (for recording or inspection).
+    pub fn env(&self, i: usize) -> Option<&E> {
+        self.slots.get(i).map(|s| &s.env)
+    }
+
+    fn run<R: Send>(&mut self, f: impl Fn(&mut Slot<E>, usize) -> R + Sync + Send) -> Vec<R> {
+        use rayon::prelude::*;
+        match &self.pool {
+            None => self
+                .slots
+                .iter_mut()
+                .enumerate()
+                .map(|(i, s)| f(s, i))
+                .collect(),
+            Some(pool) => {
+                let slots = &mut self.slots;
+                pool.install(|| {
+                    slots
+                        .par_iter_mut()
+                        .enumerate()
+                        .map(|(i, s)| f(s, i))
+                        .collect()
+                })
+            }
+        }
+    }
+
+    /// Reset every world; returns the observations `[num_envs * obs_dim]`.
+    pub fn reset(&mut self) -> &[f32] {
+        let all = self.run(|slot, _| {
+            slot.episode_return = 0.0;
+            slot.length = 0;
+            slot.env.reset()
+        });
+        for (i, o) in all.into_iter().enumerate() {
+            self.obs[i * self.obs_dim..(i + 1) * self.obs_dim].copy_from_slice(&o);
+        }
+        &self.obs
+    }
+
+    /// Step every world with `actions` (`[num_envs * act_dim]`), resetting those whose
+    /// episode ended.
+    pub fn step(&mut self, actions: &[f32]) -> Result<VecStep> {
+        let expected = self.slots.len() * self.act_dim;
+        if actions.len() != expected {
+            return Err(Error::Shape {
+                context: "VecEnv::step actions",
+                expected,
+                got: actions.len(),
+            });
+        }
+        let act_dim = self.act_dim;
+        let results = self.run(|slot, i| {
+            let step = slot.env.step(&actions[i * act_dim..(i + 1) * act_dim]);
+            slot.episode_return += step.reward;
+            slot.length += 1;
+            let mut finished = None;
+            let mut reset_obs = None;
+            if step.terminated || step.truncated {
+                finished = Some(EpisodeStats {
+                    episode_return: slot.episode_return,
+                    length: slot.length,
+                    success: step.info.success,
+                    info: step.info,
+                });
+                slot.episode_return = 0.0;
+                slot.length = 0;
+                reset_obs = Some(slot.env.reset());
+            }
+            (step, finished, reset_obs)
+        });
+        let n = self.slots.len();
+        let mut out = VecStep {
+            obs: Vec::with_capacity(n * self.obs_dim),
+            next_obs: Vec::with_capacity(n * self.obs_dim),
+            rewards: Vec::with_capacity(n),
+            terminated: Vec::with_capacity(n),
+            truncated: Vec::with_capacity(n),
+            infos: Vec::with_capacity(n),
+            finished: Vec::with_capacity(n),
+        };
+        for (step, finished, reset_obs) in results {
+            out.next_obs.extend_from_slice(&step.obs);
+            out.obs
+                .extend_from_slice(reset_obs.as_deref().unwrap_or(&step.obs));
+            out.rewards.push(step.reward);
+            out.terminated.push(step.terminated);
+            out.truncated.push(step.truncated);
+            out.infos.push(step.info);
+            out.finished.push(finished);
+        }
+        self.obs.copy_from_slice(&out.obs);
+        Ok(out)
+    }
+}

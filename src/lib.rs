@@ -1,0 +1,15 @@
+//! brickgrasp: a KUKA KR 50 R2500 with a parallel gripper learns, by Soft Actor-Critic,
+//! to reach the grasp pose of a brick lying at a complex pose.
+//!
+//! Layers, each usable alone: [`robot`] (URDF, kinematics), [`sim`] (the Rapier world),
+//! [`task`] (the study's reach task), [`env`] (vectorised worlds), [`policy`] (the
+//! controller interface), [`trajectory`] (what the renderer draws).
+
+pub mod config;
+pub mod env;
+pub mod error;
+pub mod policy;
+pub mod seed;
+pub mod trajectory;
+
+pub use error::{Error, Result};

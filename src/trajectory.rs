@@ -1,0 +1,137 @@
+//! A recorded rollout: static body geometry plus one pose per body per frame.
+//!
+//! This is the only thing the renderer sees. It is plain data (serde), in metres and
+//! unit quaternions, world frame z-up, so a trajectory can be saved, loaded, or written
+//! by hand for a golden-image test without any physics.
+
+use serde::{Deserialize, Serialize};
+
+/// A rigid transform: translation in metres, rotation as a unit quaternion `[x, y, z, w]`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Pose {
+    pub translation: [f32; 3],
+    pub rotation: [f32; 4],
+}
+
+impl Default for Pose {
+    fn default() -> Self {
+        Pose::IDENTITY
+    }
+}
+
+impl Pose {
+    /// No translation, no rotation.
+    pub const IDENTITY: Pose = Pose {
+        translation: [0.0; 3],
+        rotation: [0.0, 0.0, 0.0, 1.0],
+    };
+
+    /// From a nalgebra isometry (f64).
+    pub fn from_isometry(iso: &nalgebra::Isometry3<f64>) -> Self {
+        let t = iso.translation.vector;
+        let q = iso.rotation.quaternion();
+        Pose {
+            translation: [t.x as f32, t.y as f32, t.z as f32],
+            rotation: [q.i as f32, q.j as f32, q.k as f32, q.w as f32],
+        }
+    }
+
+    /// To a nalgebra isometry (f64).
+    pub fn to_isometry(&self) -> nalgebra::Isometry3<f64> {
+        let [x, y, z] = self.translation;
+        let [qx, qy, qz, qw] = self.rotation;
+        nalgebra::Isometry3::from_parts(
+            nalgebra::Translation3::new(f64::from(x), f64::from(y), f64::from(z)),
+            nalgebra::UnitQuaternion::from_quaternion(nalgebra::Quaternion::new(
+                f64::from(qw),
+                f64::from(qx),
+                f64::from(qy),
+                f64::from(qz),
+            )),
+        )
+    }
+}
+
+/// A primitive shape in its body's frame. Cylinders and capsules run along local z
+/// (as in URDF).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "kind", rename_all = "snake_case")]
+pub enum Geometry {
+    Box { half_extents: [f32; 3] },
+    Cylinder { radius: f32, half_length: f32 },
+    Capsule { radius: f32, half_length: f32 },
+    Sphere { radius: f32 },
+}
+
+/// What a body is, so the renderer can pick a material.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum BodyKind {
+    /// The fixed base / pedestal.
+    Base,
+    /// A moving arm link.
+    Link,
+    /// Gripper body or finger.
+    Gripper,
+    /// The brick to grasp.
+    Brick,
+}
+
+/// One shape of a body with its placement and colour (linear RGB, 0..1).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct VisualShape {
+    pub local: Pose,
+    pub geometry: Geometry,
+    pub color: [f32; 3],
+}
+
+/// A rigid body's name, kind and shapes.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BodyVisual {
+    pub name: String,
+    pub kind: BodyKind,
+    pub shapes: Vec<VisualShape>,
+}
+
+/// The state of the scene at one control step.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Frame {
+    /// Control step index within the episode (0 = after reset).
+    pub step: usize,
+    /// World pose of each body, in the order of [`Trajectory::bodies`].
+    pub body_poses: Vec<Pose>,
+    /// Target grasp pose (drawn as an axis triad).
+    pub target: Pose,
+    /// Tool centre point (drawn as an axis triad).
+    pub tcp: Pose,
+    /// Distance TCP to target, millimetres.
+    pub distance_mm: f32,
+    /// Orientation error TCP to target, degrees.
+    pub rotation_deg: f32,
+    /// Within the success thresholds at this step.
+    pub success: bool,
+    /// Any contact of the arm or gripper with the ground, the brick or itself.
+    pub collision: bool,
+}
+
+/// A whole recorded episode.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Trajectory {
+    /// Seconds between consecutive frames (the control period).
+    pub frame_dt: f32,
+    pub bodies: Vec<BodyVisual>,
+    pub frames: Vec<Frame>,
+}
+
+impl Frame {
+    /// The one-line caption drawn on the frame.
+    pub fn caption(&self) -> String {
+        format!(
+            "step {:3}  dist {:7.1} mm  rot {:6.1} deg  {}",
+            self.step,
+            self.distance_mm,
+            self.rotation_deg,
+            if self.success { "SUCCESS" } else { "" }
+        )
+    }
+}
