@@ -13,3 +13,5 @@ pub mod seed;
 pub mod trajectory;
 
 pub use error::{Error, Result};
+pub mod eval;
+pub mod fsutil;

@@ -1,1 +1,32 @@
-fn main() {}
+//! The `brickgrasp` command line. Parses flags, loads the config, calls the library.
+
+mod cli;
+
+use clap::{Parser, Subcommand};
+
+/// A KUKA KR 50 R2500 learns to reach the grasp pose of a brick at a complex pose.
+#[derive(Parser)]
+#[command(name = "brickgrasp", version, about, propagate_version = true)]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Subcommand)]
+enum Command {
+    /// Print a configuration as TOML (the defaults, or a file with flags applied).
+    Config(cli::config::ConfigArgs),
+}
+
+fn main() {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Config(args) => cli::config::run(&args),
+    };
+    if let Err(err) = result {
+        // One line, the whole cause chain: scripts can grep it, people can read it.
+        let chain: Vec<String> = err.chain().map(|e| e.to_string()).collect();
+        eprintln!("error: {}", chain.join(": "));
+        std::process::exit(1);
+    }
+}

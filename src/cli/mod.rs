@@ -1,0 +1,3 @@
+//! Subcommand implementations (binary only: `anyhow` and progress bars live here).
+
+pub mod config;

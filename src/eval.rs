@@ -1,0 +1,281 @@
+//! Deterministic evaluation on a held-out set of episodes, for any [`Env`] and
+//! [`Policy`]. Episode `k` of the set is a fresh env seeded with
+//! `seed::derive(eval_seed, "eval", k)` and reset once, so "evaluation episode 12" is the
+//! same target pose for `eval`, `render` and the evaluations during training.
+
+use crate::env::{Env, StepInfo};
+use crate::error::{Error, Result};
+use crate::policy::Policy;
+use crate::seed;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+
+/// Root seed of the held-out evaluation set unless configured otherwise. It is not the
+/// training seed, so every run is measured on the same poses.
+pub const DEFAULT_EVAL_SEED: u64 = 20_240_601;
+
+/// The seed of held-out episode `k`.
+pub fn episode_seed(eval_seed: u64, k: usize) -> u64 {
+    seed::derive(eval_seed, seed::stream::EVAL, k as u64)
+}
+
+/// What one evaluation episode ended with.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EpisodeOutcome {
+    pub episode: usize,
+    pub success: bool,
+    /// Steps taken (to success, or the limit).
+    pub steps: usize,
+    pub episode_return: f32,
+    /// Final distance TCP to target, mm.
+    pub distance_mm: f32,
+    /// Final orientation error, deg.
+    pub rotation_deg: f32,
+    /// Any contact during the episode.
+    pub collided: bool,
+    /// The physics blew up during the episode.
+    pub unstable: bool,
+}
+
+/// Run held-out episodes `episodes` (indices into the set) with `policy`, acting
+/// deterministically, all worlds stepped together in one batch.
+pub fn run_episodes<E: Env>(
+    policy: &mut dyn Policy,
+    make_env: &dyn Fn(u64) -> Result<E>,
+    eval_seed: u64,
+    episodes: std::ops::Range<usize>,
+) -> Result<Vec<EpisodeOutcome>> {
+    let mut envs = Vec::with_capacity(episodes.len());
+    let mut obs = Vec::new();
+    for k in episodes.clone() {
+        let mut env = make_env(episode_seed(eval_seed, k))?;
+        obs.extend(env.reset());
+        envs.push(env);
+    }
+    let n = envs.len();
+    if n == 0 {
+        return Ok(Vec::new());
+    }
+    let (obs_dim, act_dim) = (envs[0].obs_dim(), envs[0].act_dim());
+    let mut outcomes: Vec<Option<EpisodeOutcome>> = vec![None; n];
+    let mut returns = vec![0.0f32; n];
+    let mut steps = vec![0usize; n];
+    let mut collided = vec![false; n];
+    let mut active: Vec<usize> = (0..n).collect();
+    while !active.is_empty() {
+        let batch: Vec<f32> = active
+            .iter()
+            .flat_map(|&i| obs[i * obs_dim..(i + 1) * obs_dim].iter().copied())
+            .collect();
+        let actions = policy.act(&batch, active.len(), true)?;
+        if actions.len() != active.len() * act_dim {
+            return Err(Error::Shape {
+                context: "policy actions",
+                expected: active.len() * act_dim,
+                got: actions.len(),
+            });
+        }
+        let mut still = Vec::with_capacity(active.len());
+        for (j, &i) in active.iter().enumerate() {
+            let step = envs[i].step(&actions[j * act_dim..(j + 1) * act_dim]);
+            returns[i] += step.reward;
+            steps[i] += 1;
+            collided[i] |= step.info.collision;
+            obs[i * obs_dim..(i + 1) * obs_dim].copy_from_slice(&step.obs);
+            if step.terminated || step.truncated {
+                outcomes[i] = Some(outcome(
+                    episodes.start + i,
+                    &step.info,
+                    steps[i],
+                    returns[i],
+                    collided[i],
+                ));
+            } else {
+                still.push(i);
+            }
+        }
+        active = still;
+    }
+    Ok(outcomes.into_iter().flatten().collect())
+}
+
+fn outcome(
+    episode: usize,
+    info: &StepInfo,
+    steps: usize,
+    ret: f32,
+    collided: bool,
+) -> EpisodeOutcome {
+    EpisodeOutcome {
+        episode,
+        success: info.success,
+        steps,
+        episode_return: ret,
+        distance_mm: info.distance_mm,
+        rotation_deg: info.rotation_deg,
+        collided,
+        unstable: info.unstable,
+    }
+}
+
+/// Mean, median and 90th percentile of a sample.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Distribution {
+    pub mean: f64,
+    pub median: f64,
+    pub p90: f64,
+    pub min: f64,
+    pub max: f64,
+}
+
+impl Distribution {
+    /// Summary of `values` (all zero when empty). Percentiles interpolate linearly.
+    pub fn of(values: &[f64]) -> Self {
+        if values.is_empty() {
+            return Distribution::default();
+        }
+        let mut v = values.to_vec();
+        v.sort_by(f64::total_cmp);
+        Distribution {
+            mean: v.iter().sum::<f64>() / v.len() as f64,
+            median: percentile(&v, 0.5),
+            p90: percentile(&v, 0.9),
+            min: v[0],
+            max: v[v.len() - 1],
+        }
+    }
+}
+
+fn percentile(sorted: &[f64], q: f64) -> f64 {
+    let pos = q * (sorted.len() - 1) as f64;
+    let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
+    sorted[lo] + (sorted[hi] - sorted[lo]) * (pos - lo as f64)
+}
+
+/// The summary `eval` prints and saves (`--json` prints exactly this object).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct EvalSummary {
+    pub policy: String,
+    pub episodes: usize,
+    pub eval_seed: u64,
+    pub success_rate: f64,
+    /// Final distance over all episodes, mm.
+    pub distance_mm: Distribution,
+    /// Final rotation error over all episodes, deg.
+    pub rotation_deg: Distribution,
+    /// Final distance over successful episodes, mm.
+    pub success_distance_mm: Distribution,
+    /// Final rotation error over successful episodes, deg.
+    pub success_rotation_deg: Distribution,
+    /// Steps to success over successful episodes.
+    pub steps_to_success: Distribution,
+    pub mean_return: f64,
+    /// Episodes with any contact.
+    pub collided_episodes: usize,
+    /// Episodes cut because the physics blew up.
+    pub unstable_episodes: usize,
+    /// Indices of the episodes that failed.
+    pub failed_episodes: Vec<usize>,
+}
+
+impl EvalSummary {
+    pub fn from_outcomes(policy: &str, eval_seed: u64, outcomes: &[EpisodeOutcome]) -> Self {
+        let col = |f: &dyn Fn(&EpisodeOutcome) -> f64, only_success: bool| -> Vec<f64> {
+            outcomes
+                .iter()
+                .filter(|o| !only_success || o.success)
+                .map(f)
+                .collect()
+        };
+        let n = outcomes.len();
+        let successes = outcomes.iter().filter(|o| o.success).count();
+        EvalSummary {
+            policy: policy.to_string(),
+            episodes: n,
+            eval_seed,
+            success_rate: if n == 0 {
+                0.0
+            } else {
+                successes as f64 / n as f64
+            },
+            distance_mm: Distribution::of(&col(&|o| f64::from(o.distance_mm), false)),
+            rotation_deg: Distribution::of(&col(&|o| f64::from(o.rotation_deg), false)),
+            success_distance_mm: Distribution::of(&col(&|o| f64::from(o.distance_mm), true)),
+            success_rotation_deg: Distribution::of(&col(&|o| f64::from(o.rotation_deg), true)),
+            steps_to_success: Distribution::of(&col(&|o| o.steps as f64, true)),
+            mean_return: if n == 0 {
+                0.0
+            } else {
+                outcomes
+                    .iter()
+                    .map(|o| f64::from(o.episode_return))
+                    .sum::<f64>()
+                    / n as f64
+            },
+            collided_episodes: outcomes.iter().filter(|o| o.collided).count(),
+            unstable_episodes: outcomes.iter().filter(|o| o.unstable).count(),
+            failed_episodes: outcomes
+                .iter()
+                .filter(|o| !o.success)
+                .map(|o| o.episode)
+                .collect(),
+        }
+    }
+
+    /// A few human-readable lines.
+    pub fn to_text(&self) -> String {
+        let d = |x: &Distribution| {
+            format!(
+                "mean {:8.2}  median {:8.2}  p90 {:8.2}",
+                x.mean, x.median, x.p90
+            )
+        };
+        format!(
+            "policy {}: {} episodes, success {:.1} %\n  final distance (mm): {}\n  final rotation (deg): {}\n  steps to success:    {}\n  mean return {:.2}, episodes with contact {}, unstable {}",
+            self.policy,
+            self.episodes,
+            100.0 * self.success_rate,
+            d(&self.distance_mm),
+            d(&self.rotation_deg),
+            d(&self.steps_to_success),
+            self.mean_return,
+            self.collided_episodes,
+            self.unstable_episodes
+        )
+    }
+}
+
+/// Write per-episode outcomes as CSV
+/// (`episode,success,steps,return,distance_mm,rotation_deg,collided,unstable`).
+pub fn write_outcomes_csv(path: &Path, outcomes: &[EpisodeOutcome]) -> Result<()> {
+    let mut text =
+        String::from("episode,success,steps,return,distance_mm,rotation_deg,collided,unstable\n");
+    for o in outcomes {
+        text.push_str(&format!(
+            "{},{},{},{},{},{},{},{}\n",
+            o.episode,
+            u8::from(o.success),
+            o.steps,
+            o.episode_return,
+            o.distance_mm,
+            o.rotation_deg,
+            u8::from(o.collided),
+            u8::from(o.unstable)
+        ));
+    }
+    crate::fsutil::write_atomic(path, text.as_bytes())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn distribution_percentiles_interpolate() {
+        let d = Distribution::of(&[4.0, 1.0, 3.0, 2.0, 5.0]);
+        assert_eq!(d.median, 3.0);
+        assert_eq!(d.mean, 3.0);
+        assert!((d.p90 - 4.6).abs() < 1e-12);
+        assert_eq!(Distribution::of(&[]), Distribution::default());
+    }
+}
