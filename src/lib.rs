@@ -15,3 +15,4 @@ pub mod trajectory;
 pub use error::{Error, Result};
 pub mod eval;
 pub mod fsutil;
+pub mod robot;

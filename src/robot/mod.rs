@@ -1,0 +1,189 @@
+//! The robot as data: a URDF parsed into a tree of rigid bodies and joints, with the
+//! serial arm from the root to the tool centre point singled out for kinematics.
+//!
+//! Links joined by `fixed` joints are merged into one body (their shapes and mass are
+//! carried over), so every body the simulator builds moves on its own. Revolute and
+//! continuous joints on the root-to-TCP path are the arm's degrees of freedom; prismatic
+//! joints off that path (fingers) are supported; anything else is an error naming it.
+
+mod kinematics;
+mod urdf;
+
+pub use kinematics::{ArmKinematics, Jacobian6};
+
+use crate::trajectory::{BodyKind, BodyVisual, Geometry, Pose, VisualShape};
+use nalgebra::{Isometry3, Matrix3, Unit, Vector3};
+
+/// The bundled URDF: KUKA KR 50 R2500 with a 2FGP20-like gripper.
+pub const DEFAULT_URDF: &str = include_str!("../../assets/kr50_r2500_2fgp20.urdf");
+
+/// A collision (and visual) primitive placed in its body's frame.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LinkShape {
+    pub local: Isometry3<f64>,
+    pub geometry: Geometry,
+    pub color: [f32; 3],
+}
+
+/// One rigid body of the robot (a URDF link plus every link fixed to it).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Body {
+    /// Name of the URDF link that heads this body.
+    pub name: String,
+    /// Names of the URDF links merged into it (the head first).
+    pub merged_links: Vec<String>,
+    /// Mass, kg (0 for a massless frame).
+    pub mass: f64,
+    /// Centre of mass in the body frame, m.
+    pub com: Vector3<f64>,
+    /// Inertia tensor about the centre of mass, body axes, kg m^2.
+    pub inertia: Matrix3<f64>,
+    pub shapes: Vec<LinkShape>,
+    pub kind: BodyKind,
+}
+
+/// Kind of a moving joint.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum JointKind {
+    Revolute,
+    Prismatic,
+}
+
+/// A moving joint between two bodies.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Joint {
+    pub name: String,
+    pub kind: JointKind,
+    /// Index of the parent body.
+    pub parent: usize,
+    /// Index of the child body.
+    pub child: usize,
+    /// Joint frame in the parent body frame; the child body frame coincides with it at
+    /// joint value 0.
+    pub origin: Isometry3<f64>,
+    /// Joint axis in the joint frame (unit).
+    pub axis: Unit<Vector3<f64>>,
+    /// Range, rad or m (a continuous joint gets +-infinity).
+    pub lower: f64,
+    pub upper: f64,
+    /// Speed limit, rad/s or m/s (infinite when the URDF gives none).
+    pub max_velocity: f64,
+    /// Effort limit, N m or N (infinite when none).
+    pub max_effort: f64,
+}
+
+/// A robot loaded from URDF.
+#[derive(Clone, Debug)]
+pub struct Robot {
+    pub name: String,
+    /// Bodies; index 0 is the root (fixed to the world).
+    pub bodies: Vec<Body>,
+    /// Moving joints, parents before children.
+    pub joints: Vec<Joint>,
+    /// Indices into `joints` of the arm's degrees of freedom, root to tip.
+    pub arm_joints: Vec<usize>,
+    /// Body carrying the tool centre point, and the TCP frame in that body.
+    pub tcp_body: usize,
+    pub tcp_offset: Isometry3<f64>,
+    /// Kinematics of the arm (root to TCP), precomputed.
+    pub kinematics: ArmKinematics,
+}
+
+impl Robot {
+    /// Parse URDF text; `tcp_link` names the link whose frame is the tool centre point.
+    pub fn from_urdf_str(text: &str, tcp_link: &str) -> crate::Result<Self> {
+        urdf::build(text, tcp_link)
+    }
+
+    /// The bundled KR 50 R2500 + gripper.
+    pub fn load_default() -> crate::Result<Self> {
+        Self::from_urdf_str(DEFAULT_URDF, "tcp")
+    }
+
+    /// Load the URDF named by `cfg` (empty path = bundled).
+    pub fn from_config(cfg: &crate::config::RobotConfig) -> crate::Result<Self> {
+        if cfg.urdf.is_empty() {
+            return Self::from_urdf_str(DEFAULT_URDF, &cfg.tcp_link);
+        }
+        let text = std::fs::read_to_string(&cfg.urdf).map_err(|e| crate::Error::io("read URDF", &cfg.urdf, e))?;
+        Self::from_urdf_str(&text, &cfg.tcp_link)
+    }
+
+    /// Number of arm degrees of freedom.
+    pub fn dof(&self) -> usize {
+        self.arm_joints.len()
+    }
+
+    /// The arm joint `i` (0-based, root to tip).
+    pub fn arm_joint(&self, i: usize) -> &Joint {
+        &self.joints[self.arm_joints[i]]
+    }
+
+    /// Lower and upper limits of the arm joints.
+    pub fn arm_limits(&self) -> Vec<(f64, f64)> {
+        self.arm_joints.iter().map(|&j| (self.joints[j].lower, self.joints[j].upper)).collect()
+    }
+
+    /// World pose of every body for arm angles `q` (other joints at 0).
+    pub fn body_isometries(&self, q: &[f64]) -> Vec<Isometry3<f64>> {
+        let mut values = vec![0.0; self.joints.len()];
+        for (i, &j) in self.arm_joints.iter().enumerate() {
+            values[j] = q.get(i).copied().unwrap_or(0.0);
+        }
+        self.body_isometries_all(&values)
+    }
+
+    /// World pose of every body for values of every joint (in `joints` order).
+    pub fn body_isometries_all(&self, values: &[f64]) -> Vec<Isometry3<f64>> {
+        let mut poses = vec![Isometry3::identity(); self.bodies.len()];
+        for (j, joint) in self.joints.iter().enumerate() {
+            let v = values.get(j).copied().unwrap_or(0.0);
+            poses[joint.child] = poses[joint.parent] * joint.origin * joint_motion(joint, v);
+        }
+        poses
+    }
+
+    /// Body poses as trajectory poses (for recording).
+    pub fn body_poses(&self, q: &[f64]) -> Vec<Pose> {
+        self.body_isometries(q).iter().map(Pose::from_isometry).collect()
+    }
+
+    /// TCP pose for arm angles `q`.
+    pub fn tcp_pose(&self, q: &[f64]) -> Isometry3<f64> {
+        self.kinematics.tcp_pose(q)
+    }
+
+    /// The robot's bodies as renderer geometry.
+    pub fn visual_bodies(&self) -> Vec<BodyVisual> {
+        self.bodies
+            .iter()
+            .map(|b| BodyVisual {
+                name: b.name.clone(),
+                kind: b.kind,
+                shapes: b
+                    .shapes
+                    .iter()
+                    .map(|s| VisualShape {
+                        local: Pose::from_isometry(&s.local),
+                        geometry: s.geometry,
+                        color: s.color,
+                    })
+                    .collect(),
+            })
+            .collect()
+    }
+}
+
+/// The child-frame motion of `joint` at value `v`.
+pub(crate) fn joint_motion(joint: &Joint, v: f64) -> Isometry3<f64> {
+    match joint.kind {
+        JointKind::Revolute => Isometry3::from_parts(
+            nalgebra::Translation3::identity(),
+            nalgebra::UnitQuaternion::from_axis_angle(&joint.axis, v),
+        ),
+        JointKind::Prismatic => Isometry3::translation(joint.axis.x * v, joint.axis.y * v, joint.axis.z * v),
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,139 @@
+use super::*;
+use approx_eq::*;
+
+mod approx_eq {
+    pub fn close(a: f64, b: f64, tol: f64) -> bool {
+        (a - b).abs() <= tol
+    }
+}
+
+fn robot() -> Robot {
+    Robot::load_default().expect("bundled URDF loads")
+}
+
+/// Wrist centre = origin of the A5 joint frame (A4, A5, A6 axes meet there).
+fn wrist_centre(r: &Robot, q: &[f64]) -> Vector3<f64> {
+    r.kinematics.joint_frames(q).0[4].translation.vector
+}
+
+#[test]
+fn bundled_robot_has_six_arm_joints_two_fingers_and_limits_from_the_datasheet() {
+    let r = robot();
+    assert_eq!(r.dof(), 6);
+    let fingers = r.joints.iter().filter(|j| j.kind == JointKind::Prismatic).count();
+    assert_eq!(fingers, 2);
+    let deg = |(lo, hi): (f64, f64)| (lo.to_degrees().round(), hi.to_degrees().round());
+    let limits: Vec<_> = r.arm_limits().into_iter().map(deg).collect();
+    assert_eq!(
+        limits,
+        vec![(-185.0, 185.0), (-175.0, 60.0), (-120.0, 170.0), (-180.0, 180.0), (-125.0, 125.0), (-350.0, 350.0)]
+    );
+    let speeds: Vec<f64> = (0..6).map(|i| r.arm_joint(i).max_velocity.to_degrees().round()).collect();
+    assert_eq!(speeds, vec![175.0, 158.0, 175.0, 250.0, 250.0, 360.0]);
+    let arm_mass: f64 = r.bodies.iter().map(|b| b.mass).sum();
+    assert!((500.0..600.0).contains(&arm_mass), "total mass {arm_mass}");
+}
+
+#[test]
+fn wrist_centre_at_zero_joints_is_2500_out_and_625_up() {
+    let r = robot();
+    let w = wrist_centre(&r, &[0.0; 6]);
+    assert!(close(w.x, 2.5, 1e-9) && close(w.y, 0.0, 1e-9) && close(w.z, 0.625, 1e-9), "{w:?}");
+    // Flange 185 mm further along x, TCP 150 mm beyond the flange along the tool axis.
+    let tcp = r.tcp_pose(&[0.0; 6]);
+    assert!(close(tcp.translation.x, 2.5 + 0.185 + 0.15, 1e-9), "{tcp:?}");
+    let tool_z = tcp.rotation * Vector3::z();
+    assert!(close(tool_z.x, 1.0, 1e-9), "tool z points out of the flange: {tool_z:?}");
+}
+
+#[test]
+fn each_joint_moves_about_its_documented_axis_and_sign() {
+    let r = robot();
+    let d = 0.1;
+    // A1 about -z: positive A1 swings the arm towards -y (clockwise seen from above).
+    let w = wrist_centre(&r, &[d, 0.0, 0.0, 0.0, 0.0, 0.0]);
+    assert!(w.y < -0.2 && close(w.z, 0.625, 1e-9), "A1: {w:?}");
+    // A2 about +y: positive A2 lowers the outstretched arm.
+    let w = wrist_centre(&r, &[0.0, d, 0.0, 0.0, 0.0, 0.0]);
+    assert!(w.z < 0.625 - 0.1 && close(w.y, 0.0, 1e-9), "A2: {w:?}");
+    // A3 about +y: positive A3 lowers the forearm; A2 joint stays where it is.
+    let w = wrist_centre(&r, &[0.0, 0.0, d, 0.0, 0.0, 0.0]);
+    assert!(w.z < 0.625 - 0.05, "A3: {w:?}");
+    // A4 about -x and A6 about -x roll the tool about the forearm axis; the wrist centre stays.
+    for (i, sign) in [(3usize, -1.0), (5usize, -1.0)] {
+        let mut q = [0.0; 6];
+        q[i] = d;
+        let w = wrist_centre(&r, &q);
+        assert!((w - Vector3::new(2.5, 0.0, 0.625)).norm() < 1e-9, "A{}: {w:?}", i + 1);
+        let axis = r.kinematics.world_axes(&q)[i];
+        assert!(close(axis.x, sign, 1e-9), "A{} axis {axis:?}", i + 1);
+    }
+    // A5 about +y: positive A5 tips the tool down.
+    let tool_z = r.tcp_pose(&[0.0, 0.0, 0.0, 0.0, d, 0.0]).rotation * Vector3::z();
+    assert!(tool_z.z < -0.05, "A5: {tool_z:?}");
+}
+
+#[test]
+fn jacobian_matches_finite_differences() {
+    let r = robot();
+    let q = [0.3, -1.2, 1.1, 0.4, 0.9, -0.7];
+    let (tcp, jac) = r.kinematics.jacobian(&q);
+    let h = 1e-6;
+    for i in 0..6 {
+        let mut qp = q;
+        qp[i] += h;
+        let tp = r.tcp_pose(&qp);
+        let dv = (tp.translation.vector - tcp.translation.vector) / h;
+        let dr = (tp.rotation * tcp.rotation.inverse()).scaled_axis() / h;
+        for k in 0..3 {
+            assert!(close(jac[(k, i)], dv[k], 1e-4), "linear col {i} row {k}: {} vs {}", jac[(k, i)], dv[k]);
+            assert!(close(jac[(k + 3, i)], dr[k], 1e-4), "angular col {i} row {k}");
+        }
+    }
+}
+
+#[test]
+fn body_poses_agree_with_the_kinematic_chain() {
+    let r = robot();
+    let q = [0.2, -1.0, 1.3, -0.5, 0.7, 0.3];
+    let poses = r.body_isometries(&q);
+    let tcp = poses[r.tcp_body] * r.tcp_offset;
+    assert!((tcp.translation.vector - r.tcp_pose(&q).translation.vector).norm() < 1e-12);
+    assert_eq!(r.visual_bodies().len(), r.bodies.len());
+}
+
+const MINIMAL: &str = r#"<robot name="two_link">
+  <link name="base"/>
+  <link name="l1"><collision><geometry><box size="0.1 0.1 0.5"/></geometry></collision></link>
+  <link name="l2"/>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>
+    <axis xyz="0 0 1"/><limit lower="-1" upper="1" effort="10" velocity="1"/></joint>
+  <joint name="j2" type="continuous"><parent link="l1"/><child link="l2"/>
+    <origin xyz="0 0 0.5"/><axis xyz="0 1 0"/></joint>
+</robot>"#;
+
+#[test]
+fn any_serial_urdf_loads() {
+    let r = Robot::from_urdf_str(MINIMAL, "l2").expect("loads");
+    assert_eq!(r.dof(), 2);
+    assert!(r.arm_joint(1).upper.is_infinite());
+    assert!(close(r.tcp_pose(&[0.0, 0.0]).translation.z, 0.5, 1e-12));
+}
+
+#[test]
+fn malformed_or_unsupported_urdf_names_the_element() {
+    let cases = [
+        ("<robot name=\"x\"><link name=\"a\"/>", "malformed"),
+        (&MINIMAL.replace("<box size=\"0.1 0.1 0.5\"/>", "<mesh filename=\"l1.stl\"/>") as &str, "link `l1` collision 0"),
+        (&MINIMAL.replace("<parent link=\"l1\"/>", "<parent link=\"nope\"/>"), "joint `j2`"),
+        (&MINIMAL.replace("type=\"continuous\"", "type=\"floating\""), "joint `j2`"),
+        (&MINIMAL.replace("lower=\"-1\" upper=\"1\"", "lower=\"1\" upper=\"-1\""), "joint `j1`"),
+        (&MINIMAL.replace("axis xyz=\"0 0 1\"", "axis xyz=\"0 0 0\""), "joint `j1`"),
+    ];
+    for (text, needle) in cases {
+        let e = Robot::from_urdf_str(text, "l2").expect_err("must fail").to_string();
+        assert!(e.contains(needle), "expected `{needle}` in: {e}");
+    }
+    let e = Robot::from_urdf_str(MINIMAL, "missing").expect_err("no tcp").to_string();
+    assert!(e.contains("link `missing`"), "{e}");
+}

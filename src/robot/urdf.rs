@@ -1,0 +1,328 @@
+//! URDF text -> [`Robot`]. Parsing is urdf-rs's; this file checks the structure and
+//! turns it into bodies and joints, naming the element at fault in every error.
+
+use super::{ArmKinematics, Body, Joint, JointKind, LinkShape, Robot};
+use crate::error::{Error, Result};
+use crate::trajectory::{BodyKind, Geometry};
+use nalgebra::{Isometry3, Matrix3, Translation3, Unit, UnitQuaternion, Vector3};
+use std::collections::HashMap;
+
+fn err(element: impl Into<String>, reason: impl Into<String>) -> Error {
+    Error::Urdf {
+        element: element.into(),
+        reason: reason.into(),
+    }
+}
+
+fn pose(p: &urdf_rs::Pose) -> Isometry3<f64> {
+    let [x, y, z] = p.xyz.0;
+    let [r, pi, ya] = p.rpy.0;
+    Isometry3::from_parts(Translation3::new(x, y, z), UnitQuaternion::from_euler_angles(r, pi, ya))
+}
+
+fn finite(element: &str, what: &str, values: &[f64]) -> Result<()> {
+    if values.iter().all(|v| v.is_finite()) {
+        Ok(())
+    } else {
+        Err(err(element, format!("{what} is not finite")))
+    }
+}
+
+fn geometry(element: &str, g: &urdf_rs::Geometry) -> Result<Geometry> {
+    let positive = |v: f64, what: &str| {
+        if v.is_finite() && v > 0.0 {
+            Ok(v as f32)
+        } else {
+            Err(err(element, format!("{what} {v} must be positive")))
+        }
+    };
+    Ok(match g {
+        urdf_rs::Geometry::Box { size } => Geometry::Box {
+            half_extents: [
+                positive(size.0[0], "box size x")? / 2.0,
+                positive(size.0[1], "box size y")? / 2.0,
+                positive(size.0[2], "box size z")? / 2.0,
+            ],
+        },
+        urdf_rs::Geometry::Cylinder { radius, length } => Geometry::Cylinder {
+            radius: positive(*radius, "cylinder radius")?,
+            half_length: positive(*length, "cylinder length")? / 2.0,
+        },
+        urdf_rs::Geometry::Capsule { radius, length } => Geometry::Capsule {
+            radius: positive(*radius, "capsule radius")?,
+            half_length: positive(*length, "capsule length")? / 2.0,
+        },
+        urdf_rs::Geometry::Sphere { radius } => Geometry::Sphere {
+            radius: positive(*radius, "sphere radius")?,
+        },
+        urdf_rs::Geometry::Mesh { filename, .. } => {
+            return Err(err(
+                element,
+                format!("mesh geometry `{filename}` is not supported: use box, cylinder, capsule or sphere collision shapes"),
+            ))
+        }
+    })
+}
+
+/// Per-link data read from the URDF before merging.
+struct LinkData {
+    mass: f64,
+    com: Isometry3<f64>,
+    inertia: Matrix3<f64>,
+    shapes: Vec<LinkShape>,
+}
+
+fn link_data(link: &urdf_rs::Link, colors: &HashMap<String, [f32; 3]>) -> Result<LinkData> {
+    let el = format!("link `{}`", link.name);
+    let i = &link.inertial;
+    finite(&el, "inertia", &[i.mass.value, i.inertia.ixx, i.inertia.iyy, i.inertia.izz])?;
+    if i.mass.value < 0.0 {
+        return Err(err(&el, format!("mass {} is negative", i.mass.value)));
+    }
+    let inertia = Matrix3::new(
+        i.inertia.ixx,
+        i.inertia.ixy,
+        i.inertia.ixz,
+        i.inertia.ixy,
+        i.inertia.iyy,
+        i.inertia.iyz,
+        i.inertia.ixz,
+        i.inertia.iyz,
+        i.inertia.izz,
+    );
+    // The visual colour of the first visual with a known material colours every shape.
+    let color = link
+        .visual
+        .iter()
+        .find_map(|v| {
+            v.material.as_ref().and_then(|m| {
+                m.color
+                    .as_ref()
+                    .map(|c| [c.rgba.0[0] as f32, c.rgba.0[1] as f32, c.rgba.0[2] as f32])
+                    .or_else(|| colors.get(&m.name).copied())
+            })
+        })
+        .unwrap_or([0.6, 0.6, 0.6]);
+    let shapes = link
+        .collision
+        .iter()
+        .enumerate()
+        .map(|(k, c)| {
+            let cel = format!("link `{}` collision {k}", link.name);
+            finite(&cel, "origin", &[c.origin.xyz.0, c.origin.rpy.0].concat())?;
+            Ok(LinkShape {
+                local: pose(&c.origin),
+                geometry: geometry(&cel, &c.geometry)?,
+                color,
+            })
+        })
+        .collect::<Result<Vec<_>>>()?;
+    Ok(LinkData {
+        mass: i.mass.value,
+        com: pose(&i.origin),
+        inertia,
+        shapes,
+    })
+}
+
+/// Combine mass properties: `acc` (in the body frame) plus `add` placed by `at`.
+fn merge_mass(body: &mut Body, add: &LinkData, at: &Isometry3<f64>) {
+    let m_add = add.mass;
+    if m_add <= 0.0 {
+        return;
+    }
+    let com_add_iso = at * add.com;
+    let c_add = com_add_iso.translation.vector;
+    let r = com_add_iso.rotation.to_rotation_matrix();
+    let i_add = r.matrix() * add.inertia * r.matrix().transpose();
+    let m = body.mass + m_add;
+    let c = (body.com * body.mass + c_add * m_add) / m;
+    // Parallel-axis theorem to the new centre of mass.
+    let shift = |i: Matrix3<f64>, mass: f64, d: Vector3<f64>| i + mass * (Matrix3::identity() * d.dot(&d) - d * d.transpose());
+    body.inertia = shift(body.inertia, body.mass, body.com - c) + shift(i_add, m_add, c_add - c);
+    body.com = c;
+    body.mass = m;
+}
+
+fn kind_of(name: &str, on_arm_path: bool, is_root: bool) -> BodyKind {
+    let lower = name.to_ascii_lowercase();
+    if is_root {
+        BodyKind::Base
+    } else if lower.contains("finger") || lower.contains("gripper") || lower.contains("hand") {
+        BodyKind::Gripper
+    } else if on_arm_path {
+        BodyKind::Link
+    } else {
+        BodyKind::Gripper
+    }
+}
+
+pub(super) fn build(text: &str, tcp_link: &str) -> Result<Robot> {
+    let parsed = urdf_rs::read_from_string(text).map_err(|e| err("robot", format!("malformed URDF: {e}")))?;
+    if parsed.links.is_empty() {
+        return Err(err("robot", "no <link> elements"));
+    }
+    let colors: HashMap<String, [f32; 3]> = parsed
+        .materials
+        .iter()
+        .filter_map(|m| m.color.as_ref().map(|c| (m.name.clone(), [c.rgba.0[0] as f32, c.rgba.0[1] as f32, c.rgba.0[2] as f32])))
+        .collect();
+    let mut link_index = HashMap::new();
+    for (i, l) in parsed.links.iter().enumerate() {
+        if link_index.insert(l.name.clone(), i).is_some() {
+            return Err(err(format!("link `{}`", l.name), "defined twice"));
+        }
+    }
+    // Tree structure: one parent per link, exactly one root.
+    let mut parent_joint: Vec<Option<usize>> = vec![None; parsed.links.len()];
+    for (j, joint) in parsed.joints.iter().enumerate() {
+        let el = format!("joint `{}`", joint.name);
+        let p = *link_index
+            .get(&joint.parent.link)
+            .ok_or_else(|| err(&el, format!("parent link `{}` does not exist", joint.parent.link)))?;
+        let c = *link_index
+            .get(&joint.child.link)
+            .ok_or_else(|| err(&el, format!("child link `{}` does not exist", joint.child.link)))?;
+        if p == c {
+            return Err(err(&el, "parent and child are the same link"));
+        }
+        if parent_joint[c].replace(j).is_some() {
+            return Err(err(&el, format!("link `{}` has two parent joints", joint.child.link)));
+        }
+        finite(&el, "origin", &[joint.origin.xyz.0, joint.origin.rpy.0].concat())?;
+    }
+    let roots: Vec<usize> = (0..parsed.links.len()).filter(|&i| parent_joint[i].is_none()).collect();
+    if roots.len() != 1 {
+        let names: Vec<&str> = roots.iter().map(|&i| parsed.links[i].name.as_str()).collect();
+        return Err(err("robot", format!("expected one root link, found {}: {names:?}", roots.len())));
+    }
+    let root = roots[0];
+    let tcp = *link_index
+        .get(tcp_link)
+        .ok_or_else(|| err(format!("link `{tcp_link}`"), "the TCP link does not exist"))?;
+    // Path root -> tcp (detects cycles: a walk longer than the link count).
+    let mut path_links = vec![tcp];
+    let mut cur = tcp;
+    while let Some(j) = parent_joint[cur] {
+        cur = link_index[&parsed.joints[j].parent.link];
+        path_links.push(cur);
+        if path_links.len() > parsed.links.len() {
+            return Err(err("robot", "the joints form a cycle"));
+        }
+    }
+    if cur != root {
+        return Err(err(format!("link `{tcp_link}`"), "not connected to the root"));
+    }
+    let on_path: Vec<bool> = (0..parsed.links.len()).map(|i| path_links.contains(&i)).collect();
+
+    // Breadth-first from the root, merging fixed children into their parent's body.
+    let mut children: Vec<Vec<usize>> = vec![Vec::new(); parsed.links.len()];
+    for (j, joint) in parsed.joints.iter().enumerate() {
+        children[link_index[&joint.parent.link]].push(j);
+    }
+    // body_of[link] = (body index, link frame in the body frame)
+    let mut body_of: Vec<Option<(usize, Isometry3<f64>)>> = vec![None; parsed.links.len()];
+    let mut bodies: Vec<Body> = Vec::new();
+    let mut joints: Vec<Joint> = Vec::new();
+    let mut joint_of_urdf: Vec<Option<usize>> = vec![None; parsed.joints.len()];
+    let new_body = |link: usize, bodies: &mut Vec<Body>| -> Result<usize> {
+        let l = &parsed.links[link];
+        let data = link_data(l, &colors)?;
+        let mut b = Body {
+            name: l.name.clone(),
+            merged_links: vec![l.name.clone()],
+            mass: 0.0,
+            com: Vector3::zeros(),
+            inertia: Matrix3::zeros(),
+            shapes: data.shapes.clone(),
+            kind: kind_of(&l.name, on_path[link], link == root),
+        };
+        merge_mass(&mut b, &data, &Isometry3::identity());
+        bodies.push(b);
+        Ok(bodies.len() - 1)
+    };
+    body_of[root] = Some((new_body(root, &mut bodies)?, Isometry3::identity()));
+    let mut queue = std::collections::VecDeque::from([root]);
+    while let Some(link) = queue.pop_front() {
+        let (body, link_in_body) = body_of[link].ok_or_else(|| err("robot", "internal: unvisited link"))?;
+        for &j in &children[link] {
+            let joint = &parsed.joints[j];
+            let el = format!("joint `{}`", joint.name);
+            let child = link_index[&joint.child.link];
+            let origin = link_in_body * pose(&joint.origin);
+            match joint.joint_type {
+                urdf_rs::JointType::Fixed => {
+                    let data = link_data(&parsed.links[child], &colors)?;
+                    let b = &mut bodies[body];
+                    b.merged_links.push(parsed.links[child].name.clone());
+                    b.shapes.extend(data.shapes.iter().map(|s| LinkShape {
+                        local: origin * s.local,
+                        ..*s
+                    }));
+                    merge_mass(b, &data, &origin);
+                    body_of[child] = Some((body, origin));
+                }
+                urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous | urdf_rs::JointType::Prismatic => {
+                    let axis_v = Vector3::from(joint.axis.xyz.0);
+                    finite(&el, "axis", axis_v.as_slice())?;
+                    let axis = Unit::try_new(axis_v, 1e-9).ok_or_else(|| err(&el, "axis has zero length"))?;
+                    let kind = if joint.joint_type == urdf_rs::JointType::Prismatic {
+                        JointKind::Prismatic
+                    } else {
+                        JointKind::Revolute
+                    };
+                    let (lower, upper) = if joint.joint_type == urdf_rs::JointType::Continuous {
+                        (f64::NEG_INFINITY, f64::INFINITY)
+                    } else {
+                        (joint.limit.lower, joint.limit.upper)
+                    };
+                    if lower.is_nan() || upper.is_nan() || lower > upper {
+                        return Err(err(&el, format!("limit lower {lower} > upper {upper}")));
+                    }
+                    if kind == JointKind::Prismatic && on_path[child] {
+                        return Err(err(&el, "prismatic joints between the root and the TCP are not supported (arms must be revolute chains)"));
+                    }
+                    let positive_or_inf = |v: f64| if v.is_finite() && v > 0.0 { v } else { f64::INFINITY };
+                    let child_body = new_body(child, &mut bodies)?;
+                    body_of[child] = Some((child_body, Isometry3::identity()));
+                    joint_of_urdf[j] = Some(joints.len());
+                    joints.push(Joint {
+                        name: joint.name.clone(),
+                        kind,
+                        parent: body,
+                        child: child_body,
+                        origin,
+                        axis,
+                        lower,
+                        upper,
+                        max_velocity: positive_or_inf(joint.limit.velocity),
+                        max_effort: positive_or_inf(joint.limit.effort),
+                    });
+                }
+                ref other => return Err(err(&el, format!("joint type {other:?} is not supported"))),
+            }
+            queue.push_back(child);
+        }
+    }
+    // Arm joints: moving joints on the root -> tcp path, root first.
+    let mut arm_joints: Vec<usize> = path_links
+        .iter()
+        .rev()
+        .filter_map(|&l| parent_joint[l].and_then(|j| joint_of_urdf[j]))
+        .collect();
+    arm_joints.dedup();
+    if arm_joints.is_empty() {
+        return Err(err(format!("link `{tcp_link}`"), "no moving joint between the root and the TCP"));
+    }
+    let (tcp_body, tcp_offset) = body_of[tcp].ok_or_else(|| err("robot", "internal: TCP not visited"))?;
+    let kinematics = ArmKinematics::new(&joints, &arm_joints, tcp_body, tcp_offset)?;
+    Ok(Robot {
+        name: parsed.name.clone(),
+        bodies,
+        joints,
+        arm_joints,
+        tcp_body,
+        tcp_offset,
+        kinematics,
+    })
+}
