@@ -20,7 +20,7 @@
     <inertial>
       <origin xyz="0 0 0.1" rpy="0 0 0"/>
       <mass value="120.0"/>
-      <inertia ixx="3.6670" ixy="0" ixz="0" iyy="3.6670" iyz="0" izz="6.5340"/>
+      <inertia ixx="3.667" ixy="0" ixz="0" iyy="3.667" iyz="0" izz="6.534"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0.1" rpy="0 0 0"/>
@@ -37,7 +37,7 @@
     <inertial>
       <origin xyz="0.04 0 0.39" rpy="0 0 0"/>
       <mass value="170.0"/>
-      <inertia ixx="4.5787" ixy="0" ixz="0" iyy="5.3777" iyz="0" izz="6.2843"/>
+      <inertia ixx="4.57867" ixy="0" ixz="0" iyy="5.37767" iyz="0" izz="6.28433"/>
     </inertial>
     <visual>
       <origin xyz="0.04 0 0.39" rpy="0 0 0"/>
@@ -54,7 +54,7 @@
     <inertial>
       <origin xyz="0.645 0 0" rpy="0 0 0"/>
       <mass value="120.0"/>
-      <inertia ixx="0.8640" ixy="0" ixz="0" iyy="17.0730" iyz="0" izz="17.0730"/>
+      <inertia ixx="0.864" ixy="0" ixz="0" iyy="17.073" iyz="0" izz="17.073"/>
     </inertial>
     <visual>
       <origin xyz="0.645 0 0" rpy="0 1.5707963267948966 0"/>
@@ -80,7 +80,7 @@
     <inertial>
       <origin xyz="0.15 0 0.05" rpy="0 0 0"/>
       <mass value="80.0"/>
-      <inertia ixx="1.2000" ixy="0" ixz="0" iyy="2.2667" iyz="0" izz="2.2667"/>
+      <inertia ixx="1.2" ixy="0" ixz="0" iyy="2.26667" iyz="0" izz="2.26667"/>
     </inertial>
     <visual>
       <origin xyz="0.15 0 0.05" rpy="0 0 0"/>
@@ -97,7 +97,7 @@
     <inertial>
       <origin xyz="0.25 0 0" rpy="0 0 0"/>
       <mass value="30.0"/>
-      <inertia ixx="0.1215" ixy="0" ixz="0" iyy="0.5670" iyz="0" izz="0.5670"/>
+      <inertia ixx="0.1215" ixy="0" ixz="0" iyy="0.567" iyz="0" izz="0.567"/>
     </inertial>
     <visual>
       <origin xyz="0.235 0 0" rpy="0 1.5707963267948966 0"/>
@@ -114,7 +114,7 @@
     <inertial>
       <origin xyz="0.03 0 0" rpy="0 0 0"/>
       <mass value="15.0"/>
-      <inertia ixx="0.0560" ixy="0" ixz="0" iyy="0.0480" iyz="0" izz="0.0560"/>
+      <inertia ixx="0.056" ixy="0" ixz="0" iyy="0.048" iyz="0" izz="0.056"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0" rpy="1.5707963267948966 0 0"/>
@@ -140,7 +140,7 @@
     <inertial>
       <origin xyz="-0.02 0 0" rpy="0 0 0"/>
       <mass value="3.0"/>
-      <inertia ixx="0.0060" ixy="0" ixz="0" iyy="0.0034" iyz="0" izz="0.0034"/>
+      <inertia ixx="0.0059535" ixy="0" ixz="0" iyy="0.00337675" iyz="0" izz="0.00337675"/>
     </inertial>
     <visual>
       <origin xyz="-0.02 0 0" rpy="0 1.5707963267948966 0"/>
@@ -160,7 +160,7 @@
     <inertial>
       <origin xyz="0 0 0.045" rpy="0 0 0"/>
       <mass value="2.5"/>
-      <inertia ixx="0.0070" ixy="0" ixz="0" iyy="0.0038" iyz="0" izz="0.0074"/>
+      <inertia ixx="0.00702083" ixy="0" ixz="0" iyy="0.00377083" iyz="0" izz="0.00741667"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0.045" rpy="0 0 0"/>
@@ -177,7 +177,7 @@
     <inertial>
       <origin xyz="0 0 0.04" rpy="0 0 0"/>
       <mass value="0.15"/>
-      <inertia ixx="0.0001" ixy="0" ixz="0" iyy="0.0001" iyz="0" izz="0.0000"/>
+      <inertia ixx="8.28125e-05" ixy="0" ixz="0" iyy="9.125e-05" iyz="0" izz="1.40625e-05"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0.04" rpy="0 0 0"/>
@@ -194,7 +194,7 @@
     <inertial>
       <origin xyz="0 0 0.04" rpy="0 0 0"/>
       <mass value="0.15"/>
-      <inertia ixx="0.0001" ixy="0" ixz="0" iyy="0.0001" iyz="0" izz="0.0000"/>
+      <inertia ixx="8.28125e-05" ixy="0" ixz="0" iyy="9.125e-05" iyz="0" izz="1.40625e-05"/>
     </inertial>
     <visual>
       <origin xyz="0 0 0.04" rpy="0 0 0"/>

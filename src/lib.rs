@@ -16,3 +16,4 @@ pub use error::{Error, Result};
 pub mod eval;
 pub mod fsutil;
 pub mod robot;
+pub mod sim;

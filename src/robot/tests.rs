@@ -137,3 +137,13 @@ fn malformed_or_unsupported_urdf_names_the_element() {
     let e = Robot::from_urdf_str(MINIMAL, "missing").expect_err("no tcp").to_string();
     assert!(e.contains("link `missing`"), "{e}");
 }
+
+#[test]
+fn regression_zero_inertia_of_a_massive_link_is_rejected_not_simulated_into_nan() {
+    let text = MINIMAL.replace(
+        "<link name=\"l1\">",
+        "<link name=\"l1\"><inertial><mass value=\"0.15\"/><inertia ixx=\"1e-4\" ixy=\"0\" ixz=\"0\" iyy=\"1e-4\" iyz=\"0\" izz=\"0.0\"/></inertial>",
+    );
+    let e = Robot::from_urdf_str(&text, "l2").expect_err("zero izz").to_string();
+    assert!(e.contains("link `l1`") && e.contains("inertia"), "{e}");
+}

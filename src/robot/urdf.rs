@@ -79,6 +79,10 @@ fn link_data(link: &urdf_rs::Link, colors: &HashMap<String, [f32; 3]>) -> Result
     if i.mass.value < 0.0 {
         return Err(err(&el, format!("mass {} is negative", i.mass.value)));
     }
+    // A massive link with a zero principal moment makes the solver divide by zero.
+    if i.mass.value > 0.0 && [i.inertia.ixx, i.inertia.iyy, i.inertia.izz].iter().any(|v| *v <= 0.0) {
+        return Err(err(&el, "inertia: ixx, iyy and izz must be positive for a link with mass"));
+    }
     let inertia = Matrix3::new(
         i.inertia.ixx,
         i.inertia.ixy,

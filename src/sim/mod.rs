@@ -1,0 +1,325 @@
+//! One Rapier world: the robot as a multibody of motor-driven joints on a fixed base,
+//! a ground plane and the brick held at its reported pose.
+//!
+//! The world is driven by joint *targets*: [`World::step`] moves each position motor's
+//! target linearly from the previous command to the new one over the control period,
+//! so the motors see a ramp, never a jump (big jumps make thin geometry tunnel).
+
+use crate::config::SimConfig;
+use crate::error::{Error, Result};
+use crate::robot::{JointKind, Robot};
+use crate::trajectory::Geometry;
+use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
+use rapier3d::prelude::*;
+
+/// Collider user-data tags (the low bits carry the robot body index).
+const TAG_ROBOT: u128 = 1 << 64;
+const TAG_GROUND: u128 = 2 << 64;
+const TAG_BRICK: u128 = 3 << 64;
+
+/// What happened during one control step.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct ContactReport {
+    /// A robot collider touched the ground.
+    pub ground: bool,
+    /// A robot collider touched the brick.
+    pub brick: bool,
+    /// Two non-adjacent robot bodies touched.
+    pub self_collision: bool,
+}
+
+impl ContactReport {
+    /// Any contact at all.
+    pub fn any(&self) -> bool {
+        self.ground || self.brick || self.self_collision
+    }
+}
+
+/// The outcome of [`World::step`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct StepReport {
+    pub contacts: ContactReport,
+    /// A body's pose became non-finite or its speed exceeded `max_link_speed`.
+    pub unstable: bool,
+}
+
+pub(crate) fn to_glam_pose(iso: &Isometry3<f64>) -> Pose {
+    let t = iso.translation.vector;
+    let q = iso.rotation.quaternion();
+    Pose::from_parts(
+        Vector::new(t.x as f32, t.y as f32, t.z as f32),
+        Rotation::from_xyzw(q.i as f32, q.j as f32, q.k as f32, q.w as f32).normalize(),
+    )
+}
+
+pub(crate) fn from_glam_pose(p: &Pose) -> Isometry3<f64> {
+    let t = p.translation;
+    let r = p.rotation;
+    Isometry3::from_parts(
+        Translation3::new(f64::from(t.x), f64::from(t.y), f64::from(t.z)),
+        UnitQuaternion::from_quaternion(Quaternion::new(f64::from(r.w), f64::from(r.x), f64::from(r.y), f64::from(r.z))),
+    )
+}
+
+fn shape_collider(g: &Geometry) -> ColliderBuilder {
+    match *g {
+        Geometry::Box { half_extents: [x, y, z] } => ColliderBuilder::cuboid(x, y, z),
+        // Rapier's cylinder and capsule run along local y; URDF's along z.
+        Geometry::Cylinder { radius, half_length } => ColliderBuilder::cylinder(half_length, radius),
+        Geometry::Capsule { radius, half_length } => ColliderBuilder::capsule_z(half_length, radius),
+        Geometry::Sphere { radius } => ColliderBuilder::ball(radius),
+    }
+}
+
+fn shape_frame(g: &Geometry) -> Isometry3<f64> {
+    match g {
+        Geometry::Cylinder { .. } => Isometry3::rotation(Vector3::x() * std::f64::consts::FRAC_PI_2),
+        _ => Isometry3::identity(),
+    }
+}
+
+/// A rotation whose x axis is `axis` (rapier's revolute joints turn about local x).
+fn frame_with_x_along(axis: &Vector3<f64>) -> UnitQuaternion<f64> {
+    UnitQuaternion::rotation_between(&Vector3::x(), axis)
+        .unwrap_or_else(|| UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI))
+}
+
+/// The simulated workcell.
+pub struct World {
+    physics: PhysicsWorld,
+    bodies: Vec<RigidBodyHandle>,
+    /// Multibody handle per robot joint.
+    joints: Vec<MultibodyJointHandle>,
+    arm_joints: Vec<usize>,
+    brick: RigidBodyHandle,
+    /// Current motor targets of the arm joints, rad.
+    targets: Vec<f64>,
+    /// Gains of the position motors.
+    stiffness: f32,
+    damping: f32,
+    max_link_speed: f32,
+    /// Pairs of robot bodies joined by a joint (never reported as self-collision).
+    adjacent: Vec<(usize, usize)>,
+}
+
+impl World {
+    /// Build the world with the arm at `q0` (rad, held there) and the brick (a box of
+    /// `brick_half_extents`, m) with its base corner frame at `brick_pose`.
+    pub fn new(robot: &Robot, sim: &SimConfig, q0: &[f64], brick_pose: &Isometry3<f64>, brick_half_extents: [f32; 3]) -> Result<Self> {
+        if q0.len() != robot.dof() {
+            return Err(Error::Shape {
+                context: "initial joint angles",
+                expected: robot.dof(),
+                got: q0.len(),
+            });
+        }
+        let mut physics = PhysicsWorld::new();
+        physics.gravity = Vector::new(0.0, 0.0, -sim.gravity);
+        physics.integration_parameters.dt = sim.dt;
+        physics.integration_parameters.num_solver_iterations = sim.solver_iterations;
+
+        let damping = if sim.motor_damping > 0.0 {
+            sim.motor_damping
+        } else {
+            2.0 * sim.motor_stiffness.sqrt()
+        };
+        // Bodies at their pose for q0, so the multibody starts consistent.
+        let poses = robot.body_isometries(q0);
+        let mut bodies = Vec::with_capacity(robot.bodies.len());
+        for (i, (body, pose)) in robot.bodies.iter().zip(&poses).enumerate() {
+            let builder = if i == 0 { RigidBodyBuilder::fixed() } else { RigidBodyBuilder::dynamic() };
+            let com = body.com;
+            let mprops = MassProperties::with_inertia_matrix(
+                Vector::new(com.x as f32, com.y as f32, com.z as f32),
+                body.mass.max(1e-3) as f32,
+                Mat3::from_cols_array(&body.inertia.transpose().as_slice().iter().map(|v| *v as f32).collect::<Vec<_>>().try_into().unwrap_or([0.0; 9])),
+            );
+            let rb = builder
+                .pose(to_glam_pose(pose))
+                .additional_mass_properties(mprops)
+                // Motors do not wake sleeping bodies: keep the arm awake.
+                .can_sleep(false)
+                .build();
+            let h = physics.insert_body(rb);
+            for shape in &body.shapes {
+                let local = shape.local * shape_frame(&shape.geometry);
+                let collider = shape_collider(&shape.geometry)
+                    .position(to_glam_pose(&local))
+                    .density(0.0)
+                    .friction(0.8)
+                    .user_data(TAG_ROBOT | i as u128)
+                    .build();
+                physics.insert_collider(collider, Some(h));
+            }
+            bodies.push(h);
+        }
+        let mut joints = Vec::with_capacity(robot.joints.len());
+        let mut adjacent = Vec::new();
+        for (j, joint) in robot.joints.iter().enumerate() {
+            let frame_rot = frame_with_x_along(&joint.axis.into_inner());
+            let frame1 = joint.origin * Isometry3::from_parts(Translation3::identity(), frame_rot);
+            let frame2 = Isometry3::from_parts(Translation3::identity(), frame_rot);
+            let (axes, axis) = match joint.kind {
+                JointKind::Revolute => (JointAxesMask::LOCKED_REVOLUTE_AXES, JointAxis::AngX),
+                JointKind::Prismatic => (JointAxesMask::LOCKED_PRISMATIC_AXES, JointAxis::LinX),
+            };
+            let target = robot.arm_joints.iter().position(|&a| a == j).map_or(0.0, |i| q0[i]);
+            let mut builder = GenericJointBuilder::new(axes)
+                .local_frame1(to_glam_pose(&frame1))
+                .local_frame2(to_glam_pose(&frame2))
+                .contacts_enabled(false)
+                .motor_position(axis, target as f32, sim.motor_stiffness, damping);
+            if joint.lower.is_finite() && joint.upper.is_finite() {
+                builder = builder.limits(axis, [joint.lower as f32, joint.upper as f32]);
+            }
+            let handle = physics
+                .insert_multibody_joint(bodies[joint.parent], bodies[joint.child], builder.build())
+                .ok_or_else(|| Error::Urdf {
+                    element: format!("joint `{}`", joint.name),
+                    reason: "could not be added to the multibody (loop?)".into(),
+                })?;
+            joints.push(handle);
+            adjacent.push((joint.parent.min(joint.child), joint.parent.max(joint.child)));
+        }
+        // Generalised coordinates start at zero: displace the arm joints to q0.
+        for (i, &j) in robot.arm_joints.iter().enumerate() {
+            if let Some((mb, link)) = physics.multibody_joints.get_mut(joints[j]) {
+                if let Some(l) = mb.link_mut(link) {
+                    l.joint.apply_displacement(&[q0[i] as f32]);
+                }
+            }
+        }
+        if let Some((mb, _)) = joints.first().and_then(|h| physics.multibody_joints.get_mut(*h)) {
+            mb.forward_kinematics(&physics.bodies, true);
+            mb.update_rigid_bodies(&mut physics.bodies, true);
+        }
+        let ground = ColliderBuilder::halfspace(nalgebra::Unit::new_unchecked(Vector::Z)).friction(0.8).user_data(TAG_GROUND).build();
+        physics.insert_collider(ground, None);
+        let [hx, hy, hz] = brick_half_extents;
+        // The brick frame is its base corner; the box centre sits half a size away.
+        let brick = physics.insert_body(RigidBodyBuilder::fixed().pose(to_glam_pose(brick_pose)).build());
+        let brick_collider = ColliderBuilder::cuboid(hx, hy, hz)
+            .translation(Vector::new(hx, hy, hz))
+            .friction(0.8)
+            .user_data(TAG_BRICK)
+            .build();
+        physics.insert_collider(brick_collider, Some(brick));
+        Ok(World {
+            physics,
+            bodies,
+            joints,
+            arm_joints: robot.arm_joints.clone(),
+            brick,
+            targets: q0.to_vec(),
+            stiffness: sim.motor_stiffness,
+            damping,
+            max_link_speed: sim.max_link_speed,
+            adjacent,
+        })
+    }
+
+    /// Measured arm joint angles, rad.
+    pub fn joint_angles(&self) -> Vec<f64> {
+        self.arm_joints
+            .iter()
+            .map(|&j| {
+                self.physics
+                    .multibody_joints
+                    .get(self.joints[j])
+                    .and_then(|(mb, link)| mb.link(link))
+                    .map_or(f64::NAN, |l| f64::from(l.joint.coords()[3]))
+            })
+            .collect()
+    }
+
+    /// Current motor targets of the arm joints, rad.
+    pub fn joint_targets(&self) -> &[f64] {
+        &self.targets
+    }
+
+    fn set_motor_targets(&mut self, targets: &[f64]) {
+        for (i, &j) in self.arm_joints.iter().enumerate() {
+            if let Some((mb, link)) = self.physics.multibody_joints.get_mut(self.joints[j]) {
+                if let Some(l) = mb.link_mut(link) {
+                    l.joint.data.set_motor_position(JointAxis::AngX, targets[i] as f32, self.stiffness, self.damping);
+                }
+            }
+        }
+    }
+
+    /// Advance `substeps` physics steps while the motor targets ramp from the previous
+    /// command to `targets` (rad, already rate- and range-limited by the caller).
+    pub fn step(&mut self, targets: &[f64], substeps: usize) -> StepReport {
+        let start = self.targets.clone();
+        let mut report = StepReport::default();
+        let mut ramp = vec![0.0; targets.len()];
+        for s in 1..=substeps {
+            let f = s as f64 / substeps as f64;
+            for (r, (a, b)) in ramp.iter_mut().zip(start.iter().zip(targets)) {
+                *r = a + (b - a) * f;
+            }
+            self.set_motor_targets(&ramp);
+            self.physics.step();
+            let c = self.contacts();
+            report.contacts.ground |= c.ground;
+            report.contacts.brick |= c.brick;
+            report.contacts.self_collision |= c.self_collision;
+            if !self.is_finite_and_bounded() {
+                report.unstable = true;
+                break;
+            }
+        }
+        self.targets.copy_from_slice(targets);
+        report
+    }
+
+    fn is_finite_and_bounded(&self) -> bool {
+        self.bodies.iter().all(|h| {
+            self.physics.bodies.get(*h).is_none_or(|b| {
+                let v = b.linvel();
+                b.position().is_finite() && v.is_finite() && v.length() <= self.max_link_speed
+            })
+        })
+    }
+
+    /// Contacts active right now.
+    pub fn contacts(&self) -> ContactReport {
+        let mut r = ContactReport::default();
+        for pair in self.physics.narrow_phase.contact_pairs() {
+            if !pair.has_any_active_contact() {
+                continue;
+            }
+            let tag = |h: ColliderHandle| self.physics.colliders.get(h).map_or(0, |c| c.user_data);
+            let (a, b) = (tag(pair.collider1), tag(pair.collider2));
+            let kind = |t: u128| t & !((1u128 << 64) - 1);
+            match (kind(a), kind(b)) {
+                (TAG_ROBOT, TAG_GROUND) | (TAG_GROUND, TAG_ROBOT) => r.ground = true,
+                (TAG_ROBOT, TAG_BRICK) | (TAG_BRICK, TAG_ROBOT) => r.brick = true,
+                (TAG_ROBOT, TAG_ROBOT) => {
+                    let (i, k) = ((a & 0xFFFF) as usize, (b & 0xFFFF) as usize);
+                    if i != k && !self.adjacent.contains(&(i.min(k), i.max(k))) {
+                        r.self_collision = true;
+                    }
+                }
+                _ => {}
+            }
+        }
+        r
+    }
+
+    /// World pose of every robot body (from the simulation, not from kinematics).
+    pub fn body_poses(&self) -> Vec<Isometry3<f64>> {
+        self.bodies
+            .iter()
+            .map(|h| self.physics.bodies.get(*h).map_or(Isometry3::identity(), |b| from_glam_pose(b.position())))
+            .collect()
+    }
+
+    /// The brick's base-corner pose.
+    pub fn brick_pose(&self) -> Isometry3<f64> {
+        self.physics.bodies.get(self.brick).map_or(Isometry3::identity(), |b| from_glam_pose(b.position()))
+    }
+}
+
+#[cfg(test)]
+mod tests;
