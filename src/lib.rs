@@ -17,3 +17,4 @@ pub mod eval;
 pub mod fsutil;
 pub mod robot;
 pub mod sim;
+pub mod task;

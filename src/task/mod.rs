@@ -1,0 +1,398 @@
+//! The study's reach task on the simulated workcell.
+//!
+//! * **Target.** A brick's base corner is sampled uniformly in the configured box; the
+//!   brick is turned by `azimuth` about the world z axis and `altitude` about its own x
+//!   axis: `R_brick = Rz(azimuth) * Rx(altitude)`. The target grasp pose is
+//!   `corner * Translation(grasp_offset) * Ry(180 deg)`: by default 200 mm from the corner
+//!   along the brick's z axis (the normal of its large face), with the tool's approach
+//!   axis (TCP z) pointing into that face and the fingers closing across the brick's
+//!   width (TCP y along brick y). At azimuth = altitude = 0 the target orientation equals
+//!   the TCP orientation of the initial configuration.
+//! * **Observation (12).** Joint angles A1..A6 (rad), target position (m, world), and the
+//!   target rotation as three angles (rad) `(rx, ry, rz)` with `R_brick = Rz(rz) Ry(ry) Rx(rx)`;
+//!   for the study's sampling `rx` = altitude, `ry` = 0, `rz` = azimuth.
+//! * **Action (6).** In `[-1, 1]`, times `action_scale_deg` = joint-target change per
+//!   control step (default 2 deg per 50 ms), clipped to each joint's speed limit times the
+//!   period; a target leaving the joint range is clamped and penalised.
+//! * **Reward.** With distance `d` and rotation error `theta`:
+//!   `r_d = 2 exp(-d / s_d) - 1`, `r_theta = 2 exp(-theta / s_theta) - 1`,
+//!   `r = (r_d + r_theta) / 2 + 0.2 [d < 10 mm and theta < 15 deg] + 1 [r_d > 0 and r_theta > 0]
+//!   - 1 [joint range left] - c [contact, if configured]`.
+//! * **Episode.** Starts at `initial_joints_deg`; terminated on success, truncated at
+//!   `max_steps` (a time-out is not a terminal state).
+
+mod ik;
+mod record;
+
+pub use ik::IkPolicy;
+pub use record::record_episode;
+
+use crate::config::{CollisionResponse, Config, RotationMetric, TaskConfig};
+use crate::env::{Env, Step, StepInfo};
+use crate::error::{Error, Result};
+use crate::robot::Robot;
+use crate::seed::Rng;
+use crate::sim::World;
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
+use rand::Rng as _;
+use std::f64::consts::PI;
+use std::sync::Arc;
+
+/// Observation length.
+pub const OBS_DIM: usize = 12;
+/// Action length.
+pub const ACT_DIM: usize = 6;
+
+/// The grasp frame relative to the brick frame, after the offset: turned 180 deg about y
+/// so the approach axis points into the brick.
+pub fn grasp_rotation() -> UnitQuaternion<f64> {
+    UnitQuaternion::from_axis_angle(&Vector3::y_axis(), PI)
+}
+
+/// A sampled brick and its target grasp pose.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Target {
+    /// Brick base-corner pose.
+    pub brick: Isometry3<f64>,
+    /// Rotation angles of the brick (rx, ry, rz), rad: `R = Rz(rz) Ry(ry) Rx(rx)`.
+    pub angles: [f64; 3],
+    /// The grasp pose the TCP must reach.
+    pub grasp: Isometry3<f64>,
+}
+
+impl Target {
+    /// The brick at `corner` (m) turned by `azimuth` about z and `altitude` about its x (rad).
+    pub fn new(corner: Vector3<f64>, azimuth: f64, altitude: f64, grasp_offset: Vector3<f64>) -> Self {
+        let rot = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), azimuth) * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), altitude);
+        let brick = Isometry3::from_parts(Translation3::from(corner), rot);
+        let grasp = brick * Isometry3::from_parts(Translation3::from(grasp_offset), grasp_rotation());
+        Target {
+            brick,
+            angles: [altitude, 0.0, azimuth],
+            grasp,
+        }
+    }
+
+    /// Rebuild from the observation's target block (position m, angles rad).
+    pub fn grasp_from_observation(position: [f64; 3], angles: [f64; 3]) -> Isometry3<f64> {
+        let [rx, ry, rz] = angles;
+        let rot = UnitQuaternion::from_euler_angles(rx, ry, rz) * grasp_rotation();
+        Isometry3::from_parts(Translation3::new(position[0], position[1], position[2]), rot)
+    }
+
+    /// Draw a target from the configured ranges.
+    pub fn sample(cfg: &TaskConfig, rng: &mut Rng) -> Self {
+        let mut u = |r: [f64; 2]| if r[1] > r[0] { rng.random_range(r[0]..=r[1]) } else { r[0] };
+        let corner = Vector3::new(u(cfg.corner_x_mm), u(cfg.corner_y_mm), u(cfg.corner_z_mm)) / 1000.0;
+        let azimuth = u(cfg.azimuth_deg).to_radians();
+        let altitude = u(cfg.altitude_deg).to_radians();
+        Target::new(corner, azimuth, altitude, Vector3::from(cfg.grasp_offset_mm) / 1000.0)
+    }
+}
+
+/// Orientation error (rad) between the TCP and the target by `metric`.
+pub fn rotation_error(metric: RotationMetric, tcp: &UnitQuaternion<f64>, target: &UnitQuaternion<f64>) -> f64 {
+    match metric {
+        // 2 atan2(|v|, |w|) of q_target * q_tcp^-1: q and -q are the same rotation.
+        RotationMetric::Geodesic => {
+            let d = target * tcp.inverse();
+            let q = d.quaternion();
+            2.0 * q.imag().norm().atan2(q.w.abs())
+        }
+        RotationMetric::StudyAzimuthAltitude => {
+            let az_alt = |r: &UnitQuaternion<f64>| {
+                let z = r * Vector3::z();
+                (z.y.atan2(z.x), z.z.clamp(-1.0, 1.0).asin())
+            };
+            let (a1, h1) = az_alt(tcp);
+            let (a2, h2) = az_alt(target);
+            let mut da = (a1 - a2).abs() % (2.0 * PI);
+            if da > PI {
+                da = 2.0 * PI - da;
+            }
+            da + (h1 - h2).abs()
+        }
+    }
+}
+
+/// The reward terms of one step.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RewardTerms {
+    pub distance: f64,
+    pub rotation: f64,
+    pub success: bool,
+    pub total: f64,
+}
+
+/// The study's reward for distance `d` (m) and rotation error `theta` (rad).
+pub fn reward(cfg: &TaskConfig, d: f64, theta: f64, joint_limit: bool, collision: bool) -> RewardTerms {
+    let r_d = 2.0 * (-d * 1000.0 / cfg.reward_distance_scale_mm).exp() - 1.0;
+    let r_t = 2.0 * (-theta.to_degrees() / cfg.reward_rotation_scale_deg).exp() - 1.0;
+    let success = d * 1000.0 < cfg.success_distance_mm && theta.to_degrees() < cfg.success_rotation_deg;
+    let mut total = 0.5 * (r_d + r_t);
+    if success {
+        total += cfg.success_bonus;
+    }
+    if r_d > 0.0 && r_t > 0.0 {
+        total += cfg.near_bonus;
+    }
+    if joint_limit {
+        total -= cfg.joint_limit_penalty;
+    }
+    if collision && cfg.collision != CollisionResponse::Ignore {
+        total -= cfg.collision_penalty;
+    }
+    RewardTerms {
+        distance: r_d,
+        rotation: r_t,
+        success,
+        total,
+    }
+}
+
+/// A necessary condition for reachability: the target lies within the arm's reach
+/// (shoulder to wrist) plus the tool length from the shoulder circle.
+fn check_reachable(robot: &Robot, cfg: &TaskConfig) -> Result<()> {
+    let (frames, tcp) = robot.kinematics.joint_frames(&vec![0.0; robot.dof()]);
+    if frames.len() < 5 {
+        return Ok(());
+    }
+    let shoulder = frames[1].translation.vector;
+    let reach = (frames[4].translation.vector - shoulder).norm() + (tcp.translation.vector - frames[4].translation.vector).norm();
+    let offset = Vector3::from(cfg.grasp_offset_mm).norm() / 1000.0;
+    let radial = shoulder.xy().norm();
+    for &x in &cfg.corner_x_mm {
+        for &y in &cfg.corner_y_mm {
+            for &z in &cfg.corner_z_mm {
+                let p = Vector3::new(x, y, z) / 1000.0;
+                let horizontal = (p.xy().norm() - radial).abs();
+                let dist = (horizontal * horizontal + (p.z - shoulder.z).powi(2)).sqrt() - offset;
+                if dist > reach {
+                    return Err(Error::Unreachable(format!(
+                        "brick corner ({x}, {y}, {z}) mm is {:.0} mm from the shoulder, beyond the arm's {:.0} mm reach",
+                        dist * 1000.0,
+                        reach * 1000.0
+                    )));
+                }
+            }
+        }
+    }
+    Ok(())
+}
+
+/// One world of the reach task.
+pub struct ReachEnv {
+    robot: Arc<Robot>,
+    cfg: Config,
+    rng: Rng,
+    world: World,
+    target: Target,
+    q0: Vec<f64>,
+    substeps: usize,
+    steps: usize,
+    last_obs: Vec<f32>,
+    /// Per-joint limit of one step's target change, rad.
+    max_delta: Vec<f64>,
+}
+
+/// Build a reach env for `cfg` seeded with `seed` (loads the configured robot).
+pub fn make_env(cfg: &Config, seed: u64) -> Result<ReachEnv> {
+    let robot = Arc::new(Robot::from_config(&cfg.robot)?);
+    ReachEnv::new(robot, cfg, seed)
+}
+
+impl ReachEnv {
+    /// A world sharing `robot`, with its own random stream.
+    pub fn new(robot: Arc<Robot>, cfg: &Config, seed: u64) -> Result<Self> {
+        cfg.validate()?;
+        if robot.dof() != ACT_DIM {
+            return Err(Error::Shape {
+                context: "arm degrees of freedom (the reach task needs 6)",
+                expected: ACT_DIM,
+                got: robot.dof(),
+            });
+        }
+        check_reachable(&robot, &cfg.task)?;
+        let q0: Vec<f64> = cfg.task.initial_joints_deg.iter().map(|d| d.to_radians()).collect();
+        for (i, (lo, hi)) in robot.arm_limits().into_iter().enumerate() {
+            if q0[i] < lo || q0[i] > hi {
+                return Err(Error::config(
+                    format!("task.initial_joints_deg[{i}]"),
+                    format!("{} deg is outside the joint range", cfg.task.initial_joints_deg[i]),
+                ));
+            }
+        }
+        let mut rng = <Rng as rand::SeedableRng>::seed_from_u64(seed);
+        let target = Target::sample(&cfg.task, &mut rng);
+        let period = cfg.task.control_period_s;
+        let max_delta = (0..ACT_DIM).map(|i| robot.arm_joint(i).max_velocity * period).collect();
+        let world = Self::build_world(&robot, cfg, &q0, &target)?;
+        let mut env = ReachEnv {
+            substeps: cfg.substeps(),
+            robot,
+            cfg: cfg.clone(),
+            rng,
+            world,
+            target,
+            q0,
+            steps: 0,
+            last_obs: vec![0.0; OBS_DIM],
+            max_delta,
+        };
+        env.last_obs = env.observe();
+        Ok(env)
+    }
+
+    fn build_world(robot: &Robot, cfg: &Config, q0: &[f64], target: &Target) -> Result<World> {
+        let s = cfg.task.brick_size_mm;
+        let half = [(s[0] / 2000.0) as f32, (s[1] / 2000.0) as f32, (s[2] / 2000.0) as f32];
+        World::new(robot, &cfg.sim, q0, &target.brick, half)
+    }
+
+    /// Start an episode at a given target instead of a sampled one.
+    pub fn reset_to(&mut self, target: Target) -> Result<Vec<f32>> {
+        let reach_cfg = TaskConfig {
+            corner_x_mm: [target.brick.translation.x * 1000.0; 2],
+            corner_y_mm: [target.brick.translation.y * 1000.0; 2],
+            corner_z_mm: [target.brick.translation.z * 1000.0; 2],
+            ..self.cfg.task.clone()
+        };
+        check_reachable(&self.robot, &reach_cfg)?;
+        self.world = Self::build_world(&self.robot, &self.cfg, &self.q0, &target)?;
+        self.target = target;
+        self.steps = 0;
+        self.last_obs = self.observe();
+        Ok(self.last_obs.clone())
+    }
+
+    pub fn robot(&self) -> &Robot {
+        &self.robot
+    }
+    pub fn config(&self) -> &Config {
+        &self.cfg
+    }
+    pub fn target(&self) -> &Target {
+        &self.target
+    }
+    pub fn world(&self) -> &World {
+        &self.world
+    }
+    /// Control steps taken in this episode.
+    pub fn steps(&self) -> usize {
+        self.steps
+    }
+
+    /// TCP pose from the simulated bodies.
+    pub fn tcp_pose(&self) -> Isometry3<f64> {
+        self.world.body_poses()[self.robot.tcp_body] * self.robot.tcp_offset
+    }
+
+    /// Distance (m) and rotation error (rad) of the TCP to the target.
+    pub fn errors(&self) -> (f64, f64) {
+        let tcp = self.tcp_pose();
+        let d = (tcp.translation.vector - self.target.grasp.translation.vector).norm();
+        let theta = rotation_error(self.cfg.task.rotation_metric, &tcp.rotation, &self.target.grasp.rotation);
+        (d, theta)
+    }
+
+    fn observe(&self) -> Vec<f32> {
+        let q = self.world.joint_angles();
+        let p = self.target.grasp.translation.vector;
+        let a = self.target.angles;
+        q.iter()
+            .chain([p.x, p.y, p.z, a[0], a[1], a[2]].iter())
+            .map(|v| *v as f32)
+            .collect()
+    }
+}
+
+impl Env for ReachEnv {
+    fn obs_dim(&self) -> usize {
+        OBS_DIM
+    }
+    fn act_dim(&self) -> usize {
+        ACT_DIM
+    }
+
+    fn reset(&mut self) -> Vec<f32> {
+        let target = Target::sample(&self.cfg.task, &mut self.rng);
+        match Self::build_world(&self.robot, &self.cfg, &self.q0, &target) {
+            Ok(world) => {
+                self.world = world;
+                self.target = target;
+            }
+            // The config was validated when the env was built; a failure here would be a
+            // bug, and the previous world is still a valid place to continue from.
+            Err(_) => debug_assert!(false, "world rebuild failed after validation"),
+        }
+        self.steps = 0;
+        self.last_obs = self.observe();
+        self.last_obs.clone()
+    }
+
+    fn step(&mut self, action: &[f32]) -> Step {
+        let scale = self.cfg.task.action_scale_deg.to_radians();
+        let limits = self.robot.arm_limits();
+        let mut joint_limit = false;
+        let targets: Vec<f64> = self
+            .world
+            .joint_targets()
+            .iter()
+            .enumerate()
+            .map(|(i, &t)| {
+                let a = action.get(i).copied().filter(|a| a.is_finite()).unwrap_or(0.0).clamp(-1.0, 1.0);
+                let delta = (f64::from(a) * scale).clamp(-self.max_delta[i], self.max_delta[i]);
+                let (lo, hi) = limits[i];
+                let next = t + delta;
+                if next < lo || next > hi {
+                    joint_limit = true;
+                }
+                next.clamp(lo, hi)
+            })
+            .collect();
+        let report = self.world.step(&targets, self.substeps);
+        self.steps += 1;
+        let collision = report.contacts.any();
+        let obs = self.observe();
+        let (d, theta) = self.errors();
+        let unstable = report.unstable || !d.is_finite() || obs.iter().any(|v| !v.is_finite());
+        if unstable {
+            // Never hand a NaN to the learner: end the episode on the last good state.
+            return Step {
+                obs: self.last_obs.clone(),
+                reward: -1.0,
+                terminated: false,
+                truncated: true,
+                info: StepInfo {
+                    unstable: true,
+                    collision,
+                    joint_limit,
+                    distance_mm: f32::NAN,
+                    rotation_deg: f32::NAN,
+                    success: false,
+                },
+            };
+        }
+        let terms = reward(&self.cfg.task, d, theta, joint_limit, collision);
+        let collision_ends = collision && self.cfg.task.collision == CollisionResponse::Terminate;
+        let terminated = terms.success || collision_ends;
+        self.last_obs = obs.clone();
+        Step {
+            obs,
+            reward: terms.total as f32,
+            terminated,
+            truncated: !terminated && self.steps >= self.cfg.task.max_steps,
+            info: StepInfo {
+                success: terms.success,
+                distance_mm: (d * 1000.0) as f32,
+                rotation_deg: theta.to_degrees() as f32,
+                collision,
+                joint_limit,
+                unstable: false,
+            },
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,74 @@
+//! Record an episode of the reach task as a [`Trajectory`] for the renderer.
+
+use super::ReachEnv;
+use crate::config::Config;
+use crate::env::Env;
+use crate::error::Result;
+use crate::policy::Policy;
+use crate::trajectory::{BodyKind, BodyVisual, Frame, Geometry, Pose, Trajectory, VisualShape};
+
+/// Brick colour (linear RGB): fired clay.
+const BRICK_COLOR: [f32; 3] = [0.55, 0.16, 0.08];
+
+impl ReachEnv {
+    /// Geometry of every body this env draws: the robot's, then the brick.
+    pub fn visual_bodies(&self) -> Vec<BodyVisual> {
+        let mut bodies = self.robot.visual_bodies();
+        let s = self.cfg.task.brick_size_mm;
+        let half = [(s[0] / 2000.0) as f32, (s[1] / 2000.0) as f32, (s[2] / 2000.0) as f32];
+        bodies.push(BodyVisual {
+            name: "brick".into(),
+            kind: BodyKind::Brick,
+            shapes: vec![VisualShape {
+                local: Pose {
+                    translation: half,
+                    rotation: [0.0, 0.0, 0.0, 1.0],
+                },
+                geometry: Geometry::Box { half_extents: half },
+                color: BRICK_COLOR,
+            }],
+        });
+        bodies
+    }
+
+    /// The current state as a frame (bodies in [`ReachEnv::visual_bodies`] order).
+    pub fn frame(&self, collision: bool) -> Frame {
+        let mut body_poses: Vec<Pose> = self.world.body_poses().iter().map(Pose::from_isometry).collect();
+        body_poses.push(Pose::from_isometry(&self.world.brick_pose()));
+        let (d, theta) = self.errors();
+        let d_mm = d * 1000.0;
+        let deg = theta.to_degrees();
+        Frame {
+            step: self.steps,
+            body_poses,
+            target: Pose::from_isometry(&self.target.grasp),
+            tcp: Pose::from_isometry(&self.tcp_pose()),
+            distance_mm: d_mm as f32,
+            rotation_deg: deg as f32,
+            success: d_mm < self.cfg.task.success_distance_mm && deg < self.cfg.task.success_rotation_deg,
+            collision,
+        }
+    }
+}
+
+/// Run held-out evaluation episode `episode` (same target as `eval`'s episode of that
+/// index) with `policy`, deterministically, recording every control step.
+pub fn record_episode(cfg: &Config, policy: &mut dyn Policy, eval_seed: u64, episode: usize) -> Result<Trajectory> {
+    let mut env = super::make_env(cfg, crate::eval::episode_seed(eval_seed, episode))?;
+    let mut obs = env.reset();
+    let mut frames = vec![env.frame(false)];
+    loop {
+        let action = policy.act(&obs, 1, true)?;
+        let step = env.step(&action);
+        frames.push(env.frame(step.info.collision));
+        obs = step.obs;
+        if step.terminated || step.truncated {
+            break;
+        }
+    }
+    Ok(Trajectory {
+        frame_dt: cfg.task.control_period_s as f32,
+        bodies: env.visual_bodies(),
+        frames,
+    })
+}

@@ -1,0 +1,181 @@
+use super::*;
+use crate::env::VecEnv;
+use crate::eval;
+
+fn cfg() -> Config {
+    Config::default()
+}
+
+#[test]
+fn target_at_zero_angles_matches_the_initial_tool_orientation() {
+    let c = cfg();
+    let robot = Robot::load_default().expect("robot");
+    let q0: Vec<f64> = c.task.initial_joints_deg.iter().map(|d| d.to_radians()).collect();
+    let tcp = robot.tcp_pose(&q0);
+    let t = Target::new(Vector3::new(1.0, 0.5, 0.3), 0.0, 0.0, Vector3::new(0.0, 0.0, 0.2));
+    let err = rotation_error(RotationMetric::Geodesic, &tcp.rotation, &t.grasp.rotation);
+    assert!(err < 1e-9, "{err}");
+    // 200 mm along the brick's z (up, for a flat brick) from the corner.
+    assert!((t.grasp.translation.vector - Vector3::new(1.0, 0.5, 0.5)).norm() < 1e-12);
+    // The approach axis points into the brick.
+    let approach = t.grasp.rotation * Vector3::z();
+    assert!((approach - Vector3::new(0.0, 0.0, -1.0)).norm() < 1e-12);
+}
+
+#[test]
+fn altitude_turns_the_brick_about_its_x_axis_after_azimuth_about_z() {
+    let t = Target::new(Vector3::zeros(), -std::f64::consts::FRAC_PI_2, std::f64::consts::FRAC_PI_2, Vector3::new(0.0, 0.0, 0.2));
+    // Brick z = Rz(-90) Rx(90) z = Rz(-90) (0,-1,0) = (-1, 0, 0).
+    let bz = t.brick.rotation * Vector3::z();
+    assert!((bz - Vector3::new(-1.0, 0.0, 0.0)).norm() < 1e-12, "{bz:?}");
+    let back = Target::grasp_from_observation([0.0; 3], t.angles);
+    assert!(rotation_error(RotationMetric::Geodesic, &back.rotation, &t.grasp.rotation) < 1e-12);
+}
+
+#[test]
+fn geodesic_error_treats_q_and_minus_q_alike_and_study_metric_ignores_roll() {
+    let a = UnitQuaternion::from_euler_angles(0.1, 0.2, 0.3);
+    let neg = UnitQuaternion::new_unchecked(-a.into_inner());
+    assert!(rotation_error(RotationMetric::Geodesic, &a, &neg) < 1e-7);
+    let roll = a * UnitQuaternion::from_axis_angle(&Vector3::z_axis(), 0.5);
+    assert!((rotation_error(RotationMetric::Geodesic, &a, &roll) - 0.5).abs() < 1e-9);
+    assert!(rotation_error(RotationMetric::StudyAzimuthAltitude, &a, &roll) < 1e-9);
+}
+
+#[test]
+fn reward_has_the_studys_bonuses_and_penalty() {
+    let t = TaskConfig::default();
+    let far = reward(&t, 2.0, 1.0, false, false);
+    assert!(far.total < 0.0 && !far.success);
+    let near = reward(&t, 0.05, 5f64.to_radians(), false, false);
+    assert!(near.distance > 0.0 && near.rotation > 0.0);
+    let at = reward(&t, 0.005, 5f64.to_radians(), false, false);
+    assert!(at.success);
+    assert!((at.total - (0.5 * (at.distance + at.rotation) + 0.2 + 1.0)).abs() < 1e-12);
+    let limit = reward(&t, 0.005, 5f64.to_radians(), true, false);
+    assert!((at.total - limit.total - 1.0).abs() < 1e-12);
+    // Reward grows as the tool nears the target.
+    assert!(reward(&t, 0.1, 0.1, false, false).total > reward(&t, 0.2, 0.1, false, false).total);
+    assert!(reward(&t, 0.1, 0.1, false, false).total > reward(&t, 0.1, 0.2, false, false).total);
+}
+
+#[test]
+fn observation_holds_angles_target_position_and_rotation() {
+    let c = cfg();
+    let mut env = make_env(&c, 5).expect("env");
+    let obs = env.reset();
+    assert_eq!(obs.len(), OBS_DIM);
+    for (o, d) in obs[..6].iter().zip(c.task.initial_joints_deg) {
+        assert!((f64::from(*o) - d.to_radians()).abs() < 1e-4);
+    }
+    let g = env.target().grasp.translation.vector;
+    assert!((f64::from(obs[6]) - g.x).abs() < 1e-6 && (f64::from(obs[8]) - g.z).abs() < 1e-6);
+    let [rx, ry, rz] = env.target().angles;
+    assert!((0.0..=std::f64::consts::FRAC_PI_2 + 1e-9).contains(&rx) && ry == 0.0 && (-std::f64::consts::FRAC_PI_2 - 1e-9..=0.0).contains(&rz));
+}
+
+#[test]
+fn time_limit_truncates_without_terminating() {
+    let mut c = cfg();
+    c.task.max_steps = 3;
+    let mut env = make_env(&c, 1).expect("env");
+    env.reset();
+    let mut last = None;
+    for _ in 0..3 {
+        last = Some(env.step(&[0.0; 6]));
+    }
+    let s = last.expect("stepped");
+    assert!(s.truncated && !s.terminated);
+}
+
+#[test]
+fn leaving_a_joint_range_is_clamped_and_penalised() {
+    let mut c = cfg();
+    c.task.initial_joints_deg[4] = 124.0;
+    let mut env = make_env(&c, 1).expect("env");
+    env.reset();
+    let s = env.step(&[0.0, 0.0, 0.0, 0.0, 1.0, 0.0]);
+    assert!(s.info.joint_limit);
+    assert!(env.world().joint_targets()[4] <= env.robot().arm_limits()[4].1);
+    let mut fresh = make_env(&c, 1).expect("env");
+    fresh.reset();
+    let free = fresh.step(&[0.0; 6]);
+    assert!((free.reward - s.reward - 1.0).abs() < 0.05, "{} vs {}", free.reward, s.reward);
+}
+
+#[test]
+fn nan_actions_are_treated_as_zero() {
+    let mut env = make_env(&cfg(), 2).expect("env");
+    env.reset();
+    let s = env.step(&[f32::NAN; 6]);
+    assert!(s.obs.iter().all(|v| v.is_finite()) && !s.info.unstable);
+}
+
+#[test]
+fn unreachable_ranges_and_targets_are_reported() {
+    let mut c = cfg();
+    c.task.corner_x_mm = [800.0, 4000.0];
+    let e = make_env(&c, 0).err().expect("unreachable").to_string();
+    assert!(e.contains("unreachable") && e.contains("4000"), "{e}");
+    let mut env = make_env(&cfg(), 0).expect("env");
+    let far = Target::new(Vector3::new(3.5, 0.0, 0.3), 0.0, 0.0, Vector3::new(0.0, 0.0, 0.2));
+    assert!(env.reset_to(far).is_err());
+}
+
+#[test]
+fn ik_reference_policy_reaches_sampled_targets() {
+    let c = cfg();
+    let robot = Arc::new(Robot::load_default().expect("robot"));
+    let mut ik = IkPolicy::new(robot.clone(), &c.task);
+    let make = |seed: u64| ReachEnv::new(robot.clone(), &c, seed);
+    let outcomes = eval::run_episodes(&mut ik, &make, eval::DEFAULT_EVAL_SEED, 0..8).expect("eval");
+    let ok = outcomes.iter().filter(|o| o.success).count();
+    assert!(ok >= 7, "IK reached {ok}/8: {outcomes:?}");
+}
+
+#[test]
+fn vec_env_is_deterministic_and_equals_single_envs() {
+    let c = cfg();
+    let robot = Arc::new(Robot::load_default().expect("robot"));
+    let seeds: Vec<u64> = (0..3).map(|i| crate::seed::derive(9, "world", i)).collect();
+    let actions = |k: usize| -> Vec<f32> { (0..18).map(|j| ((k * 7 + j * 3) as f32 * 0.37).sin()).collect() };
+    let run_vec = |threads: usize| {
+        let envs = seeds.iter().map(|s| ReachEnv::new(robot.clone(), &c, *s).expect("env")).collect();
+        let mut v = VecEnv::new(envs, threads).expect("vec");
+        let mut trace: Vec<u32> = v.reset().iter().map(|x| x.to_bits()).collect();
+        for k in 0..10 {
+            let s = v.step(&actions(k)).expect("step");
+            trace.extend(s.obs.iter().chain(&s.rewards).map(|x| x.to_bits()));
+        }
+        trace
+    };
+    let one = run_vec(1);
+    assert_eq!(one, run_vec(1));
+    assert_eq!(one, run_vec(2), "thread count must not change results");
+    // World i of the VecEnv equals a single env with the same seed stepped alone.
+    let mut single: Vec<u32> = Vec::new();
+    let mut per_world: Vec<Vec<u32>> = Vec::new();
+    for (i, s) in seeds.iter().enumerate() {
+        let mut e = ReachEnv::new(robot.clone(), &c, *s).expect("env");
+        let mut t: Vec<u32> = e.reset().iter().map(|x| x.to_bits()).collect();
+        for k in 0..10 {
+            let st = e.step(&actions(k)[i * 6..(i + 1) * 6]);
+            t.extend(st.obs.iter().chain(std::iter::once(&st.reward)).map(|x| x.to_bits()));
+        }
+        per_world.push(t);
+    }
+    // Re-interleave the single-env traces in VecEnv order.
+    for w in &per_world {
+        single.extend_from_slice(&w[..12]);
+    }
+    for k in 0..10 {
+        let base = 12 + k * 13;
+        for w in &per_world {
+            single.extend_from_slice(&w[base..base + 12]);
+        }
+        for w in &per_world {
+            single.push(w[base + 12]);
+        }
+    }
+    assert_eq!(one, single);
+}
