@@ -16,6 +16,8 @@ pub struct Config {
     pub sim: SimConfig,
     pub task: TaskConfig,
     pub env: EnvConfig,
+    pub agent: crate::agent::AgentConfig,
+    pub train: crate::train::TrainConfig,
 }
 
 /// Which robot to load.
@@ -302,6 +304,8 @@ impl Config {
         check(self.env.worlds >= 1, "env.worlds", || {
             "must be at least 1".into()
         })?;
+        self.agent.validate()?;
+        self.train.validate()?;
         Ok(())
     }
 

@@ -5,6 +5,7 @@
 //! [`task`] (the study's reach task), [`env`] (vectorised worlds), [`policy`] (the
 //! controller interface), [`trajectory`] (what the renderer draws).
 
+pub mod agent;
 pub mod config;
 pub mod env;
 pub mod error;
@@ -18,3 +19,4 @@ pub mod fsutil;
 pub mod robot;
 pub mod sim;
 pub mod task;
+pub mod train;

@@ -16,12 +16,15 @@ struct Cli {
 enum Command {
     /// Print a configuration as TOML (the defaults, or a file with flags applied).
     Config(cli::config::ConfigArgs),
+    /// Train an agent (SAC family) and evaluate it on held-out targets.
+    Train(cli::train::TrainArgs),
 }
 
 fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Config(args) => cli::config::run(&args),
+        Command::Train(args) => cli::train::run(&args),
     };
     if let Err(err) = result {
         // One line, the whole cause chain: scripts can grep it, people can read it.

@@ -1,3 +1,4 @@
 //! Subcommand implementations (binary only: `anyhow` and progress bars live here).
 
 pub mod config;
+pub mod train;

@@ -77,7 +77,11 @@ impl IkPolicy {
         let mut out = [0.0; ACT_DIM];
         // Scale the whole step down together so its direction is kept.
         let biggest = dq.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        let shrink = if biggest > self.action_scale { self.action_scale / biggest } else { 1.0 };
+        let shrink = if biggest > self.action_scale {
+            self.action_scale / biggest
+        } else {
+            1.0
+        };
         for i in 0..ACT_DIM {
             out[i] = dq[i] * shrink;
         }
@@ -97,7 +101,10 @@ impl Policy for IkPolicy {
         let mut out = Vec::with_capacity(n * ACT_DIM);
         for o in obs.chunks_exact(OBS_DIM) {
             let dq = self.joint_step(o);
-            out.extend(dq.iter().map(|v| (v / self.action_scale).clamp(-1.0, 1.0) as f32));
+            out.extend(
+                dq.iter()
+                    .map(|v| (v / self.action_scale).clamp(-1.0, 1.0) as f32),
+            );
         }
         Ok(out)
     }

@@ -1,0 +1,323 @@
+//! Adam (no weight decay) whose moments live in plain vectors, so a checkpoint can save
+//! and restore them exactly; the parameter is updated in place (one fused loop per
+//! tensor, no temporaries). Also the polyak update of target networks.
+
+use crate::error::{Error, Result};
+use candle_core::backprop::GradStore;
+use candle_core::{CpuStorage, InplaceOp2, Layout, Tensor, Var};
+use std::cell::RefCell;
+
+/// Adam hyperparameters.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct AdamParams {
+    pub beta1: f64,
+    pub beta2: f64,
+    pub eps: f64,
+}
+
+/// Adam over one group of named variables.
+pub struct Adam {
+    hp: AdamParams,
+    params: Vec<(String, Var)>,
+    m: Vec<Vec<f32>>,
+    v: Vec<Vec<f32>>,
+    step: u64,
+}
+
+fn f32_slice<'a>(s: &'a CpuStorage, l: &Layout, what: &str) -> candle_core::Result<&'a [f32]> {
+    let all = match s {
+        CpuStorage::F32(v) => v.as_slice(),
+        _ => candle_core::bail!("{what}: expected f32 storage"),
+    };
+    match l.contiguous_offsets() {
+        Some((a, b)) => Ok(&all[a..b]),
+        None => candle_core::bail!("{what}: expected a contiguous tensor"),
+    }
+}
+
+fn f32_slice_mut<'a>(
+    s: &'a mut CpuStorage,
+    l: &Layout,
+    what: &str,
+) -> candle_core::Result<&'a mut [f32]> {
+    let all = match s {
+        CpuStorage::F32(v) => v.as_mut_slice(),
+        _ => candle_core::bail!("{what}: expected f32 storage"),
+    };
+    match l.contiguous_offsets() {
+        Some((a, b)) => Ok(&mut all[a..b]),
+        None => candle_core::bail!("{what}: expected a contiguous tensor"),
+    }
+}
+
+/// One Adam step of one tensor: `dst` is the parameter, the source the gradient.
+struct AdamStep<'a> {
+    m: RefCell<&'a mut [f32]>,
+    v: RefCell<&'a mut [f32]>,
+    beta1: f32,
+    beta2: f32,
+    step_size: f32,
+    /// sqrt(1 - beta2^t): the bias correction of v, applied to its square root.
+    sqrt_bc2: f32,
+    eps: f32,
+}
+
+impl InplaceOp2 for AdamStep<'_> {
+    fn name(&self) -> &'static str {
+        "adam-step"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &mut CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+    ) -> candle_core::Result<()> {
+        let p = f32_slice_mut(s1, l1, "adam parameter")?;
+        let g = f32_slice(s2, l2, "adam gradient")?;
+        let mut m = self.m.borrow_mut();
+        let mut v = self.v.borrow_mut();
+        if p.len() != g.len() || p.len() != m.len() || p.len() != v.len() {
+            candle_core::bail!("adam: parameter, gradient and moments differ in length");
+        }
+        let (b1, b2) = (self.beta1, self.beta2);
+        for (((p, &g), m), v) in p.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut()) {
+            *m = b1 * *m + (1.0 - b1) * g;
+            *v = b2 * *v + (1.0 - b2) * g * g;
+            *p -= self.step_size * *m / (v.sqrt() / self.sqrt_bc2 + self.eps);
+        }
+        Ok(())
+    }
+}
+
+impl Adam {
+    pub fn new(params: Vec<(String, Var)>, hp: AdamParams) -> Self {
+        let m = params
+            .iter()
+            .map(|(_, v)| vec![0.0; v.elem_count()])
+            .collect();
+        let v = params
+            .iter()
+            .map(|(_, v)| vec![0.0; v.elem_count()])
+            .collect();
+        Adam {
+            hp,
+            params,
+            m,
+            v,
+            step: 0,
+        }
+    }
+
+    /// Steps taken so far.
+    pub fn steps(&self) -> u64 {
+        self.step
+    }
+
+    /// The named variables of the group.
+    pub fn params(&self) -> &[(String, Var)] {
+        &self.params
+    }
+
+    /// Apply one step with learning rate `lr`. Variables without a gradient in `grads`
+    /// (not in the graph) are left alone.
+    pub fn step(&mut self, grads: &GradStore, lr: f64) -> Result<()> {
+        self.step += 1;
+        let t = self.step as i32;
+        let bc1 = 1.0 - self.hp.beta1.powi(t);
+        let bc2 = 1.0 - self.hp.beta2.powi(t);
+        for (i, (_, var)) in self.params.iter().enumerate() {
+            let Some(g) = grads.get(var.as_tensor()) else {
+                continue;
+            };
+            let g = g.contiguous()?;
+            let op = AdamStep {
+                m: RefCell::new(self.m[i].as_mut_slice()),
+                v: RefCell::new(self.v[i].as_mut_slice()),
+                beta1: self.hp.beta1 as f32,
+                beta2: self.hp.beta2 as f32,
+                step_size: (lr / bc1) as f32,
+                sqrt_bc2: bc2.sqrt() as f32,
+                eps: self.hp.eps as f32,
+            };
+            var.as_tensor().inplace_op2(&g, &op)?;
+        }
+        Ok(())
+    }
+
+    /// The moments as tensors `(m, v)` per parameter, in the order of [`Adam::params`].
+    pub fn moments(&self) -> Result<Vec<(Tensor, Tensor)>> {
+        let dev = super::device();
+        self.params
+            .iter()
+            .zip(self.m.iter().zip(&self.v))
+            .map(|((_, var), (m, v))| {
+                Ok((
+                    Tensor::from_slice(m, var.shape(), &dev)?,
+                    Tensor::from_slice(v, var.shape(), &dev)?,
+                ))
+            })
+            .collect()
+    }
+
+    /// Restore step count and moments (same order and shapes as [`Adam::params`]).
+    pub fn restore(&mut self, step: u64, moments: &[(Tensor, Tensor)]) -> Result<()> {
+        if moments.len() != self.params.len() {
+            return Err(Error::Shape {
+                context: "adam moments",
+                expected: self.params.len(),
+                got: moments.len(),
+            });
+        }
+        for (i, (m, v)) in moments.iter().enumerate() {
+            let n = self.params[i].1.elem_count();
+            for t in [m, v] {
+                if t.elem_count() != n {
+                    return Err(Error::Shape {
+                        context: "adam moment size",
+                        expected: n,
+                        got: t.elem_count(),
+                    });
+                }
+            }
+            self.m[i] = m.flatten_all()?.to_vec1()?;
+            self.v[i] = v.flatten_all()?.to_vec1()?;
+        }
+        self.step = step;
+        Ok(())
+    }
+}
+
+/// Adam on one scalar parameter (the log temperature), in f64.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct ScalarAdam {
+    pub m: f64,
+    pub v: f64,
+    pub step: u64,
+}
+
+impl ScalarAdam {
+    pub const fn new() -> Self {
+        ScalarAdam {
+            m: 0.0,
+            v: 0.0,
+            step: 0,
+        }
+    }
+
+    /// Return `x` after one step with gradient `g`.
+    pub fn step(&mut self, hp: &AdamParams, x: f64, g: f64, lr: f64) -> f64 {
+        self.step += 1;
+        let t = self.step as i32;
+        self.m = hp.beta1 * self.m + (1.0 - hp.beta1) * g;
+        self.v = hp.beta2 * self.v + (1.0 - hp.beta2) * g * g;
+        let m_hat = self.m / (1.0 - hp.beta1.powi(t));
+        let v_hat = self.v / (1.0 - hp.beta2.powi(t));
+        x - lr * m_hat / (v_hat.sqrt() + hp.eps)
+    }
+}
+
+impl Default for ScalarAdam {
+    fn default() -> Self {
+        Self::new()
+    }
+}
+
+/// `target <- tau * source + (1 - tau) * target`, in place.
+struct Polyak {
+    tau: f32,
+}
+
+impl InplaceOp2 for Polyak {
+    fn name(&self) -> &'static str {
+        "polyak"
+    }
+
+    fn cpu_fwd(
+        &self,
+        s1: &mut CpuStorage,
+        l1: &Layout,
+        s2: &CpuStorage,
+        l2: &Layout,
+    ) -> candle_core::Result<()> {
+        let t = f32_slice_mut(s1, l1, "polyak target")?;
+        let s = f32_slice(s2, l2, "polyak source")?;
+        if t.len() != s.len() {
+            candle_core::bail!("polyak: source and target differ in length");
+        }
+        let keep = 1.0 - self.tau;
+        for (t, &s) in t.iter_mut().zip(s) {
+            *t = self.tau * s + keep * *t;
+        }
+        Ok(())
+    }
+}
+
+/// Polyak-average every `source` variable into the `target` variable at the same index.
+pub fn polyak(source: &[(String, Var)], target: &[(String, Var)], tau: f64) -> Result<()> {
+    if source.len() != target.len() {
+        return Err(Error::Shape {
+            context: "polyak variable count",
+            expected: source.len(),
+            got: target.len(),
+        });
+    }
+    let op = Polyak { tau: tau as f32 };
+    for ((_, s), (_, t)) in source.iter().zip(target) {
+        t.as_tensor().inplace_op2(s.as_tensor(), &op)?;
+    }
+    Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use candle_core::Device;
+
+    #[test]
+    fn adam_matches_the_textbook_formula_for_two_steps() {
+        let var = Var::from_vec(vec![1.0f32, -2.0], 2, &Device::Cpu).expect("var");
+        let hp = AdamParams {
+            beta1: 0.9,
+            beta2: 0.999,
+            eps: 1e-8,
+        };
+        let mut adam = Adam::new(vec![("x".into(), var.clone())], hp);
+        let mut scalar = [ScalarAdam::new(), ScalarAdam::new()];
+        let mut expect = [1.0f64, -2.0];
+        for _ in 0..2 {
+            // loss = sum(x^2 * [3, 1]) -> grad = [6 x0, 2 x1]
+            let w = Tensor::new(&[3.0f32, 1.0], &Device::Cpu).expect("w");
+            let loss = (var.as_tensor().sqr().expect("sqr") * &w)
+                .expect("mul")
+                .sum_all()
+                .expect("sum");
+            let grads = loss.backward().expect("backward");
+            adam.step(&grads, 0.1).expect("step");
+            for i in 0..2 {
+                let g = [6.0, 2.0][i] * expect[i];
+                expect[i] = scalar[i].step(&hp, expect[i], g, 0.1);
+            }
+        }
+        let got: Vec<f32> = var.as_tensor().to_vec1().expect("vec");
+        for i in 0..2 {
+            assert!(
+                (f64::from(got[i]) - expect[i]).abs() < 1e-5,
+                "{got:?} {expect:?}"
+            );
+        }
+        assert_eq!(adam.steps(), 2);
+        // First step of Adam moves every coordinate by lr against its gradient's sign.
+        assert!(got[0] < 1.0 - 0.19 && got[1] > -2.0 + 0.19, "{got:?}");
+    }
+
+    #[test]
+    fn polyak_moves_target_by_tau() {
+        let s = Var::from_vec(vec![1.0f32, 2.0], 2, &Device::Cpu).expect("var");
+        let t = Var::from_vec(vec![0.0f32, 4.0], 2, &Device::Cpu).expect("var");
+        polyak(&[("s".into(), s)], &[("t".into(), t.clone())], 0.25).expect("polyak");
+        let got: Vec<f32> = t.as_tensor().to_vec1().expect("vec");
+        assert_eq!(got, vec![0.25, 3.5]);
+    }
+}

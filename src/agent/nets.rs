@@ -1,0 +1,281 @@
+//! The networks: plain structs with `forward`. Every weight is registered in a
+//! [`VarMap`] through `VarBuilder::pp`, so its name (`critic.3.l1.weight`) is its
+//! safetensors key. Initialisation draws from a ChaCha8 stream named after the weight,
+//! so it is reproducible and independent of construction order.
+
+use crate::error::{Error, Result};
+use crate::seed;
+use candle_core::{DType, Tensor, Var};
+use candle_nn::{Init, VarBuilder, VarMap};
+use rand::Rng as _;
+
+/// Whether a forward pass records gradients for the layer's weights.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Grad {
+    /// Weights are variables of the graph (they will be trained from this pass).
+    Track,
+    /// Weights enter as constants (target networks, the critics inside the actor loss,
+    /// acting): no gradient is accumulated for them.
+    Frozen,
+}
+
+/// Fetch the variable that `vb.get` just registered in `vm`.
+fn var_of(vm: &VarMap, name: &str) -> Result<Var> {
+    let data = vm
+        .data()
+        .lock()
+        .map_err(|_| Error::Tensor(candle_core::Error::Msg("var map lock poisoned".into())))?;
+    data.get(name).cloned().ok_or_else(|| {
+        Error::Tensor(candle_core::Error::Msg(format!(
+            "variable {name} missing after creation"
+        )))
+    })
+}
+
+/// A fully connected layer `y = x W + b`, `W: [in, out]` (row-major x, no transpose).
+#[derive(Clone, Debug)]
+pub struct Linear {
+    pub weight: Var,
+    pub bias: Var,
+}
+
+impl Linear {
+    /// Create `in_dim -> out_dim` under `vb`'s prefix, initialised like PyTorch's
+    /// default (uniform in +-1/sqrt(in_dim) for weight and bias) from `init_seed`.
+    pub fn new(
+        vm: &VarMap,
+        vb: &VarBuilder,
+        in_dim: usize,
+        out_dim: usize,
+        init_seed: u64,
+    ) -> Result<Self> {
+        let bound = 1.0 / (in_dim as f32).sqrt();
+        let make = |name: &str, shape: (usize, usize)| -> Result<Var> {
+            vb.get_with_hints(shape, name, Init::Const(0.0))?;
+            let full = format!("{}.{name}", vb.prefix());
+            let var = var_of(vm, &full)?;
+            let mut rng = seed::rng(init_seed, &full, 0);
+            let values: Vec<f32> = (0..shape.0 * shape.1)
+                .map(|_| rng.random_range(-bound..bound))
+                .collect();
+            var.set(&Tensor::from_vec(values, shape, vb.device())?)?;
+            Ok(var)
+        };
+        let weight = make("weight", (in_dim, out_dim))?;
+        let bias = make("bias", (1, out_dim))?;
+        Ok(Linear { weight, bias })
+    }
+
+    pub fn forward(&self, x: &Tensor, grad: Grad) -> Result<Tensor> {
+        let (w, b) = match grad {
+            Grad::Track => (
+                self.weight.as_tensor().clone(),
+                self.bias.as_tensor().clone(),
+            ),
+            Grad::Frozen => (
+                self.weight.as_detached_tensor(),
+                self.bias.as_detached_tensor(),
+            ),
+        };
+        Ok(x.matmul(&w)?.broadcast_add(&b)?)
+    }
+
+    pub fn in_dim(&self) -> usize {
+        self.weight.dims()[0]
+    }
+    pub fn out_dim(&self) -> usize {
+        self.weight.dims()[1]
+    }
+}
+
+/// A ReLU multilayer perceptron; `relu_last` adds a ReLU after the last layer too.
+#[derive(Clone, Debug)]
+pub struct Mlp {
+    pub layers: Vec<Linear>,
+    relu_last: bool,
+}
+
+impl Mlp {
+    /// Layers `dims[0] -> dims[1] -> ...`, named `l0`, `l1`, ... under `vb`.
+    pub fn new(
+        vm: &VarMap,
+        vb: &VarBuilder,
+        dims: &[usize],
+        relu_last: bool,
+        init_seed: u64,
+    ) -> Result<Self> {
+        let layers = dims
+            .windows(2)
+            .enumerate()
+            .map(|(i, w)| Linear::new(vm, &vb.pp(format!("l{i}")), w[0], w[1], init_seed))
+            .collect::<Result<Vec<_>>>()?;
+        Ok(Mlp { layers, relu_last })
+    }
+
+    pub fn forward(&self, x: &Tensor, grad: Grad) -> Result<Tensor> {
+        let mut h = x.clone();
+        let last = self.layers.len().saturating_sub(1);
+        for (i, layer) in self.layers.iter().enumerate() {
+            h = layer.forward(&h, grad)?;
+            if i < last || self.relu_last {
+                h = h.relu()?;
+            }
+        }
+        Ok(h)
+    }
+}
+
+/// ln(sqrt(2 pi)).
+const LOG_SQRT_2PI: f64 = 0.918_938_533_204_672_7;
+
+/// Tanh-squashed diagonal Gaussian policy.
+#[derive(Clone, Debug)]
+pub struct Actor {
+    trunk: Mlp,
+    mean: Linear,
+    log_std: Linear,
+    log_std_min: f64,
+    log_std_max: f64,
+}
+
+impl Actor {
+    /// Names: `{prefix}.trunk.l*`, `{prefix}.mean`, `{prefix}.log_std`.
+    #[allow(clippy::too_many_arguments)]
+    pub fn new(
+        vm: &VarMap,
+        vb: &VarBuilder,
+        obs_dim: usize,
+        act_dim: usize,
+        hidden: &[usize],
+        log_std_range: (f64, f64),
+        init_seed: u64,
+    ) -> Result<Self> {
+        let mut dims = vec![obs_dim];
+        dims.extend_from_slice(hidden);
+        let last = *dims.last().unwrap_or(&obs_dim);
+        Ok(Actor {
+            trunk: Mlp::new(vm, &vb.pp("trunk"), &dims, true, init_seed)?,
+            mean: Linear::new(vm, &vb.pp("mean"), last, act_dim, init_seed)?,
+            log_std: Linear::new(vm, &vb.pp("log_std"), last, act_dim, init_seed)?,
+            log_std_min: log_std_range.0,
+            log_std_max: log_std_range.1,
+        })
+    }
+
+    pub fn obs_dim(&self) -> usize {
+        self.trunk.layers.first().map_or(0, Linear::in_dim)
+    }
+    pub fn act_dim(&self) -> usize {
+        self.mean.out_dim()
+    }
+
+    /// Mean and clamped log-std of the pre-squash Gaussian, `[batch, act_dim]` each.
+    pub fn forward(&self, obs: &Tensor, grad: Grad) -> Result<(Tensor, Tensor)> {
+        let h = self.trunk.forward(obs, grad)?;
+        let mean = self.mean.forward(&h, grad)?;
+        let log_std = self
+            .log_std
+            .forward(&h, grad)?
+            .clamp(self.log_std_min as f32, self.log_std_max as f32)?;
+        Ok((mean, log_std))
+    }
+
+    /// A reparameterised sample `tanh(mean + std * eps)` and its log-probability
+    /// `[batch, 1]` (Gaussian density of the pre-squash value, corrected for tanh as SB3
+    /// does, with 1e-6 inside the log).
+    pub fn sample(&self, obs: &Tensor, eps: &Tensor, grad: Grad) -> Result<(Tensor, Tensor)> {
+        let (mean, log_std) = self.forward(obs, grad)?;
+        let u = (&mean + (log_std.exp()? * eps)?)?;
+        let action = u.tanh()?;
+        // (u - mean) / std == eps exactly, also for the gradient.
+        let gauss = ((eps.sqr()? * -0.5)? - &log_std)?.affine(1.0, -LOG_SQRT_2PI)?;
+        let squash = (action.sqr()?.affine(-1.0, 1.0 + 1e-6)?).log()?;
+        let logp = (gauss - squash)?.sum_keepdim(1)?;
+        Ok((action, logp))
+    }
+
+    /// The deterministic action `tanh(mean)`.
+    pub fn deterministic(&self, obs: &Tensor) -> Result<Tensor> {
+        Ok(self.forward(obs, Grad::Frozen)?.0.tanh()?)
+    }
+}
+
+/// An ensemble of Q networks `Q_i(s, a)`, named `{prefix}.{i}.l*`.
+#[derive(Clone, Debug)]
+pub struct Critics {
+    pub nets: Vec<Mlp>,
+}
+
+impl Critics {
+    pub fn new(
+        vm: &VarMap,
+        vb: &VarBuilder,
+        n: usize,
+        in_dim: usize,
+        hidden: &[usize],
+        init_seed: u64,
+    ) -> Result<Self> {
+        let mut dims = vec![in_dim];
+        dims.extend_from_slice(hidden);
+        dims.push(1);
+        let nets = (0..n)
+            .map(|i| Mlp::new(vm, &vb.pp(i.to_string()), &dims, false, init_seed))
+            .collect::<Result<Vec<_>>>()?;
+        Ok(Critics { nets })
+    }
+
+    pub fn len(&self) -> usize {
+        self.nets.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.nets.is_empty()
+    }
+
+    /// Q values of every critic for `sa = [obs, action]`: `[batch, n]`.
+    pub fn forward(&self, sa: &Tensor, grad: Grad) -> Result<Tensor> {
+        let qs = self
+            .nets
+            .iter()
+            .map(|net| net.forward(sa, grad))
+            .collect::<Result<Vec<_>>>()?;
+        Ok(Tensor::cat(&qs, 1)?)
+    }
+}
+
+/// Every variable of `vm` whose name starts with `prefix` followed by a dot, sorted by name.
+pub fn vars_under(vm: &VarMap, prefix: &str) -> Result<Vec<(String, Var)>> {
+    let data = vm
+        .data()
+        .lock()
+        .map_err(|_| Error::Tensor(candle_core::Error::Msg("var map lock poisoned".into())))?;
+    let dotted = format!("{prefix}.");
+    let mut out: Vec<(String, Var)> = data
+        .iter()
+        .filter(|(k, _)| k.starts_with(&dotted))
+        .map(|(k, v)| (k.clone(), v.clone()))
+        .collect();
+    out.sort_by(|a, b| a.0.cmp(&b.0));
+    Ok(out)
+}
+
+/// Copy every variable under `from` into the variable of the same suffix under `to`.
+pub fn copy_vars(vm: &VarMap, from: &str, to: &str) -> Result<()> {
+    let src = vars_under(vm, from)?;
+    let dst = vars_under(vm, to)?;
+    if src.len() != dst.len() {
+        return Err(Error::Shape {
+            context: "copy_vars variable count",
+            expected: src.len(),
+            got: dst.len(),
+        });
+    }
+    for ((_, s), (_, d)) in src.iter().zip(&dst) {
+        d.set(s.as_tensor())?;
+    }
+    Ok(())
+}
+
+/// A VarBuilder writing into `vm`, f32 on the agent device.
+pub fn builder(vm: &VarMap) -> VarBuilder<'static> {
+    VarBuilder::from_varmap(vm, DType::F32, &super::device())
+}

@@ -1,0 +1,100 @@
+//! Reducers of a critic ensemble: `[batch, critics]` Q values -> `[batch, 1]`.
+
+use crate::error::Result;
+use candle_core::Tensor;
+use serde::{Deserialize, Serialize};
+
+/// How the Q values of the ensemble are combined.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Reducer {
+    /// Minimum (clipped double Q for two critics).
+    Min,
+    /// Arithmetic mean.
+    Mean,
+    /// Median; for an even count, the mean of the two middle values.
+    Median,
+}
+
+impl Reducer {
+    pub fn name(self) -> &'static str {
+        match self {
+            Reducer::Min => "min",
+            Reducer::Mean => "mean",
+            Reducer::Median => "median",
+        }
+    }
+
+    /// Reduce `q` (`[batch, critics]`) along the critics to `[batch, 1]`. Differentiable.
+    pub fn reduce(self, q: &Tensor) -> Result<Tensor> {
+        let n = q.dim(1)?;
+        Ok(match self {
+            Reducer::Min => q.min_keepdim(1)?,
+            Reducer::Mean => q.mean_keepdim(1)?,
+            Reducer::Median if n == 1 => q.clone(),
+            Reducer::Median => {
+                // sort is arg-sort + gather, so the gradient reaches the chosen critics.
+                let (sorted, _) = q.contiguous()?.sort_last_dim(true)?;
+                if n % 2 == 1 {
+                    sorted.narrow(1, n / 2, 1)?
+                } else {
+                    ((sorted.narrow(1, n / 2 - 1, 1)? + sorted.narrow(1, n / 2, 1)?)? * 0.5)?
+                }
+            }
+        })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use candle_core::Device;
+
+    fn reduce(r: Reducer, rows: &[&[f32]]) -> Vec<f32> {
+        let n = rows[0].len();
+        let flat: Vec<f32> = rows.iter().flat_map(|r| r.iter().copied()).collect();
+        let q = Tensor::from_vec(flat, (rows.len(), n), &Device::Cpu).expect("tensor");
+        let out = r.reduce(&q).expect("reduce");
+        assert_eq!(out.dims(), &[rows.len(), 1]);
+        out.flatten_all().expect("flat").to_vec1().expect("vec")
+    }
+
+    #[test]
+    fn reducers_on_two_critics() {
+        let rows: &[&[f32]] = &[&[1.0, 3.0], &[-2.0, -5.0]];
+        assert_eq!(reduce(Reducer::Min, rows), vec![1.0, -5.0]);
+        assert_eq!(reduce(Reducer::Mean, rows), vec![2.0, -3.5]);
+        assert_eq!(reduce(Reducer::Median, rows), vec![2.0, -3.5]);
+    }
+
+    #[test]
+    fn reducers_on_five_critics() {
+        let rows: &[&[f32]] = &[&[5.0, 1.0, 4.0, 2.0, 100.0], &[-1.0, -1.0, 0.0, 7.0, -9.0]];
+        assert_eq!(reduce(Reducer::Min, rows), vec![1.0, -9.0]);
+        assert_eq!(reduce(Reducer::Mean, rows), vec![22.4, -0.8]);
+        assert_eq!(reduce(Reducer::Median, rows), vec![4.0, -1.0]);
+    }
+
+    #[test]
+    fn median_of_four_averages_the_middle_pair() {
+        let rows: &[&[f32]] = &[&[10.0, 1.0, 3.0, 2.0]];
+        assert_eq!(reduce(Reducer::Median, rows), vec![2.5]);
+        assert_eq!(reduce(Reducer::Median, &[&[7.0]]), vec![7.0]);
+    }
+
+    #[test]
+    fn median_gradient_reaches_only_the_middle_critic() {
+        let q =
+            candle_core::Var::from_vec(vec![3.0f32, 9.0, 1.0], (1, 3), &Device::Cpu).expect("var");
+        let y = Reducer::Median.reduce(q.as_tensor()).expect("median");
+        let grads = y.sum_all().expect("sum").backward().expect("backward");
+        let g: Vec<f32> = grads
+            .get(q.as_tensor())
+            .expect("grad")
+            .flatten_all()
+            .expect("flat")
+            .to_vec1()
+            .expect("vec");
+        assert_eq!(g, vec![1.0, 0.0, 0.0]);
+    }
+}

@@ -1,0 +1,302 @@
+//! `brickgrasp train`: flags -> config -> `train::run` with a progress bar; Ctrl-C writes
+//! a checkpoint and exits cleanly (a second Ctrl-C exits at once).
+
+use anyhow::{bail, Context, Result};
+use brickgrasp::agent::Algo;
+use brickgrasp::config::Config;
+use brickgrasp::env::point::PointReach;
+use brickgrasp::env::Env;
+use brickgrasp::train::{self, MetricsRow, Observer, Progress, Start};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+/// Which environment to train on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
+pub enum Task {
+    /// The study's reach task (KR 50 R2500, 12-d observation, 6-d action).
+    Reach,
+    /// A 2-D point-reaching toy task (seconds to learn; for smoke tests).
+    Point,
+}
+
+#[derive(clap::Args)]
+pub struct TrainArgs {
+    /// Algorithm: sac (2 critics, min), sac-mean (5, mean), sac-median (5, median).
+    #[arg(long, value_parser = ["sac", "sac-mean", "sac-median"])]
+    pub algo: Option<String>,
+    /// Root seed of the run.
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// TOML config to start from (flags override it).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Training budget in episodes (the study: 15000).
+    #[arg(long, conflicts_with = "steps")]
+    pub episodes: Option<u64>,
+    /// Training budget in environment steps.
+    #[arg(long)]
+    pub steps: Option<u64>,
+    /// Parallel worlds.
+    #[arg(long)]
+    pub worlds: Option<usize>,
+    /// Threads for the worlds and the tensor kernels (0 = all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Run folder (default runs/<algo>-s<seed>-<UTC timestamp>).
+    #[arg(long, conflicts_with = "resume")]
+    pub out: Option<PathBuf>,
+    /// Continue the run in this folder (same metrics file and counters).
+    #[arg(long)]
+    pub resume: Option<PathBuf>,
+    /// Environment.
+    #[arg(long, value_enum, default_value_t = Task::Reach)]
+    pub task: Task,
+}
+
+/// `YYYYMMDD-HHMMSS` in UTC.
+fn timestamp() -> String {
+    let secs = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0);
+    let (days, rem) = ((secs / 86_400) as i64, secs % 86_400);
+    // Civil date from days since 1970-01-01 (proleptic Gregorian).
+    let z = days + 719_468;
+    let era = z.div_euclid(146_097);
+    let doe = z.rem_euclid(146_097);
+    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
+    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
+    let mp = (5 * doy + 2) / 153;
+    let d = doy - (153 * mp + 2) / 5 + 1;
+    let m = if mp < 10 { mp + 3 } else { mp - 9 };
+    let y = yoe + era * 400 + i64::from(m <= 2);
+    format!(
+        "{y:04}{m:02}{d:02}-{:02}{:02}{:02}",
+        rem / 3600,
+        (rem / 60) % 60,
+        rem % 60
+    )
+}
+
+/// Resolve the config and the run folder from the flags.
+fn resolve(args: &TrainArgs) -> Result<(Config, PathBuf, Start)> {
+    if let Some(dir) = &args.resume {
+        for (given, flag) in [
+            (args.algo.is_some(), "--algo"),
+            (args.seed.is_some(), "--seed"),
+            (args.config.is_some(), "--config"),
+        ] {
+            if given {
+                bail!("{flag} cannot be combined with --resume: a resumed run keeps its configuration");
+            }
+        }
+        let mut cfg = train::load_run_config(dir)?;
+        apply_budget_and_threads(&mut cfg, args);
+        cfg.validate()?;
+        return Ok((cfg, dir.clone(), Start::Resume));
+    }
+    let mut cfg = super::config::load(args.config.as_deref())?;
+    if let Some(a) = &args.algo {
+        cfg.agent.algo = Algo::parse(a)?;
+    }
+    if let Some(s) = args.seed {
+        cfg.seed = s;
+    }
+    apply_budget_and_threads(&mut cfg, args);
+    cfg.validate()?;
+    let out = args.out.clone().unwrap_or_else(|| {
+        PathBuf::from("runs").join(format!(
+            "{}-s{}-{}",
+            cfg.agent.algo.name(),
+            cfg.seed,
+            timestamp()
+        ))
+    });
+    Ok((cfg, out, Start::New))
+}
+
+fn apply_budget_and_threads(cfg: &mut Config, args: &TrainArgs) {
+    if let Some(e) = args.episodes {
+        cfg.train.episodes = e;
+        cfg.train.steps = 0;
+    }
+    if let Some(s) = args.steps {
+        cfg.train.steps = s;
+        cfg.train.episodes = 0;
+    }
+    if let Some(w) = args.worlds {
+        cfg.env.worlds = w;
+    }
+    if let Some(t) = args.threads {
+        cfg.env.threads = t;
+    }
+}
+
+/// Candle's kernels read their thread count from the environment; set it before any
+/// tensor work (and before other threads exist), unless the user already did.
+fn set_kernel_threads(threads: usize) {
+    if threads == 0 {
+        return;
+    }
+    for var in ["RAYON_NUM_THREADS", "CANDLE_NUM_THREADS"] {
+        if std::env::var_os(var).is_none() {
+            std::env::set_var(var, threads.to_string());
+        }
+    }
+}
+
+struct Bar {
+    pb: ProgressBar,
+    by_steps: bool,
+    stop: Arc<AtomicBool>,
+    last_msg: Instant,
+}
+
+impl Observer for Bar {
+    fn on_progress(&mut self, p: &Progress) {
+        let c = &p.counters;
+        self.pb.set_position(if self.by_steps {
+            c.env_steps
+        } else {
+            c.episodes
+        });
+        if self.last_msg.elapsed() >= Duration::from_millis(250) {
+            self.last_msg = Instant::now();
+            let pct = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{:.0}%", 100.0 * v));
+            self.pb.set_message(format!(
+                "{:.0} SPS | success train {} eval {} | {} steps, {} updates",
+                p.sps,
+                pct(p.recent_success),
+                pct(p.eval_success),
+                c.env_steps,
+                c.updates
+            ));
+        }
+    }
+
+    fn on_eval(&mut self, r: &MetricsRow) {
+        let f = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{v:.3}"));
+        self.pb.println(format!(
+            "ep {:>6} steps {:>9} | train return {} success {} | eval return {} steps {} success {} | qf {} actor {} alpha {} | {:.0} SPS",
+            r.episode,
+            r.env_steps,
+            f(r.train_return),
+            f(r.train_success),
+            f(r.eval_return),
+            f(r.eval_steps),
+            f(r.eval_success),
+            f(r.qf_loss),
+            f(r.actor_loss),
+            f(r.alpha),
+            r.sps
+        ));
+    }
+
+    fn on_message(&mut self, msg: &str) {
+        self.pb.println(msg);
+    }
+
+    fn stop_requested(&mut self) -> bool {
+        self.stop.load(Ordering::Relaxed)
+    }
+}
+
+fn train_on<E: Env>(
+    cfg: &Config,
+    make_env: &dyn Fn(u64) -> brickgrasp::Result<E>,
+    run_dir: &Path,
+    start: Start,
+) -> Result<()> {
+    let stop = Arc::new(AtomicBool::new(false));
+    {
+        let stop = stop.clone();
+        ctrlc::set_handler(move || {
+            if stop.swap(true, Ordering::SeqCst) {
+                eprintln!("second interrupt: exiting without a checkpoint");
+                std::process::exit(130);
+            }
+            eprintln!("interrupt: writing a checkpoint (Ctrl-C again to exit at once)");
+        })
+        .context("install the Ctrl-C handler")?;
+    }
+    let by_steps = cfg.train.episodes == 0;
+    let total = if by_steps {
+        cfg.train.steps
+    } else {
+        cfg.train.episodes
+    };
+    let pb = ProgressBar::new(total);
+    pb.set_style(
+        ProgressStyle::with_template(&format!(
+            "{{bar:28}} {{pos}}/{{len}} {} {{msg}} [{{elapsed_precise}} < {{eta_precise}}]",
+            if by_steps { "steps" } else { "episodes" }
+        ))
+        .context("progress bar template")?,
+    );
+    pb.println(format!(
+        "training {} ({} critics, {}) seed {} on {} worlds into {}",
+        cfg.agent.algo.name(),
+        cfg.agent.n_critics(),
+        cfg.agent.target_reducer().name(),
+        cfg.seed,
+        cfg.env.worlds,
+        run_dir.display()
+    ));
+    let mut bar = Bar {
+        pb,
+        by_steps,
+        stop,
+        last_msg: Instant::now(),
+    };
+    let outcome = train::run(cfg, make_env, run_dir, start, &mut bar);
+    bar.pb.finish_and_clear();
+    let outcome = outcome.with_context(|| format!("training in {}", run_dir.display()))?;
+    let c = outcome.counters;
+    let t = outcome.timing;
+    println!(
+        "{} episodes, {} env steps, {} updates, {:.0} s (this session: collect {:.0} s, update {:.0} s, eval {:.0} s)",
+        c.episodes, c.env_steps, c.updates, c.wall_time_s, t.collect_s, t.update_s, t.eval_s
+    );
+    match outcome.final_eval {
+        Some(summary) => {
+            println!("{}", summary.to_text());
+            println!(
+                "run folder {}: config.toml, metrics.csv, checkpoint/, {}, {}, {}",
+                run_dir.display(),
+                train::files::FINAL_EVAL_CSV,
+                train::files::FINAL_EVAL_JSON,
+                train::files::DONE
+            );
+        }
+        None => println!(
+            "stopped early; continue with: brickgrasp train --resume {}",
+            run_dir.display()
+        ),
+    }
+    Ok(())
+}
+
+pub fn run(args: &TrainArgs) -> Result<()> {
+    let (cfg, run_dir, start) = resolve(args)?;
+    set_kernel_threads(cfg.env.threads);
+    match args.task {
+        Task::Reach => {
+            let c = cfg.clone();
+            let make = move |seed: u64| brickgrasp::task::make_env(&c, seed);
+            train_on(&cfg, &make, &run_dir, start)
+        }
+        Task::Point => {
+            let make = |seed: u64| {
+                Ok(PointReach::new(
+                    2,
+                    50,
+                    <brickgrasp::seed::Rng as rand::SeedableRng>::seed_from_u64(seed),
+                ))
+            };
+            train_on(&cfg, &make, &run_dir, start)
+        }
+    }
+}

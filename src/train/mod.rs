@@ -1,0 +1,650 @@
+//! The training loop, generic over any [`Env`]: collect from a [`VecEnv`] -> store in
+//! replay -> SAC updates -> evaluate every `eval_every_episodes` -> log `metrics.csv` ->
+//! checkpoint; resume; final held-out evaluation. The caller supplies the env factory
+//! and an [`Observer`] (the command line draws its progress bar from it).
+//!
+//! Seeds: training world `i` is `make_env(seed::derive(cfg.seed, "world", i))`; after a
+//! resume the worlds are re-seeded from that seed and the step counter (so they do not
+//! replay the targets of the first session). Periodic evaluations run episodes
+//! `0..eval_episodes` of a validation set (`eval::run_episodes` with seed
+//! `seed::derive(train.eval_seed, "validation", 0)`); the final evaluation runs episodes
+//! `0..final_eval_episodes` of the held-out set `train.eval_seed` that `eval` and `render`
+//! use too.
+//!
+//! Resume: the checkpoint holds networks, targets, optimisers, temperature, normaliser,
+//! counters and the agent's RNG, but not the replay buffer: a resumed run re-warms it
+//! with `learning_starts` transitions collected by the current (stochastic) policy before
+//! updates continue. A resumed run is therefore not bitwise identical to an
+//! uninterrupted one.
+//!
+//! Threads: worlds step on `env.threads` workers. Candle's CPU matmul (gemm) and
+//! element-wise kernels read `RAYON_NUM_THREADS` / `CANDLE_NUM_THREADS`; the command line
+//! sets both from `--threads` before any tensor work. Same seed + config + thread
+//! count gives an identical run.
+
+pub mod metrics;
+
+pub use metrics::{MetricsLog, MetricsRow};
+
+use crate::agent::checkpoint::{self, Checkpoint, Counters};
+use crate::agent::{ActorPolicy, Normalizer, ReplayBuffer, Sac, UpdateStats};
+use crate::config::Config;
+use crate::env::{Env, VecEnv};
+use crate::error::{Error, Result};
+use crate::eval::{self, EvalSummary};
+use crate::fsutil::write_atomic;
+use crate::seed;
+use serde::{Deserialize, Serialize};
+use std::collections::VecDeque;
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+/// File names inside a run folder.
+pub mod files {
+    pub const CONFIG: &str = "config.toml";
+    pub const METRICS: &str = "metrics.csv";
+    pub const FINAL_EVAL_CSV: &str = "final_eval.csv";
+    pub const FINAL_EVAL_JSON: &str = "final_eval.json";
+    pub const DONE: &str = "done.json";
+}
+
+/// Training schedule (`[train]`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrainConfig {
+    /// Stop after this many training episodes (all worlds); 0 = no episode limit.
+    /// Default 600 (about 25 min on two cores for the reach task; the study's protocol
+    /// is 15000).
+    pub episodes: u64,
+    /// Stop after this many environment steps; 0 = no step limit. Default 0.
+    pub steps: u64,
+    /// Uniform random actions, and no updates, for the first this many environment
+    /// steps. Default 10000.
+    pub learning_starts: u64,
+    /// Gradient updates per environment transition (UTD ratio); fractions accumulate.
+    /// Default 0.25.
+    pub updates_per_step: f64,
+    /// Evaluation period, training episodes. Default 25 (the study's).
+    pub eval_every_episodes: u64,
+    /// Deterministic episodes per periodic evaluation; 0 = none. Default 20.
+    pub eval_episodes: usize,
+    /// Deterministic held-out episodes after training. Default 100.
+    pub final_eval_episodes: usize,
+    /// Checkpoint period, training episodes. Default 100.
+    pub checkpoint_every_episodes: u64,
+    /// Root seed of the held-out evaluation set. Default 20240601.
+    pub eval_seed: u64,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        TrainConfig {
+            episodes: 600,
+            steps: 0,
+            learning_starts: 10_000,
+            updates_per_step: 0.25,
+            eval_every_episodes: 25,
+            eval_episodes: 20,
+            final_eval_episodes: 100,
+            checkpoint_every_episodes: 100,
+            eval_seed: eval::DEFAULT_EVAL_SEED,
+        }
+    }
+}
+
+impl TrainConfig {
+    /// Reject values out of range, naming the key.
+    pub fn validate(&self) -> Result<()> {
+        if self.episodes == 0 && self.steps == 0 {
+            return Err(Error::config(
+                "train.episodes",
+                "episodes and steps are both 0: training would never stop",
+            ));
+        }
+        if !(self.updates_per_step.is_finite() && self.updates_per_step >= 0.0) {
+            return Err(Error::config(
+                "train.updates_per_step",
+                format!("{} must be >= 0", self.updates_per_step),
+            ));
+        }
+        if self.eval_every_episodes == 0 {
+            return Err(Error::config(
+                "train.eval_every_episodes",
+                "must be at least 1",
+            ));
+        }
+        if self.checkpoint_every_episodes == 0 {
+            return Err(Error::config(
+                "train.checkpoint_every_episodes",
+                "must be at least 1",
+            ));
+        }
+        Ok(())
+    }
+
+    /// Fraction of the budget done (the larger of the episode and step fractions), 0..1.
+    pub fn progress(&self, c: &Counters) -> f64 {
+        let mut f: f64 = 0.0;
+        if self.episodes > 0 {
+            f = f.max(c.episodes as f64 / self.episodes as f64);
+        }
+        if self.steps > 0 {
+            f = f.max(c.env_steps as f64 / self.steps as f64);
+        }
+        f.min(1.0)
+    }
+
+    /// Whether the budget is used up.
+    pub fn finished(&self, c: &Counters) -> bool {
+        (self.episodes > 0 && c.episodes >= self.episodes)
+            || (self.steps > 0 && c.env_steps >= self.steps)
+    }
+
+    /// The seed of the validation set used by the periodic evaluations.
+    pub fn validation_seed(&self) -> u64 {
+        seed::derive(self.eval_seed, "validation", 0)
+    }
+}
+
+/// The learning rate at budget fraction `progress`: linear from `lr_start` to `lr_end`.
+pub fn learning_rate(cfg: &Config, progress: f64) -> f64 {
+    let a = &cfg.agent;
+    a.lr_start + (a.lr_end - a.lr_start) * progress.clamp(0.0, 1.0)
+}
+
+/// Where training stands, reported after every environment step.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Progress {
+    pub counters: Counters,
+    /// Budget fraction done, 0..1.
+    pub fraction: f64,
+    /// Environment steps per second in this session.
+    pub sps: f64,
+    /// Success rate of the last 100 finished training episodes.
+    pub recent_success: Option<f64>,
+    /// Success rate of the latest periodic evaluation.
+    pub eval_success: Option<f64>,
+}
+
+/// Hooks of the training loop. Every method has a no-op default.
+pub trait Observer {
+    /// After every environment step of all worlds.
+    fn on_progress(&mut self, _p: &Progress) {}
+    /// After every evaluation period (the row just written to `metrics.csv`).
+    fn on_eval(&mut self, _row: &MetricsRow) {}
+    /// After every gradient update.
+    fn on_update(&mut self, _stats: &UpdateStats) {}
+    /// A phase change worth showing ("final evaluation", "checkpoint written", ...).
+    fn on_message(&mut self, _msg: &str) {}
+    /// Polled after every environment step: `true` writes a checkpoint and returns.
+    fn stop_requested(&mut self) -> bool {
+        false
+    }
+}
+
+/// An observer that ignores everything.
+pub struct Silent;
+impl Observer for Silent {}
+
+/// Start a new run or continue one.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Start {
+    New,
+    Resume,
+}
+
+/// Seconds spent in each phase of this session.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Timing {
+    /// Acting and stepping the worlds.
+    pub collect_s: f64,
+    /// Gradient updates (including batch sampling).
+    pub update_s: f64,
+    /// Periodic and final evaluations.
+    pub eval_s: f64,
+}
+
+/// How a call to [`run`] ended.
+#[derive(Clone, Debug, PartialEq)]
+pub struct Outcome {
+    /// The budget was used up and the final evaluation written (else: stopped early).
+    pub completed: bool,
+    pub counters: Counters,
+    pub final_eval: Option<EvalSummary>,
+    pub timing: Timing,
+    pub run_dir: PathBuf,
+}
+
+/// `done.json`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Done {
+    pub episodes: u64,
+    pub env_steps: u64,
+    pub wall_time_s: f64,
+}
+
+/// Read the resolved config a run folder was trained with.
+pub fn load_run_config(run_dir: &Path) -> Result<Config> {
+    let p = run_dir.join(files::CONFIG);
+    if !p.is_file() {
+        return Err(Error::Run {
+            path: run_dir.to_path_buf(),
+            reason: format!("no {} (not a training run folder?)", files::CONFIG),
+        });
+    }
+    Config::load(&p)
+}
+
+/// Means over one evaluation period.
+#[derive(Default)]
+struct Period {
+    episodes: u64,
+    return_sum: f64,
+    length_sum: f64,
+    successes: u64,
+    updates: u64,
+    actor_loss_sum: f64,
+    qf_loss_sum: f64,
+    alpha_sum: f64,
+    start_wall: f64,
+    start_steps: u64,
+}
+
+fn mean(sum: f64, n: u64) -> Option<f64> {
+    (n > 0).then(|| sum / n as f64)
+}
+
+/// Everything the loop mutates, so that each phase is a short method.
+struct Trainer<'a, E: Env> {
+    cfg: Config,
+    make_env: &'a dyn Fn(u64) -> Result<E>,
+    run_dir: PathBuf,
+    worlds: VecEnv<E>,
+    sac: Sac,
+    norm: Normalizer,
+    replay: ReplayBuffer,
+    counters: Counters,
+    metrics: MetricsLog,
+    period: Period,
+    recent: VecDeque<bool>,
+    eval_success: Option<f64>,
+    session_start: Instant,
+    wall_base: f64,
+    steps_at_start: u64,
+    timing: Timing,
+    /// Normalised observations for the actor.
+    obs_buf: Vec<f32>,
+}
+
+/// Train (or continue training) in `run_dir`. See the module docs for seeds, resume
+/// and threads. On `Start::Resume`, `cfg` must agree with the checkpoint on `seed` and
+/// `[agent]`; the budget (`[train]`) and thread counts may differ.
+pub fn run<E: Env>(
+    cfg: &Config,
+    make_env: &dyn Fn(u64) -> Result<E>,
+    run_dir: &Path,
+    start: Start,
+    observer: &mut dyn Observer,
+) -> Result<Outcome> {
+    cfg.validate()?;
+    let mut t = Trainer::open(cfg, make_env, run_dir, start)?;
+    t.train(observer)
+}
+
+impl<'a, E: Env> Trainer<'a, E> {
+    fn open(
+        cfg: &Config,
+        make_env: &'a dyn Fn(u64) -> Result<E>,
+        run_dir: &Path,
+        start: Start,
+    ) -> Result<Self> {
+        let mut cfg = cfg.clone();
+        cfg.agent = cfg.agent.resolved();
+        let run_err = |reason: String| Error::Run {
+            path: run_dir.to_path_buf(),
+            reason,
+        };
+        let ck = match start {
+            Start::New => {
+                if run_dir.join(checkpoint::DIR).exists() || run_dir.join(files::METRICS).exists() {
+                    return Err(run_err(
+                        "already holds a run: resume it (--resume) or choose another --out".into(),
+                    ));
+                }
+                None
+            }
+            Start::Resume => {
+                let ck = Checkpoint::load(run_dir)?;
+                let stored = &ck.meta.config;
+                if stored.seed != cfg.seed || stored.agent.resolved() != cfg.agent {
+                    return Err(run_err(
+                        "the seed or [agent] section differs from the checkpoint's; a resumed run keeps them".into(),
+                    ));
+                }
+                if cfg.train.finished(&ck.meta.counters) {
+                    return Err(run_err(format!(
+                        "already trained to its budget ({} episodes, {} steps); raise --episodes or --steps to continue",
+                        ck.meta.counters.episodes, ck.meta.counters.env_steps
+                    )));
+                }
+                Some(ck)
+            }
+        };
+        std::fs::create_dir_all(run_dir).map_err(|e| Error::io("create folder", run_dir, e))?;
+        write_atomic(&run_dir.join(files::CONFIG), cfg.to_toml()?.as_bytes())?;
+        let done = run_dir.join(files::DONE);
+        if done.exists() {
+            std::fs::remove_file(&done).map_err(|e| Error::io("remove", &done, e))?;
+        }
+
+        let resumed_at = ck.as_ref().map(|c| c.meta.counters);
+        let envs = (0..cfg.env.worlds as u64)
+            .map(|i| {
+                let s = seed::derive(cfg.seed, seed::stream::WORLD, i);
+                make_env(match resumed_at {
+                    None => s,
+                    Some(c) => seed::derive(s, "resume", c.env_steps),
+                })
+            })
+            .collect::<Result<Vec<_>>>()?;
+        let worlds = VecEnv::new(envs, cfg.env.threads)?;
+        let (obs_dim, act_dim) = (worlds.obs_dim(), worlds.act_dim());
+        let a = &cfg.agent;
+        let (sac, norm, counters) = match &ck {
+            None => (
+                Sac::new(a, obs_dim, act_dim, cfg.seed)?,
+                Normalizer::new(obs_dim, a.normalize_obs.then_some(a.obs_clip)),
+                Counters {
+                    next_eval_episode: cfg.train.eval_every_episodes,
+                    next_checkpoint_episode: cfg.train.checkpoint_every_episodes,
+                    ..Counters::default()
+                },
+            ),
+            Some(ck) => {
+                let mut sac = Sac::new(a, obs_dim, act_dim, cfg.seed)?;
+                ck.restore_agent(&mut sac)?;
+                (sac, ck.normalizer()?, ck.meta.counters)
+            }
+        };
+        let metrics_path = run_dir.join(files::METRICS);
+        let metrics = match &ck {
+            None => MetricsLog::create(&metrics_path)?,
+            Some(_) => MetricsLog::resume(&metrics_path, counters.episodes)?,
+        };
+        Ok(Trainer {
+            make_env,
+            run_dir: run_dir.to_path_buf(),
+            replay: ReplayBuffer::new(a.buffer_size, obs_dim, act_dim),
+            worlds,
+            sac,
+            norm,
+            period: Period {
+                start_wall: counters.wall_time_s,
+                start_steps: counters.env_steps,
+                ..Period::default()
+            },
+            wall_base: counters.wall_time_s,
+            steps_at_start: counters.env_steps,
+            counters,
+            metrics,
+            recent: VecDeque::with_capacity(100),
+            eval_success: None,
+            session_start: Instant::now(),
+            timing: Timing::default(),
+            obs_buf: Vec::new(),
+            cfg,
+        })
+    }
+
+    fn wall(&self) -> f64 {
+        self.wall_base + self.session_start.elapsed().as_secs_f64()
+    }
+
+    fn save(&mut self) -> Result<()> {
+        self.counters.wall_time_s = self.wall();
+        let meta = checkpoint::meta_of(&self.sac, &self.cfg, self.counters);
+        checkpoint::save(&self.run_dir, &self.sac, &self.norm, &meta)
+    }
+
+    fn outcome(&self, completed: bool, final_eval: Option<EvalSummary>) -> Outcome {
+        Outcome {
+            completed,
+            counters: self.counters,
+            final_eval,
+            timing: self.timing,
+            run_dir: self.run_dir.clone(),
+        }
+    }
+
+    fn train(&mut self, observer: &mut dyn Observer) -> Result<Outcome> {
+        let obs = self.worlds.reset().to_vec();
+        self.norm.update(&obs)?;
+        let n = self.worlds.num_envs();
+        let ready = self
+            .cfg
+            .agent
+            .batch_size
+            .max(self.cfg.train.learning_starts as usize);
+        while !self.cfg.train.finished(&self.counters) {
+            if observer.stop_requested() {
+                self.save()?;
+                observer.on_message("interrupted: checkpoint written");
+                return Ok(self.outcome(false, None));
+            }
+            let t0 = Instant::now();
+            self.collect()?;
+            let t1 = Instant::now();
+            self.timing.collect_s += (t1 - t0).as_secs_f64();
+            if self.replay.len() >= ready {
+                self.counters.update_credit += n as f64 * self.cfg.train.updates_per_step;
+                while self.counters.update_credit >= 1.0 {
+                    self.update(observer)?;
+                    self.counters.update_credit -= 1.0;
+                }
+            }
+            self.timing.update_s += t1.elapsed().as_secs_f64();
+            self.counters.wall_time_s = self.wall();
+            observer.on_progress(&self.progress());
+            if self.counters.episodes >= self.counters.next_eval_episode {
+                self.evaluate_period(observer)?;
+            }
+            if self.counters.episodes >= self.counters.next_checkpoint_episode {
+                let every = self.cfg.train.checkpoint_every_episodes;
+                while self.counters.next_checkpoint_episode <= self.counters.episodes {
+                    self.counters.next_checkpoint_episode += every;
+                }
+                self.save()?;
+            }
+        }
+        self.save()?;
+        let summary = self.final_eval(observer)?;
+        let done = Done {
+            episodes: self.counters.episodes,
+            env_steps: self.counters.env_steps,
+            wall_time_s: self.wall(),
+        };
+        write_json(&self.run_dir.join(files::DONE), &done)?;
+        Ok(self.outcome(true, Some(summary)))
+    }
+
+    fn progress(&self) -> Progress {
+        let elapsed = self.session_start.elapsed().as_secs_f64();
+        Progress {
+            counters: self.counters,
+            fraction: self.cfg.train.progress(&self.counters),
+            sps: if elapsed > 0.0 {
+                (self.counters.env_steps - self.steps_at_start) as f64 / elapsed
+            } else {
+                0.0
+            },
+            recent_success: (!self.recent.is_empty()).then(|| {
+                self.recent.iter().filter(|&&s| s).count() as f64 / self.recent.len() as f64
+            }),
+            eval_success: self.eval_success,
+        }
+    }
+
+    /// Act in every world, store the transitions, fold the finished episodes in.
+    fn collect(&mut self) -> Result<()> {
+        let n = self.worlds.num_envs();
+        let (od, ad) = (self.worlds.obs_dim(), self.worlds.act_dim());
+        let obs = self.worlds.observations().to_vec();
+        let actions = if self.counters.env_steps < self.cfg.train.learning_starts {
+            self.sac.random_actions(n)
+        } else {
+            self.norm.normalize_into(&obs, &mut self.obs_buf);
+            self.sac.act(&self.obs_buf, n, false)?
+        };
+        let step = self.worlds.step(&actions)?;
+        for i in 0..n {
+            self.replay.push(
+                &obs[i * od..(i + 1) * od],
+                &actions[i * ad..(i + 1) * ad],
+                step.rewards[i],
+                &step.next_obs[i * od..(i + 1) * od],
+                // A time-out is not terminal: the target bootstraps through it.
+                step.terminated[i],
+            )?;
+        }
+        self.norm.update(&step.obs)?;
+        self.counters.env_steps += n as u64;
+        for ep in step.finished.iter().flatten() {
+            self.counters.episodes += 1;
+            let p = &mut self.period;
+            p.episodes += 1;
+            p.return_sum += f64::from(ep.episode_return);
+            p.length_sum += ep.length as f64;
+            p.successes += u64::from(ep.success);
+            if self.recent.len() == 100 {
+                self.recent.pop_front();
+            }
+            self.recent.push_back(ep.success);
+        }
+        Ok(())
+    }
+
+    /// One gradient update; on divergence save the state if it is still finite.
+    fn update(&mut self, observer: &mut dyn Observer) -> Result<()> {
+        let lr = learning_rate(&self.cfg, self.cfg.train.progress(&self.counters));
+        let batch = self
+            .replay
+            .sample(&mut self.sac.rng, self.cfg.agent.batch_size, &self.norm)?;
+        match self.sac.update(&batch, lr) {
+            Ok(stats) => {
+                self.counters.updates = self.sac.updates;
+                let p = &mut self.period;
+                p.updates += 1;
+                p.actor_loss_sum += f64::from(stats.actor_loss);
+                p.qf_loss_sum += f64::from(stats.qf_loss);
+                p.alpha_sum += f64::from(stats.alpha);
+                observer.on_update(&stats);
+                Ok(())
+            }
+            Err(Error::Diverged { update, what }) => {
+                let kept = if self.sac.all_finite()? {
+                    self.save()?;
+                    format!(
+                        "the state before this update was saved to {}",
+                        self.run_dir.join(checkpoint::DIR).display()
+                    )
+                } else {
+                    "the parameters are not finite; the previous checkpoint was kept".into()
+                };
+                Err(Error::Diverged {
+                    update,
+                    what: format!("{what}; {kept}"),
+                })
+            }
+            Err(e) => Err(e),
+        }
+    }
+
+    fn policy(&self) -> ActorPolicy {
+        ActorPolicy::new(self.sac.actor.clone(), self.norm.clone(), self.cfg.seed)
+    }
+
+    /// Close the evaluation period: run the periodic evaluation, write the metrics row.
+    fn evaluate_period(&mut self, observer: &mut dyn Observer) -> Result<()> {
+        let every = self.cfg.train.eval_every_episodes;
+        while self.counters.next_eval_episode <= self.counters.episodes {
+            self.counters.next_eval_episode += every;
+        }
+        let t0 = Instant::now();
+        let k = self.cfg.train.eval_episodes;
+        let (mut eval_return, mut eval_steps, mut eval_success) = (None, None, None);
+        if k > 0 {
+            let mut pol = self.policy();
+            let outcomes = eval::run_episodes(
+                &mut pol,
+                self.make_env,
+                self.cfg.train.validation_seed(),
+                0..k,
+            )?;
+            let m = outcomes.len().max(1) as f64;
+            eval_return = Some(
+                outcomes
+                    .iter()
+                    .map(|o| f64::from(o.episode_return))
+                    .sum::<f64>()
+                    / m,
+            );
+            eval_steps = Some(outcomes.iter().map(|o| o.steps as f64).sum::<f64>() / m);
+            eval_success = Some(outcomes.iter().filter(|o| o.success).count() as f64 / m);
+        }
+        self.timing.eval_s += t0.elapsed().as_secs_f64();
+        self.eval_success = eval_success;
+        let wall = self.wall();
+        let p = &self.period;
+        let dt = wall - p.start_wall;
+        let row = MetricsRow {
+            episode: self.counters.episodes,
+            env_steps: self.counters.env_steps,
+            wall_time_s: wall,
+            train_return: mean(p.return_sum, p.episodes),
+            train_length: mean(p.length_sum, p.episodes),
+            train_success: mean(p.successes as f64, p.episodes),
+            eval_return,
+            eval_steps,
+            eval_success,
+            actor_loss: mean(p.actor_loss_sum, p.updates),
+            qf_loss: mean(p.qf_loss_sum, p.updates),
+            alpha: mean(p.alpha_sum, p.updates),
+            sps: if dt > 0.0 {
+                (self.counters.env_steps - p.start_steps) as f64 / dt
+            } else {
+                0.0
+            },
+        };
+        self.metrics.push(&row)?;
+        self.period = Period {
+            start_wall: wall,
+            start_steps: self.counters.env_steps,
+            ..Period::default()
+        };
+        observer.on_eval(&row);
+        Ok(())
+    }
+
+    fn final_eval(&mut self, observer: &mut dyn Observer) -> Result<EvalSummary> {
+        let k = self.cfg.train.final_eval_episodes;
+        observer.on_message(&format!("final evaluation on {k} held-out episodes"));
+        let t0 = Instant::now();
+        let mut pol = self.policy();
+        let seed = self.cfg.train.eval_seed;
+        let outcomes = eval::run_episodes(&mut pol, self.make_env, seed, 0..k)?;
+        self.timing.eval_s += t0.elapsed().as_secs_f64();
+        eval::write_outcomes_csv(&self.run_dir.join(files::FINAL_EVAL_CSV), &outcomes)?;
+        let summary = EvalSummary::from_outcomes(self.cfg.agent.algo.name(), seed, &outcomes);
+        write_json(&self.run_dir.join(files::FINAL_EVAL_JSON), &summary)?;
+        Ok(summary)
+    }
+}
+
+fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<()> {
+    let mut bytes = serde_json::to_vec_pretty(value).map_err(|e| Error::Json {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    })?;
+    bytes.push(b'\n');
+    write_atomic(path, &bytes)
+}
