@@ -22,6 +22,7 @@
 //!   of critics; set `actor_reducer` to decouple them.
 
 pub mod adam;
+pub mod bench;
 pub mod checkpoint;
 pub mod nets;
 pub mod normalizer;

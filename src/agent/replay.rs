@@ -3,6 +3,7 @@
 //! `VecNormalize`), so old transitions never carry stale statistics.
 
 use super::normalizer::Normalizer;
+use crate::env::VecStep;
 use crate::error::{Error, Result};
 use crate::seed::Rng;
 use candle_core::Tensor;
@@ -112,6 +113,33 @@ impl ReplayBuffer {
             self.next_obs[i * o..(i + 1) * o].copy_from_slice(next_obs);
             self.terminated[i] = t;
             self.pos = (self.pos + 1) % self.capacity;
+        }
+        Ok(())
+    }
+
+    /// Add the transitions of one step of every world: `obs` are the observations acted
+    /// on, `actions` the actions taken. The stored next observation is the true one
+    /// (`step.next_obs`, the final observation where an episode ended), and only
+    /// `terminated` stops bootstrapping: a truncated (timed-out) transition keeps
+    /// `not_done = 1`.
+    pub fn push_step(&mut self, obs: &[f32], actions: &[f32], step: &VecStep) -> Result<()> {
+        let (o, a) = (self.obs_dim, self.act_dim);
+        let n = step.rewards.len();
+        if obs.len() != n * o || actions.len() != n * a || step.next_obs.len() != n * o {
+            return Err(Error::Shape {
+                context: "replay push_step worlds",
+                expected: n,
+                got: obs.len() / o.max(1),
+            });
+        }
+        for i in 0..n {
+            self.push(
+                &obs[i * o..(i + 1) * o],
+                &actions[i * a..(i + 1) * a],
+                step.rewards[i],
+                &step.next_obs[i * o..(i + 1) * o],
+                step.terminated[i],
+            )?;
         }
         Ok(())
     }

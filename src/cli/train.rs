@@ -42,9 +42,12 @@ pub struct TrainArgs {
     /// Parallel worlds.
     #[arg(long)]
     pub worlds: Option<usize>,
-    /// Threads for the worlds and the tensor kernels (0 = all cores).
+    /// Threads stepping the worlds (0 = all cores).
     #[arg(long)]
     pub threads: Option<usize>,
+    /// Threads of the tensor kernels in the gradient update (0 = all cores; default 1).
+    #[arg(long)]
+    pub update_threads: Option<usize>,
     /// Run folder (default runs/<algo>-s<seed>-<UTC timestamp>).
     #[arg(long, conflicts_with = "resume")]
     pub out: Option<PathBuf>,
@@ -133,17 +136,27 @@ fn apply_budget_and_threads(cfg: &mut Config, args: &TrainArgs) {
     if let Some(t) = args.threads {
         cfg.env.threads = t;
     }
+    if let Some(t) = args.update_threads {
+        cfg.train.update_threads = t;
+    }
 }
 
 /// Candle's kernels read their thread count from the environment; set it before any
-/// tensor work (and before other threads exist), unless the user already did.
-fn set_kernel_threads(threads: usize) {
-    if threads == 0 {
-        return;
+/// tensor work and before other threads exist, unless the user already did. The world
+/// pool with `env.threads = 0` would read `RAYON_NUM_THREADS` too, so it is pinned to
+/// the core count first.
+fn set_threads(cfg: &mut Config) {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    if cfg.env.threads == 0 {
+        cfg.env.threads = cores;
     }
+    let t = match cfg.train.update_threads {
+        0 => cores,
+        t => t,
+    };
     for var in ["RAYON_NUM_THREADS", "CANDLE_NUM_THREADS"] {
         if std::env::var_os(var).is_none() {
-            std::env::set_var(var, threads.to_string());
+            std::env::set_var(var, t.to_string());
         }
     }
 }
@@ -179,7 +192,7 @@ impl Observer for Bar {
 
     fn on_eval(&mut self, r: &MetricsRow) {
         let f = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{v:.3}"));
-        self.pb.println(format!(
+        let line = format!(
             "ep {:>6} steps {:>9} | train return {} success {} | eval return {} steps {} success {} | qf {} actor {} alpha {} | {:.0} SPS",
             r.episode,
             r.env_steps,
@@ -192,11 +205,13 @@ impl Observer for Bar {
             f(r.actor_loss),
             f(r.alpha),
             r.sps
-        ));
+        );
+        // suspend prints even when the bar is hidden (output not a terminal).
+        self.pb.suspend(|| println!("{line}"));
     }
 
     fn on_message(&mut self, msg: &str) {
-        self.pb.println(msg);
+        self.pb.suspend(|| println!("{msg}"));
     }
 
     fn stop_requested(&mut self) -> bool {
@@ -236,15 +251,17 @@ fn train_on<E: Env>(
         ))
         .context("progress bar template")?,
     );
-    pb.println(format!(
-        "training {} ({} critics, {}) seed {} on {} worlds into {}",
+    println!(
+        "training {} ({} critics, {}) seed {} on {} worlds ({} threads, {} update threads) into {}",
         cfg.agent.algo.name(),
         cfg.agent.n_critics(),
         cfg.agent.target_reducer().name(),
         cfg.seed,
         cfg.env.worlds,
+        cfg.env.threads,
+        std::env::var("RAYON_NUM_THREADS").unwrap_or_default(),
         run_dir.display()
-    ));
+    );
     let mut bar = Bar {
         pb,
         by_steps,
@@ -280,8 +297,8 @@ fn train_on<E: Env>(
 }
 
 pub fn run(args: &TrainArgs) -> Result<()> {
-    let (cfg, run_dir, start) = resolve(args)?;
-    set_kernel_threads(cfg.env.threads);
+    let (mut cfg, run_dir, start) = resolve(args)?;
+    set_threads(&mut cfg);
     match args.task {
         Task::Reach => {
             let c = cfg.clone();

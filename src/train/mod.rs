@@ -18,9 +18,10 @@
 //! uninterrupted one.
 //!
 //! Threads: worlds step on `env.threads` workers. Candle's CPU matmul (gemm) and
-//! element-wise kernels read `RAYON_NUM_THREADS` / `CANDLE_NUM_THREADS`; the command line
-//! sets both from `--threads` before any tensor work. Same seed + config + thread
-//! count gives an identical run.
+//! element-wise kernels read `RAYON_NUM_THREADS` / `CANDLE_NUM_THREADS` (the element-wise
+//! pool only once, at its first use); the command line sets both from
+//! `train.update_threads` before any tensor work, which a library cannot do safely.
+//! Same seed + config + thread counts gives an identical run.
 
 pub mod metrics;
 
@@ -74,6 +75,11 @@ pub struct TrainConfig {
     pub checkpoint_every_episodes: u64,
     /// Root seed of the held-out evaluation set. Default 20240601.
     pub eval_seed: u64,
+    /// Threads of the tensor kernels in the update (`RAYON_NUM_THREADS` /
+    /// `CANDLE_NUM_THREADS`, set by the command line before any tensor work); 0 = all
+    /// cores. Default 1: on a loaded 2-core machine two kernel threads made the update
+    /// 4-5x slower (spinning workers), one thread never loses much.
+    pub update_threads: usize,
 }
 
 impl Default for TrainConfig {
@@ -88,6 +94,7 @@ impl Default for TrainConfig {
             final_eval_episodes: 100,
             checkpoint_every_episodes: 100,
             eval_seed: eval::DEFAULT_EVAL_SEED,
+            update_threads: 1,
         }
     }
 }
@@ -487,7 +494,6 @@ impl<'a, E: Env> Trainer<'a, E> {
     /// Act in every world, store the transitions, fold the finished episodes in.
     fn collect(&mut self) -> Result<()> {
         let n = self.worlds.num_envs();
-        let (od, ad) = (self.worlds.obs_dim(), self.worlds.act_dim());
         let obs = self.worlds.observations().to_vec();
         let actions = if self.counters.env_steps < self.cfg.train.learning_starts {
             self.sac.random_actions(n)
@@ -496,16 +502,7 @@ impl<'a, E: Env> Trainer<'a, E> {
             self.sac.act(&self.obs_buf, n, false)?
         };
         let step = self.worlds.step(&actions)?;
-        for i in 0..n {
-            self.replay.push(
-                &obs[i * od..(i + 1) * od],
-                &actions[i * ad..(i + 1) * ad],
-                step.rewards[i],
-                &step.next_obs[i * od..(i + 1) * od],
-                // A time-out is not terminal: the target bootstraps through it.
-                step.terminated[i],
-            )?;
-        }
+        self.replay.push_step(&obs, &actions, &step)?;
         self.norm.update(&step.obs)?;
         self.counters.env_steps += n as u64;
         for ep in step.finished.iter().flatten() {

@@ -1,0 +1,247 @@
+//! The training loop on the PointReach toy task: learning, determinism, divergence,
+//! interruption and resume.
+
+use brickgrasp::agent::checkpoint::Checkpoint;
+use brickgrasp::agent::UpdateStats;
+use brickgrasp::config::Config;
+use brickgrasp::env::point::PointReach;
+use brickgrasp::env::{Env, Step};
+use brickgrasp::train::{self, files, Observer, Progress, Silent, Start, TrainConfig};
+use brickgrasp::Error;
+use rand::SeedableRng;
+
+fn point(seed: u64) -> brickgrasp::Result<PointReach> {
+    Ok(PointReach::new(
+        2,
+        50,
+        brickgrasp::seed::Rng::seed_from_u64(seed),
+    ))
+}
+
+fn config(seed: u64, episodes: u64) -> Config {
+    let mut cfg = Config {
+        seed,
+        ..Config::default()
+    };
+    cfg.env.worlds = 4;
+    cfg.env.threads = 1;
+    cfg.agent.hidden = vec![64, 64];
+    cfg.agent.batch_size = 64;
+    cfg.agent.buffer_size = 50_000;
+    cfg.agent.lr_start = 3e-3;
+    cfg.agent.lr_end = 1e-3;
+    cfg.train = TrainConfig {
+        episodes,
+        steps: 0,
+        learning_starts: 500,
+        updates_per_step: 0.5,
+        eval_every_episodes: 25,
+        eval_episodes: 10,
+        final_eval_episodes: 100,
+        checkpoint_every_episodes: 50,
+        eval_seed: 99,
+        update_threads: 1,
+    };
+    cfg
+}
+
+#[test]
+fn sac_learns_point_reach_to_ninety_percent() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let cfg = config(1, 300);
+    let out = train::run(&cfg, &point, dir.path(), Start::New, &mut Silent).expect("train");
+    let summary = out.final_eval.expect("final eval");
+    assert!(out.completed);
+    assert_eq!(summary.episodes, 100);
+    assert!(
+        summary.success_rate >= 0.9,
+        "success {}",
+        summary.success_rate
+    );
+    for f in [
+        files::CONFIG,
+        files::METRICS,
+        files::FINAL_EVAL_CSV,
+        files::FINAL_EVAL_JSON,
+        files::DONE,
+    ] {
+        assert!(dir.path().join(f).is_file(), "{f}");
+    }
+    let metrics = std::fs::read_to_string(dir.path().join(files::METRICS)).expect("metrics");
+    assert_eq!(metrics.lines().count(), 1 + 12, "{metrics}");
+    let saved = Config::load(&dir.path().join(files::CONFIG)).expect("config");
+    assert_eq!(saved.agent.critics, Some(2), "the saved config is resolved");
+}
+
+/// Records the losses of every update.
+#[derive(Default)]
+struct Losses(Vec<[u32; 3]>);
+impl Observer for Losses {
+    fn on_update(&mut self, s: &UpdateStats) {
+        self.0.push([
+            s.actor_loss.to_bits(),
+            s.qf_loss.to_bits(),
+            s.alpha.to_bits(),
+        ]);
+    }
+}
+
+/// metrics.csv without the wall-time and SPS columns.
+fn metrics_without_timing(dir: &std::path::Path) -> Vec<String> {
+    std::fs::read_to_string(dir.join(files::METRICS))
+        .expect("metrics")
+        .lines()
+        .map(|l| {
+            let f: Vec<&str> = l.split(',').collect();
+            let mut keep: Vec<&str> = vec![f[0], f[1]];
+            keep.extend(&f[3..f.len() - 1]);
+            keep.join(",")
+        })
+        .collect()
+}
+
+#[test]
+fn same_seed_and_config_give_identical_runs() {
+    let mut runs = Vec::new();
+    for _ in 0..2 {
+        let dir = tempfile::tempdir().expect("tmp");
+        let mut cfg = config(3, 50);
+        cfg.train.final_eval_episodes = 5;
+        let mut obs = Losses::default();
+        train::run(&cfg, &point, dir.path(), Start::New, &mut obs).expect("train");
+        runs.push((obs.0, metrics_without_timing(dir.path()), dir));
+    }
+    assert!(runs[0].0.len() > 100, "{} updates", runs[0].0.len());
+    assert_eq!(runs[0].0, runs[1].0);
+    assert_eq!(runs[0].1, runs[1].1);
+    // A different seed gives a different run.
+    let dir = tempfile::tempdir().expect("tmp");
+    let mut cfg = config(4, 50);
+    cfg.train.final_eval_episodes = 5;
+    let mut obs = Losses::default();
+    train::run(&cfg, &point, dir.path(), Start::New, &mut obs).expect("train");
+    assert_ne!(obs.0[..50], runs[0].0[..50]);
+}
+
+/// PointReach whose rewards turn NaN after `after` steps.
+struct PoisonedReach {
+    inner: PointReach,
+    steps: usize,
+    after: usize,
+}
+impl Env for PoisonedReach {
+    fn obs_dim(&self) -> usize {
+        self.inner.obs_dim()
+    }
+    fn act_dim(&self) -> usize {
+        self.inner.act_dim()
+    }
+    fn reset(&mut self) -> Vec<f32> {
+        self.inner.reset()
+    }
+    fn step(&mut self, action: &[f32]) -> Step {
+        self.steps += 1;
+        let mut s = self.inner.step(action);
+        if self.steps > self.after {
+            s.reward = f32::NAN;
+        }
+        s
+    }
+}
+
+#[test]
+fn a_nan_loss_stops_training_after_saving_the_last_good_state() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let cfg = config(5, 1000);
+    let make = |seed: u64| -> brickgrasp::Result<PoisonedReach> {
+        Ok(PoisonedReach {
+            inner: point(seed)?,
+            steps: 0,
+            after: 400,
+        })
+    };
+    let err =
+        train::run(&cfg, &make, dir.path(), Start::New, &mut Silent).expect_err("must diverge");
+    let msg = err.to_string();
+    assert!(matches!(err, Error::Diverged { .. }), "{msg}");
+    assert!(
+        msg.contains("qf_loss = NaN") && msg.contains("saved"),
+        "{msg}"
+    );
+    let ck = Checkpoint::load(dir.path()).expect("checkpoint");
+    let sac = ck.agent().expect("agent");
+    assert!(sac.all_finite().expect("finite"));
+    assert!(sac.updates > 0);
+    assert!(!dir.path().join(files::DONE).exists());
+}
+
+/// Asks to stop once `at` episodes are done.
+struct StopAt {
+    at: u64,
+    episodes: u64,
+}
+impl Observer for StopAt {
+    fn on_progress(&mut self, p: &Progress) {
+        self.episodes = p.counters.episodes;
+    }
+    fn stop_requested(&mut self) -> bool {
+        self.episodes >= self.at
+    }
+}
+
+#[test]
+fn an_interrupted_run_resumes_with_the_same_metrics_and_counters() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let mut cfg = config(6, 100);
+    cfg.train.final_eval_episodes = 5;
+    let out = train::run(
+        &cfg,
+        &point,
+        dir.path(),
+        Start::New,
+        &mut StopAt {
+            at: 60,
+            episodes: 0,
+        },
+    )
+    .expect("first session");
+    assert!(!out.completed && out.final_eval.is_none());
+    let stopped = out.counters;
+    assert!(stopped.episodes >= 60 && stopped.episodes < 70);
+    assert!(!dir.path().join(files::DONE).exists());
+    // A fresh start in the same folder is refused.
+    let err = train::run(&cfg, &point, dir.path(), Start::New, &mut Silent).expect_err("exists");
+    assert!(err.to_string().contains("--resume"), "{err}");
+    // Resume from the saved config.
+    let cfg2 = train::load_run_config(dir.path()).expect("config");
+    let out = train::run(&cfg2, &point, dir.path(), Start::Resume, &mut Silent).expect("resume");
+    assert!(out.completed);
+    assert!(out.counters.episodes >= 100);
+    assert!(out.counters.env_steps > stopped.env_steps);
+    assert!(out.counters.updates > stopped.updates);
+    assert!(out.counters.wall_time_s >= stopped.wall_time_s);
+    let rows: Vec<u64> = std::fs::read_to_string(dir.path().join(files::METRICS))
+        .expect("metrics")
+        .lines()
+        .skip(1)
+        .map(|l| {
+            l.split(',')
+                .next()
+                .expect("field")
+                .parse()
+                .expect("episode")
+        })
+        .collect();
+    assert_eq!(rows.len(), 4, "{rows:?}");
+    assert!(rows.windows(2).all(|w| w[0] < w[1]), "{rows:?}");
+    assert!(dir.path().join(files::DONE).is_file());
+    // Nothing left to do at the same budget; a changed agent is refused.
+    let err = train::run(&cfg2, &point, dir.path(), Start::Resume, &mut Silent).expect_err("done");
+    assert!(err.to_string().contains("raise --episodes"), "{err}");
+    let mut cfg3 = cfg2.clone();
+    cfg3.train.episodes = 200;
+    cfg3.agent.critics = Some(3);
+    let err =
+        train::run(&cfg3, &point, dir.path(), Start::Resume, &mut Silent).expect_err("changed");
+    assert!(err.to_string().contains("[agent]"), "{err}");
+}
