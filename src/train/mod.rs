@@ -337,13 +337,6 @@ impl<'a, E: Env> Trainer<'a, E> {
                 Some(ck)
             }
         };
-        std::fs::create_dir_all(run_dir).map_err(|e| Error::io("create folder", run_dir, e))?;
-        write_atomic(&run_dir.join(files::CONFIG), cfg.to_toml()?.as_bytes())?;
-        let done = run_dir.join(files::DONE);
-        if done.exists() {
-            std::fs::remove_file(&done).map_err(|e| Error::io("remove", &done, e))?;
-        }
-
         let resumed_at = ck.as_ref().map(|c| c.meta.counters);
         let envs = (0..cfg.env.worlds as u64)
             .map(|i| {
@@ -373,6 +366,13 @@ impl<'a, E: Env> Trainer<'a, E> {
                 (sac, ck.normalizer()?, ck.meta.counters)
             }
         };
+        // Everything is checked; only now touch the folder.
+        std::fs::create_dir_all(run_dir).map_err(|e| Error::io("create folder", run_dir, e))?;
+        write_atomic(&run_dir.join(files::CONFIG), cfg.to_toml()?.as_bytes())?;
+        let done = run_dir.join(files::DONE);
+        if done.exists() {
+            std::fs::remove_file(&done).map_err(|e| Error::io("remove", &done, e))?;
+        }
         let metrics_path = run_dir.join(files::METRICS);
         let metrics = match &ck {
             None => MetricsLog::create(&metrics_path)?,
