@@ -1,0 +1,916 @@
+//! The off-screen wgpu renderer: no window, no surface. A shadow pass from the key
+//! light, a 4x multisampled scene pass with the caption on top, a resolve, and a copy
+//! into a mappable buffer (rows padded to 256 bytes) read back as an RGBA image.
+
+use super::camera::{orthographic, Camera};
+use super::font::{layout_line, BitmapFont, Span, TextVertex};
+use super::mesh::{FrameRanges, SceneMeshes, SceneVertex, GROUND_CENTRE, GROUND_HALF};
+use crate::error::{Error, Result};
+use crate::trajectory::{BodyVisual, Frame, Trajectory};
+use nalgebra::{Matrix4, Point3, Vector3};
+
+/// Image quality against speed. Multisampling triples the frame time on a software
+/// rasteriser while a GPU does it almost for free, hence [`Quality::Auto`].
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Quality {
+    /// `High` on a GPU, `Fast` on a CPU (software) adapter. The default.
+    #[default]
+    Auto,
+    /// One sample per pixel, 1024-texel shadow map, 4 shadow taps.
+    Fast,
+    /// 4x multisampling, 2048-texel shadow map, 16 shadow taps.
+    High,
+}
+
+/// What a quality level means in numbers.
+#[derive(Clone, Copy, Debug, PartialEq)]
+struct Profile {
+    /// Samples per pixel of the scene pass (1 or 4).
+    samples: u32,
+    /// Shadow map size, texels (square).
+    shadow_size: u32,
+    /// Shadow taps per side (taps = side^2) and their spacing, texels.
+    taps: u32,
+    spacing: f32,
+}
+
+impl Quality {
+    fn profile(self, device_type: wgpu::DeviceType) -> Profile {
+        let high = match self {
+            Quality::Auto => device_type != wgpu::DeviceType::Cpu,
+            Quality::Fast => false,
+            Quality::High => true,
+        };
+        if high {
+            Profile {
+                samples: 4,
+                shadow_size: 2048,
+                taps: 4,
+                spacing: 1.5,
+            }
+        } else {
+            Profile {
+                samples: 1,
+                shadow_size: 1024,
+                taps: 2,
+                spacing: 1.0,
+            }
+        }
+    }
+}
+/// The shadow map covers a square of this half size (m) around the work cell centre.
+const SHADOW_HALF: f32 = 3.6;
+/// Centre of the region that casts and receives shadows, m.
+const SHADOW_CENTRE: [f32; 3] = [GROUND_CENTRE[0], GROUND_CENTRE[1], 1.0];
+/// Unit-less direction towards the key light (normalised at use): high, from the
+/// camera's left, so shadows fall behind and to the right of the arm.
+const LIGHT_DIR: [f32; 3] = [0.15, -0.55, 1.0];
+/// Background colour, linear RGB.
+const SKY: [f32; 3] = [0.60, 0.66, 0.74];
+const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
+const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;
+
+/// Uniforms shared by the scene shaders; layout mirrors `Globals` in scene.wgsl.
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct Globals {
+    view_proj: [f32; 16],
+    light_view_proj: [f32; 16],
+    eye: [f32; 4],
+    light_dir: [f32; 4],
+    shadow: [f32; 4],
+    ground: [f32; 4],
+    sky: [f32; 4],
+    quality: [f32; 4],
+}
+
+/// The graphics adapter a renderer runs on, as wgpu reports it.
+#[derive(Clone, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+pub struct AdapterSummary {
+    pub name: String,
+    /// "vulkan", "gl", "metal", "dx12", ...
+    pub backend: String,
+    /// "cpu", "discrete_gpu", "integrated_gpu", ...
+    pub device_type: String,
+    pub driver: String,
+    pub driver_info: String,
+}
+
+impl std::fmt::Display for AdapterSummary {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} ({}, {}; driver {} {})",
+            self.name, self.backend, self.device_type, self.driver, self.driver_info
+        )
+    }
+}
+
+/// A vertex buffer that grows to fit.
+struct GrowBuffer {
+    buf: wgpu::Buffer,
+    cap: u64,
+    label: &'static str,
+}
+
+impl GrowBuffer {
+    fn new(device: &wgpu::Device, label: &'static str, cap: u64) -> Self {
+        let buf = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some(label),
+            size: cap,
+            usage: wgpu::BufferUsages::VERTEX | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        GrowBuffer { buf, cap, label }
+    }
+
+    fn write(&mut self, device: &wgpu::Device, queue: &wgpu::Queue, bytes: &[u8]) {
+        let need = bytes.len() as u64;
+        if need > self.cap {
+            *self = GrowBuffer::new(device, self.label, need.next_power_of_two());
+        }
+        if need > 0 {
+            queue.write_buffer(&self.buf, 0, bytes);
+        }
+    }
+}
+
+/// A headless renderer at a fixed image size.
+pub struct Renderer {
+    device: wgpu::Device,
+    queue: wgpu::Queue,
+    adapter: AdapterSummary,
+    width: u32,
+    height: u32,
+    padded_row: u32,
+    scene_pipeline: wgpu::RenderPipeline,
+    xray_pipeline: wgpu::RenderPipeline,
+    shadow_pipeline: wgpu::RenderPipeline,
+    text_pipeline: wgpu::RenderPipeline,
+    globals: wgpu::Buffer,
+    scene_bind: wgpu::BindGroup,
+    shadow_bind: wgpu::BindGroup,
+    text_bind: wgpu::BindGroup,
+    profile: Profile,
+    msaa_view: Option<wgpu::TextureView>,
+    depth_view: wgpu::TextureView,
+    shadow_view: wgpu::TextureView,
+    resolve: wgpu::Texture,
+    resolve_view: wgpu::TextureView,
+    readback: wgpu::Buffer,
+    vertices: GrowBuffer,
+    text_vertices: GrowBuffer,
+    font: BitmapFont,
+    /// Meshes of the last trajectory drawn, kept while its bodies stay the same.
+    cache: Option<(Vec<BodyVisual>, SceneMeshes)>,
+    scratch: Vec<SceneVertex>,
+}
+
+impl Renderer {
+    /// Open a graphics adapter and build everything for `width` x `height` images.
+    ///
+    /// Picks a GPU when there is one, otherwise Mesa's software rasterisers (lavapipe
+    /// Vulkan or llvmpipe GL). `WGPU_BACKEND=vulkan|gl` restricts the choice.
+    pub fn new(width: u32, height: u32) -> Result<Renderer> {
+        Self::with_quality(width, height, Quality::Auto)
+    }
+
+    /// Like [`Renderer::new`] with a chosen [`Quality`] (golden-image tests use
+    /// `Fast` so that every adapter draws the same way).
+    pub fn with_quality(width: u32, height: u32, quality: Quality) -> Result<Renderer> {
+        if width == 0 || height == 0 {
+            return Err(Error::InvalidArgument {
+                name: "size",
+                reason: format!("{width}x{height}: width and height must be at least 1"),
+            });
+        }
+        pollster::block_on(Self::new_async(width, height, quality))
+    }
+
+    async fn new_async(width: u32, height: u32, quality: Quality) -> Result<Renderer> {
+        let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
+        desc.backends = wgpu::Backends::VULKAN | wgpu::Backends::GL | wgpu::Backends::METAL;
+        let instance = wgpu::Instance::new(desc.with_env());
+        let adapter = instance
+            .request_adapter(&wgpu::RequestAdapterOptions {
+                power_preference: wgpu::PowerPreference::HighPerformance,
+                force_fallback_adapter: false,
+                compatible_surface: None,
+                apply_limit_buckets: false,
+            })
+            .await
+            .map_err(|e| {
+                Error::Render(format!(
+                    "no graphics adapter ({e}); without a GPU install Mesa \
+                     (Debian: mesa-vulkan-drivers libvulkan1, or libegl1 libgl1-mesa-dri)"
+                ))
+            })?;
+        let info = adapter.get_info();
+        let summary = AdapterSummary {
+            name: info.name.clone(),
+            backend: info.backend.to_string(),
+            device_type: format!("{:?}", info.device_type),
+            driver: info.driver.clone(),
+            driver_info: info.driver_info.clone(),
+        };
+        let limits = adapter.limits();
+        let max = limits.max_texture_dimension_2d;
+        if width > max || height > max {
+            return Err(Error::InvalidArgument {
+                name: "size",
+                reason: format!("{width}x{height} exceeds this adapter's limit of {max} pixels"),
+            });
+        }
+        let (device, queue) = adapter
+            .request_device(&wgpu::DeviceDescriptor {
+                label: Some("brickgrasp renderer"),
+                required_limits: limits,
+                ..Default::default()
+            })
+            .await
+            .map_err(|e| Error::Render(format!("cannot open device on {summary}: {e}")))?;
+        let scope = device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let profile = quality.profile(info.device_type);
+        let renderer = Self::build(device, queue, summary, profile, width, height)?;
+        if let Some(e) = scope.pop().await {
+            return Err(Error::Render(format!(
+                "setting up on {}: {e}",
+                renderer.adapter
+            )));
+        }
+        Ok(renderer)
+    }
+
+    fn build(
+        device: wgpu::Device,
+        queue: wgpu::Queue,
+        adapter: AdapterSummary,
+        profile: Profile,
+        width: u32,
+        height: u32,
+    ) -> Result<Renderer> {
+        let font = BitmapFont::builtin()?;
+        let scene_src = include_str!("../../shaders/scene.wgsl");
+        let text_src = include_str!("../../shaders/text.wgsl");
+        let scene_mod = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("scene.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(scene_src.into()),
+        });
+        let text_mod = device.create_shader_module(wgpu::ShaderModuleDescriptor {
+            label: Some("text.wgsl"),
+            source: wgpu::ShaderSource::Wgsl(text_src.into()),
+        });
+
+        let globals = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("globals"),
+            size: std::mem::size_of::<Globals>() as u64,
+            usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let uniform_entry = wgpu::BindGroupLayoutEntry {
+            binding: 0,
+            visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
+            ty: wgpu::BindingType::Buffer {
+                ty: wgpu::BufferBindingType::Uniform,
+                has_dynamic_offset: false,
+                min_binding_size: None,
+            },
+            count: None,
+        };
+        let shadow_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("shadow layout"),
+            entries: &[uniform_entry],
+        });
+        let scene_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("scene layout"),
+            entries: &[
+                uniform_entry,
+                wgpu::BindGroupLayoutEntry {
+                    binding: 1,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Texture {
+                        sample_type: wgpu::TextureSampleType::Depth,
+                        view_dimension: wgpu::TextureViewDimension::D2,
+                        multisampled: false,
+                    },
+                    count: None,
+                },
+                wgpu::BindGroupLayoutEntry {
+                    binding: 2,
+                    visibility: wgpu::ShaderStages::FRAGMENT,
+                    ty: wgpu::BindingType::Sampler(wgpu::SamplerBindingType::Comparison),
+                    count: None,
+                },
+            ],
+        });
+        let text_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+            label: Some("text layout"),
+            entries: &[wgpu::BindGroupLayoutEntry {
+                binding: 0,
+                visibility: wgpu::ShaderStages::FRAGMENT,
+                ty: wgpu::BindingType::Texture {
+                    sample_type: wgpu::TextureSampleType::Float { filterable: false },
+                    view_dimension: wgpu::TextureViewDimension::D2,
+                    multisampled: false,
+                },
+                count: None,
+            }],
+        });
+
+        // Render targets.
+        let size = wgpu::Extent3d {
+            width,
+            height,
+            depth_or_array_layers: 1,
+        };
+        let target = |label: &'static str, format, samples, usage| {
+            device.create_texture(&wgpu::TextureDescriptor {
+                label: Some(label),
+                size,
+                mip_level_count: 1,
+                sample_count: samples,
+                dimension: wgpu::TextureDimension::D2,
+                format,
+                usage,
+                view_formats: &[],
+            })
+        };
+        // Single-sampled: draw straight into the texture that is read back.
+        let msaa = (profile.samples > 1).then(|| {
+            target(
+                "msaa colour",
+                COLOR_FORMAT,
+                profile.samples,
+                wgpu::TextureUsages::RENDER_ATTACHMENT,
+            )
+        });
+        let depth = target(
+            "depth",
+            DEPTH_FORMAT,
+            profile.samples,
+            wgpu::TextureUsages::RENDER_ATTACHMENT,
+        );
+        let resolve = target(
+            "resolved colour",
+            COLOR_FORMAT,
+            1,
+            wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
+        );
+        let shadow = device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("shadow map"),
+            size: wgpu::Extent3d {
+                width: profile.shadow_size,
+                height: profile.shadow_size,
+                depth_or_array_layers: 1,
+            },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: DEPTH_FORMAT,
+            usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING,
+            view_formats: &[],
+        });
+        let view = |t: &wgpu::Texture| t.create_view(&wgpu::TextureViewDescriptor::default());
+        let msaa_view = msaa.as_ref().map(view);
+        let (depth_view, resolve_view, shadow_view) = (view(&depth), view(&resolve), view(&shadow));
+
+        let shadow_sampler = device.create_sampler(&wgpu::SamplerDescriptor {
+            label: Some("shadow sampler"),
+            address_mode_u: wgpu::AddressMode::ClampToEdge,
+            address_mode_v: wgpu::AddressMode::ClampToEdge,
+            address_mode_w: wgpu::AddressMode::ClampToEdge,
+            mag_filter: wgpu::FilterMode::Linear,
+            min_filter: wgpu::FilterMode::Linear,
+            compare: Some(wgpu::CompareFunction::LessEqual),
+            ..Default::default()
+        });
+
+        // Font atlas.
+        let font_tex = device.create_texture(&wgpu::TextureDescriptor {
+            label: Some("font atlas"),
+            size: wgpu::Extent3d {
+                width: font.atlas_w,
+                height: font.atlas_h,
+                depth_or_array_layers: 1,
+            },
+            mip_level_count: 1,
+            sample_count: 1,
+            dimension: wgpu::TextureDimension::D2,
+            format: wgpu::TextureFormat::R8Unorm,
+            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+            view_formats: &[],
+        });
+        queue.write_texture(
+            wgpu::TexelCopyTextureInfo {
+                texture: &font_tex,
+                mip_level: 0,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
+            },
+            &font.atlas,
+            wgpu::TexelCopyBufferLayout {
+                offset: 0,
+                bytes_per_row: Some(font.atlas_w),
+                rows_per_image: Some(font.atlas_h),
+            },
+            wgpu::Extent3d {
+                width: font.atlas_w,
+                height: font.atlas_h,
+                depth_or_array_layers: 1,
+            },
+        );
+        let font_view = view(&font_tex);
+
+        let scene_bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("scene bind"),
+            layout: &scene_layout,
+            entries: &[
+                wgpu::BindGroupEntry {
+                    binding: 0,
+                    resource: globals.as_entire_binding(),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 1,
+                    resource: wgpu::BindingResource::TextureView(&shadow_view),
+                },
+                wgpu::BindGroupEntry {
+                    binding: 2,
+                    resource: wgpu::BindingResource::Sampler(&shadow_sampler),
+                },
+            ],
+        });
+        let shadow_bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("shadow bind"),
+            layout: &shadow_layout,
+            entries: &[wgpu::BindGroupEntry {
+                binding: 0,
+                resource: globals.as_entire_binding(),
+            }],
+        });
+        let text_bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
+            label: Some("text bind"),
+            layout: &text_layout,
+            entries: &[wgpu::BindGroupEntry {
+                binding: 0,
+                resource: wgpu::BindingResource::TextureView(&font_view),
+            }],
+        });
+
+        // Pipelines.
+        let scene_attrs =
+            wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Float32x3, 3 => Uint32];
+        let scene_vb = [Some(wgpu::VertexBufferLayout {
+            array_stride: std::mem::size_of::<SceneVertex>() as u64,
+            step_mode: wgpu::VertexStepMode::Vertex,
+            attributes: &scene_attrs,
+        })];
+        let text_attrs = wgpu::vertex_attr_array![0 => Float32x2, 1 => Float32x2, 2 => Float32x4];
+        let text_vb = [Some(wgpu::VertexBufferLayout {
+            array_stride: std::mem::size_of::<TextVertex>() as u64,
+            step_mode: wgpu::VertexStepMode::Vertex,
+            attributes: &text_attrs,
+        })];
+        let layout = |l: &wgpu::BindGroupLayout| {
+            device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+                label: None,
+                bind_group_layouts: &[Some(l)],
+                immediate_size: 0,
+            })
+        };
+        let scene_pl = layout(&scene_layout);
+        let shadow_pl = layout(&shadow_layout);
+        let text_pl = layout(&text_layout);
+        let depth_state = |compare, write, bias| wgpu::DepthStencilState {
+            format: DEPTH_FORMAT,
+            depth_write_enabled: Some(write),
+            depth_compare: Some(compare),
+            stencil: wgpu::StencilState::default(),
+            bias,
+        };
+        let msaa_state = wgpu::MultisampleState {
+            count: profile.samples,
+            mask: !0,
+            alpha_to_coverage_enabled: false,
+        };
+        let primitive = |cull| wgpu::PrimitiveState {
+            topology: wgpu::PrimitiveTopology::TriangleList,
+            front_face: wgpu::FrontFace::Ccw,
+            cull_mode: cull,
+            ..Default::default()
+        };
+        let opaque = [Some(wgpu::ColorTargetState {
+            format: COLOR_FORMAT,
+            blend: None,
+            write_mask: wgpu::ColorWrites::ALL,
+        })];
+        let blended = [Some(wgpu::ColorTargetState {
+            format: COLOR_FORMAT,
+            blend: Some(wgpu::BlendState::ALPHA_BLENDING),
+            write_mask: wgpu::ColorWrites::ALL,
+        })];
+        let scene_pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("scene"),
+            layout: Some(&scene_pl),
+            vertex: wgpu::VertexState {
+                module: &scene_mod,
+                entry_point: Some("vs_main"),
+                compilation_options: Default::default(),
+                buffers: &scene_vb,
+            },
+            // No culling: the ground is seen from above only, and primitives from a
+            // hand-written trajectory may be seen from inside.
+            primitive: primitive(None),
+            depth_stencil: Some(depth_state(
+                wgpu::CompareFunction::Less,
+                true,
+                wgpu::DepthBiasState::default(),
+            )),
+            multisample: msaa_state,
+            fragment: Some(wgpu::FragmentState {
+                module: &scene_mod,
+                entry_point: Some("fs_main"),
+                compilation_options: Default::default(),
+                targets: &opaque,
+            }),
+            multiview_mask: None,
+            cache: None,
+        });
+        let xray_pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("triads x-ray"),
+            layout: Some(&scene_pl),
+            vertex: wgpu::VertexState {
+                module: &scene_mod,
+                entry_point: Some("vs_main"),
+                compilation_options: Default::default(),
+                buffers: &scene_vb,
+            },
+            primitive: primitive(Some(wgpu::Face::Back)),
+            depth_stencil: Some(depth_state(
+                wgpu::CompareFunction::Greater,
+                false,
+                wgpu::DepthBiasState::default(),
+            )),
+            multisample: msaa_state,
+            fragment: Some(wgpu::FragmentState {
+                module: &scene_mod,
+                entry_point: Some("fs_xray"),
+                compilation_options: Default::default(),
+                targets: &blended,
+            }),
+            multiview_mask: None,
+            cache: None,
+        });
+        let shadow_pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("shadow"),
+            layout: Some(&shadow_pl),
+            vertex: wgpu::VertexState {
+                module: &scene_mod,
+                entry_point: Some("vs_shadow"),
+                compilation_options: Default::default(),
+                buffers: &scene_vb,
+            },
+            primitive: primitive(None),
+            depth_stencil: Some(depth_state(
+                wgpu::CompareFunction::Less,
+                true,
+                wgpu::DepthBiasState {
+                    constant: 2,
+                    slope_scale: 2.0,
+                    clamp: 0.0,
+                },
+            )),
+            multisample: wgpu::MultisampleState::default(),
+            fragment: None,
+            multiview_mask: None,
+            cache: None,
+        });
+        let text_pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+            label: Some("text"),
+            layout: Some(&text_pl),
+            vertex: wgpu::VertexState {
+                module: &text_mod,
+                entry_point: Some("vs_text"),
+                compilation_options: Default::default(),
+                buffers: &text_vb,
+            },
+            primitive: primitive(None),
+            depth_stencil: Some(depth_state(
+                wgpu::CompareFunction::Always,
+                false,
+                wgpu::DepthBiasState::default(),
+            )),
+            multisample: msaa_state,
+            fragment: Some(wgpu::FragmentState {
+                module: &text_mod,
+                entry_point: Some("fs_text"),
+                compilation_options: Default::default(),
+                targets: &blended,
+            }),
+            multiview_mask: None,
+            cache: None,
+        });
+
+        let padded_row = (width * 4).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT)
+            * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
+        let readback = device.create_buffer(&wgpu::BufferDescriptor {
+            label: Some("read-back"),
+            size: u64::from(padded_row) * u64::from(height),
+            usage: wgpu::BufferUsages::MAP_READ | wgpu::BufferUsages::COPY_DST,
+            mapped_at_creation: false,
+        });
+        let vertices = GrowBuffer::new(&device, "scene vertices", 1 << 20);
+        let text_vertices = GrowBuffer::new(&device, "text vertices", 1 << 14);
+        Ok(Renderer {
+            device,
+            queue,
+            adapter,
+            width,
+            height,
+            padded_row,
+            profile,
+            scene_pipeline,
+            xray_pipeline,
+            shadow_pipeline,
+            text_pipeline,
+            globals,
+            scene_bind,
+            shadow_bind,
+            text_bind,
+            msaa_view,
+            depth_view,
+            shadow_view,
+            resolve,
+            resolve_view,
+            readback,
+            vertices,
+            text_vertices,
+            font,
+            cache: None,
+            scratch: Vec::new(),
+        })
+    }
+
+    /// The adapter in use: name, backend, device type, driver, driver info.
+    pub fn adapter(&self) -> &AdapterSummary {
+        &self.adapter
+    }
+
+    /// The adapter in use as one line.
+    pub fn adapter_summary(&self) -> String {
+        self.adapter.to_string()
+    }
+
+    /// Image width and height, pixels.
+    pub fn size(&self) -> (u32, u32) {
+        (self.width, self.height)
+    }
+
+    /// Draw frame `frame_index` of `traj` seen by `camera`.
+    pub fn render_frame(
+        &mut self,
+        traj: &Trajectory,
+        frame_index: usize,
+        camera: &Camera,
+    ) -> Result<image::RgbaImage> {
+        let frame = traj
+            .frames
+            .get(frame_index)
+            .ok_or_else(|| Error::InvalidArgument {
+                name: "frame",
+                reason: format!(
+                    "frame {frame_index} does not exist (the trajectory has {} frames)",
+                    traj.frames.len()
+                ),
+            })?;
+        self.render(&traj.bodies, frame, camera)
+    }
+
+    /// Draw one frame whose body poses follow `bodies`.
+    pub fn render(
+        &mut self,
+        bodies: &[BodyVisual],
+        frame: &Frame,
+        camera: &Camera,
+    ) -> Result<image::RgbaImage> {
+        camera.validate()?;
+        let fresh = !matches!(&self.cache, Some((b, _)) if b.as_slice() == bodies);
+        if fresh {
+            self.cache = Some((bodies.to_vec(), SceneMeshes::new(bodies)?));
+        }
+        let mut verts = std::mem::take(&mut self.scratch);
+        let ranges = match &self.cache {
+            Some((_, meshes)) => meshes.build_frame(frame, &mut verts),
+            None => Err(Error::Render("scene meshes missing".into())),
+        };
+        let result = ranges.and_then(|r| self.draw(&verts, &r, frame, camera));
+        self.scratch = verts;
+        result
+    }
+
+    fn draw(
+        &mut self,
+        verts: &[SceneVertex],
+        ranges: &FrameRanges,
+        frame: &Frame,
+        camera: &Camera,
+    ) -> Result<image::RgbaImage> {
+        let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
+        let globals = self.globals_for(camera);
+        self.queue
+            .write_buffer(&self.globals, 0, bytemuck::bytes_of(&globals));
+        self.vertices
+            .write(&self.device, &self.queue, bytemuck::cast_slice(verts));
+
+        let caption = frame.caption();
+        let (main, tail) = match caption.find("SUCCESS") {
+            Some(i) => caption.split_at(i),
+            None => (caption.as_str(), ""),
+        };
+        let mut spans = vec![
+            Span {
+                text: main,
+                color: [1.0, 1.0, 1.0, 1.0],
+            },
+            Span {
+                text: tail,
+                color: [0.2, 1.0, 0.25, 1.0],
+            },
+        ];
+        if frame.collision {
+            spans.push(Span {
+                text: "  CONTACT",
+                color: [1.0, 0.25, 0.2, 1.0],
+            });
+        }
+        let text = layout_line(&self.font, &spans, self.width, self.height);
+        self.text_vertices
+            .write(&self.device, &self.queue, bytemuck::cast_slice(&text));
+
+        let mut enc = self
+            .device
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
+                label: Some("frame"),
+            });
+        {
+            let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("shadow pass"),
+                color_attachments: &[],
+                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                    view: &self.shadow_view,
+                    depth_ops: Some(wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(1.0),
+                        store: wgpu::StoreOp::Store,
+                    }),
+                    stencil_ops: None,
+                }),
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_pipeline(&self.shadow_pipeline);
+            pass.set_bind_group(0, &self.shadow_bind, &[]);
+            pass.set_vertex_buffer(0, self.vertices.buf.slice(..));
+            // The ground and the triads cast no shadow.
+            pass.draw(ranges.bodies.clone(), 0..1);
+        }
+        {
+            let [r, g, b] = SKY.map(f64::from);
+            let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+                label: Some("scene pass"),
+                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+                    view: self.msaa_view.as_ref().unwrap_or(&self.resolve_view),
+                    depth_slice: None,
+                    resolve_target: self.msaa_view.as_ref().map(|_| &self.resolve_view),
+                    ops: wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(wgpu::Color { r, g, b, a: 1.0 }),
+                        // Multisampled: only the resolve is kept.
+                        store: if self.msaa_view.is_some() {
+                            wgpu::StoreOp::Discard
+                        } else {
+                            wgpu::StoreOp::Store
+                        },
+                    },
+                })],
+                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
+                    view: &self.depth_view,
+                    depth_ops: Some(wgpu::Operations {
+                        load: wgpu::LoadOp::Clear(1.0),
+                        store: wgpu::StoreOp::Discard,
+                    }),
+                    stencil_ops: None,
+                }),
+                timestamp_writes: None,
+                occlusion_query_set: None,
+                multiview_mask: None,
+            });
+            pass.set_vertex_buffer(0, self.vertices.buf.slice(..));
+            pass.set_pipeline(&self.scene_pipeline);
+            pass.set_bind_group(0, &self.scene_bind, &[]);
+            pass.draw(ranges.ground.start..ranges.triads.end, 0..1);
+            pass.set_pipeline(&self.xray_pipeline);
+            pass.draw(ranges.triads.clone(), 0..1);
+            if !text.is_empty() {
+                pass.set_pipeline(&self.text_pipeline);
+                pass.set_bind_group(0, &self.text_bind, &[]);
+                pass.set_vertex_buffer(0, self.text_vertices.buf.slice(..));
+                pass.draw(0..text.len() as u32, 0..1);
+            }
+        }
+        enc.copy_texture_to_buffer(
+            wgpu::TexelCopyTextureInfo {
+                texture: &self.resolve,
+                mip_level: 0,
+                origin: wgpu::Origin3d::ZERO,
+                aspect: wgpu::TextureAspect::All,
+            },
+            wgpu::TexelCopyBufferInfo {
+                buffer: &self.readback,
+                layout: wgpu::TexelCopyBufferLayout {
+                    offset: 0,
+                    bytes_per_row: Some(self.padded_row),
+                    rows_per_image: Some(self.height),
+                },
+            },
+            wgpu::Extent3d {
+                width: self.width,
+                height: self.height,
+                depth_or_array_layers: 1,
+            },
+        );
+        self.queue.submit([enc.finish()]);
+        if let Some(e) = pollster::block_on(scope.pop()) {
+            return Err(Error::Render(format!("drawing on {}: {e}", self.adapter)));
+        }
+        self.read_back()
+    }
+
+    fn read_back(&self) -> Result<image::RgbaImage> {
+        let slice = self.readback.slice(..);
+        let (tx, rx) = std::sync::mpsc::channel();
+        slice.map_async(wgpu::MapMode::Read, move |r| {
+            // The receiver outlives the poll below; a send failure cannot happen.
+            let _ = tx.send(r);
+        });
+        self.device
+            .poll(wgpu::PollType::wait_indefinitely())
+            .map_err(|e| Error::Render(format!("waiting for the frame: {e}")))?;
+        rx.recv()
+            .map_err(|_| Error::Render("read-back callback never ran".into()))?
+            .map_err(|e| Error::Render(format!("mapping the read-back buffer: {e}")))?;
+        let row = (self.width * 4) as usize;
+        let mut pixels = Vec::with_capacity(row * self.height as usize);
+        {
+            let data = slice
+                .get_mapped_range()
+                .map_err(|e| Error::Render(format!("reading the mapped frame: {e}")))?;
+            for y in 0..self.height as usize {
+                let start = y * self.padded_row as usize;
+                pixels.extend_from_slice(&data[start..start + row]);
+            }
+        }
+        self.readback.unmap();
+        image::RgbaImage::from_raw(self.width, self.height, pixels)
+            .ok_or_else(|| Error::Render("read-back size mismatch".into()))
+    }
+
+    fn globals_for(&self, camera: &Camera) -> Globals {
+        let p = self.profile;
+        let aspect = self.width as f32 / self.height as f32;
+        let vp = camera.view_proj(aspect);
+        let l = Vector3::from(LIGHT_DIR).normalize();
+        let centre = Point3::from(SHADOW_CENTRE);
+        let dist = 10.0;
+        let light_view = Matrix4::look_at_rh(&(centre + l * dist), &centre, &Vector3::x());
+        let h = SHADOW_HALF;
+        let light_proj = orthographic(-h, h, -h, h, dist - 5.0, dist + 5.0);
+        let lvp = light_proj * light_view;
+        let mat = |m: Matrix4<f32>| {
+            let mut a = [0.0f32; 16];
+            a.copy_from_slice(m.as_slice());
+            a
+        };
+        Globals {
+            view_proj: mat(vp),
+            light_view_proj: mat(lvp),
+            eye: [camera.eye[0], camera.eye[1], camera.eye[2], 1.0],
+            light_dir: [l.x, l.y, l.z, 0.0],
+            // Depth bias 0.4 mm (of the 10 m range); normal offset 1.2 texels, so that
+            // lit faces do not shadow themselves.
+            shadow: [
+                1.0 / p.shadow_size as f32,
+                0.00004,
+                1.2 * 2.0 * SHADOW_HALF / p.shadow_size as f32,
+                p.spacing,
+            ],
+            quality: [p.taps as f32, 0.0, 0.0, 0.0],
+            ground: [
+                GROUND_CENTRE[0],
+                GROUND_CENTRE[1],
+                GROUND_HALF * 0.45,
+                GROUND_HALF * 0.95,
+            ],
+            sky: [SKY[0], SKY[1], SKY[2], 1.0],
+        }
+    }
+}

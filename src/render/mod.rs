@@ -1,0 +1,367 @@
+//! Headless rendering of a recorded [`Trajectory`]: PNG stills and H.264 MP4 clips.
+//!
+//! The renderer sees only the trajectory (body geometry, one pose per body per frame,
+//! target and TCP poses, the caption data), never a physics world. It draws off-screen
+//! with wgpu: on a GPU when there is one, otherwise through Mesa's software rasterisers
+//! (lavapipe Vulkan or llvmpipe GL). Each image shows
+//! - the ground with a 0.25 m / 1 m grid and the world x (red) and y (green) axes,
+//! - the bodies, lit by a key light with soft (filtered shadow-map) shadows and ambient,
+//! - the target (long triad with a yellow ball) and the TCP (short triad) as axis triads,
+//!   RGB = xyz, drawn faintly where a body hides them,
+//! - [`Frame::caption`] in the top-left corner, with `CONTACT` in red on collision.
+//!
+//! ```no_run
+//! # fn main() -> brickgrasp::Result<()> {
+//! # let traj: brickgrasp::trajectory::Trajectory = unimplemented!();
+//! use brickgrasp::render::{render_to_file, RenderOptions};
+//! let report = render_to_file(&traj, &RenderOptions::default(), "clip.mp4".as_ref(), None, &mut |_, _| {})?;
+//! println!("{} frames on {}", report.frames, report.adapter);
+//! # Ok(()) }
+//! ```
+
+mod bench;
+mod camera;
+mod encode;
+mod font;
+mod gpu;
+mod mesh;
+pub mod scenes;
+
+pub use bench::{bench, RenderBench};
+pub use camera::Camera;
+pub use encode::{write_png, EncodeSummary, Mp4Encoder};
+pub use gpu::{AdapterSummary, Quality, Renderer};
+
+use crate::error::{Error, Result};
+use crate::trajectory::Trajectory;
+use std::path::{Path, PathBuf};
+
+/// How to render a trajectory.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RenderOptions {
+    /// Image width, pixels (even for MP4). Default 640.
+    pub width: u32,
+    /// Image height, pixels (even for MP4). Default 480.
+    pub height: u32,
+    /// Clip frame rate, frames per second. `None` (default) = the trajectory's own rate,
+    /// one video frame per recorded frame (20 fps at the study's 0.05 s control period);
+    /// another rate resamples in time (nearest recorded frame), so the clip plays in
+    /// real time either way.
+    pub fps: Option<f64>,
+    /// Viewpoint. Default [`Camera::default`].
+    pub camera: Camera,
+}
+
+impl Default for RenderOptions {
+    fn default() -> Self {
+        RenderOptions {
+            width: 640,
+            height: 480,
+            fps: None,
+            camera: Camera::default(),
+        }
+    }
+}
+
+/// The kind of file [`render_to_file`] writes, from the output's extension.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum OutputKind {
+    /// `.png`: one still.
+    Png,
+    /// `.mp4`: H.264 clip.
+    Mp4,
+}
+
+impl OutputKind {
+    /// From the path's extension (case-insensitive); other extensions are an error.
+    pub fn from_path(path: &Path) -> Result<OutputKind> {
+        let ext = path
+            .extension()
+            .map(|e| e.to_string_lossy().to_ascii_lowercase())
+            .unwrap_or_default();
+        match ext.as_str() {
+            "png" => Ok(OutputKind::Png),
+            "mp4" => Ok(OutputKind::Mp4),
+            _ => Err(Error::InvalidArgument {
+                name: "out",
+                reason: format!(
+                    "{}: the output must end in .png (still) or .mp4 (clip)",
+                    path.display()
+                ),
+            }),
+        }
+    }
+}
+
+/// What [`render_to_file`] wrote.
+#[derive(Clone, Debug, PartialEq, serde::Serialize)]
+pub struct RenderReport {
+    pub path: PathBuf,
+    pub kind: OutputKind,
+    /// Images written (1 for a still).
+    pub frames: usize,
+    pub width: u32,
+    pub height: u32,
+    /// Frame rate of a clip; 0 for a still.
+    pub fps: f64,
+    /// Clip length, seconds; 0 for a still.
+    pub duration_s: f64,
+    /// File size, bytes.
+    pub bytes: u64,
+    /// Wall time spent rendering (including read-back) and encoding, seconds.
+    pub render_s: f64,
+    pub encode_s: f64,
+    pub adapter: AdapterSummary,
+}
+
+/// Check a trajectory can be drawn: frames present, a positive frame period.
+pub fn check_trajectory(traj: &Trajectory) -> Result<()> {
+    if traj.frames.is_empty() {
+        return Err(Error::InvalidArgument {
+            name: "trajectory",
+            reason: "it has no frames".into(),
+        });
+    }
+    if !(traj.frame_dt.is_finite() && traj.frame_dt > 0.0) {
+        return Err(Error::InvalidArgument {
+            name: "trajectory",
+            reason: format!(
+                "frame_dt {} must be a positive number of seconds",
+                traj.frame_dt
+            ),
+        });
+    }
+    Ok(())
+}
+
+/// Clip frame rate for `opts` (the trajectory's own rate unless set) and the
+/// trajectory frame shown by each clip frame.
+pub fn clip_frames(traj: &Trajectory, fps: Option<f64>) -> Result<(f64, Vec<usize>)> {
+    check_trajectory(traj)?;
+    let n = traj.frames.len();
+    let dt = f64::from(traj.frame_dt);
+    let Some(fps) = fps else {
+        return Ok((1.0 / dt, (0..n).collect()));
+    };
+    if !(fps.is_finite() && fps > 0.0 && fps <= 240.0) {
+        return Err(Error::InvalidArgument {
+            name: "fps",
+            reason: format!("{fps} is not in (0, 240] frames per second"),
+        });
+    }
+    // Clip frame k shows time k / fps; the small slack keeps the last recorded frame
+    // when the duration is a whole number of clip frames.
+    let duration = (n - 1) as f64 * dt;
+    let count = (duration * fps + 1e-6).floor() as usize + 1;
+    let map = (0..count)
+        .map(|k| (((k as f64 / fps) / dt).round() as usize).min(n - 1))
+        .collect();
+    Ok((fps, map))
+}
+
+/// Create the output's folder and prove a file can be written there, before spending
+/// time on rendering.
+fn check_writable(out: &Path) -> Result<()> {
+    let dir = out
+        .parent()
+        .filter(|p| !p.as_os_str().is_empty())
+        .unwrap_or(Path::new("."));
+    std::fs::create_dir_all(dir).map_err(|e| Error::io("create folder", dir, e))?;
+    if out.is_dir() {
+        return Err(Error::InvalidArgument {
+            name: "out",
+            reason: format!("{} is a folder, not a file name", out.display()),
+        });
+    }
+    let probe = dir.join(format!(".brickgrasp-probe-{}", std::process::id()));
+    std::fs::write(&probe, b"").map_err(|e| Error::io("write into", dir, e))?;
+    let _ = std::fs::remove_file(&probe);
+    Ok(())
+}
+
+/// Render `traj` to `out`: a `.png` still (frame `frame`, or the last one) or an `.mp4`
+/// clip of every frame. `progress(done, total)` is called after each image.
+pub fn render_to_file(
+    traj: &Trajectory,
+    opts: &RenderOptions,
+    out: &Path,
+    frame: Option<usize>,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<RenderReport> {
+    let kind = OutputKind::from_path(out)?;
+    check_trajectory(traj)?;
+    opts.camera.validate()?;
+    let (fps, picks) = match kind {
+        OutputKind::Png => {
+            let n = traj.frames.len();
+            let f = frame.unwrap_or(n - 1);
+            if f >= n {
+                return Err(Error::InvalidArgument {
+                    name: "frame",
+                    reason: format!(
+                        "frame {f} does not exist (the trajectory has {n} frames, 0..{})",
+                        n - 1
+                    ),
+                });
+            }
+            (0.0, vec![f])
+        }
+        OutputKind::Mp4 => {
+            if frame.is_some() {
+                return Err(Error::InvalidArgument {
+                    name: "frame",
+                    reason: "a single frame can only be written as a .png still".into(),
+                });
+            }
+            if opts.width % 2 != 0 || opts.height % 2 != 0 {
+                return Err(Error::InvalidArgument {
+                    name: "size",
+                    reason: format!(
+                        "{}x{}: H.264 needs an even width and height",
+                        opts.width, opts.height
+                    ),
+                });
+            }
+            clip_frames(traj, opts.fps)?
+        }
+    };
+    check_writable(out)?;
+    let mut renderer = Renderer::new(opts.width, opts.height)?;
+    let total = picks.len();
+    let (mut render_s, mut encode_s) = (0.0, 0.0);
+    let summary = match kind {
+        OutputKind::Png => {
+            let t = std::time::Instant::now();
+            let img = renderer.render_frame(traj, picks[0], &opts.camera)?;
+            render_s += t.elapsed().as_secs_f64();
+            progress(1, 1);
+            let t = std::time::Instant::now();
+            write_png(out, &img)?;
+            encode_s += t.elapsed().as_secs_f64();
+            let bytes = std::fs::metadata(out).map(|m| m.len()).unwrap_or(0);
+            EncodeSummary {
+                path: out.to_path_buf(),
+                frames: 1,
+                bytes,
+                duration_s: 0.0,
+            }
+        }
+        OutputKind::Mp4 => {
+            let mut enc = Mp4Encoder::new(out, opts.width, opts.height, fps)?;
+            for (k, &i) in picks.iter().enumerate() {
+                let t = std::time::Instant::now();
+                let img = renderer.render_frame(traj, i, &opts.camera)?;
+                render_s += t.elapsed().as_secs_f64();
+                let t = std::time::Instant::now();
+                enc.push(&img)?;
+                encode_s += t.elapsed().as_secs_f64();
+                progress(k + 1, total);
+            }
+            let t = std::time::Instant::now();
+            let s = enc.finish()?;
+            encode_s += t.elapsed().as_secs_f64();
+            s
+        }
+    };
+    Ok(RenderReport {
+        path: summary.path,
+        kind,
+        frames: summary.frames,
+        width: opts.width,
+        height: opts.height,
+        fps,
+        duration_s: summary.duration_s,
+        bytes: summary.bytes,
+        render_s,
+        encode_s,
+        adapter: renderer.adapter().clone(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::trajectory::{Frame, Pose};
+
+    fn traj(n: usize, dt: f32) -> Trajectory {
+        Trajectory {
+            frame_dt: dt,
+            bodies: vec![],
+            frames: (0..n)
+                .map(|step| Frame {
+                    step,
+                    body_poses: vec![],
+                    target: Pose::IDENTITY,
+                    tcp: Pose::IDENTITY,
+                    distance_mm: 0.0,
+                    rotation_deg: 0.0,
+                    success: false,
+                    collision: false,
+                })
+                .collect(),
+        }
+    }
+
+    #[test]
+    fn clip_frames_follow_time() {
+        let t = traj(21, 0.05);
+        let (fps, map) = clip_frames(&t, None).expect("own rate");
+        assert!((fps - 20.0).abs() < 1e-4);
+        assert_eq!(map, (0..21).collect::<Vec<_>>());
+        // 1 s at 10 fps: 11 frames, every other recorded frame, ending on the last.
+        let (_, map) = clip_frames(&t, Some(10.0)).expect("10 fps");
+        assert_eq!(map, vec![0, 2, 4, 6, 8, 10, 12, 14, 16, 18, 20]);
+        let (_, map) = clip_frames(&t, Some(40.0)).expect("40 fps");
+        assert_eq!(map.len(), 41);
+        assert_eq!(*map.last().expect("last"), 20);
+        assert!(clip_frames(&t, Some(0.0)).is_err());
+        assert!(clip_frames(&traj(0, 0.05), None).is_err());
+        assert!(clip_frames(&traj(3, 0.0), None).is_err());
+    }
+
+    #[test]
+    fn output_kind_from_extension() {
+        assert_eq!(
+            OutputKind::from_path(Path::new("a/b.PNG")).expect("png"),
+            OutputKind::Png
+        );
+        assert_eq!(
+            OutputKind::from_path(Path::new("c.mp4")).expect("mp4"),
+            OutputKind::Mp4
+        );
+        let err = OutputKind::from_path(Path::new("c.gif"))
+            .expect_err("gif")
+            .to_string();
+        assert!(err.contains(".png") && err.contains("c.gif"), "{err}");
+        assert!(OutputKind::from_path(Path::new("noext")).is_err());
+    }
+
+    #[test]
+    fn bad_requests_fail_before_any_rendering() {
+        let t = traj(5, 0.05);
+        let opts = RenderOptions::default();
+        let dir = tempfile::tempdir().expect("tmp");
+        let mut never = |_: usize, _: usize| panic!("nothing should render");
+        let e = render_to_file(&t, &opts, &dir.path().join("x.png"), Some(5), &mut never)
+            .expect_err("frame 5 of 5")
+            .to_string();
+        assert!(e.contains("frame 5"), "{e}");
+        let odd = RenderOptions { width: 641, ..opts };
+        let e = render_to_file(&t, &odd, &dir.path().join("x.mp4"), None, &mut never)
+            .expect_err("odd width")
+            .to_string();
+        assert!(e.contains("641x480") && e.contains("even"), "{e}");
+        let e = render_to_file(&t, &opts, &dir.path().join("x.mp4"), Some(1), &mut never)
+            .expect_err("frame for a clip")
+            .to_string();
+        assert!(e.contains(".png"), "{e}");
+        // A file where the folder should be.
+        let blocker = dir.path().join("file");
+        std::fs::write(&blocker, b"x").expect("write");
+        let e = render_to_file(&t, &opts, &blocker.join("x.png"), None, &mut never)
+            .expect_err("unwritable")
+            .to_string();
+        assert!(e.contains("file"), "{e}");
+    }
+}

@@ -1,0 +1,232 @@
+//! Fixed scenes of the bundled robot, for golden-image tests and benchmarks, and as a
+//! small example of building a [`Trajectory`] by hand (no physics).
+//!
+//! Joint angles come from a few steps of damped least squares on the arm's Jacobian, so
+//! the poses follow the robot's kinematics exactly and need no simulator.
+
+use crate::error::{Error, Result};
+use crate::robot::Robot;
+use crate::trajectory::{BodyKind, BodyVisual, Frame, Geometry, Pose, Trajectory, VisualShape};
+use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3, Vector6};
+use std::f64::consts::{FRAC_PI_2, PI};
+
+/// Half extents of the brick (215 x 102.5 x 65 mm), m.
+pub const BRICK_HALF_EXTENTS: [f32; 3] = [0.1075, 0.05125, 0.0325];
+
+/// Names accepted by [`golden_scene`].
+pub const GOLDEN_SCENES: [&str; 3] = ["home", "reach", "ground_contact"];
+
+/// The arm's home angles, rad: upper arm up, forearm forward, tool pointing down.
+pub const HOME_Q: [f64; 6] = [0.0, -FRAC_PI_2, FRAC_PI_2, 0.0, FRAC_PI_2, 0.0];
+
+/// The brick as a body: one box, brick red (linear RGB).
+pub fn brick_body() -> BodyVisual {
+    BodyVisual {
+        name: "brick".into(),
+        kind: BodyKind::Brick,
+        shapes: vec![VisualShape {
+            local: Pose::IDENTITY,
+            geometry: Geometry::Box {
+                half_extents: BRICK_HALF_EXTENTS,
+            },
+            color: [0.50, 0.13, 0.06],
+        }],
+    }
+}
+
+/// Geodesic angle between two rotations, degrees.
+fn angle_deg(a: &UnitQuaternion<f64>, b: &UnitQuaternion<f64>) -> f64 {
+    let d = a * b.inverse();
+    2.0 * d.imag().norm().atan2(d.w.abs()).to_degrees()
+}
+
+/// Grasp pose for a brick: tool z into the brick's top face, fingers across its width.
+pub fn grasp_of(brick: &Isometry3<f64>) -> Isometry3<f64> {
+    brick
+        * Isometry3::from_parts(
+            Translation3::new(0.0, 0.0, f64::from(BRICK_HALF_EXTENTS[2])),
+            UnitQuaternion::from_euler_angles(PI, 0.0, 0.0),
+        )
+}
+
+/// Arm angles that bring the TCP to `goal`, from `start`: damped least squares, clamped
+/// to the joint limits. Errors when it ends more than 1 mm or 0.5 degrees away.
+pub fn solve_ik(robot: &Robot, goal: &Isometry3<f64>, start: &[f64]) -> Result<Vec<f64>> {
+    let limits = robot.arm_limits();
+    let mut q = start.to_vec();
+    q.resize(robot.dof(), 0.0);
+    for _ in 0..300 {
+        let (tcp, jac) = robot.kinematics.jacobian(&q);
+        let dp = goal.translation.vector - tcp.translation.vector;
+        let dr = (goal.rotation * tcp.rotation.inverse()).scaled_axis();
+        if dp.norm() < 1e-5 && dr.norm() < 1e-5 {
+            break;
+        }
+        let e = Vector6::new(dp.x, dp.y, dp.z, dr.x, dr.y, dr.z);
+        let lambda2 = 1e-3;
+        let jjt = jac * jac.transpose() + nalgebra::Matrix6::identity() * lambda2;
+        let Some(x) = jjt.lu().solve(&e) else { break };
+        let dq = jac.transpose() * x;
+        for (i, qi) in q.iter_mut().enumerate() {
+            // Small steps keep the solver on the branch it starts on.
+            let step = dq[i].clamp(-0.2, 0.2);
+            *qi = (*qi + step).clamp(limits[i].0, limits[i].1);
+        }
+    }
+    let tcp = robot.tcp_pose(&q);
+    let dist = (goal.translation.vector - tcp.translation.vector).norm();
+    let ang = angle_deg(&goal.rotation, &tcp.rotation);
+    if dist > 1e-3 || ang > 0.5 {
+        return Err(Error::Unreachable(format!(
+            "IK ended {:.1} mm and {ang:.2} deg from the goal",
+            dist * 1e3
+        )));
+    }
+    Ok(q)
+}
+
+/// Bodies of the robot plus the brick (last).
+pub fn scene_bodies(robot: &Robot) -> Vec<BodyVisual> {
+    let mut bodies = robot.visual_bodies();
+    bodies.push(brick_body());
+    bodies
+}
+
+/// One frame: the robot at `q`, the brick at `brick`, the target pose `target`.
+pub fn scene_frame(
+    robot: &Robot,
+    q: &[f64],
+    brick: &Isometry3<f64>,
+    target: &Isometry3<f64>,
+    step: usize,
+    collision: bool,
+) -> Frame {
+    let mut body_poses = robot.body_poses(q);
+    body_poses.push(Pose::from_isometry(brick));
+    let tcp = robot.tcp_pose(q);
+    let distance_mm = ((target.translation.vector - tcp.translation.vector).norm() * 1e3) as f32;
+    let rotation_deg = angle_deg(&target.rotation, &tcp.rotation) as f32;
+    Frame {
+        step,
+        body_poses,
+        target: Pose::from_isometry(target),
+        tcp: Pose::from_isometry(&tcp),
+        distance_mm,
+        rotation_deg,
+        success: distance_mm < 10.0 && rotation_deg < 5.0,
+        collision,
+    }
+}
+
+fn iso(t: [f64; 3], rz: f64, rx: f64) -> Isometry3<f64> {
+    // Rotation about world z after rotation about the brick's x.
+    let r = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), rz)
+        * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), rx);
+    Isometry3::from_parts(Translation3::new(t[0], t[1], t[2]), r)
+}
+
+/// A pose `offset_m` back from `pose` along its own z (the approach direction).
+fn backed_off(pose: &Isometry3<f64>, offset_m: f64) -> Isometry3<f64> {
+    pose * Translation3::new(0.0, 0.0, -offset_m)
+}
+
+/// A one-frame trajectory for a golden-image test: `home` (arm at [`HOME_Q`], brick on
+/// the ground), `reach` (gripper 60 mm short of the grasp of a brick in the air, turned
+/// 35 deg about z and 25 deg about x), or `ground_contact` (fingers pressed 15 mm into
+/// the ground, marked as a collision).
+pub fn golden_scene(name: &str) -> Result<Trajectory> {
+    let robot = Robot::load_default()?;
+    let frame = match name {
+        "home" => {
+            let brick = iso([1.5, 0.9, f64::from(BRICK_HALF_EXTENTS[2])], 0.5, 0.0);
+            scene_frame(&robot, &HOME_Q, &brick, &grasp_of(&brick), 0, false)
+        }
+        "reach" => {
+            let brick = iso([1.35, 0.85, 0.55], 35f64.to_radians(), 25f64.to_radians());
+            let target = grasp_of(&brick);
+            let q = solve_ik(&robot, &backed_off(&target, 0.06), &HOME_Q)?;
+            scene_frame(&robot, &q, &brick, &target, 137, false)
+        }
+        "ground_contact" => {
+            let brick = iso([1.25, 0.55, f64::from(BRICK_HALF_EXTENTS[2])], -0.3, 0.0);
+            let target = grasp_of(&brick);
+            // TCP 5 mm above the ground: the finger tips (20 mm past it) dig in by 15 mm.
+            let press = iso([1.45, 1.05, 0.005], 0.9, PI);
+            let q = solve_ik(&robot, &press, &HOME_Q)?;
+            scene_frame(&robot, &q, &brick, &target, 251, true)
+        }
+        other => {
+            return Err(Error::InvalidArgument {
+                name: "scene",
+                reason: format!(
+                    "unknown scene `{other}` (known: {})",
+                    GOLDEN_SCENES.join(", ")
+                ),
+            })
+        }
+    };
+    Ok(Trajectory {
+        frame_dt: 0.05,
+        bodies: scene_bodies(&robot),
+        frames: vec![frame],
+    })
+}
+
+/// A smooth `frames`-frame episode at 20 fps: the arm moves from home to the grasp of
+/// the `reach` scene's brick (joint-space blend), for benchmarks and sample clips.
+pub fn demo_episode(frames: usize) -> Result<Trajectory> {
+    let robot = Robot::load_default()?;
+    let brick = iso([1.35, 0.85, 0.55], 35f64.to_radians(), 25f64.to_radians());
+    let target = grasp_of(&brick);
+    let goal = solve_ik(&robot, &target, &HOME_Q)?;
+    let n = frames.max(1);
+    let frames = (0..n)
+        .map(|k| {
+            let s = if n == 1 {
+                1.0
+            } else {
+                k as f64 / (n - 1) as f64
+            };
+            // Ease in and out, and settle for the last fifth.
+            let t = (s / 0.8).min(1.0);
+            let w = t * t * (3.0 - 2.0 * t);
+            let q: Vec<f64> = HOME_Q
+                .iter()
+                .zip(&goal)
+                .map(|(a, b)| a + (b - a) * w)
+                .collect();
+            scene_frame(&robot, &q, &brick, &target, k, false)
+        })
+        .collect();
+    Ok(Trajectory {
+        frame_dt: 0.05,
+        bodies: scene_bodies(&robot),
+        frames,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn scenes_have_the_advertised_state() {
+        let reach = golden_scene("reach").expect("reach");
+        let f = &reach.frames[0];
+        assert!((f.distance_mm - 60.0).abs() < 1.5, "{}", f.distance_mm);
+        assert!(f.rotation_deg < 0.5 && !f.success && !f.collision);
+        assert_eq!(f.body_poses.len(), reach.bodies.len());
+        let contact = golden_scene("ground_contact").expect("contact");
+        assert!(contact.frames[0].collision);
+        assert!(contact.frames[0].tcp.translation[2] < 0.01);
+        assert!(golden_scene("nope").is_err());
+        let ep = demo_episode(40).expect("demo");
+        assert_eq!(ep.frames.len(), 40);
+        let last = ep.frames.last().expect("last");
+        assert!(
+            last.success,
+            "{} mm {} deg",
+            last.distance_mm, last.rotation_deg
+        );
+    }
+}

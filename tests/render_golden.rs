@@ -1,0 +1,318 @@
+//! Golden-image tests of the renderer, plus PNG and MP4 output checks.
+//!
+//! Each scene of `render::scenes::GOLDEN_SCENES` is rendered small and compared with
+//! `tests/golden/NAME.png` within a tolerance; on a mismatch `NAME-actual.png` and
+//! `NAME-diff.png` (differences x4) are written beside it. `BRICKGRASP_BLESS=1`
+//! rewrites the references and their `NAME.json` sidecars (adapter, driver, size).
+//! Without any graphics adapter the rendering tests print a notice and pass, except
+//! under `CI=true`, where they fail.
+
+use brickgrasp::render::{self, scenes, Camera, Mp4Encoder, Quality, RenderOptions, Renderer};
+use std::path::{Path, PathBuf};
+
+const W: u32 = 200;
+const H: u32 = 150;
+/// Mean absolute difference per channel (0..255) allowed over the image.
+const MAX_MEAN_DIFF: f64 = 1.0;
+/// A pixel "differs" when a channel is off by more than this ...
+const PIXEL_THRESHOLD: u8 = 40;
+/// ... and at most this fraction of pixels may differ.
+const MAX_DIFFERING: f64 = 0.005;
+
+fn golden_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("tests")
+        .join("golden")
+}
+
+fn blessing() -> bool {
+    std::env::var("BRICKGRASP_BLESS").is_ok_and(|v| v == "1")
+}
+
+/// A renderer, or `None` (with a notice) when there is no adapter outside CI.
+fn renderer(w: u32, h: u32) -> Option<Renderer> {
+    match Renderer::with_quality(w, h, Quality::Fast) {
+        Ok(r) => Some(r),
+        Err(e) => {
+            if std::env::var("CI").is_ok_and(|v| v == "true") {
+                panic!("CI=true but no renderer: {e}");
+            }
+            eprintln!("notice: skipping render test, no graphics adapter: {e}");
+            None
+        }
+    }
+}
+
+struct Diff {
+    mean: f64,
+    differing: f64,
+    image: image::RgbaImage,
+}
+
+fn compare(a: &image::RgbaImage, b: &image::RgbaImage) -> Diff {
+    assert_eq!(a.dimensions(), b.dimensions(), "image sizes differ");
+    let mut sum = 0u64;
+    let mut over = 0usize;
+    let mut out = image::RgbaImage::new(a.width(), a.height());
+    for ((pa, pb), po) in a.pixels().zip(b.pixels()).zip(out.pixels_mut()) {
+        let mut worst = 0u8;
+        for c in 0..3 {
+            let d = pa[c].abs_diff(pb[c]);
+            sum += u64::from(d);
+            worst = worst.max(d);
+            po[c] = d.saturating_mul(4);
+        }
+        po[3] = 255;
+        if worst > PIXEL_THRESHOLD {
+            over += 1;
+        }
+    }
+    let n = f64::from(a.width() * a.height());
+    Diff {
+        mean: sum as f64 / (3.0 * n),
+        differing: over as f64 / n,
+        image: out,
+    }
+}
+
+#[test]
+fn golden_scenes_match_references() {
+    let Some(mut r) = renderer(W, H) else { return };
+    let dir = golden_dir();
+    let mut failures = Vec::new();
+    for name in scenes::GOLDEN_SCENES {
+        let traj = scenes::golden_scene(name).expect("scene");
+        let img = r
+            .render_frame(&traj, 0, &Camera::default())
+            .expect("render");
+        assert_eq!(img.dimensions(), (W, H));
+        let reference = dir.join(format!("{name}.png"));
+        if blessing() {
+            render::write_png(&reference, &img).expect("write reference");
+            let meta = serde_json::json!({
+                "scene": name,
+                "width": W,
+                "height": H,
+                "quality": "fast",
+                "adapter": r.adapter(),
+            });
+            let text = serde_json::to_string_pretty(&meta).expect("json");
+            brickgrasp::fsutil::write_atomic(&dir.join(format!("{name}.json")), text.as_bytes())
+                .expect("write sidecar");
+            eprintln!("blessed {} on {}", reference.display(), r.adapter_summary());
+            continue;
+        }
+        let want = image::open(&reference)
+            .unwrap_or_else(|e| {
+                panic!(
+                    "{}: {e}; run with BRICKGRASP_BLESS=1 to create it",
+                    reference.display()
+                )
+            })
+            .to_rgba8();
+        let d = compare(&img, &want);
+        let actual = dir.join(format!("{name}-actual.png"));
+        let diff = dir.join(format!("{name}-diff.png"));
+        if d.mean > MAX_MEAN_DIFF || d.differing > MAX_DIFFERING {
+            render::write_png(&actual, &img).expect("write actual");
+            render::write_png(&diff, &d.image).expect("write diff");
+            failures.push(format!(
+                "{name}: mean diff {:.3} (max {MAX_MEAN_DIFF}), {:.3}% pixels off by > {PIXEL_THRESHOLD} (max {:.3}%); \
+                 see {} and {}",
+                d.mean,
+                d.differing * 100.0,
+                MAX_DIFFERING * 100.0,
+                actual.display(),
+                diff.display()
+            ));
+        } else {
+            let _ = std::fs::remove_file(&actual);
+            let _ = std::fs::remove_file(&diff);
+        }
+    }
+    assert!(
+        failures.is_empty(),
+        "rendered on {}:\n{}",
+        r.adapter_summary(),
+        failures.join("\n")
+    );
+}
+
+#[test]
+fn scenes_differ_from_each_other() {
+    // The comparison must be able to fail: distinct scenes are far apart.
+    let Some(mut r) = renderer(W, H) else { return };
+    let cam = Camera::default();
+    let a = r
+        .render_frame(&scenes::golden_scene("home").expect("home"), 0, &cam)
+        .expect("home");
+    let b = r
+        .render_frame(&scenes::golden_scene("reach").expect("reach"), 0, &cam)
+        .expect("reach");
+    let d = compare(&a, &b);
+    assert!(
+        d.mean > MAX_MEAN_DIFF && d.differing > MAX_DIFFERING,
+        "mean {} differing {}",
+        d.mean,
+        d.differing
+    );
+    // And rendering is repeatable on one adapter.
+    let a2 = r
+        .render_frame(&scenes::golden_scene("home").expect("home"), 0, &cam)
+        .expect("home");
+    assert_eq!(a, a2, "two renders of the same frame differ");
+}
+
+#[test]
+fn png_still_has_requested_size() {
+    let Some(_) = renderer(8, 8) else { return };
+    let dir = tempfile::tempdir().expect("tmp");
+    let traj = scenes::demo_episode(6).expect("demo");
+    let opts = RenderOptions {
+        width: 123,
+        height: 77,
+        ..RenderOptions::default()
+    };
+    let out = dir.path().join("still.png");
+    let rep = render::render_to_file(&traj, &opts, &out, Some(2), &mut |_, _| {}).expect("png");
+    assert_eq!(rep.frames, 1);
+    let img = image::open(&out).expect("open png");
+    assert_eq!((img.width(), img.height()), (123, 77));
+}
+
+/// Walk MP4 boxes: the payload of the first box on `path` (e.g. moov/trak/mdia/minf/stbl/stsz).
+fn find_box<'a>(mut data: &'a [u8], path: &[&str]) -> Option<&'a [u8]> {
+    let (head, rest) = path.split_first()?;
+    while data.len() >= 8 {
+        let size = u32::from_be_bytes(data[0..4].try_into().ok()?) as usize;
+        let kind = std::str::from_utf8(&data[4..8]).ok()?;
+        let (hdr, size) = if size == 1 {
+            (
+                16,
+                u64::from_be_bytes(data[8..16].try_into().ok()?) as usize,
+            )
+        } else if size == 0 {
+            (8, data.len())
+        } else {
+            (8, size)
+        };
+        if size < hdr || size > data.len() {
+            return None;
+        }
+        if kind == *head {
+            let body = &data[hdr..size];
+            return if rest.is_empty() {
+                Some(body)
+            } else {
+                find_box(body, rest)
+            };
+        }
+        data = &data[size..];
+    }
+    None
+}
+
+fn be32(b: &[u8], at: usize) -> u32 {
+    u32::from_be_bytes(b[at..at + 4].try_into().expect("4 bytes"))
+}
+
+/// Sample count (stsz), duration in seconds (mdhd), and the codec tag (stsd).
+fn mp4_facts(bytes: &[u8]) -> (u32, f64, String) {
+    let stbl = ["moov", "trak", "mdia", "minf", "stbl"];
+    let stsz = find_box(bytes, &[&stbl[..], &["stsz"]].concat()).expect("stsz box");
+    // version+flags, sample_size, sample_count
+    let count = be32(stsz, 8);
+    let mdhd = find_box(bytes, &["moov", "trak", "mdia", "mdhd"]).expect("mdhd box");
+    assert_eq!(mdhd[0], 0, "mdhd version 0 expected");
+    let (timescale, duration) = (be32(mdhd, 12), be32(mdhd, 16));
+    let stsd = find_box(bytes, &[&stbl[..], &["stsd"]].concat()).expect("stsd box");
+    let codec = String::from_utf8_lossy(&stsd[12..16]).into_owned();
+    (count, f64::from(duration) / f64::from(timescale), codec)
+}
+
+fn ffprobe(path: &Path) -> Option<String> {
+    let out = std::process::Command::new("ffprobe")
+        .args([
+            "-v",
+            "error",
+            "-count_frames",
+            "-select_streams",
+            "v:0",
+            "-show_entries",
+            "stream=codec_name,nb_read_frames,width,height",
+            "-of",
+            "csv=p=0",
+        ])
+        .arg(path)
+        .output()
+        .ok()?;
+    out.status
+        .success()
+        .then(|| String::from_utf8_lossy(&out.stdout).trim().to_string())
+}
+
+#[test]
+fn encoded_mp4_has_every_frame_without_a_gpu() {
+    // Synthetic frames: the encoder alone, so this runs on any machine.
+    let dir = tempfile::tempdir().expect("tmp");
+    let out = dir.path().join("synthetic.mp4");
+    let (w, h, n) = (96u32, 64u32, 17usize);
+    let mut enc = Mp4Encoder::new(&out, w, h, 20.0).expect("encoder");
+    for k in 0..n {
+        let img = image::RgbaImage::from_fn(w, h, |x, y| {
+            image::Rgba([
+                (x * 2 + k as u32 * 9) as u8,
+                (y * 3) as u8,
+                (k * 13) as u8,
+                255,
+            ])
+        });
+        enc.push(&img).expect("push");
+    }
+    let sum = enc.finish().expect("finish");
+    assert_eq!(sum.frames, n);
+    let bytes = std::fs::read(&out).expect("read mp4");
+    assert_eq!(bytes.len() as u64, sum.bytes);
+    let (count, duration, codec) = mp4_facts(&bytes);
+    assert_eq!(count as usize, n);
+    assert!(
+        (duration - n as f64 / 20.0).abs() < 1e-3,
+        "duration {duration}"
+    );
+    assert_eq!(codec, "avc1");
+    if let Some(probe) = ffprobe(&out) {
+        assert_eq!(probe, format!("h264,{w},{h},{n}"));
+    }
+    // Odd sizes are refused with a clear message.
+    let err = Mp4Encoder::new(&out, 95, 64, 20.0)
+        .err()
+        .expect("odd width")
+        .to_string();
+    assert!(err.contains("95x64") && err.contains("even"), "{err}");
+}
+
+#[test]
+fn rendered_clip_has_right_frame_count_and_duration() {
+    let Some(_) = renderer(8, 8) else { return };
+    let dir = tempfile::tempdir().expect("tmp");
+    let traj = scenes::demo_episode(9).expect("demo");
+    let out = dir.path().join("clip.mp4");
+    let opts = RenderOptions {
+        width: 128,
+        height: 96,
+        fps: Some(40.0),
+        ..RenderOptions::default()
+    };
+    let mut seen = Vec::new();
+    let rep = render::render_to_file(&traj, &opts, &out, None, &mut |d, t| seen.push((d, t)))
+        .expect("mp4");
+    // 8 intervals of 0.05 s = 0.4 s at 40 fps: 17 frames.
+    assert_eq!(rep.frames, 17);
+    assert_eq!(seen.last(), Some(&(17, 17)));
+    let (count, duration, _) = mp4_facts(&std::fs::read(&out).expect("read"));
+    assert_eq!(count, 17);
+    assert!((duration - 17.0 / 40.0).abs() < 1e-3, "duration {duration}");
+    if let Some(probe) = ffprobe(&out) {
+        assert_eq!(probe, "h264,128,96,17");
+    }
+}
