@@ -18,3 +18,4 @@ pub mod fsutil;
 pub mod robot;
 pub mod sim;
 pub mod task;
+pub mod bench;

@@ -16,12 +16,18 @@ struct Cli {
 enum Command {
     /// Print a configuration as TOML (the defaults, or a file with flags applied).
     Config(cli::config::ConfigArgs),
+    /// Evaluate a policy on the held-out target poses: success, mm, degrees.
+    Eval(cli::eval::EvalArgs),
+    /// Measure physics, environment (and, with flags, training) speed on this machine.
+    Bench(cli::bench::BenchArgs),
 }
 
 fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Config(args) => cli::config::run(&args),
+        Command::Eval(args) => cli::eval::run(&args),
+        Command::Bench(args) => cli::bench::run(&args),
     };
     if let Err(err) = result {
         // One line, the whole cause chain: scripts can grep it, people can read it.

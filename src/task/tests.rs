@@ -130,7 +130,7 @@ fn ik_reference_policy_reaches_sampled_targets() {
     let make = |seed: u64| ReachEnv::new(robot.clone(), &c, seed);
     let outcomes = eval::run_episodes(&mut ik, &make, eval::DEFAULT_EVAL_SEED, 0..8).expect("eval");
     let ok = outcomes.iter().filter(|o| o.success).count();
-    assert!(ok >= 7, "IK reached {ok}/8: {outcomes:?}");
+    assert_eq!(ok, 8, "IK reached {ok}/8: {outcomes:?}");
 }
 
 #[test]
@@ -179,3 +179,4 @@ fn vec_env_is_deterministic_and_equals_single_envs() {
     }
     assert_eq!(one, single);
 }
+

@@ -1,0 +1,133 @@
+//! Measured figures for `brickgrasp bench` and the criterion benches: physics cost per
+//! step, environment throughput, and the machine they ran on. Medians of repeats.
+
+use crate::config::Config;
+use crate::env::{Env, VecEnv};
+use crate::error::Result;
+use crate::robot::Robot;
+use crate::sim::World;
+use crate::task::ReachEnv;
+use serde::Serialize;
+use std::sync::Arc;
+use std::time::Instant;
+
+/// Where a figure was measured.
+#[derive(Clone, Debug, Serialize)]
+pub struct Machine {
+    pub cpu: String,
+    pub logical_cores: usize,
+    pub os: String,
+}
+
+impl Machine {
+    pub fn detect() -> Self {
+        let cpu = std::fs::read_to_string("/proc/cpuinfo")
+            .ok()
+            .and_then(|t| t.lines().find(|l| l.starts_with("model name")).and_then(|l| l.split(':').nth(1)).map(|s| s.trim().to_string()))
+            .unwrap_or_else(|| std::env::consts::ARCH.to_string());
+        Machine {
+            cpu,
+            logical_cores: std::thread::available_parallelism().map_or(1, |n| n.get()),
+            os: std::env::consts::OS.to_string(),
+        }
+    }
+}
+
+/// Median of `samples` (sorted in place).
+pub fn median(samples: &mut [f64]) -> f64 {
+    if samples.is_empty() {
+        return f64::NAN;
+    }
+    samples.sort_by(f64::total_cmp);
+    let n = samples.len();
+    if n % 2 == 1 {
+        samples[n / 2]
+    } else {
+        0.5 * (samples[n / 2 - 1] + samples[n / 2])
+    }
+}
+
+/// Physics cost of one world.
+#[derive(Clone, Debug, Serialize)]
+pub struct PhysicsFigures {
+    pub dt_s: f32,
+    pub solver_iterations: usize,
+    /// Median microseconds per physics step with the arm moving.
+    pub us_per_physics_step: f64,
+    /// Worst absolute joint tracking error over the measured motion, deg.
+    pub max_tracking_error_deg: f64,
+    /// Median absolute tracking error, deg.
+    pub median_tracking_error_deg: f64,
+}
+
+/// Time physics steps of one world while the arm sweeps through a motion; also measure
+/// how far the measured angles lag the motor targets.
+pub fn physics(cfg: &Config, steps: usize, repeats: usize) -> Result<PhysicsFigures> {
+    let robot = Robot::from_config(&cfg.robot)?;
+    let q0: Vec<f64> = cfg.task.initial_joints_deg.iter().map(|d| d.to_radians()).collect();
+    let brick = nalgebra::Isometry3::translation(1.5, 1.0, 0.3);
+    let mut times = Vec::with_capacity(repeats);
+    let mut errors = Vec::new();
+    for _ in 0..repeats.max(1) {
+        let mut world = World::new(&robot, &cfg.sim, &q0, &brick, [0.1075, 0.05125, 0.0325])?;
+        let mut target = q0.clone();
+        let start = Instant::now();
+        for k in 0..steps {
+            // 1 deg per 50 ms on every joint (20 deg/s), reversing every 2 s.
+            let dir = if (k / 480) % 2 == 0 { 1.0 } else { -1.0 };
+            for t in target.iter_mut() {
+                *t += dir * (1.0f64 / 12.0).to_radians();
+            }
+            world.step(&target, 1);
+            if k % 12 == 11 {
+                let q = world.joint_angles();
+                errors.extend(q.iter().zip(&target).map(|(a, b)| (a - b).abs().to_degrees()));
+            }
+        }
+        times.push(start.elapsed().as_secs_f64() * 1e6 / steps as f64);
+    }
+    let max_err = errors.iter().copied().fold(0.0, f64::max);
+    Ok(PhysicsFigures {
+        dt_s: cfg.sim.dt,
+        solver_iterations: cfg.sim.solver_iterations,
+        us_per_physics_step: median(&mut times),
+        max_tracking_error_deg: max_err,
+        median_tracking_error_deg: median(&mut errors),
+    })
+}
+
+/// Throughput of a VecEnv of the reach task.
+#[derive(Clone, Debug, Serialize)]
+pub struct EnvFigures {
+    pub worlds: usize,
+    pub threads: usize,
+    /// Median environment (control) steps per second, summed over worlds.
+    pub env_steps_per_s: f64,
+    pub physics_steps_per_control_step: usize,
+}
+
+/// Step `worlds` reach envs with pseudo-random actions for `steps` control steps.
+pub fn env_throughput(cfg: &Config, worlds: usize, threads: usize, steps: usize, repeats: usize) -> Result<EnvFigures> {
+    let robot = Arc::new(Robot::from_config(&cfg.robot)?);
+    let mut rates = Vec::with_capacity(repeats);
+    for _ in 0..repeats.max(1) {
+        let envs = (0..worlds)
+            .map(|i| ReachEnv::new(robot.clone(), cfg, crate::seed::derive(cfg.seed, crate::seed::stream::WORLD, i as u64)))
+            .collect::<Result<Vec<_>>>()?;
+        let act_dim = envs[0].act_dim();
+        let mut v = VecEnv::new(envs, threads)?;
+        v.reset();
+        let start = Instant::now();
+        for k in 0..steps {
+            let actions: Vec<f32> = (0..worlds * act_dim).map(|j| (((k * 31 + j * 17) % 97) as f32 / 48.5 - 1.0) * 0.5).collect();
+            v.step(&actions)?;
+        }
+        rates.push((steps * worlds) as f64 / start.elapsed().as_secs_f64());
+    }
+    Ok(EnvFigures {
+        worlds,
+        threads: if threads == 0 { rayon::current_num_threads() } else { threads },
+        env_steps_per_s: median(&mut rates),
+        physics_steps_per_control_step: cfg.substeps(),
+    })
+}

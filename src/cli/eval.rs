@@ -1,0 +1,94 @@
+//! `brickgrasp eval`: deterministic episodes on the held-out target set.
+
+use anyhow::{bail, Context, Result};
+use brickgrasp::config::Config;
+use brickgrasp::eval::{self, EvalSummary};
+use brickgrasp::fsutil::write_atomic;
+use brickgrasp::policy::Policy;
+use brickgrasp::robot::Robot;
+use brickgrasp::task::{IkPolicy, ReachEnv};
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::PathBuf;
+use std::sync::Arc;
+
+#[derive(clap::Args)]
+pub struct EvalArgs {
+    /// Scripted policy to evaluate (`ik`); use `--run` for a trained agent.
+    #[arg(long, value_parser = ["ik"], conflicts_with = "run")]
+    pub policy: Option<String>,
+    /// Run folder with a trained agent.
+    #[arg(long)]
+    pub run: Option<PathBuf>,
+    /// Number of held-out episodes (episode indices 0..N).
+    #[arg(long, default_value_t = 100)]
+    pub episodes: usize,
+    /// Root seed of the held-out target set.
+    #[arg(long, default_value_t = eval::DEFAULT_EVAL_SEED)]
+    pub seed: u64,
+    /// TOML config (for `--policy`; a run uses its saved config).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Folder for eval.csv / eval.json (default: <run>/eval, or runs/eval-<policy>).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Print one JSON object instead of text.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Load the policy named by the flags, with the config its episodes run under.
+pub fn load_policy(policy: Option<&str>, run: Option<&std::path::Path>, config: Option<&std::path::Path>) -> Result<(Config, Box<dyn Policy>, String)> {
+    if let Some(run) = run {
+        let (cfg, policy) = crate::cli::runs::load_trained(run)?;
+        return Ok((cfg, policy, run.display().to_string()));
+    }
+    let cfg = crate::cli::config::load(config)?;
+    match policy {
+        Some("ik") | None => {
+            let robot = Arc::new(Robot::from_config(&cfg.robot)?);
+            let ik = IkPolicy::new(robot, &cfg.task);
+            Ok((cfg, Box::new(ik), "ik".into()))
+        }
+        Some(other) => bail!("unknown policy `{other}` (expected `ik`)"),
+    }
+}
+
+pub fn run(args: &EvalArgs) -> Result<()> {
+    if args.episodes == 0 {
+        bail!("--episodes must be at least 1");
+    }
+    let (cfg, mut policy, name) = load_policy(args.policy.as_deref(), args.run.as_deref(), args.config.as_deref())?;
+    let robot = Arc::new(Robot::from_config(&cfg.robot)?);
+    let make = |seed: u64| ReachEnv::new(robot.clone(), &cfg, seed);
+    let bar = if args.json { ProgressBar::hidden() } else { ProgressBar::new(args.episodes as u64) };
+    bar.set_style(ProgressStyle::with_template("eval {bar:30} {pos}/{len} episodes  {per_sec}  eta {eta}").context("progress template")?);
+    // Batches keep memory flat and let the bar move.
+    let mut outcomes = Vec::with_capacity(args.episodes);
+    let batch = 50;
+    let mut start = 0;
+    while start < args.episodes {
+        let end = (start + batch).min(args.episodes);
+        outcomes.extend(eval::run_episodes(policy.as_mut(), &make, args.seed, start..end)?);
+        bar.set_position(end as u64);
+        start = end;
+    }
+    bar.finish_and_clear();
+    let summary = EvalSummary::from_outcomes(&name, args.seed, &outcomes);
+    let out = args.out.clone().unwrap_or_else(|| match &args.run {
+        Some(r) => r.join("eval"),
+        None => PathBuf::from(format!("runs/eval-{name}")),
+    });
+    eval::write_outcomes_csv(&out.join("eval.csv"), &outcomes)?;
+    let json = serde_json::to_string_pretty(&summary)?;
+    write_atomic(&out.join("eval.json"), json.as_bytes())?;
+    if args.json {
+        println!("{}", serde_json::to_string(&summary)?);
+    } else {
+        println!("{}", summary.to_text());
+        if !summary.failed_episodes.is_empty() {
+            println!("  failed episodes: {:?}", summary.failed_episodes);
+        }
+        println!("  wrote {} and {}", out.join("eval.csv").display(), out.join("eval.json").display());
+    }
+    Ok(())
+}
