@@ -23,7 +23,12 @@ impl Machine {
     pub fn detect() -> Self {
         let cpu = std::fs::read_to_string("/proc/cpuinfo")
             .ok()
-            .and_then(|t| t.lines().find(|l| l.starts_with("model name")).and_then(|l| l.split(':').nth(1)).map(|s| s.trim().to_string()))
+            .and_then(|t| {
+                t.lines()
+                    .find(|l| l.starts_with("model name"))
+                    .and_then(|l| l.split(':').nth(1))
+                    .map(|s| s.trim().to_string())
+            })
             .unwrap_or_else(|| std::env::consts::ARCH.to_string());
         Machine {
             cpu,
@@ -64,8 +69,14 @@ pub struct PhysicsFigures {
 /// how far the measured angles lag the motor targets.
 pub fn physics(cfg: &Config, steps: usize, repeats: usize) -> Result<PhysicsFigures> {
     let robot = Robot::from_config(&cfg.robot)?;
-    let q0: Vec<f64> = cfg.task.initial_joints_deg.iter().map(|d| d.to_radians()).collect();
+    let q0: Vec<f64> = cfg
+        .task
+        .initial_joints_deg
+        .iter()
+        .map(|d| d.to_radians())
+        .collect();
     let brick = nalgebra::Isometry3::translation(1.5, 1.0, 0.3);
+    let limits = robot.arm_limits();
     let mut times = Vec::with_capacity(repeats);
     let mut errors = Vec::new();
     for _ in 0..repeats.max(1) {
@@ -75,13 +86,17 @@ pub fn physics(cfg: &Config, steps: usize, repeats: usize) -> Result<PhysicsFigu
         for k in 0..steps {
             // 1 deg per 50 ms on every joint (20 deg/s), reversing every 2 s.
             let dir = if (k / 480) % 2 == 0 { 1.0 } else { -1.0 };
-            for t in target.iter_mut() {
-                *t += dir * (1.0f64 / 12.0).to_radians();
+            for (t, (lo, hi)) in target.iter_mut().zip(&limits) {
+                *t = (*t + dir * (1.0f64 / 12.0).to_radians()).clamp(*lo, *hi);
             }
             world.step(&target, 1);
             if k % 12 == 11 {
                 let q = world.joint_angles();
-                errors.extend(q.iter().zip(&target).map(|(a, b)| (a - b).abs().to_degrees()));
+                errors.extend(
+                    q.iter()
+                        .zip(&target)
+                        .map(|(a, b)| (a - b).abs().to_degrees()),
+                );
             }
         }
         times.push(start.elapsed().as_secs_f64() * 1e6 / steps as f64);
@@ -107,26 +122,44 @@ pub struct EnvFigures {
 }
 
 /// Step `worlds` reach envs with pseudo-random actions for `steps` control steps.
-pub fn env_throughput(cfg: &Config, worlds: usize, threads: usize, steps: usize, repeats: usize) -> Result<EnvFigures> {
+pub fn env_throughput(
+    cfg: &Config,
+    worlds: usize,
+    threads: usize,
+    steps: usize,
+    repeats: usize,
+) -> Result<EnvFigures> {
     let robot = Arc::new(Robot::from_config(&cfg.robot)?);
     let mut rates = Vec::with_capacity(repeats);
     for _ in 0..repeats.max(1) {
         let envs = (0..worlds)
-            .map(|i| ReachEnv::new(robot.clone(), cfg, crate::seed::derive(cfg.seed, crate::seed::stream::WORLD, i as u64)))
+            .map(|i| {
+                ReachEnv::new(
+                    robot.clone(),
+                    cfg,
+                    crate::seed::derive(cfg.seed, crate::seed::stream::WORLD, i as u64),
+                )
+            })
             .collect::<Result<Vec<_>>>()?;
         let act_dim = envs[0].act_dim();
         let mut v = VecEnv::new(envs, threads)?;
         v.reset();
         let start = Instant::now();
         for k in 0..steps {
-            let actions: Vec<f32> = (0..worlds * act_dim).map(|j| (((k * 31 + j * 17) % 97) as f32 / 48.5 - 1.0) * 0.5).collect();
+            let actions: Vec<f32> = (0..worlds * act_dim)
+                .map(|j| (((k * 31 + j * 17) % 97) as f32 / 48.5 - 1.0) * 0.5)
+                .collect();
             v.step(&actions)?;
         }
         rates.push((steps * worlds) as f64 / start.elapsed().as_secs_f64());
     }
     Ok(EnvFigures {
         worlds,
-        threads: if threads == 0 { rayon::current_num_threads() } else { threads },
+        threads: if threads == 0 {
+            rayon::current_num_threads()
+        } else {
+            threads
+        },
         env_steps_per_s: median(&mut rates),
         physics_steps_per_control_step: cfg.substeps(),
     })

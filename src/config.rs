@@ -43,7 +43,7 @@ impl Default for RobotConfig {
 pub struct SimConfig {
     /// Physics time step, seconds. Default 1/240.
     pub dt: f32,
-    /// Solver iterations per physics step. Default 4.
+    /// Solver iterations per physics step. Default 2.
     pub solver_iterations: usize,
     /// Position-motor stiffness (acceleration based, 1/s^2). Default 20000.
     pub motor_stiffness: f32,
@@ -59,7 +59,7 @@ impl Default for SimConfig {
     fn default() -> Self {
         SimConfig {
             dt: 1.0 / 240.0,
-            solver_iterations: 4,
+            solver_iterations: 2,
             motor_stiffness: 20_000.0,
             motor_damping: 0.0,
             gravity: 9.81,

@@ -13,9 +13,9 @@ pub mod seed;
 pub mod trajectory;
 
 pub use error::{Error, Result};
+pub mod bench;
 pub mod eval;
 pub mod fsutil;
 pub mod robot;
 pub mod sim;
 pub mod task;
-pub mod bench;

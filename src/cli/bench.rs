@@ -36,15 +36,24 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             anyhow::bail!("--worlds entries must be at least 1");
         }
         // Fewer control steps for many worlds keep each figure to a few seconds.
-        let steps = (args.steps * 8 / w.max(8)).max(10);
-        envs.push(bench::env_throughput(&cfg, w, args.threads, steps, args.repeats)?);
+        let steps = (args.steps * 8 / w.max(8)).max(100);
+        envs.push(bench::env_throughput(
+            &cfg,
+            w,
+            args.threads,
+            steps,
+            args.repeats,
+        )?);
     }
     if args.json {
         let v = serde_json::json!({ "machine": machine, "physics": physics, "env": envs });
         println!("{v}");
         return Ok(());
     }
-    println!("machine: {} ({} logical cores, {})", machine.cpu, machine.logical_cores, machine.os);
+    println!(
+        "machine: {} ({} logical cores, {})",
+        machine.cpu, machine.logical_cores, machine.os
+    );
     println!(
         "physics: {:.1} us per step (one world, dt {:.5} s, {} solver iterations); motor tracking error median {:.3} deg, max {:.3} deg",
         physics.us_per_physics_step, physics.dt_s, physics.solver_iterations, physics.median_tracking_error_deg, physics.max_tracking_error_deg

@@ -37,7 +37,11 @@ pub struct EvalArgs {
 }
 
 /// Load the policy named by the flags, with the config its episodes run under.
-pub fn load_policy(policy: Option<&str>, run: Option<&std::path::Path>, config: Option<&std::path::Path>) -> Result<(Config, Box<dyn Policy>, String)> {
+pub fn load_policy(
+    policy: Option<&str>,
+    run: Option<&std::path::Path>,
+    config: Option<&std::path::Path>,
+) -> Result<(Config, Box<dyn Policy>, String)> {
     if let Some(run) = run {
         let (cfg, policy) = crate::cli::runs::load_trained(run)?;
         return Ok((cfg, policy, run.display().to_string()));
@@ -57,18 +61,34 @@ pub fn run(args: &EvalArgs) -> Result<()> {
     if args.episodes == 0 {
         bail!("--episodes must be at least 1");
     }
-    let (cfg, mut policy, name) = load_policy(args.policy.as_deref(), args.run.as_deref(), args.config.as_deref())?;
+    let (cfg, mut policy, name) = load_policy(
+        args.policy.as_deref(),
+        args.run.as_deref(),
+        args.config.as_deref(),
+    )?;
     let robot = Arc::new(Robot::from_config(&cfg.robot)?);
     let make = |seed: u64| ReachEnv::new(robot.clone(), &cfg, seed);
-    let bar = if args.json { ProgressBar::hidden() } else { ProgressBar::new(args.episodes as u64) };
-    bar.set_style(ProgressStyle::with_template("eval {bar:30} {pos}/{len} episodes  {per_sec}  eta {eta}").context("progress template")?);
+    let bar = if args.json {
+        ProgressBar::hidden()
+    } else {
+        ProgressBar::new(args.episodes as u64)
+    };
+    bar.set_style(
+        ProgressStyle::with_template("eval {bar:30} {pos}/{len} episodes  {per_sec}  eta {eta}")
+            .context("progress template")?,
+    );
     // Batches keep memory flat and let the bar move.
     let mut outcomes = Vec::with_capacity(args.episodes);
     let batch = 50;
     let mut start = 0;
     while start < args.episodes {
         let end = (start + batch).min(args.episodes);
-        outcomes.extend(eval::run_episodes(policy.as_mut(), &make, args.seed, start..end)?);
+        outcomes.extend(eval::run_episodes(
+            policy.as_mut(),
+            &make,
+            args.seed,
+            start..end,
+        )?);
         bar.set_position(end as u64);
         start = end;
     }
@@ -88,7 +108,11 @@ pub fn run(args: &EvalArgs) -> Result<()> {
         if !summary.failed_episodes.is_empty() {
             println!("  failed episodes: {:?}", summary.failed_episodes);
         }
-        println!("  wrote {} and {}", out.join("eval.csv").display(), out.join("eval.json").display());
+        println!(
+            "  wrote {} and {}",
+            out.join("eval.csv").display(),
+            out.join("eval.json").display()
+        );
     }
     Ok(())
 }

@@ -10,5 +10,8 @@ pub fn load_trained(run: &Path) -> Result<(Config, Box<dyn Policy>)> {
     if !run.is_dir() {
         bail!("run folder {} does not exist", run.display());
     }
-    bail!("run {}: loading trained agents is not available in this build", run.display())
+    bail!(
+        "run {}: loading trained agents is not available in this build",
+        run.display()
+    )
 }

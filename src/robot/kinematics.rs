@@ -24,7 +24,12 @@ pub struct ArmKinematics {
 }
 
 impl ArmKinematics {
-    pub(super) fn new(joints: &[Joint], arm_joints: &[usize], tcp_body: usize, tcp_offset: Isometry3<f64>) -> Result<Self> {
+    pub(super) fn new(
+        joints: &[Joint],
+        arm_joints: &[usize],
+        tcp_body: usize,
+        tcp_offset: Isometry3<f64>,
+    ) -> Result<Self> {
         let mut links = Vec::with_capacity(arm_joints.len());
         let mut body = 0usize; // chain walks from the root body
         for &j in arm_joints {
@@ -62,7 +67,12 @@ impl ArmKinematics {
         let mut frames = Vec::with_capacity(self.links.len());
         for (i, link) in self.links.iter().enumerate() {
             let qi = q.get(i).copied().unwrap_or(0.0);
-            t = t * link.origin * Isometry3::from_parts(nalgebra::Translation3::identity(), UnitQuaternion::from_axis_angle(&link.axis, qi));
+            t = t
+                * link.origin
+                * Isometry3::from_parts(
+                    nalgebra::Translation3::identity(),
+                    UnitQuaternion::from_axis_angle(&link.axis, qi),
+                );
             frames.push(t);
         }
         (frames, t * self.tcp_offset)
@@ -76,7 +86,11 @@ impl ArmKinematics {
     /// World-frame unit axis of each joint.
     pub fn world_axes(&self, q: &[f64]) -> Vec<Vector3<f64>> {
         let (frames, _) = self.joint_frames(q);
-        frames.iter().zip(&self.links).map(|(f, l)| f.rotation * l.axis.into_inner()).collect()
+        frames
+            .iter()
+            .zip(&self.links)
+            .map(|(f, l)| f.rotation * l.axis.into_inner())
+            .collect()
     }
 
     /// TCP pose and geometric Jacobian at `q`.

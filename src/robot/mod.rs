@@ -105,7 +105,8 @@ impl Robot {
         if cfg.urdf.is_empty() {
             return Self::from_urdf_str(DEFAULT_URDF, &cfg.tcp_link);
         }
-        let text = std::fs::read_to_string(&cfg.urdf).map_err(|e| crate::Error::io("read URDF", &cfg.urdf, e))?;
+        let text = std::fs::read_to_string(&cfg.urdf)
+            .map_err(|e| crate::Error::io("read URDF", &cfg.urdf, e))?;
         Self::from_urdf_str(&text, &cfg.tcp_link)
     }
 
@@ -121,7 +122,10 @@ impl Robot {
 
     /// Lower and upper limits of the arm joints.
     pub fn arm_limits(&self) -> Vec<(f64, f64)> {
-        self.arm_joints.iter().map(|&j| (self.joints[j].lower, self.joints[j].upper)).collect()
+        self.arm_joints
+            .iter()
+            .map(|&j| (self.joints[j].lower, self.joints[j].upper))
+            .collect()
     }
 
     /// World pose of every body for arm angles `q` (other joints at 0).
@@ -145,7 +149,10 @@ impl Robot {
 
     /// Body poses as trajectory poses (for recording).
     pub fn body_poses(&self, q: &[f64]) -> Vec<Pose> {
-        self.body_isometries(q).iter().map(Pose::from_isometry).collect()
+        self.body_isometries(q)
+            .iter()
+            .map(Pose::from_isometry)
+            .collect()
     }
 
     /// TCP pose for arm angles `q`.
@@ -181,7 +188,9 @@ pub(crate) fn joint_motion(joint: &Joint, v: f64) -> Isometry3<f64> {
             nalgebra::Translation3::identity(),
             nalgebra::UnitQuaternion::from_axis_angle(&joint.axis, v),
         ),
-        JointKind::Prismatic => Isometry3::translation(joint.axis.x * v, joint.axis.y * v, joint.axis.z * v),
+        JointKind::Prismatic => {
+            Isometry3::translation(joint.axis.x * v, joint.axis.y * v, joint.axis.z * v)
+        }
     }
 }
 

@@ -20,15 +20,28 @@ fn wrist_centre(r: &Robot, q: &[f64]) -> Vector3<f64> {
 fn bundled_robot_has_six_arm_joints_two_fingers_and_limits_from_the_datasheet() {
     let r = robot();
     assert_eq!(r.dof(), 6);
-    let fingers = r.joints.iter().filter(|j| j.kind == JointKind::Prismatic).count();
+    let fingers = r
+        .joints
+        .iter()
+        .filter(|j| j.kind == JointKind::Prismatic)
+        .count();
     assert_eq!(fingers, 2);
     let deg = |(lo, hi): (f64, f64)| (lo.to_degrees().round(), hi.to_degrees().round());
     let limits: Vec<_> = r.arm_limits().into_iter().map(deg).collect();
     assert_eq!(
         limits,
-        vec![(-185.0, 185.0), (-175.0, 60.0), (-120.0, 170.0), (-180.0, 180.0), (-125.0, 125.0), (-350.0, 350.0)]
+        vec![
+            (-185.0, 185.0),
+            (-175.0, 60.0),
+            (-120.0, 170.0),
+            (-180.0, 180.0),
+            (-125.0, 125.0),
+            (-350.0, 350.0)
+        ]
     );
-    let speeds: Vec<f64> = (0..6).map(|i| r.arm_joint(i).max_velocity.to_degrees().round()).collect();
+    let speeds: Vec<f64> = (0..6)
+        .map(|i| r.arm_joint(i).max_velocity.to_degrees().round())
+        .collect();
     assert_eq!(speeds, vec![175.0, 158.0, 175.0, 250.0, 250.0, 360.0]);
     let arm_mass: f64 = r.bodies.iter().map(|b| b.mass).sum();
     assert!((500.0..600.0).contains(&arm_mass), "total mass {arm_mass}");
@@ -38,12 +51,21 @@ fn bundled_robot_has_six_arm_joints_two_fingers_and_limits_from_the_datasheet() 
 fn wrist_centre_at_zero_joints_is_2500_out_and_625_up() {
     let r = robot();
     let w = wrist_centre(&r, &[0.0; 6]);
-    assert!(close(w.x, 2.5, 1e-9) && close(w.y, 0.0, 1e-9) && close(w.z, 0.625, 1e-9), "{w:?}");
+    assert!(
+        close(w.x, 2.5, 1e-9) && close(w.y, 0.0, 1e-9) && close(w.z, 0.625, 1e-9),
+        "{w:?}"
+    );
     // Flange 185 mm further along x, TCP 150 mm beyond the flange along the tool axis.
     let tcp = r.tcp_pose(&[0.0; 6]);
-    assert!(close(tcp.translation.x, 2.5 + 0.185 + 0.15, 1e-9), "{tcp:?}");
+    assert!(
+        close(tcp.translation.x, 2.5 + 0.185 + 0.15, 1e-9),
+        "{tcp:?}"
+    );
     let tool_z = tcp.rotation * Vector3::z();
-    assert!(close(tool_z.x, 1.0, 1e-9), "tool z points out of the flange: {tool_z:?}");
+    assert!(
+        close(tool_z.x, 1.0, 1e-9),
+        "tool z points out of the flange: {tool_z:?}"
+    );
 }
 
 #[test]
@@ -64,7 +86,11 @@ fn each_joint_moves_about_its_documented_axis_and_sign() {
         let mut q = [0.0; 6];
         q[i] = d;
         let w = wrist_centre(&r, &q);
-        assert!((w - Vector3::new(2.5, 0.0, 0.625)).norm() < 1e-9, "A{}: {w:?}", i + 1);
+        assert!(
+            (w - Vector3::new(2.5, 0.0, 0.625)).norm() < 1e-9,
+            "A{}: {w:?}",
+            i + 1
+        );
         let axis = r.kinematics.world_axes(&q)[i];
         assert!(close(axis.x, sign, 1e-9), "A{} axis {axis:?}", i + 1);
     }
@@ -86,8 +112,16 @@ fn jacobian_matches_finite_differences() {
         let dv = (tp.translation.vector - tcp.translation.vector) / h;
         let dr = (tp.rotation * tcp.rotation.inverse()).scaled_axis() / h;
         for k in 0..3 {
-            assert!(close(jac[(k, i)], dv[k], 1e-4), "linear col {i} row {k}: {} vs {}", jac[(k, i)], dv[k]);
-            assert!(close(jac[(k + 3, i)], dr[k], 1e-4), "angular col {i} row {k}");
+            assert!(
+                close(jac[(k, i)], dv[k], 1e-4),
+                "linear col {i} row {k}: {} vs {}",
+                jac[(k, i)],
+                dv[k]
+            );
+            assert!(
+                close(jac[(k + 3, i)], dr[k], 1e-4),
+                "angular col {i} row {k}"
+            );
         }
     }
 }
@@ -124,17 +158,36 @@ fn any_serial_urdf_loads() {
 fn malformed_or_unsupported_urdf_names_the_element() {
     let cases = [
         ("<robot name=\"x\"><link name=\"a\"/>", "malformed"),
-        (&MINIMAL.replace("<box size=\"0.1 0.1 0.5\"/>", "<mesh filename=\"l1.stl\"/>") as &str, "link `l1` collision 0"),
-        (&MINIMAL.replace("<parent link=\"l1\"/>", "<parent link=\"nope\"/>"), "joint `j2`"),
-        (&MINIMAL.replace("type=\"continuous\"", "type=\"floating\""), "joint `j2`"),
-        (&MINIMAL.replace("lower=\"-1\" upper=\"1\"", "lower=\"1\" upper=\"-1\""), "joint `j1`"),
-        (&MINIMAL.replace("axis xyz=\"0 0 1\"", "axis xyz=\"0 0 0\""), "joint `j1`"),
+        (
+            &MINIMAL.replace("<box size=\"0.1 0.1 0.5\"/>", "<mesh filename=\"l1.stl\"/>") as &str,
+            "link `l1` collision 0",
+        ),
+        (
+            &MINIMAL.replace("<parent link=\"l1\"/>", "<parent link=\"nope\"/>"),
+            "joint `j2`",
+        ),
+        (
+            &MINIMAL.replace("type=\"continuous\"", "type=\"floating\""),
+            "joint `j2`",
+        ),
+        (
+            &MINIMAL.replace("lower=\"-1\" upper=\"1\"", "lower=\"1\" upper=\"-1\""),
+            "joint `j1`",
+        ),
+        (
+            &MINIMAL.replace("axis xyz=\"0 0 1\"", "axis xyz=\"0 0 0\""),
+            "joint `j1`",
+        ),
     ];
     for (text, needle) in cases {
-        let e = Robot::from_urdf_str(text, "l2").expect_err("must fail").to_string();
+        let e = Robot::from_urdf_str(text, "l2")
+            .expect_err("must fail")
+            .to_string();
         assert!(e.contains(needle), "expected `{needle}` in: {e}");
     }
-    let e = Robot::from_urdf_str(MINIMAL, "missing").expect_err("no tcp").to_string();
+    let e = Robot::from_urdf_str(MINIMAL, "missing")
+        .expect_err("no tcp")
+        .to_string();
     assert!(e.contains("link `missing`"), "{e}");
 }
 
@@ -144,6 +197,8 @@ fn regression_zero_inertia_of_a_massive_link_is_rejected_not_simulated_into_nan(
         "<link name=\"l1\">",
         "<link name=\"l1\"><inertial><mass value=\"0.15\"/><inertia ixx=\"1e-4\" ixy=\"0\" ixz=\"0\" iyy=\"1e-4\" iyz=\"0\" izz=\"0.0\"/></inertial>",
     );
-    let e = Robot::from_urdf_str(&text, "l2").expect_err("zero izz").to_string();
+    let e = Robot::from_urdf_str(&text, "l2")
+        .expect_err("zero izz")
+        .to_string();
     assert!(e.contains("link `l1`") && e.contains("inertia"), "{e}");
 }

@@ -17,7 +17,10 @@ fn err(element: impl Into<String>, reason: impl Into<String>) -> Error {
 fn pose(p: &urdf_rs::Pose) -> Isometry3<f64> {
     let [x, y, z] = p.xyz.0;
     let [r, pi, ya] = p.rpy.0;
-    Isometry3::from_parts(Translation3::new(x, y, z), UnitQuaternion::from_euler_angles(r, pi, ya))
+    Isometry3::from_parts(
+        Translation3::new(x, y, z),
+        UnitQuaternion::from_euler_angles(r, pi, ya),
+    )
 }
 
 fn finite(element: &str, what: &str, values: &[f64]) -> Result<()> {
@@ -75,13 +78,24 @@ struct LinkData {
 fn link_data(link: &urdf_rs::Link, colors: &HashMap<String, [f32; 3]>) -> Result<LinkData> {
     let el = format!("link `{}`", link.name);
     let i = &link.inertial;
-    finite(&el, "inertia", &[i.mass.value, i.inertia.ixx, i.inertia.iyy, i.inertia.izz])?;
+    finite(
+        &el,
+        "inertia",
+        &[i.mass.value, i.inertia.ixx, i.inertia.iyy, i.inertia.izz],
+    )?;
     if i.mass.value < 0.0 {
         return Err(err(&el, format!("mass {} is negative", i.mass.value)));
     }
     // A massive link with a zero principal moment makes the solver divide by zero.
-    if i.mass.value > 0.0 && [i.inertia.ixx, i.inertia.iyy, i.inertia.izz].iter().any(|v| *v <= 0.0) {
-        return Err(err(&el, "inertia: ixx, iyy and izz must be positive for a link with mass"));
+    if i.mass.value > 0.0
+        && [i.inertia.ixx, i.inertia.iyy, i.inertia.izz]
+            .iter()
+            .any(|v| *v <= 0.0)
+    {
+        return Err(err(
+            &el,
+            "inertia: ixx, iyy and izz must be positive for a link with mass",
+        ));
     }
     let inertia = Matrix3::new(
         i.inertia.ixx,
@@ -142,7 +156,9 @@ fn merge_mass(body: &mut Body, add: &LinkData, at: &Isometry3<f64>) {
     let m = body.mass + m_add;
     let c = (body.com * body.mass + c_add * m_add) / m;
     // Parallel-axis theorem to the new centre of mass.
-    let shift = |i: Matrix3<f64>, mass: f64, d: Vector3<f64>| i + mass * (Matrix3::identity() * d.dot(&d) - d * d.transpose());
+    let shift = |i: Matrix3<f64>, mass: f64, d: Vector3<f64>| {
+        i + mass * (Matrix3::identity() * d.dot(&d) - d * d.transpose())
+    };
     body.inertia = shift(body.inertia, body.mass, body.com - c) + shift(i_add, m_add, c_add - c);
     body.com = c;
     body.mass = m;
@@ -162,14 +178,22 @@ fn kind_of(name: &str, on_arm_path: bool, is_root: bool) -> BodyKind {
 }
 
 pub(super) fn build(text: &str, tcp_link: &str) -> Result<Robot> {
-    let parsed = urdf_rs::read_from_string(text).map_err(|e| err("robot", format!("malformed URDF: {e}")))?;
+    let parsed = urdf_rs::read_from_string(text)
+        .map_err(|e| err("robot", format!("malformed URDF: {e}")))?;
     if parsed.links.is_empty() {
         return Err(err("robot", "no <link> elements"));
     }
     let colors: HashMap<String, [f32; 3]> = parsed
         .materials
         .iter()
-        .filter_map(|m| m.color.as_ref().map(|c| (m.name.clone(), [c.rgba.0[0] as f32, c.rgba.0[1] as f32, c.rgba.0[2] as f32])))
+        .filter_map(|m| {
+            m.color.as_ref().map(|c| {
+                (
+                    m.name.clone(),
+                    [c.rgba.0[0] as f32, c.rgba.0[1] as f32, c.rgba.0[2] as f32],
+                )
+            })
+        })
         .collect();
     let mut link_index = HashMap::new();
     for (i, l) in parsed.links.iter().enumerate() {
@@ -181,24 +205,45 @@ pub(super) fn build(text: &str, tcp_link: &str) -> Result<Robot> {
     let mut parent_joint: Vec<Option<usize>> = vec![None; parsed.links.len()];
     for (j, joint) in parsed.joints.iter().enumerate() {
         let el = format!("joint `{}`", joint.name);
-        let p = *link_index
-            .get(&joint.parent.link)
-            .ok_or_else(|| err(&el, format!("parent link `{}` does not exist", joint.parent.link)))?;
-        let c = *link_index
-            .get(&joint.child.link)
-            .ok_or_else(|| err(&el, format!("child link `{}` does not exist", joint.child.link)))?;
+        let p = *link_index.get(&joint.parent.link).ok_or_else(|| {
+            err(
+                &el,
+                format!("parent link `{}` does not exist", joint.parent.link),
+            )
+        })?;
+        let c = *link_index.get(&joint.child.link).ok_or_else(|| {
+            err(
+                &el,
+                format!("child link `{}` does not exist", joint.child.link),
+            )
+        })?;
         if p == c {
             return Err(err(&el, "parent and child are the same link"));
         }
         if parent_joint[c].replace(j).is_some() {
-            return Err(err(&el, format!("link `{}` has two parent joints", joint.child.link)));
+            return Err(err(
+                &el,
+                format!("link `{}` has two parent joints", joint.child.link),
+            ));
         }
-        finite(&el, "origin", &[joint.origin.xyz.0, joint.origin.rpy.0].concat())?;
+        finite(
+            &el,
+            "origin",
+            &[joint.origin.xyz.0, joint.origin.rpy.0].concat(),
+        )?;
     }
-    let roots: Vec<usize> = (0..parsed.links.len()).filter(|&i| parent_joint[i].is_none()).collect();
+    let roots: Vec<usize> = (0..parsed.links.len())
+        .filter(|&i| parent_joint[i].is_none())
+        .collect();
     if roots.len() != 1 {
-        let names: Vec<&str> = roots.iter().map(|&i| parsed.links[i].name.as_str()).collect();
-        return Err(err("robot", format!("expected one root link, found {}: {names:?}", roots.len())));
+        let names: Vec<&str> = roots
+            .iter()
+            .map(|&i| parsed.links[i].name.as_str())
+            .collect();
+        return Err(err(
+            "robot",
+            format!("expected one root link, found {}: {names:?}", roots.len()),
+        ));
     }
     let root = roots[0];
     let tcp = *link_index
@@ -215,9 +260,14 @@ pub(super) fn build(text: &str, tcp_link: &str) -> Result<Robot> {
         }
     }
     if cur != root {
-        return Err(err(format!("link `{tcp_link}`"), "not connected to the root"));
+        return Err(err(
+            format!("link `{tcp_link}`"),
+            "not connected to the root",
+        ));
     }
-    let on_path: Vec<bool> = (0..parsed.links.len()).map(|i| path_links.contains(&i)).collect();
+    let on_path: Vec<bool> = (0..parsed.links.len())
+        .map(|i| path_links.contains(&i))
+        .collect();
 
     // Breadth-first from the root, merging fixed children into their parent's body.
     let mut children: Vec<Vec<usize>> = vec![Vec::new(); parsed.links.len()];
@@ -248,7 +298,8 @@ pub(super) fn build(text: &str, tcp_link: &str) -> Result<Robot> {
     body_of[root] = Some((new_body(root, &mut bodies)?, Isometry3::identity()));
     let mut queue = std::collections::VecDeque::from([root]);
     while let Some(link) = queue.pop_front() {
-        let (body, link_in_body) = body_of[link].ok_or_else(|| err("robot", "internal: unvisited link"))?;
+        let (body, link_in_body) =
+            body_of[link].ok_or_else(|| err("robot", "internal: unvisited link"))?;
         for &j in &children[link] {
             let joint = &parsed.joints[j];
             let el = format!("joint `{}`", joint.name);
@@ -266,10 +317,13 @@ pub(super) fn build(text: &str, tcp_link: &str) -> Result<Robot> {
                     merge_mass(b, &data, &origin);
                     body_of[child] = Some((body, origin));
                 }
-                urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous | urdf_rs::JointType::Prismatic => {
+                urdf_rs::JointType::Revolute
+                | urdf_rs::JointType::Continuous
+                | urdf_rs::JointType::Prismatic => {
                     let axis_v = Vector3::from(joint.axis.xyz.0);
                     finite(&el, "axis", axis_v.as_slice())?;
-                    let axis = Unit::try_new(axis_v, 1e-9).ok_or_else(|| err(&el, "axis has zero length"))?;
+                    let axis = Unit::try_new(axis_v, 1e-9)
+                        .ok_or_else(|| err(&el, "axis has zero length"))?;
                     let kind = if joint.joint_type == urdf_rs::JointType::Prismatic {
                         JointKind::Prismatic
                     } else {
@@ -286,7 +340,13 @@ pub(super) fn build(text: &str, tcp_link: &str) -> Result<Robot> {
                     if kind == JointKind::Prismatic && on_path[child] {
                         return Err(err(&el, "prismatic joints between the root and the TCP are not supported (arms must be revolute chains)"));
                     }
-                    let positive_or_inf = |v: f64| if v.is_finite() && v > 0.0 { v } else { f64::INFINITY };
+                    let positive_or_inf = |v: f64| {
+                        if v.is_finite() && v > 0.0 {
+                            v
+                        } else {
+                            f64::INFINITY
+                        }
+                    };
                     let child_body = new_body(child, &mut bodies)?;
                     body_of[child] = Some((child_body, Isometry3::identity()));
                     joint_of_urdf[j] = Some(joints.len());
@@ -303,7 +363,9 @@ pub(super) fn build(text: &str, tcp_link: &str) -> Result<Robot> {
                         max_effort: positive_or_inf(joint.limit.effort),
                     });
                 }
-                ref other => return Err(err(&el, format!("joint type {other:?} is not supported"))),
+                ref other => {
+                    return Err(err(&el, format!("joint type {other:?} is not supported")))
+                }
             }
             queue.push_back(child);
         }
@@ -316,9 +378,13 @@ pub(super) fn build(text: &str, tcp_link: &str) -> Result<Robot> {
         .collect();
     arm_joints.dedup();
     if arm_joints.is_empty() {
-        return Err(err(format!("link `{tcp_link}`"), "no moving joint between the root and the TCP"));
+        return Err(err(
+            format!("link `{tcp_link}`"),
+            "no moving joint between the root and the TCP",
+        ));
     }
-    let (tcp_body, tcp_offset) = body_of[tcp].ok_or_else(|| err("robot", "internal: TCP not visited"))?;
+    let (tcp_body, tcp_offset) =
+        body_of[tcp].ok_or_else(|| err("robot", "internal: TCP not visited"))?;
     let kinematics = ArmKinematics::new(&joints, &arm_joints, tcp_body, tcp_offset)?;
     Ok(Robot {
         name: parsed.name.clone(),

@@ -57,31 +57,47 @@ pub(crate) fn from_glam_pose(p: &Pose) -> Isometry3<f64> {
     let r = p.rotation;
     Isometry3::from_parts(
         Translation3::new(f64::from(t.x), f64::from(t.y), f64::from(t.z)),
-        UnitQuaternion::from_quaternion(Quaternion::new(f64::from(r.w), f64::from(r.x), f64::from(r.y), f64::from(r.z))),
+        UnitQuaternion::from_quaternion(Quaternion::new(
+            f64::from(r.w),
+            f64::from(r.x),
+            f64::from(r.y),
+            f64::from(r.z),
+        )),
     )
 }
 
 fn shape_collider(g: &Geometry) -> ColliderBuilder {
     match *g {
-        Geometry::Box { half_extents: [x, y, z] } => ColliderBuilder::cuboid(x, y, z),
+        Geometry::Box {
+            half_extents: [x, y, z],
+        } => ColliderBuilder::cuboid(x, y, z),
         // Rapier's cylinder and capsule run along local y; URDF's along z.
-        Geometry::Cylinder { radius, half_length } => ColliderBuilder::cylinder(half_length, radius),
-        Geometry::Capsule { radius, half_length } => ColliderBuilder::capsule_z(half_length, radius),
+        Geometry::Cylinder {
+            radius,
+            half_length,
+        } => ColliderBuilder::cylinder(half_length, radius),
+        Geometry::Capsule {
+            radius,
+            half_length,
+        } => ColliderBuilder::capsule_z(half_length, radius),
         Geometry::Sphere { radius } => ColliderBuilder::ball(radius),
     }
 }
 
 fn shape_frame(g: &Geometry) -> Isometry3<f64> {
     match g {
-        Geometry::Cylinder { .. } => Isometry3::rotation(Vector3::x() * std::f64::consts::FRAC_PI_2),
+        Geometry::Cylinder { .. } => {
+            Isometry3::rotation(Vector3::x() * std::f64::consts::FRAC_PI_2)
+        }
         _ => Isometry3::identity(),
     }
 }
 
 /// A rotation whose x axis is `axis` (rapier's revolute joints turn about local x).
 fn frame_with_x_along(axis: &Vector3<f64>) -> UnitQuaternion<f64> {
-    UnitQuaternion::rotation_between(&Vector3::x(), axis)
-        .unwrap_or_else(|| UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI))
+    UnitQuaternion::rotation_between(&Vector3::x(), axis).unwrap_or_else(|| {
+        UnitQuaternion::from_axis_angle(&Vector3::z_axis(), std::f64::consts::PI)
+    })
 }
 
 /// The simulated workcell.
@@ -105,7 +121,13 @@ pub struct World {
 impl World {
     /// Build the world with the arm at `q0` (rad, held there) and the brick (a box of
     /// `brick_half_extents`, m) with its base corner frame at `brick_pose`.
-    pub fn new(robot: &Robot, sim: &SimConfig, q0: &[f64], brick_pose: &Isometry3<f64>, brick_half_extents: [f32; 3]) -> Result<Self> {
+    pub fn new(
+        robot: &Robot,
+        sim: &SimConfig,
+        q0: &[f64],
+        brick_pose: &Isometry3<f64>,
+        brick_half_extents: [f32; 3],
+    ) -> Result<Self> {
         if q0.len() != robot.dof() {
             return Err(Error::Shape {
                 context: "initial joint angles",
@@ -127,12 +149,26 @@ impl World {
         let poses = robot.body_isometries(q0);
         let mut bodies = Vec::with_capacity(robot.bodies.len());
         for (i, (body, pose)) in robot.bodies.iter().zip(&poses).enumerate() {
-            let builder = if i == 0 { RigidBodyBuilder::fixed() } else { RigidBodyBuilder::dynamic() };
+            let builder = if i == 0 {
+                RigidBodyBuilder::fixed()
+            } else {
+                RigidBodyBuilder::dynamic()
+            };
             let com = body.com;
             let mprops = MassProperties::with_inertia_matrix(
                 Vector::new(com.x as f32, com.y as f32, com.z as f32),
                 body.mass.max(1e-3) as f32,
-                Mat3::from_cols_array(&body.inertia.transpose().as_slice().iter().map(|v| *v as f32).collect::<Vec<_>>().try_into().unwrap_or([0.0; 9])),
+                Mat3::from_cols_array(
+                    &body
+                        .inertia
+                        .transpose()
+                        .as_slice()
+                        .iter()
+                        .map(|v| *v as f32)
+                        .collect::<Vec<_>>()
+                        .try_into()
+                        .unwrap_or([0.0; 9]),
+                ),
             );
             let rb = builder
                 .pose(to_glam_pose(pose))
@@ -163,7 +199,11 @@ impl World {
                 JointKind::Revolute => (JointAxesMask::LOCKED_REVOLUTE_AXES, JointAxis::AngX),
                 JointKind::Prismatic => (JointAxesMask::LOCKED_PRISMATIC_AXES, JointAxis::LinX),
             };
-            let target = robot.arm_joints.iter().position(|&a| a == j).map_or(0.0, |i| q0[i]);
+            let target = robot
+                .arm_joints
+                .iter()
+                .position(|&a| a == j)
+                .map_or(0.0, |i| q0[i]);
             let mut builder = GenericJointBuilder::new(axes)
                 .local_frame1(to_glam_pose(&frame1))
                 .local_frame2(to_glam_pose(&frame2))
@@ -189,15 +229,25 @@ impl World {
                 }
             }
         }
-        if let Some((mb, _)) = joints.first().and_then(|h| physics.multibody_joints.get_mut(*h)) {
+        if let Some((mb, _)) = joints
+            .first()
+            .and_then(|h| physics.multibody_joints.get_mut(*h))
+        {
             mb.forward_kinematics(&physics.bodies, true);
             mb.update_rigid_bodies(&mut physics.bodies, true);
         }
-        let ground = ColliderBuilder::halfspace(nalgebra::Unit::new_unchecked(Vector::Z)).friction(0.8).user_data(TAG_GROUND).build();
+        let ground = ColliderBuilder::halfspace(nalgebra::Unit::new_unchecked(Vector::Z))
+            .friction(0.8)
+            .user_data(TAG_GROUND)
+            .build();
         physics.insert_collider(ground, None);
         let [hx, hy, hz] = brick_half_extents;
         // The brick frame is its base corner; the box centre sits half a size away.
-        let brick = physics.insert_body(RigidBodyBuilder::fixed().pose(to_glam_pose(brick_pose)).build());
+        let brick = physics.insert_body(
+            RigidBodyBuilder::fixed()
+                .pose(to_glam_pose(brick_pose))
+                .build(),
+        );
         let brick_collider = ColliderBuilder::cuboid(hx, hy, hz)
             .translation(Vector::new(hx, hy, hz))
             .friction(0.8)
@@ -241,7 +291,12 @@ impl World {
         for (i, &j) in self.arm_joints.iter().enumerate() {
             if let Some((mb, link)) = self.physics.multibody_joints.get_mut(self.joints[j]) {
                 if let Some(l) = mb.link_mut(link) {
-                    l.joint.data.set_motor_position(JointAxis::AngX, targets[i] as f32, self.stiffness, self.damping);
+                    l.joint.data.set_motor_position(
+                        JointAxis::AngX,
+                        targets[i] as f32,
+                        self.stiffness,
+                        self.damping,
+                    );
                 }
             }
         }
@@ -311,13 +366,21 @@ impl World {
     pub fn body_poses(&self) -> Vec<Isometry3<f64>> {
         self.bodies
             .iter()
-            .map(|h| self.physics.bodies.get(*h).map_or(Isometry3::identity(), |b| from_glam_pose(b.position())))
+            .map(|h| {
+                self.physics
+                    .bodies
+                    .get(*h)
+                    .map_or(Isometry3::identity(), |b| from_glam_pose(b.position()))
+            })
             .collect()
     }
 
     /// The brick's base-corner pose.
     pub fn brick_pose(&self) -> Isometry3<f64> {
-        self.physics.bodies.get(self.brick).map_or(Isometry3::identity(), |b| from_glam_pose(b.position()))
+        self.physics
+            .bodies
+            .get(self.brick)
+            .map_or(Isometry3::identity(), |b| from_glam_pose(b.position()))
     }
 }
 

@@ -7,11 +7,25 @@ fn far_brick() -> Isometry3<f64> {
 
 fn world(q0: &[f64]) -> (Robot, World) {
     let robot = Robot::load_default().expect("robot");
-    let w = World::new(&robot, &SimConfig::default(), q0, &far_brick(), [0.1075, 0.05125, 0.0325]).expect("world");
+    let w = World::new(
+        &robot,
+        &SimConfig::default(),
+        q0,
+        &far_brick(),
+        [0.1075, 0.05125, 0.0325],
+    )
+    .expect("world");
     (robot, w)
 }
 
-const HOME: [f64; 6] = [0.0, -std::f64::consts::FRAC_PI_2, std::f64::consts::FRAC_PI_2, 0.0, std::f64::consts::FRAC_PI_2, 0.0];
+const HOME: [f64; 6] = [
+    0.0,
+    -std::f64::consts::FRAC_PI_2,
+    std::f64::consts::FRAC_PI_2,
+    0.0,
+    std::f64::consts::FRAC_PI_2,
+    0.0,
+];
 
 #[test]
 fn arm_starts_at_q0_and_holds_it_under_gravity() {
@@ -24,7 +38,11 @@ fn arm_starts_at_q0_and_holds_it_under_gravity() {
     assert!(!report.unstable);
     assert!(!report.contacts.any(), "{report:?}");
     let q = w.joint_angles();
-    let err = q.iter().zip(&HOME).map(|(a, b)| (a - b).abs()).fold(0.0, f64::max);
+    let err = q
+        .iter()
+        .zip(&HOME)
+        .map(|(a, b)| (a - b).abs())
+        .fold(0.0, f64::max);
     assert!(err < 2e-3, "holding error {err} rad: {q:?}");
     // Simulated body poses agree with the kinematic model at the measured angles.
     let sim_tcp = w.body_poses()[robot.tcp_body] * robot.tcp_offset;
@@ -43,7 +61,10 @@ fn motors_track_a_ramp_of_targets() {
     }
     w.step(&target, 24);
     let q = w.joint_angles();
-    assert!((q[0] - target[0]).abs() < 5e-3 && (q[1] - target[1]).abs() < 5e-3, "{q:?} vs {target:?}");
+    assert!(
+        (q[0] - target[0]).abs() < 5e-3 && (q[1] - target[1]).abs() < 5e-3,
+        "{q:?} vs {target:?}"
+    );
 }
 
 #[test]
@@ -75,8 +96,10 @@ fn same_inputs_give_bitwise_identical_states() {
             t[4] -= 0.01;
             w.step(&t, 12);
         }
-        w.joint_angles().iter().map(|v| v.to_bits()).collect::<Vec<_>>()
+        w.joint_angles()
+            .iter()
+            .map(|v| v.to_bits())
+            .collect::<Vec<_>>()
     };
     assert_eq!(run(), run());
 }
-

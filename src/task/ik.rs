@@ -58,13 +58,19 @@ impl IkPolicy {
                 jac[(r, c)] *= w;
             }
         }
-        (Vector6::new(dp.x, dp.y, dp.z, dr.x * w, dr.y * w, dr.z * w), jac, dp.norm(), dr.norm())
+        (
+            Vector6::new(dp.x, dp.y, dp.z, dr.x * w, dr.y * w, dr.z * w),
+            jac,
+            dp.norm(),
+            dr.norm(),
+        )
     }
 
     /// One damped-least-squares step (rad), unclamped.
     fn dls_step(&self, e: &Vector6<f64>, jac: &Matrix6<f64>) -> Vector6<f64> {
         let jjt = jac * jac.transpose() + Matrix6::identity() * (self.damping * self.damping);
-        jjt.cholesky().map_or_else(Vector6::zeros, |ch| jac.transpose() * ch.solve(e))
+        jjt.cholesky()
+            .map_or_else(Vector6::zeros, |ch| jac.transpose() * ch.solve(e))
     }
 
     /// Iterate DLS from `seed`, staying inside the joint ranges; `Some` if it converges.
@@ -95,7 +101,11 @@ impl IkPolicy {
             f[5] += turn;
             f
         };
-        let seeds = [*q, flip(q, std::f64::consts::PI), flip(q, -std::f64::consts::PI)];
+        let seeds = [
+            *q,
+            flip(q, std::f64::consts::PI),
+            flip(q, -std::f64::consts::PI),
+        ];
         let limits = self.robot.arm_limits();
         seeds
             .iter()
@@ -108,7 +118,8 @@ impl IkPolicy {
             })
             .filter_map(|s| self.solve(target, &s))
             .min_by(|a, b| {
-                let dist = |g: &[f64; ACT_DIM]| g.iter().zip(q).map(|(x, y)| (x - y).abs()).sum::<f64>();
+                let dist =
+                    |g: &[f64; ACT_DIM]| g.iter().zip(q).map(|(x, y)| (x - y).abs()).sum::<f64>();
                 dist(a).total_cmp(&dist(b))
             })
     }
@@ -144,7 +155,11 @@ impl IkPolicy {
         };
         // Scale the whole step down together so its direction is kept.
         let biggest = dq.iter().fold(0.0f64, |m, v| m.max(v.abs()));
-        let shrink = if biggest > self.action_scale { self.action_scale / biggest } else { 1.0 };
+        let shrink = if biggest > self.action_scale {
+            self.action_scale / biggest
+        } else {
+            1.0
+        };
         let mut out = [0.0; ACT_DIM];
         for i in 0..ACT_DIM {
             out[i] = dq[i] * shrink;
@@ -165,7 +180,10 @@ impl Policy for IkPolicy {
         let mut out = Vec::with_capacity(n * ACT_DIM);
         for o in obs.chunks_exact(OBS_DIM) {
             let dq = self.joint_step(o);
-            out.extend(dq.iter().map(|v| (v / self.action_scale).clamp(-1.0, 1.0) as f32));
+            out.extend(
+                dq.iter()
+                    .map(|v| (v / self.action_scale).clamp(-1.0, 1.0) as f32),
+            );
         }
         Ok(out)
     }

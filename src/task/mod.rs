@@ -62,10 +62,17 @@ pub struct Target {
 
 impl Target {
     /// The brick at `corner` (m) turned by `azimuth` about z and `altitude` about its x (rad).
-    pub fn new(corner: Vector3<f64>, azimuth: f64, altitude: f64, grasp_offset: Vector3<f64>) -> Self {
-        let rot = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), azimuth) * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), altitude);
+    pub fn new(
+        corner: Vector3<f64>,
+        azimuth: f64,
+        altitude: f64,
+        grasp_offset: Vector3<f64>,
+    ) -> Self {
+        let rot = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), azimuth)
+            * UnitQuaternion::from_axis_angle(&Vector3::x_axis(), altitude);
         let brick = Isometry3::from_parts(Translation3::from(corner), rot);
-        let grasp = brick * Isometry3::from_parts(Translation3::from(grasp_offset), grasp_rotation());
+        let grasp =
+            brick * Isometry3::from_parts(Translation3::from(grasp_offset), grasp_rotation());
         Target {
             brick,
             angles: [altitude, 0.0, azimuth],
@@ -77,21 +84,40 @@ impl Target {
     pub fn grasp_from_observation(position: [f64; 3], angles: [f64; 3]) -> Isometry3<f64> {
         let [rx, ry, rz] = angles;
         let rot = UnitQuaternion::from_euler_angles(rx, ry, rz) * grasp_rotation();
-        Isometry3::from_parts(Translation3::new(position[0], position[1], position[2]), rot)
+        Isometry3::from_parts(
+            Translation3::new(position[0], position[1], position[2]),
+            rot,
+        )
     }
 
     /// Draw a target from the configured ranges.
     pub fn sample(cfg: &TaskConfig, rng: &mut Rng) -> Self {
-        let mut u = |r: [f64; 2]| if r[1] > r[0] { rng.random_range(r[0]..=r[1]) } else { r[0] };
-        let corner = Vector3::new(u(cfg.corner_x_mm), u(cfg.corner_y_mm), u(cfg.corner_z_mm)) / 1000.0;
+        let mut u = |r: [f64; 2]| {
+            if r[1] > r[0] {
+                rng.random_range(r[0]..=r[1])
+            } else {
+                r[0]
+            }
+        };
+        let corner =
+            Vector3::new(u(cfg.corner_x_mm), u(cfg.corner_y_mm), u(cfg.corner_z_mm)) / 1000.0;
         let azimuth = u(cfg.azimuth_deg).to_radians();
         let altitude = u(cfg.altitude_deg).to_radians();
-        Target::new(corner, azimuth, altitude, Vector3::from(cfg.grasp_offset_mm) / 1000.0)
+        Target::new(
+            corner,
+            azimuth,
+            altitude,
+            Vector3::from(cfg.grasp_offset_mm) / 1000.0,
+        )
     }
 }
 
 /// Orientation error (rad) between the TCP and the target by `metric`.
-pub fn rotation_error(metric: RotationMetric, tcp: &UnitQuaternion<f64>, target: &UnitQuaternion<f64>) -> f64 {
+pub fn rotation_error(
+    metric: RotationMetric,
+    tcp: &UnitQuaternion<f64>,
+    target: &UnitQuaternion<f64>,
+) -> f64 {
     match metric {
         // 2 atan2(|v|, |w|) of q_target * q_tcp^-1: q and -q are the same rotation.
         RotationMetric::Geodesic => {
@@ -125,10 +151,17 @@ pub struct RewardTerms {
 }
 
 /// The study's reward for distance `d` (m) and rotation error `theta` (rad).
-pub fn reward(cfg: &TaskConfig, d: f64, theta: f64, joint_limit: bool, collision: bool) -> RewardTerms {
+pub fn reward(
+    cfg: &TaskConfig,
+    d: f64,
+    theta: f64,
+    joint_limit: bool,
+    collision: bool,
+) -> RewardTerms {
     let r_d = 2.0 * (-d * 1000.0 / cfg.reward_distance_scale_mm).exp() - 1.0;
     let r_t = 2.0 * (-theta.to_degrees() / cfg.reward_rotation_scale_deg).exp() - 1.0;
-    let success = d * 1000.0 < cfg.success_distance_mm && theta.to_degrees() < cfg.success_rotation_deg;
+    let success =
+        d * 1000.0 < cfg.success_distance_mm && theta.to_degrees() < cfg.success_rotation_deg;
     let mut total = 0.5 * (r_d + r_t);
     if success {
         total += cfg.success_bonus;
@@ -158,7 +191,8 @@ fn check_reachable(robot: &Robot, cfg: &TaskConfig) -> Result<()> {
         return Ok(());
     }
     let shoulder = frames[1].translation.vector;
-    let reach = (frames[4].translation.vector - shoulder).norm() + (tcp.translation.vector - frames[4].translation.vector).norm();
+    let reach = (frames[4].translation.vector - shoulder).norm()
+        + (tcp.translation.vector - frames[4].translation.vector).norm();
     let offset = Vector3::from(cfg.grasp_offset_mm).norm() / 1000.0;
     let radial = shoulder.xy().norm();
     for &x in &cfg.corner_x_mm {
@@ -191,6 +225,8 @@ pub struct ReachEnv {
     substeps: usize,
     steps: usize,
     last_obs: Vec<f32>,
+    /// Distance (m) and rotation error (rad) at the last finite state.
+    last_errors: (f64, f64),
     /// Per-joint limit of one step's target change, rad.
     max_delta: Vec<f64>,
 }
@@ -213,19 +249,29 @@ impl ReachEnv {
             });
         }
         check_reachable(&robot, &cfg.task)?;
-        let q0: Vec<f64> = cfg.task.initial_joints_deg.iter().map(|d| d.to_radians()).collect();
+        let q0: Vec<f64> = cfg
+            .task
+            .initial_joints_deg
+            .iter()
+            .map(|d| d.to_radians())
+            .collect();
         for (i, (lo, hi)) in robot.arm_limits().into_iter().enumerate() {
             if q0[i] < lo || q0[i] > hi {
                 return Err(Error::config(
                     format!("task.initial_joints_deg[{i}]"),
-                    format!("{} deg is outside the joint range", cfg.task.initial_joints_deg[i]),
+                    format!(
+                        "{} deg is outside the joint range",
+                        cfg.task.initial_joints_deg[i]
+                    ),
                 ));
             }
         }
         let mut rng = <Rng as rand::SeedableRng>::seed_from_u64(seed);
         let target = Target::sample(&cfg.task, &mut rng);
         let period = cfg.task.control_period_s;
-        let max_delta = (0..ACT_DIM).map(|i| robot.arm_joint(i).max_velocity * period).collect();
+        let max_delta = (0..ACT_DIM)
+            .map(|i| robot.arm_joint(i).max_velocity * period)
+            .collect();
         let world = Self::build_world(&robot, cfg, &q0, &target)?;
         let mut env = ReachEnv {
             substeps: cfg.substeps(),
@@ -237,15 +283,21 @@ impl ReachEnv {
             q0,
             steps: 0,
             last_obs: vec![0.0; OBS_DIM],
+            last_errors: (0.0, 0.0),
             max_delta,
         };
         env.last_obs = env.observe();
+        env.last_errors = env.errors();
         Ok(env)
     }
 
     fn build_world(robot: &Robot, cfg: &Config, q0: &[f64], target: &Target) -> Result<World> {
         let s = cfg.task.brick_size_mm;
-        let half = [(s[0] / 2000.0) as f32, (s[1] / 2000.0) as f32, (s[2] / 2000.0) as f32];
+        let half = [
+            (s[0] / 2000.0) as f32,
+            (s[1] / 2000.0) as f32,
+            (s[2] / 2000.0) as f32,
+        ];
         World::new(robot, &cfg.sim, q0, &target.brick, half)
     }
 
@@ -262,6 +314,7 @@ impl ReachEnv {
         self.target = target;
         self.steps = 0;
         self.last_obs = self.observe();
+        self.last_errors = self.errors();
         Ok(self.last_obs.clone())
     }
 
@@ -291,7 +344,11 @@ impl ReachEnv {
     pub fn errors(&self) -> (f64, f64) {
         let tcp = self.tcp_pose();
         let d = (tcp.translation.vector - self.target.grasp.translation.vector).norm();
-        let theta = rotation_error(self.cfg.task.rotation_metric, &tcp.rotation, &self.target.grasp.rotation);
+        let theta = rotation_error(
+            self.cfg.task.rotation_metric,
+            &tcp.rotation,
+            &self.target.grasp.rotation,
+        );
         (d, theta)
     }
 
@@ -327,6 +384,7 @@ impl Env for ReachEnv {
         }
         self.steps = 0;
         self.last_obs = self.observe();
+        self.last_errors = self.errors();
         self.last_obs.clone()
     }
 
@@ -340,7 +398,12 @@ impl Env for ReachEnv {
             .iter()
             .enumerate()
             .map(|(i, &t)| {
-                let a = action.get(i).copied().filter(|a| a.is_finite()).unwrap_or(0.0).clamp(-1.0, 1.0);
+                let a = action
+                    .get(i)
+                    .copied()
+                    .filter(|a| a.is_finite())
+                    .unwrap_or(0.0)
+                    .clamp(-1.0, 1.0);
                 let delta = (f64::from(a) * scale).clamp(-self.max_delta[i], self.max_delta[i]);
                 let (lo, hi) = limits[i];
                 let next = t + delta;
@@ -358,6 +421,7 @@ impl Env for ReachEnv {
         let unstable = report.unstable || !d.is_finite() || obs.iter().any(|v| !v.is_finite());
         if unstable {
             // Never hand a NaN to the learner: end the episode on the last good state.
+            let (d, theta) = self.last_errors;
             return Step {
                 obs: self.last_obs.clone(),
                 reward: -1.0,
@@ -367,8 +431,8 @@ impl Env for ReachEnv {
                     unstable: true,
                     collision,
                     joint_limit,
-                    distance_mm: f32::NAN,
-                    rotation_deg: f32::NAN,
+                    distance_mm: (d * 1000.0) as f32,
+                    rotation_deg: theta.to_degrees() as f32,
                     success: false,
                 },
             };
@@ -377,6 +441,7 @@ impl Env for ReachEnv {
         let collision_ends = collision && self.cfg.task.collision == CollisionResponse::Terminate;
         let terminated = terms.success || collision_ends;
         self.last_obs = obs.clone();
+        self.last_errors = (d, theta);
         Step {
             obs,
             reward: terms.total as f32,

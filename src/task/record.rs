@@ -15,7 +15,11 @@ impl ReachEnv {
     pub fn visual_bodies(&self) -> Vec<BodyVisual> {
         let mut bodies = self.robot.visual_bodies();
         let s = self.cfg.task.brick_size_mm;
-        let half = [(s[0] / 2000.0) as f32, (s[1] / 2000.0) as f32, (s[2] / 2000.0) as f32];
+        let half = [
+            (s[0] / 2000.0) as f32,
+            (s[1] / 2000.0) as f32,
+            (s[2] / 2000.0) as f32,
+        ];
         bodies.push(BodyVisual {
             name: "brick".into(),
             kind: BodyKind::Brick,
@@ -33,7 +37,12 @@ impl ReachEnv {
 
     /// The current state as a frame (bodies in [`ReachEnv::visual_bodies`] order).
     pub fn frame(&self, collision: bool) -> Frame {
-        let mut body_poses: Vec<Pose> = self.world.body_poses().iter().map(Pose::from_isometry).collect();
+        let mut body_poses: Vec<Pose> = self
+            .world
+            .body_poses()
+            .iter()
+            .map(Pose::from_isometry)
+            .collect();
         body_poses.push(Pose::from_isometry(&self.world.brick_pose()));
         let (d, theta) = self.errors();
         let d_mm = d * 1000.0;
@@ -45,7 +54,8 @@ impl ReachEnv {
             tcp: Pose::from_isometry(&self.tcp_pose()),
             distance_mm: d_mm as f32,
             rotation_deg: deg as f32,
-            success: d_mm < self.cfg.task.success_distance_mm && deg < self.cfg.task.success_rotation_deg,
+            success: d_mm < self.cfg.task.success_distance_mm
+                && deg < self.cfg.task.success_rotation_deg,
             collision,
         }
     }
@@ -53,7 +63,12 @@ impl ReachEnv {
 
 /// Run held-out evaluation episode `episode` (same target as `eval`'s episode of that
 /// index) with `policy`, deterministically, recording every control step.
-pub fn record_episode(cfg: &Config, policy: &mut dyn Policy, eval_seed: u64, episode: usize) -> Result<Trajectory> {
+pub fn record_episode(
+    cfg: &Config,
+    policy: &mut dyn Policy,
+    eval_seed: u64,
+    episode: usize,
+) -> Result<Trajectory> {
     let mut env = super::make_env(cfg, crate::eval::episode_seed(eval_seed, episode))?;
     let mut obs = env.reset();
     let mut frames = vec![env.frame(false)];

@@ -10,9 +10,19 @@ fn cfg() -> Config {
 fn target_at_zero_angles_matches_the_initial_tool_orientation() {
     let c = cfg();
     let robot = Robot::load_default().expect("robot");
-    let q0: Vec<f64> = c.task.initial_joints_deg.iter().map(|d| d.to_radians()).collect();
+    let q0: Vec<f64> = c
+        .task
+        .initial_joints_deg
+        .iter()
+        .map(|d| d.to_radians())
+        .collect();
     let tcp = robot.tcp_pose(&q0);
-    let t = Target::new(Vector3::new(1.0, 0.5, 0.3), 0.0, 0.0, Vector3::new(0.0, 0.0, 0.2));
+    let t = Target::new(
+        Vector3::new(1.0, 0.5, 0.3),
+        0.0,
+        0.0,
+        Vector3::new(0.0, 0.0, 0.2),
+    );
     let err = rotation_error(RotationMetric::Geodesic, &tcp.rotation, &t.grasp.rotation);
     assert!(err < 1e-9, "{err}");
     // 200 mm along the brick's z (up, for a flat brick) from the corner.
@@ -24,7 +34,12 @@ fn target_at_zero_angles_matches_the_initial_tool_orientation() {
 
 #[test]
 fn altitude_turns_the_brick_about_its_x_axis_after_azimuth_about_z() {
-    let t = Target::new(Vector3::zeros(), -std::f64::consts::FRAC_PI_2, std::f64::consts::FRAC_PI_2, Vector3::new(0.0, 0.0, 0.2));
+    let t = Target::new(
+        Vector3::zeros(),
+        -std::f64::consts::FRAC_PI_2,
+        std::f64::consts::FRAC_PI_2,
+        Vector3::new(0.0, 0.0, 0.2),
+    );
     // Brick z = Rz(-90) Rx(90) z = Rz(-90) (0,-1,0) = (-1, 0, 0).
     let bz = t.brick.rotation * Vector3::z();
     assert!((bz - Vector3::new(-1.0, 0.0, 0.0)).norm() < 1e-12, "{bz:?}");
@@ -71,7 +86,11 @@ fn observation_holds_angles_target_position_and_rotation() {
     let g = env.target().grasp.translation.vector;
     assert!((f64::from(obs[6]) - g.x).abs() < 1e-6 && (f64::from(obs[8]) - g.z).abs() < 1e-6);
     let [rx, ry, rz] = env.target().angles;
-    assert!((0.0..=std::f64::consts::FRAC_PI_2 + 1e-9).contains(&rx) && ry == 0.0 && (-std::f64::consts::FRAC_PI_2 - 1e-9..=0.0).contains(&rz));
+    assert!(
+        (0.0..=std::f64::consts::FRAC_PI_2 + 1e-9).contains(&rx)
+            && ry == 0.0
+            && (-std::f64::consts::FRAC_PI_2 - 1e-9..=0.0).contains(&rz)
+    );
 }
 
 #[test]
@@ -100,7 +119,12 @@ fn leaving_a_joint_range_is_clamped_and_penalised() {
     let mut fresh = make_env(&c, 1).expect("env");
     fresh.reset();
     let free = fresh.step(&[0.0; 6]);
-    assert!((free.reward - s.reward - 1.0).abs() < 0.05, "{} vs {}", free.reward, s.reward);
+    assert!(
+        (free.reward - s.reward - 1.0).abs() < 0.05,
+        "{} vs {}",
+        free.reward,
+        s.reward
+    );
 }
 
 #[test]
@@ -118,7 +142,12 @@ fn unreachable_ranges_and_targets_are_reported() {
     let e = make_env(&c, 0).err().expect("unreachable").to_string();
     assert!(e.contains("unreachable") && e.contains("4000"), "{e}");
     let mut env = make_env(&cfg(), 0).expect("env");
-    let far = Target::new(Vector3::new(3.5, 0.0, 0.3), 0.0, 0.0, Vector3::new(0.0, 0.0, 0.2));
+    let far = Target::new(
+        Vector3::new(3.5, 0.0, 0.3),
+        0.0,
+        0.0,
+        Vector3::new(0.0, 0.0, 0.2),
+    );
     assert!(env.reset_to(far).is_err());
 }
 
@@ -138,9 +167,16 @@ fn vec_env_is_deterministic_and_equals_single_envs() {
     let c = cfg();
     let robot = Arc::new(Robot::load_default().expect("robot"));
     let seeds: Vec<u64> = (0..3).map(|i| crate::seed::derive(9, "world", i)).collect();
-    let actions = |k: usize| -> Vec<f32> { (0..18).map(|j| ((k * 7 + j * 3) as f32 * 0.37).sin()).collect() };
+    let actions = |k: usize| -> Vec<f32> {
+        (0..18)
+            .map(|j| ((k * 7 + j * 3) as f32 * 0.37).sin())
+            .collect()
+    };
     let run_vec = |threads: usize| {
-        let envs = seeds.iter().map(|s| ReachEnv::new(robot.clone(), &c, *s).expect("env")).collect();
+        let envs = seeds
+            .iter()
+            .map(|s| ReachEnv::new(robot.clone(), &c, *s).expect("env"))
+            .collect();
         let mut v = VecEnv::new(envs, threads).expect("vec");
         let mut trace: Vec<u32> = v.reset().iter().map(|x| x.to_bits()).collect();
         for k in 0..10 {
@@ -160,7 +196,12 @@ fn vec_env_is_deterministic_and_equals_single_envs() {
         let mut t: Vec<u32> = e.reset().iter().map(|x| x.to_bits()).collect();
         for k in 0..10 {
             let st = e.step(&actions(k)[i * 6..(i + 1) * 6]);
-            t.extend(st.obs.iter().chain(std::iter::once(&st.reward)).map(|x| x.to_bits()));
+            t.extend(
+                st.obs
+                    .iter()
+                    .chain(std::iter::once(&st.reward))
+                    .map(|x| x.to_bits()),
+            );
         }
         per_world.push(t);
     }
@@ -179,4 +220,3 @@ fn vec_env_is_deterministic_and_equals_single_envs() {
     }
     assert_eq!(one, single);
 }
-
