@@ -26,7 +26,7 @@ fn physics_step(c: &mut Criterion) {
     let mut k = 0usize;
     c.bench_function("physics_step_one_world", |b| {
         b.iter(|| {
-            let dir = if (k / 480) % 2 == 0 { 1.0 } else { -1.0 };
+            let dir = if (k / 240) % 2 == 0 { 1.0 } else { -1.0 };
             for (t, (lo, hi)) in target.iter_mut().zip(&limits) {
                 *t = (*t + dir * (1.0f64 / 12.0).to_radians()).clamp(*lo, *hi);
             }

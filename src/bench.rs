@@ -84,8 +84,8 @@ pub fn physics(cfg: &Config, steps: usize, repeats: usize) -> Result<PhysicsFigu
         let mut target = q0.clone();
         let start = Instant::now();
         for k in 0..steps {
-            // 1 deg per 50 ms on every joint (20 deg/s), reversing every 2 s.
-            let dir = if (k / 480) % 2 == 0 { 1.0 } else { -1.0 };
+            // Every joint at 20 deg/s, reversing each second: a +-20 deg sweep clear of contacts.
+            let dir = if (k / 240) % 2 == 0 { 1.0 } else { -1.0 };
             for (t, (lo, hi)) in target.iter_mut().zip(&limits) {
                 *t = (*t + dir * (1.0f64 / 12.0).to_radians()).clamp(*lo, *hi);
             }
