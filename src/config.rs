@@ -79,6 +79,30 @@ pub enum RotationMetric {
     StudyAzimuthAltitude,
 }
 
+/// What the agent observes.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum ObservationMode {
+    /// The study's 12 values: joint angles, target position, target rotation angles.
+    #[default]
+    Study,
+    /// 18 values: joint angles; target position minus TCP position (m) and the rotation
+    /// vector from TCP to target orientation (rad), both in the base frame; and the same
+    /// six through `tanh(x / 50 mm)` and `tanh(x / 0.1 rad)`, which resolve the last
+    /// centimetres the success thresholds are about.
+    Relative,
+}
+
+impl ObservationMode {
+    /// Length of the observation vector.
+    pub fn dim(self) -> usize {
+        match self {
+            ObservationMode::Study => 12,
+            ObservationMode::Relative => 18,
+        }
+    }
+}
+
 /// What to do when the arm touches something.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -134,6 +158,8 @@ pub struct TaskConfig {
     pub joint_limit_penalty: f64,
     /// Rotation error measure. Default "geodesic".
     pub rotation_metric: RotationMetric,
+    /// Observation layout. Default "study".
+    pub observation: ObservationMode,
     /// Response to contacts. Default "ignore".
     pub collision: CollisionResponse,
     /// Penalty used by `collision = "penalty" | "terminate"`. Default 1.
@@ -162,6 +188,7 @@ impl Default for TaskConfig {
             near_bonus: 1.0,
             joint_limit_penalty: 1.0,
             rotation_metric: RotationMetric::Geodesic,
+            observation: ObservationMode::Study,
             collision: CollisionResponse::Ignore,
             collision_penalty: 1.0,
         }

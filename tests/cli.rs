@@ -26,8 +26,19 @@ fn malformed_config_is_one_line_naming_the_key() {
     let dir = tempfile::tempdir().expect("tempdir");
     let path = dir.path().join("bad.toml");
     std::fs::write(&path, "[task]\nsuccess_distance_mm = -5.0\n").expect("write");
-    let err = run_fail(&["eval", "--policy", "ik", "--episodes", "1", "--config", path.to_str().expect("utf8")]);
-    assert!(err.starts_with("error: ") && err.contains("task.success_distance_mm"), "{err}");
+    let err = run_fail(&[
+        "eval",
+        "--policy",
+        "ik",
+        "--episodes",
+        "1",
+        "--config",
+        path.to_str().expect("utf8"),
+    ]);
+    assert!(
+        err.starts_with("error: ") && err.contains("task.success_distance_mm"),
+        "{err}"
+    );
     assert_eq!(err.trim_end().lines().count(), 1, "{err}");
     std::fs::write(&path, "[task]\nbogus = 1\n").expect("write");
     let err = run_fail(&["config", "--config", path.to_str().expect("utf8")]);
@@ -44,17 +55,34 @@ fn missing_run_folder_is_reported() {
 fn ik_eval_json_has_the_documented_fields() {
     let dir = tempfile::tempdir().expect("tempdir");
     let out = brickgrasp()
-        .args(["eval", "--policy", "ik", "--episodes", "3", "--json", "--out"])
+        .args([
+            "eval",
+            "--policy",
+            "ik",
+            "--episodes",
+            "3",
+            "--json",
+            "--out",
+        ])
         .arg(dir.path())
         .output()
         .expect("run");
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
     assert_eq!(v["episodes"], 3);
-    assert!(v["success_rate"].as_f64().is_some_and(|s| (0.0..=1.0).contains(&s)));
+    assert!(v["success_rate"]
+        .as_f64()
+        .is_some_and(|s| (0.0..=1.0).contains(&s)));
     for key in ["distance_mm", "rotation_deg"] {
         for stat in ["mean", "median", "p90"] {
-            assert!(v[key][stat].as_f64().is_some_and(f64::is_finite), "{key}.{stat}: {v}");
+            assert!(
+                v[key][stat].as_f64().is_some_and(f64::is_finite),
+                "{key}.{stat}: {v}"
+            );
         }
     }
     let csv = std::fs::read_to_string(dir.path().join("eval.csv")).expect("eval.csv");

@@ -4,8 +4,8 @@
 //! so it runs behind the same [`Policy`] interface as the learned actor. It shows the
 //! sampled targets are reachable and gives the best-case success figure.
 
-use super::{Target, ACT_DIM, OBS_DIM};
-use crate::config::TaskConfig;
+use super::{Target, ACT_DIM};
+use crate::config::{ObservationMode, TaskConfig};
 use crate::error::{Error, Result};
 use crate::policy::Policy;
 use crate::robot::Robot;
@@ -29,6 +29,7 @@ pub struct IkPolicy {
     pub rotation_weight: f64,
     /// Solved goals by target (the 6 target floats of the observation).
     goals: HashMap<[u32; 6], Option<[f64; ACT_DIM]>>,
+    observation: ObservationMode,
 }
 
 /// Solver tolerances: well inside the task's 10 mm / 15 deg.
@@ -44,6 +45,7 @@ impl IkPolicy {
             damping: 0.01,
             rotation_weight: 0.5,
             goals: HashMap::new(),
+            observation: task.observation,
         }
     }
 
@@ -129,10 +131,28 @@ impl IkPolicy {
         let o: Vec<f64> = obs.iter().map(|v| f64::from(*v)).collect();
         let mut q = [0.0; ACT_DIM];
         q.copy_from_slice(&o[0..ACT_DIM]);
-        let target = Target::grasp_from_observation([o[6], o[7], o[8]], [o[9], o[10], o[11]]);
+        let target = match self.observation {
+            ObservationMode::Study => {
+                Target::grasp_from_observation([o[6], o[7], o[8]], [o[9], o[10], o[11]])
+            }
+            // The relative layout carries the error from the TCP: undo it with the FK.
+            ObservationMode::Relative => {
+                let tcp = self.robot.tcp_pose(&q);
+                let dp = nalgebra::Vector3::new(o[6], o[7], o[8]);
+                let rv = nalgebra::Vector3::new(o[9], o[10], o[11]);
+                Isometry3::from_parts(
+                    nalgebra::Translation3::from(tcp.translation.vector + dp),
+                    nalgebra::UnitQuaternion::from_scaled_axis(rv) * tcp.rotation,
+                )
+            }
+        };
+        // In the relative layout the target moves in the observation as the arm moves,
+        // so the cache is keyed by the reconstructed target, rounded to 0.1 mm / 1e-4.
         let mut key = [0u32; 6];
-        for (k, v) in key.iter_mut().zip(&obs[6..12]) {
-            *k = v.to_bits();
+        let t = target.translation.vector;
+        let r = target.rotation.scaled_axis();
+        for (k, v) in key.iter_mut().zip([t.x, t.y, t.z, r.x, r.y, r.z]) {
+            *k = ((v * 1e4).round() as i64) as u32;
         }
         let goal = match self.goals.get(&key) {
             Some(g) => *g,
@@ -170,15 +190,16 @@ impl IkPolicy {
 
 impl Policy for IkPolicy {
     fn act(&mut self, obs: &[f32], n: usize, _deterministic: bool) -> Result<Vec<f32>> {
-        if obs.len() != n * OBS_DIM {
+        let dim = self.observation.dim();
+        if obs.len() != n * dim {
             return Err(Error::Shape {
                 context: "IK policy observations",
-                expected: n * OBS_DIM,
+                expected: n * dim,
                 got: obs.len(),
             });
         }
         let mut out = Vec::with_capacity(n * ACT_DIM);
-        for o in obs.chunks_exact(OBS_DIM) {
+        for o in obs.chunks_exact(dim) {
             let dq = self.joint_step(o);
             out.extend(
                 dq.iter()

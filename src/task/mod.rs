@@ -11,6 +11,7 @@
 //! * **Observation (12).** Joint angles A1..A6 (rad), target position (m, world), and the
 //!   target rotation as three angles (rad) `(rx, ry, rz)` with `R_brick = Rz(rz) Ry(ry) Rx(rx)`;
 //!   for the study's sampling `rx` = altitude, `ry` = 0, `rz` = azimuth.
+//!   `observation = "relative"` gives 18 values instead (see [`ObservationMode`]).
 //! * **Action (6).** In `[-1, 1]`, times `action_scale_deg` = joint-target change per
 //!   control step (default 2 deg per 50 ms), clipped to each joint's speed limit times the
 //!   period; a target leaving the joint range is clamped and penalised.
@@ -27,7 +28,7 @@ mod record;
 pub use ik::IkPolicy;
 pub use record::record_episode;
 
-use crate::config::{CollisionResponse, Config, RotationMetric, TaskConfig};
+use crate::config::{CollisionResponse, Config, ObservationMode, RotationMetric, TaskConfig};
 use crate::env::{Env, Step, StepInfo};
 use crate::error::{Error, Result};
 use crate::robot::Robot;
@@ -38,7 +39,7 @@ use rand::Rng as _;
 use std::f64::consts::PI;
 use std::sync::Arc;
 
-/// Observation length.
+/// Observation length of the study's layout.
 pub const OBS_DIM: usize = 12;
 /// Action length.
 pub const ACT_DIM: usize = 6;
@@ -47,6 +48,22 @@ pub const ACT_DIM: usize = 6;
 /// so the approach axis points into the brick.
 pub fn grasp_rotation() -> UnitQuaternion<f64> {
     UnitQuaternion::from_axis_angle(&Vector3::y_axis(), PI)
+}
+
+/// Scale of the fine distance channels of the relative observation, m.
+pub const RELATIVE_FINE_DISTANCE: f64 = 0.05;
+/// Scale of the fine rotation channels of the relative observation, rad.
+pub const RELATIVE_FINE_ROTATION: f64 = 0.1;
+
+/// Target position minus TCP position, and the rotation vector taking the TCP's
+/// orientation to the target's, both in the base frame.
+pub fn relative_error(
+    tcp: &Isometry3<f64>,
+    target: &Isometry3<f64>,
+) -> (Vector3<f64>, Vector3<f64>) {
+    let dp = target.translation.vector - tcp.translation.vector;
+    let rv = (target.rotation * tcp.rotation.inverse()).scaled_axis();
+    (dp, rv)
 }
 
 /// A sampled brick and its target grasp pose.
@@ -282,7 +299,7 @@ impl ReachEnv {
             target,
             q0,
             steps: 0,
-            last_obs: vec![0.0; OBS_DIM],
+            last_obs: Vec::new(),
             last_errors: (0.0, 0.0),
             max_delta,
         };
@@ -354,18 +371,27 @@ impl ReachEnv {
 
     fn observe(&self) -> Vec<f32> {
         let q = self.world.joint_angles();
-        let p = self.target.grasp.translation.vector;
-        let a = self.target.angles;
-        q.iter()
-            .chain([p.x, p.y, p.z, a[0], a[1], a[2]].iter())
-            .map(|v| *v as f32)
-            .collect()
+        let tail: Vec<f64> = match self.cfg.task.observation {
+            ObservationMode::Study => {
+                let p = self.target.grasp.translation.vector;
+                let a = self.target.angles;
+                vec![p.x, p.y, p.z, a[0], a[1], a[2]]
+            }
+            ObservationMode::Relative => {
+                let (dp, rv) = relative_error(&self.tcp_pose(), &self.target.grasp);
+                let mut v = vec![dp.x, dp.y, dp.z, rv.x, rv.y, rv.z];
+                v.extend(dp.iter().map(|x| (x / RELATIVE_FINE_DISTANCE).tanh()));
+                v.extend(rv.iter().map(|x| (x / RELATIVE_FINE_ROTATION).tanh()));
+                v
+            }
+        };
+        q.iter().chain(tail.iter()).map(|v| *v as f32).collect()
     }
 }
 
 impl Env for ReachEnv {
     fn obs_dim(&self) -> usize {
-        OBS_DIM
+        self.cfg.task.observation.dim()
     }
     fn act_dim(&self) -> usize {
         ACT_DIM

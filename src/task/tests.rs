@@ -220,3 +220,20 @@ fn vec_env_is_deterministic_and_equals_single_envs() {
     }
     assert_eq!(one, single);
 }
+
+#[test]
+fn relative_observation_carries_the_pose_error_and_ik_still_reaches() {
+    let mut c = cfg();
+    c.task.observation = crate::config::ObservationMode::Relative;
+    let mut env = make_env(&c, 3).expect("env");
+    let obs = env.reset();
+    assert_eq!(obs.len(), 18);
+    let (dp, rv) = relative_error(&env.tcp_pose(), &env.target().grasp);
+    assert!((f64::from(obs[6]) - dp.x).abs() < 1e-5 && (f64::from(obs[11]) - rv.z).abs() < 1e-5);
+    assert!((f64::from(obs[12]) - (dp.x / RELATIVE_FINE_DISTANCE).tanh()).abs() < 1e-5);
+    let robot = Arc::new(Robot::load_default().expect("robot"));
+    let mut ik = IkPolicy::new(robot.clone(), &c.task);
+    let make = |seed: u64| ReachEnv::new(robot.clone(), &c, seed);
+    let outcomes = eval::run_episodes(&mut ik, &make, eval::DEFAULT_EVAL_SEED, 0..4).expect("eval");
+    assert!(outcomes.iter().all(|o| o.success), "{outcomes:?}");
+}
