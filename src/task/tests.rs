@@ -237,3 +237,32 @@ fn relative_observation_carries_the_pose_error_and_ik_still_reaches() {
     let outcomes = eval::run_episodes(&mut ik, &make, eval::DEFAULT_EVAL_SEED, 0..4).expect("eval");
     assert!(outcomes.iter().all(|o| o.success), "{outcomes:?}");
 }
+
+#[test]
+fn an_exploding_world_is_flagged_and_cut_without_touching_its_neighbours() {
+    let robot = Arc::new(Robot::load_default().expect("robot"));
+    let good = cfg();
+    let mut fragile = cfg();
+    // Any motion at all counts as a blow-up in this world.
+    fragile.sim.max_link_speed = 1e-6;
+    let envs = vec![
+        ReachEnv::new(robot.clone(), &fragile, 1).expect("env"),
+        ReachEnv::new(robot.clone(), &good, 1).expect("env"),
+    ];
+    let mut v = VecEnv::new(envs, 1).expect("vec");
+    v.reset();
+    let s = v.step(&[0.5; 12]).expect("step");
+    assert!(s.infos[0].unstable && s.truncated[0] && !s.terminated[0]);
+    assert!(s.next_obs.iter().all(|x| x.is_finite()));
+    assert!(s.infos[0].distance_mm.is_finite());
+    assert!(
+        s.finished[0].is_some(),
+        "the unstable episode ends and the world resets"
+    );
+    assert!(!s.infos[1].unstable && s.finished[1].is_none());
+    // The healthy world matches a single env stepped alone.
+    let mut alone = ReachEnv::new(robot, &good, 1).expect("env");
+    alone.reset();
+    let a = alone.step(&[0.5; 6]);
+    assert_eq!(a.obs, s.next_obs[12..24].to_vec());
+}
