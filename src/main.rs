@@ -20,6 +20,8 @@ enum Command {
     Eval(cli::eval::EvalArgs),
     /// Measure physics, environment (and, with flags, training) speed on this machine.
     Bench(cli::bench::BenchArgs),
+    /// Render a held-out episode as an MP4 clip or a PNG still (no window needed).
+    Render(cli::render::RenderArgs),
 }
 
 fn main() {
@@ -28,6 +30,7 @@ fn main() {
         Command::Config(args) => cli::config::run(&args),
         Command::Eval(args) => cli::eval::run(&args),
         Command::Bench(args) => cli::bench::run(&args),
+        Command::Render(args) => cli::render::run(&args),
     };
     if let Err(err) = result {
         // One line, the whole cause chain: scripts can grep it, people can read it.

@@ -316,3 +316,77 @@ fn rendered_clip_has_right_frame_count_and_duration() {
         assert_eq!(probe, "h264,128,96,17");
     }
 }
+
+fn brickgrasp(args: &[&str], cwd: &Path) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_brickgrasp"))
+        .args(args)
+        .current_dir(cwd)
+        .output()
+        .expect("run brickgrasp")
+}
+
+#[test]
+fn cli_renders_an_ik_episode_still_and_rejects_bad_input_in_one_line() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let one_line_error = |args: &[&str], needle: &str| {
+        let out = brickgrasp(args, dir.path());
+        assert!(!out.status.success(), "{args:?} should fail");
+        let err = String::from_utf8_lossy(&out.stderr);
+        let lines: Vec<&str> = err.lines().filter(|l| l.starts_with("error: ")).collect();
+        assert_eq!(lines.len(), 1, "{args:?}: {err}");
+        assert!(lines[0].contains(needle), "{args:?}: {err}");
+        assert!(!err.contains("panicked"), "{err}");
+    };
+    one_line_error(&["render", "--policy", "ik", "--out", "x.gif"], "x.gif");
+    one_line_error(&["render", "--run", "runs/none"], "runs/none");
+    one_line_error(&["render"], "no runs folder");
+    one_line_error(
+        &[
+            "render", "--policy", "ik", "--width", "161", "--height", "120", "--out", "a.mp4",
+        ],
+        "even",
+    );
+    one_line_error(
+        &["render", "--policy", "ik", "--episode", "-2"],
+        "--episode",
+    );
+    one_line_error(&["render", "--policy", "ik", "--eye", "1,2"], "--eye");
+
+    if renderer(8, 8).is_none() {
+        return;
+    }
+    let out = brickgrasp(
+        &[
+            "render",
+            "--policy",
+            "ik",
+            "--episode",
+            "3",
+            "--frame",
+            "2",
+            "--width",
+            "160",
+            "--height",
+            "120",
+            "--out",
+            "s/still.png",
+        ],
+        dir.path(),
+    );
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(stdout.contains("step   2"), "{stdout}");
+    let img = image::open(dir.path().join("s/still.png")).expect("still");
+    assert_eq!((img.width(), img.height()), (160, 120));
+    one_line_error(
+        &[
+            "render", "--policy", "ik", "--frame", "100000", "--out", "f.png", "--width", "16",
+            "--height", "16",
+        ],
+        "frame 100000",
+    );
+}

@@ -189,23 +189,31 @@ impl Renderer {
     }
 
     async fn new_async(width: u32, height: u32, quality: Quality) -> Result<Renderer> {
-        let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
-        desc.backends = wgpu::Backends::VULKAN | wgpu::Backends::GL | wgpu::Backends::METAL;
-        let instance = wgpu::Instance::new(desc.with_env());
-        let adapter = instance
-            .request_adapter(&wgpu::RequestAdapterOptions {
-                power_preference: wgpu::PowerPreference::HighPerformance,
-                force_fallback_adapter: false,
-                compatible_surface: None,
-                apply_limit_buckets: false,
-            })
-            .await
-            .map_err(|e| {
-                Error::Render(format!(
-                    "no graphics adapter ({e}); without a GPU install Mesa \
+        let options = wgpu::RequestAdapterOptions {
+            power_preference: wgpu::PowerPreference::HighPerformance,
+            force_fallback_adapter: false,
+            compatible_surface: None,
+            apply_limit_buckets: false,
+        };
+        let instance = |backends| {
+            let mut desc = wgpu::InstanceDescriptor::new_without_display_handle();
+            desc.backends = backends;
+            wgpu::Instance::new(desc.with_env())
+        };
+        // Vulkan (or Metal) first; GL only when that finds nothing, because probing EGL
+        // platforms prints warnings on a machine without a display. WGPU_BACKEND wins.
+        let mut found = instance(wgpu::Backends::VULKAN | wgpu::Backends::METAL)
+            .request_adapter(&options)
+            .await;
+        if found.is_err() {
+            found = instance(wgpu::Backends::GL).request_adapter(&options).await;
+        }
+        let adapter = found.map_err(|e| {
+            Error::Render(format!(
+                "no graphics adapter ({e}); without a GPU install Mesa \
                      (Debian: mesa-vulkan-drivers libvulkan1, or libegl1 libgl1-mesa-dri)"
-                ))
-            })?;
+            ))
+        })?;
         let info = adapter.get_info();
         let summary = AdapterSummary {
             name: info.name.clone(),

@@ -1,0 +1,198 @@
+//! `brickgrasp render`: record a held-out evaluation episode with a policy and draw it
+//! as an MP4 clip or a PNG still.
+
+use anyhow::{bail, Context, Result};
+use brickgrasp::eval;
+use brickgrasp::render::{self, Camera, OutputKind, RenderOptions};
+use brickgrasp::task;
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::{Path, PathBuf};
+
+#[derive(clap::Args)]
+pub struct RenderArgs {
+    /// Held-out evaluation episode to record (same target as `eval`'s episode N).
+    #[arg(long, default_value_t = 0, allow_negative_numbers = true)]
+    pub episode: usize,
+    /// Run folder with a trained agent (default: the latest run under runs/).
+    #[arg(long, conflicts_with = "policy")]
+    pub run: Option<PathBuf>,
+    /// Scripted policy instead of a trained agent (`ik`).
+    #[arg(long, value_parser = ["ik"])]
+    pub policy: Option<String>,
+    /// TOML config (for `--policy`; a run uses its saved config).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Root seed of the held-out target set.
+    #[arg(long, default_value_t = eval::DEFAULT_EVAL_SEED)]
+    pub seed: u64,
+    /// Output file: .mp4 (clip) or .png (still). Default: videos/<policy>-ep<N>.mp4.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Frame to write as a still (PNG only; default: the last).
+    #[arg(long)]
+    pub frame: Option<usize>,
+    /// Image width, pixels (even for MP4).
+    #[arg(long, default_value_t = 640)]
+    pub width: u32,
+    /// Image height, pixels (even for MP4).
+    #[arg(long, default_value_t = 480)]
+    pub height: u32,
+    /// Clip frame rate (default: the control rate, one frame per step).
+    #[arg(long)]
+    pub fps: Option<f64>,
+    /// Camera position x,y,z in m (default: a three-quarter view of the work cell).
+    #[arg(
+        long,
+        value_delimiter = ',',
+        value_name = "X,Y,Z",
+        allow_negative_numbers = true
+    )]
+    pub eye: Option<Vec<f32>>,
+    /// Point the camera looks at, x,y,z in m.
+    #[arg(
+        long,
+        value_delimiter = ',',
+        value_name = "X,Y,Z",
+        allow_negative_numbers = true
+    )]
+    pub look_at: Option<Vec<f32>>,
+    /// Vertical field of view, degrees.
+    #[arg(long)]
+    pub fov: Option<f32>,
+}
+
+/// The most recently trained run folder under `runs/` (one with a checkpoint).
+fn latest_run(root: &Path) -> Result<PathBuf> {
+    let hint = "train one first, or pass --run runs/NAME or --policy ik";
+    let entries = std::fs::read_dir(root)
+        .with_context(|| format!("no runs folder {} ({hint})", root.display()))?;
+    let mut best: Option<(std::time::SystemTime, PathBuf)> = None;
+    for entry in entries.flatten() {
+        let meta = entry.path().join("checkpoint").join("meta.json");
+        let Ok(modified) = std::fs::metadata(&meta).and_then(|m| m.modified()) else {
+            continue;
+        };
+        if best.as_ref().is_none_or(|(t, _)| modified > *t) {
+            best = Some((modified, entry.path()));
+        }
+    }
+    match best {
+        Some((_, path)) => Ok(path),
+        None => bail!("no trained run under {} ({hint})", root.display()),
+    }
+}
+
+fn point(flag: &str, v: Option<&[f32]>, default: [f32; 3]) -> Result<[f32; 3]> {
+    match v {
+        None => Ok(default),
+        Some(v) => <[f32; 3]>::try_from(v)
+            .map_err(|_| anyhow::anyhow!("{flag} takes three numbers x,y,z (m), got {}", v.len())),
+    }
+}
+
+fn camera(args: &RenderArgs) -> Result<Camera> {
+    let d = Camera::default();
+    Ok(Camera {
+        eye: point("--eye", args.eye.as_deref(), d.eye)?,
+        look_at: point("--look-at", args.look_at.as_deref(), d.look_at)?,
+        fov_y_deg: args.fov.unwrap_or(d.fov_y_deg),
+    })
+}
+
+pub fn run(args: &RenderArgs) -> Result<()> {
+    // Mesa's device-select Vulkan layer probes for a Wayland display and prints
+    // "error: XDG_RUNTIME_DIR is invalid" on a headless machine; it only matters for
+    // choosing among several GPUs, which wgpu does itself. Still single-threaded here.
+    if std::env::var_os("NODEVICE_SELECT").is_none()
+        && std::env::var_os("XDG_RUNTIME_DIR").is_none()
+    {
+        std::env::set_var("NODEVICE_SELECT", "1");
+    }
+    let opts = RenderOptions {
+        width: args.width,
+        height: args.height,
+        fps: args.fps,
+        camera: camera(args)?,
+    };
+    opts.camera.validate()?;
+    // Without --run or --policy: the latest trained run.
+    let run = match (&args.run, &args.policy) {
+        (Some(r), _) => Some(r.clone()),
+        (None, Some(_)) => None,
+        (None, None) => Some(latest_run(Path::new("runs"))?),
+    };
+    let (cfg, mut policy, name) = crate::cli::eval::load_policy(
+        args.policy.as_deref(),
+        run.as_deref(),
+        args.config.as_deref(),
+    )?;
+    let label = Path::new(&name)
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_else(|| name.clone());
+    let out = args
+        .out
+        .clone()
+        .unwrap_or_else(|| PathBuf::from(format!("videos/{label}-ep{}.mp4", args.episode)));
+    // Bad extension, odd size or a --frame for a clip: fail before the episode runs.
+    let kind = OutputKind::from_path(&out)?;
+    if kind == OutputKind::Mp4 && (args.width % 2 != 0 || args.height % 2 != 0) {
+        bail!(
+            "--width {} --height {}: an MP4 clip needs an even width and height",
+            args.width,
+            args.height
+        );
+    }
+    if kind == OutputKind::Mp4 && args.frame.is_some() {
+        bail!("--frame picks a still: use an --out ending in .png");
+    }
+
+    let traj = task::record_episode(&cfg, policy.as_mut(), args.seed, args.episode)
+        .with_context(|| format!("recording episode {} with {name}", args.episode))?;
+    let bar = ProgressBar::new(0);
+    bar.set_style(
+        ProgressStyle::with_template("render {bar:30} {pos}/{len} frames  {per_sec}  eta {eta}")
+            .context("progress template")?,
+    );
+    let report = render::render_to_file(&traj, &opts, &out, args.frame, &mut |done, total| {
+        bar.set_length(total as u64);
+        bar.set_position(done as u64);
+    })?;
+    bar.finish_and_clear();
+    // The frame the still shows, or where the clip ends.
+    let shown = match report.kind {
+        OutputKind::Png => args.frame.and_then(|f| traj.frames.get(f)),
+        OutputKind::Mp4 => None,
+    };
+    let caption = shown
+        .or(traj.frames.last())
+        .map(|f| f.caption())
+        .unwrap_or_default();
+    match report.kind {
+        OutputKind::Mp4 => println!(
+            "wrote {} ({} frames, {}x{}, {:.0} fps, {:.1} s, {:.0} kB) on {}",
+            report.path.display(),
+            report.frames,
+            report.width,
+            report.height,
+            report.fps,
+            report.duration_s,
+            report.bytes as f64 / 1e3,
+            report.adapter
+        ),
+        OutputKind::Png => println!(
+            "wrote {} ({}x{}) on {}",
+            report.path.display(),
+            report.width,
+            report.height,
+            report.adapter
+        ),
+    }
+    println!(
+        "  episode {} with {name} ({} steps): {}",
+        args.episode,
+        traj.frames.len().saturating_sub(1),
+        caption.trim_end()
+    );
+    Ok(())
+}
