@@ -4,7 +4,9 @@
 use crate::error::{Error, Result};
 use crate::fsutil::write_atomic;
 use image::ImageEncoder;
-use openh264::encoder::{Encoder, EncoderConfig, FrameRate, IntraFramePeriod, RateControlMode};
+use openh264::encoder::{
+    Encoder, EncoderConfig, FrameRate, IntraFramePeriod, RateControlMode, UsageType,
+};
 use openh264::formats::{RgbaSliceU8, YUVBuffer};
 use openh264::OpenH264API;
 use std::path::{Path, PathBuf};
@@ -77,6 +79,12 @@ impl Mp4Encoder {
             // scenes stay small anyway (about 40 kB per second at 640x480).
             .rate_control_mode(RateControlMode::Off)
             .skip_frames(false)
+            // The camera-video preset smears flecks of moving edges into flat
+            // background; the screen-content one keeps rendered frames clean.
+            .usage_type(UsageType::ScreenContentRealTime)
+            // Neither is supported for screen content (OpenH264 would warn).
+            .adaptive_quantization(false)
+            .background_detection(false)
             // A key frame every two seconds keeps seeking quick.
             .intra_frame_period(IntraFramePeriod::from_num_frames(
                 (fps * 2.0).round().max(1.0) as u32,
