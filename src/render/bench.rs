@@ -128,7 +128,7 @@ impl std::fmt::Display for RenderBench {
         )?;
         writeln!(
             f,
-            "render+read-back 1280x720{:8.1} fps",
+            "render+read-back 1280x720 {:7.1} fps",
             self.render_fps_1280x720
         )?;
         writeln!(
