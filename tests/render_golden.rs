@@ -390,3 +390,26 @@ fn cli_renders_an_ik_episode_still_and_rejects_bad_input_in_one_line() {
         "frame 100000",
     );
 }
+
+#[test]
+fn high_quality_path_draws_the_same_scene() {
+    // The multisampled path (what a GPU uses by default) must show the same picture,
+    // differing only along edges and in shadow softness.
+    let Some(mut fast) = renderer(W, H) else {
+        return;
+    };
+    let mut high = Renderer::with_quality(W, H, Quality::High).expect("high-quality renderer");
+    let traj = scenes::golden_scene("reach").expect("reach");
+    let cam = Camera::default();
+    let a = fast.render_frame(&traj, 0, &cam).expect("fast");
+    let b = high.render_frame(&traj, 0, &cam).expect("high");
+    let d = compare(&a, &b);
+    eprintln!("fast vs high: mean {:.3}, differing {:.4}", d.mean, d.differing);
+    assert!(d.mean > 0.0, "multisampling changed nothing");
+    assert!(
+        d.mean < 3.0 && d.differing < 0.03,
+        "mean {} differing {}",
+        d.mean,
+        d.differing
+    );
+}
