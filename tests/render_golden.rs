@@ -404,7 +404,10 @@ fn high_quality_path_draws_the_same_scene() {
     let a = fast.render_frame(&traj, 0, &cam).expect("fast");
     let b = high.render_frame(&traj, 0, &cam).expect("high");
     let d = compare(&a, &b);
-    eprintln!("fast vs high: mean {:.3}, differing {:.4}", d.mean, d.differing);
+    eprintln!(
+        "fast vs high: mean {:.3}, differing {:.4}",
+        d.mean, d.differing
+    );
     assert!(d.mean > 0.0, "multisampling changed nothing");
     assert!(
         d.mean < 3.0 && d.differing < 0.03,

@@ -8,13 +8,19 @@
 //! - the bodies, lit by a key light with soft (filtered shadow-map) shadows and ambient,
 //! - the target (long triad with a yellow ball) and the TCP (short triad) as axis triads,
 //!   RGB = xyz, drawn faintly where a body hides them,
-//! - [`Frame::caption`] in the top-left corner, with `CONTACT` in red on collision.
+//! - [`Frame::caption`](crate::trajectory::Frame::caption) in the top-left corner, with
+//!   `CONTACT` in red on collision.
+//!
+//! On a GPU the scene pass is 4x multisampled with a 2048-texel shadow map; on a
+//! software rasteriser it is single-sampled with a 1024-texel map, about three times
+//! faster there ([`Quality`]). Golden-image tests use [`Quality::Fast`] everywhere.
 //!
 //! ```no_run
 //! # fn main() -> brickgrasp::Result<()> {
 //! # let traj: brickgrasp::trajectory::Trajectory = unimplemented!();
 //! use brickgrasp::render::{render_to_file, RenderOptions};
-//! let report = render_to_file(&traj, &RenderOptions::default(), "clip.mp4".as_ref(), None, &mut |_, _| {})?;
+//! let opts = RenderOptions::default();
+//! let report = render_to_file(&traj, &opts, "clip.mp4".as_ref(), None, &mut |_, _| {})?;
 //! println!("{} frames on {}", report.frames, report.adapter);
 //! # Ok(()) }
 //! ```
