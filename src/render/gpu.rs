@@ -815,7 +815,10 @@ impl Renderer {
             pass.set_vertex_buffer(0, self.vertices.buf.slice(..));
             pass.set_pipeline(&self.scene_pipeline);
             pass.set_bind_group(0, &self.scene_bind, &[]);
-            pass.draw(ranges.ground.start..ranges.triads.end, 0..1);
+            // Bodies before the ground: the depth test then skips shading the ground
+            // behind them (shading dominates on a software rasteriser).
+            pass.draw(ranges.bodies.start..ranges.triads.end, 0..1);
+            pass.draw(ranges.ground.clone(), 0..1);
             pass.set_pipeline(&self.xray_pipeline);
             pass.draw(ranges.triads.clone(), 0..1);
             if !text.is_empty() {
