@@ -9,6 +9,7 @@ pub mod config;
 pub mod env;
 pub mod error;
 pub mod policy;
+pub mod report;
 pub mod seed;
 pub mod trajectory;
 

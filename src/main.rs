@@ -16,12 +16,18 @@ struct Cli {
 enum Command {
     /// Print a configuration as TOML (the defaults, or a file with flags applied).
     Config(cli::config::ConfigArgs),
+    /// The study's comparison: train algorithms x seeds, then tables and figures.
+    Experiment(cli::experiment::ExperimentArgs),
+    /// Redraw the tables and figures of an experiment from its run folders.
+    Plot(cli::plot::PlotArgs),
 }
 
 fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Config(args) => cli::config::run(&args),
+        Command::Experiment(args) => cli::experiment::run(&args),
+        Command::Plot(args) => cli::plot::run(&args),
     };
     if let Err(err) = result {
         // One line, the whole cause chain: scripts can grep it, people can read it.

@@ -1,0 +1,242 @@
+//! `brickgrasp experiment`: the study's comparison. Trains every (algorithm, seed) as an
+//! ordinary run folder (a child `brickgrasp train` each), then builds the report; or
+//! writes a Slurm / GNU parallel job file instead; or only aggregates what is there.
+
+use anyhow::{bail, Context, Result};
+use brickgrasp::report::experiment::{
+    self, emit_jobs, parse_algos, parse_seeds, run_experiment, Event, ExperimentPlan, JobsFormat,
+    ProcessLauncher, RunState, RunStatus, DEFAULT_ALGOS,
+};
+use brickgrasp::report::runs::last_episode;
+use brickgrasp::report::ReportOptions;
+use indicatif::{ProgressBar, ProgressStyle};
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::Duration;
+
+#[derive(Clone, Copy, clap::ValueEnum)]
+pub enum EmitJobs {
+    /// A Slurm array script (jobs.slurm), one task per (algorithm, seed).
+    Slurm,
+    /// A GNU parallel job list (jobs.txt), one command per line.
+    Parallel,
+}
+
+#[derive(clap::Args)]
+pub struct ExperimentArgs {
+    /// Algorithms, comma-separated; the first is the baseline of the comparison.
+    #[arg(long, default_value = DEFAULT_ALGOS)]
+    pub algos: String,
+    /// Seeds: a count (5 = seeds 0 to 4), a range (3..8) or a list (0,4,9).
+    #[arg(long, default_value = "5")]
+    pub seeds: String,
+    /// Training episodes per run (default: the config's).
+    #[arg(long)]
+    pub episodes: Option<u64>,
+    /// Experiment folder: one run folder per (algorithm, seed), manifest, logs, report.
+    #[arg(long, default_value = "runs/experiment")]
+    pub out: PathBuf,
+    /// Trainings at once on this machine.
+    #[arg(long, default_value_t = 1)]
+    pub jobs: usize,
+    /// Threads per training (default: cores / jobs).
+    #[arg(long)]
+    pub threads: Option<usize>,
+    /// Config file for every run (TOML).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Write a job file for a scheduler into the experiment folder instead of training.
+    #[arg(long, value_enum, conflicts_with = "aggregate_only")]
+    pub emit_jobs: Option<EmitJobs>,
+    /// Build the report from the run folders already there; train nothing.
+    #[arg(long)]
+    pub aggregate_only: bool,
+    /// Trailing smoothing window of the curves, in evaluation points (1 = none).
+    #[arg(long, default_value_t = 1)]
+    pub smooth: usize,
+    /// The binary that trains (default: this one).
+    #[arg(long, hide = true)]
+    pub train_bin: Option<PathBuf>,
+}
+
+fn plan(args: &ExperimentArgs) -> Result<ExperimentPlan> {
+    let cores = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1);
+    if args.jobs == 0 {
+        bail!("--jobs 0: must be at least 1");
+    }
+    if args.jobs > cores {
+        eprintln!(
+            "warning: --jobs {} is more than the {cores} cores here; each training gets 1 thread",
+            args.jobs
+        );
+    }
+    Ok(ExperimentPlan {
+        out: args.out.clone(),
+        algos: parse_algos(&args.algos)?,
+        seeds: parse_seeds(&args.seeds)?,
+        episodes: args.episodes,
+        config: args.config.clone(),
+        jobs: args.jobs,
+        threads_per_job: args
+            .threads
+            .unwrap_or_else(|| experiment::threads_per_job(args.jobs, cores)),
+    })
+}
+
+fn launcher(args: &ExperimentArgs) -> Result<ProcessLauncher> {
+    match &args.train_bin {
+        Some(p) => Ok(ProcessLauncher { program: p.clone() }),
+        None => Ok(ProcessLauncher::current_exe()?),
+    }
+}
+
+pub fn run(args: &ExperimentArgs) -> Result<()> {
+    let opts = ReportOptions {
+        smooth: args.smooth.max(1),
+        ..ReportOptions::default()
+    };
+    let report_dir = args.out.join("report");
+    if args.aggregate_only {
+        if !args.out.is_dir() {
+            bail!("--out {}: no experiment folder there", args.out.display());
+        }
+        super::plot::report(&args.out, &report_dir, &opts)?;
+        return Ok(());
+    }
+    let plan = plan(args)?;
+    let launcher = launcher(args)?;
+    if let Some(kind) = args.emit_jobs {
+        let format = match kind {
+            EmitJobs::Slurm => JobsFormat::Slurm,
+            EmitJobs::Parallel => JobsFormat::Parallel,
+        };
+        let emitted = emit_jobs(&plan, format, &launcher.program)?;
+        println!(
+            "wrote {} ({} trainings) and {}",
+            emitted.path.display(),
+            emitted.runs,
+            plan.out.join(experiment::MANIFEST).display()
+        );
+        println!("{}", emitted.instructions);
+        return Ok(());
+    }
+
+    let specs = plan.specs();
+    let todo: Vec<_> = specs.iter().filter(|s| s.state != RunState::Done).collect();
+    println!(
+        "experiment {}: {} algorithms x {} seeds = {} trainings ({} already done), {} at a time, {} threads each",
+        plan.out.display(),
+        plan.algos.len(),
+        plan.seeds.len(),
+        specs.len(),
+        specs.len() - todo.len(),
+        plan.jobs,
+        plan.threads_per_job
+    );
+
+    let stop = Arc::new(AtomicBool::new(false));
+    {
+        let stop = stop.clone();
+        // The trainings get the same Ctrl-C and checkpoint themselves; here it only
+        // means "start nothing new".
+        ctrlc::set_handler(move || {
+            stop.store(true, Ordering::SeqCst);
+        })
+        .context("installing the Ctrl-C handler")?;
+    }
+
+    // Progress in episodes when the budget is known, else in trainings.
+    let per_run = plan.episodes;
+    let bar = match per_run {
+        Some(n) => ProgressBar::new(n * todo.len() as u64).with_style(
+            ProgressStyle::with_template(
+                "{elapsed_precise} [{bar:30}] {pos}/{len} episodes  {per_sec}  ETA {eta}  {msg}",
+            )?
+            .progress_chars("=> "),
+        ),
+        None => ProgressBar::new(todo.len() as u64).with_style(
+            ProgressStyle::with_template(
+                "{elapsed_precise} [{bar:30}] {pos}/{len} trainings  {msg}",
+            )?
+            .progress_chars("=> "),
+        ),
+    };
+    let finished = AtomicBool::new(false);
+    let manifest = std::thread::scope(|scope| {
+        if let Some(n) = per_run {
+            let (todo, bar, finished) = (&todo, &bar, &finished);
+            scope.spawn(move || {
+                while !finished.load(Ordering::SeqCst) {
+                    let done: u64 = todo
+                        .iter()
+                        .map(|s| last_episode(&s.dir).unwrap_or(0).min(n))
+                        .sum();
+                    bar.set_position(done);
+                    std::thread::sleep(Duration::from_millis(500));
+                }
+            });
+        }
+        let on_event = |e: Event<'_>| match e {
+            Event::Skipped(s) => bar.println(format!("{}: already done, skipped", s.name())),
+            Event::Started(s) => {
+                let how = if s.state == RunState::Unfinished {
+                    "resuming"
+                } else {
+                    "starting"
+                };
+                bar.set_message(s.name());
+                bar.println(format!(
+                    "{}: {how} (log {})",
+                    s.name(),
+                    plan.log_path(s).display()
+                ));
+            }
+            Event::Finished(s, rec) => {
+                if per_run.is_none() {
+                    bar.inc(1);
+                }
+                let what = match rec.status {
+                    RunStatus::Done => "done".to_string(),
+                    _ => format!("{:?}: {}", rec.status, rec.message.as_deref().unwrap_or(""))
+                        .to_lowercase(),
+                };
+                bar.println(format!(
+                    "{}: {what} after {:.0} s",
+                    s.name(),
+                    rec.wall_s.unwrap_or(0.0)
+                ));
+            }
+        };
+        let r = run_experiment(&plan, &launcher, &stop, &on_event);
+        finished.store(true, Ordering::SeqCst);
+        r
+    })?;
+    bar.finish_and_clear();
+
+    let failed = manifest.count(RunStatus::Failed);
+    let interrupted = manifest.count(RunStatus::Interrupted) + manifest.count(RunStatus::Pending);
+    println!(
+        "trainings: {} done now, {} done before, {failed} failed, {interrupted} not finished; manifest {}",
+        manifest.count(RunStatus::Done),
+        manifest.count(RunStatus::AlreadyDone),
+        plan.out.join(experiment::MANIFEST).display()
+    );
+    super::plot::report(&plan.out, &report_dir, &opts)?;
+    if failed > 0 {
+        bail!(
+            "{failed} of {} trainings failed (see {} and the logs in {})",
+            manifest.runs.len(),
+            plan.out.join(experiment::MANIFEST).display(),
+            plan.out.join("logs").display()
+        );
+    }
+    if interrupted > 0 {
+        bail!(
+            "stopped with {interrupted} trainings unfinished; run the same command again to resume"
+        );
+    }
+    Ok(())
+}

@@ -1,0 +1,556 @@
+//! Reading run folders (see the run-folder contract in the README): `metrics.csv`,
+//! `final_eval.csv`, `done.json`. Every parse error names the file and the line, and a
+//! bad run is set aside (with that message) instead of stopping the report.
+
+use crate::error::{Error, Result};
+use crate::eval::EpisodeOutcome;
+use serde::Deserialize;
+use std::path::{Path, PathBuf};
+
+/// The optional per-period columns of `metrics.csv` (empty field = not available).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Metric {
+    TrainReturn,
+    TrainLength,
+    TrainSuccess,
+    EvalReturn,
+    EvalSteps,
+    EvalSuccess,
+    ActorLoss,
+    QfLoss,
+    Alpha,
+    Sps,
+}
+
+impl Metric {
+    /// All metrics, in column order.
+    pub const ALL: [Metric; 10] = [
+        Metric::TrainReturn,
+        Metric::TrainLength,
+        Metric::TrainSuccess,
+        Metric::EvalReturn,
+        Metric::EvalSteps,
+        Metric::EvalSuccess,
+        Metric::ActorLoss,
+        Metric::QfLoss,
+        Metric::Alpha,
+        Metric::Sps,
+    ];
+
+    /// The column name in `metrics.csv`.
+    pub fn column(self) -> &'static str {
+        match self {
+            Metric::TrainReturn => "train/episodic_return",
+            Metric::TrainLength => "train/episodic_length",
+            Metric::TrainSuccess => "train/success_rate",
+            Metric::EvalReturn => "eval/mean_return",
+            Metric::EvalSteps => "eval/mean_steps",
+            Metric::EvalSuccess => "eval/success_rate",
+            Metric::ActorLoss => "losses/actor_loss",
+            Metric::QfLoss => "losses/qf_loss",
+            Metric::Alpha => "losses/alpha",
+            Metric::Sps => "charts/SPS",
+        }
+    }
+
+    /// Axis label with the unit.
+    pub fn label(self) -> &'static str {
+        match self {
+            Metric::TrainReturn => "mean training episode return (reward units)",
+            Metric::TrainLength => "mean training episode length (control steps)",
+            Metric::TrainSuccess => "training success rate (%)",
+            Metric::EvalReturn => "mean evaluation return (reward units)",
+            Metric::EvalSteps => "mean evaluation episode length (control steps)",
+            Metric::EvalSuccess => "evaluation success rate (%)",
+            Metric::ActorLoss => "actor loss",
+            Metric::QfLoss => "critic (Q) loss",
+            Metric::Alpha => "entropy coefficient alpha",
+            Metric::Sps => "env steps per second",
+        }
+    }
+
+    /// Short title used in plot captions.
+    pub fn title(self) -> &'static str {
+        match self {
+            Metric::TrainReturn => "Training episode return",
+            Metric::TrainLength => "Training episode length",
+            Metric::TrainSuccess => "Training success rate",
+            Metric::EvalReturn => "Evaluation return",
+            Metric::EvalSteps => "Evaluation episode length",
+            Metric::EvalSuccess => "Evaluation success rate",
+            Metric::ActorLoss => "Actor loss",
+            Metric::QfLoss => "Critic loss",
+            Metric::Alpha => "Entropy coefficient",
+            Metric::Sps => "Throughput",
+        }
+    }
+
+    /// Rates are stored as fractions and shown as percentages.
+    pub fn is_rate(self) -> bool {
+        matches!(self, Metric::TrainSuccess | Metric::EvalSuccess)
+    }
+
+    fn index(self) -> usize {
+        self as usize
+    }
+}
+
+/// Column names every `metrics.csv` must have, in the order `train` writes them.
+pub fn metrics_header() -> Vec<&'static str> {
+    let mut h = vec!["episode", "env_steps", "wall_time_s"];
+    h.extend(Metric::ALL.iter().map(|m| m.column()));
+    h
+}
+
+/// One evaluation period of a run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct MetricsRow {
+    /// Training episodes finished at the end of the period.
+    pub episode: u64,
+    /// Environment steps so far.
+    pub env_steps: u64,
+    /// Wall time since the run started, s.
+    pub wall_time_s: f64,
+    values: [Option<f64>; 10],
+}
+
+impl MetricsRow {
+    /// A row from its parts (`values` in [`Metric::ALL`] order).
+    pub fn new(episode: u64, env_steps: u64, wall_time_s: f64, values: [Option<f64>; 10]) -> Self {
+        MetricsRow {
+            episode,
+            env_steps,
+            wall_time_s,
+            values,
+        }
+    }
+
+    /// The value of `metric`, if the period had one.
+    pub fn get(&self, metric: Metric) -> Option<f64> {
+        self.values[metric.index()]
+    }
+}
+
+/// What `done.json` says about a finished run.
+#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
+pub struct DoneInfo {
+    pub episodes: u64,
+    pub env_steps: u64,
+    pub wall_time_s: f64,
+}
+
+/// One run folder, read.
+#[derive(Clone, Debug)]
+pub struct RunData {
+    /// Folder name, `<algo>-s<seed>`.
+    pub name: String,
+    pub algo: String,
+    pub seed: u64,
+    pub dir: PathBuf,
+    pub metrics: Vec<MetricsRow>,
+    /// Outcomes of the final deterministic evaluation, when the run got that far.
+    pub final_eval: Option<Vec<EpisodeOutcome>>,
+    pub done: Option<DoneInfo>,
+}
+
+impl RunData {
+    /// Episodes trained (done.json, else the last metrics row).
+    pub fn episodes(&self) -> u64 {
+        self.done
+            .map(|d| d.episodes)
+            .or_else(|| self.metrics.last().map(|r| r.episode))
+            .unwrap_or(0)
+    }
+
+    /// Environment steps taken (done.json, else the last metrics row).
+    pub fn env_steps(&self) -> u64 {
+        self.done
+            .map(|d| d.env_steps)
+            .or_else(|| self.metrics.last().map(|r| r.env_steps))
+            .unwrap_or(0)
+    }
+
+    /// Wall time of the run, s (done.json, else the last metrics row).
+    pub fn wall_time_s(&self) -> f64 {
+        self.done
+            .map(|d| d.wall_time_s)
+            .or_else(|| self.metrics.last().map(|r| r.wall_time_s))
+            .unwrap_or(0.0)
+    }
+}
+
+/// A run folder left out of the report, and why (a one-line message with the path).
+#[derive(Clone, Debug, PartialEq)]
+pub struct Skipped {
+    pub path: PathBuf,
+    pub reason: String,
+}
+
+/// All runs found under an experiment folder.
+#[derive(Clone, Debug, Default)]
+pub struct RunSet {
+    /// Readable runs, sorted by algorithm then seed.
+    pub runs: Vec<RunData>,
+    /// Run folders that could not be used.
+    pub skipped: Vec<Skipped>,
+    /// Problems that did not exclude a run (e.g. an unreadable final_eval.csv).
+    pub warnings: Vec<String>,
+}
+
+/// Split a run folder name `<algo>-s<seed>` into its parts.
+pub fn parse_run_name(name: &str) -> Option<(String, u64)> {
+    let (algo, seed) = name.rsplit_once("-s")?;
+    if algo.is_empty() || seed.is_empty() || !seed.bytes().all(|b| b.is_ascii_digit()) {
+        return None;
+    }
+    Some((algo.to_string(), seed.parse().ok()?))
+}
+
+/// The folder name of the run of `algo` with `seed`.
+pub fn run_name(algo: &str, seed: u64) -> String {
+    format!("{algo}-s{seed}")
+}
+
+fn bad(path: &Path, line: usize, reason: impl std::fmt::Display) -> Error {
+    Error::Run {
+        path: path.to_path_buf(),
+        reason: format!("line {line}: {reason}"),
+    }
+}
+
+/// Split CSV text into (line number, fields). The files here never quote fields.
+fn csv_lines(text: &str) -> impl Iterator<Item = (usize, Vec<&str>)> {
+    text.lines()
+        .enumerate()
+        .filter(|(_, l)| !l.trim().is_empty())
+        .map(|(i, l)| (i + 1, l.trim_end_matches('\r').split(',').collect()))
+}
+
+/// Map required column names to their positions in `header`.
+fn column_positions(path: &Path, header: &[&str], required: &[&str]) -> Result<Vec<usize>> {
+    required
+        .iter()
+        .map(|name| {
+            header
+                .iter()
+                .position(|h| h.trim() == *name)
+                .ok_or_else(|| bad(path, 1, format!("header lacks column `{name}`")))
+        })
+        .collect()
+}
+
+fn parse_opt_f64(path: &Path, line: usize, col: &str, s: &str) -> Result<Option<f64>> {
+    let s = s.trim();
+    if s.is_empty() {
+        return Ok(None);
+    }
+    match s.parse::<f64>() {
+        Ok(v) if v.is_finite() => Ok(Some(v)),
+        Ok(v) => Err(bad(
+            path,
+            line,
+            format!("`{col}` is {v}, not a finite number"),
+        )),
+        Err(_) => Err(bad(path, line, format!("`{col}` = {s:?} is not a number"))),
+    }
+}
+
+fn parse_u64(path: &Path, line: usize, col: &str, s: &str) -> Result<u64> {
+    s.trim().parse().map_err(|_| {
+        bad(
+            path,
+            line,
+            format!("`{col}` = {:?} is not a count", s.trim()),
+        )
+    })
+}
+
+/// Parse the text of a `metrics.csv` (`path` names it in errors). Columns are found by
+/// name, so extra columns are allowed; every row must have as many fields as the header
+/// and episodes must increase.
+pub fn parse_metrics_csv(path: &Path, text: &str) -> Result<Vec<MetricsRow>> {
+    let mut lines = csv_lines(text);
+    let Some((_, header)) = lines.next() else {
+        return Err(bad(path, 1, "file is empty (no header)"));
+    };
+    let pos = column_positions(path, &header, &metrics_header())?;
+    let mut rows: Vec<MetricsRow> = Vec::new();
+    for (line, fields) in lines {
+        if fields.len() != header.len() {
+            return Err(bad(
+                path,
+                line,
+                format!(
+                    "expected {} fields, got {} (truncated or malformed row)",
+                    header.len(),
+                    fields.len()
+                ),
+            ));
+        }
+        let episode = parse_u64(path, line, "episode", fields[pos[0]])?;
+        let env_steps = parse_u64(path, line, "env_steps", fields[pos[1]])?;
+        let wall_time_s = parse_opt_f64(path, line, "wall_time_s", fields[pos[2]])?
+            .ok_or_else(|| bad(path, line, "`wall_time_s` is empty"))?;
+        let mut values = [None; 10];
+        for (k, m) in Metric::ALL.iter().enumerate() {
+            values[k] = parse_opt_f64(path, line, m.column(), fields[pos[3 + k]])?;
+        }
+        if let Some(prev) = rows.last() {
+            if episode <= prev.episode {
+                return Err(bad(
+                    path,
+                    line,
+                    format!("episode {episode} does not follow episode {}", prev.episode),
+                ));
+            }
+        }
+        rows.push(MetricsRow::new(episode, env_steps, wall_time_s, values));
+    }
+    Ok(rows)
+}
+
+/// Read a run's `metrics.csv`.
+pub fn read_metrics_csv(path: &Path) -> Result<Vec<MetricsRow>> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io("read", path, e))?;
+    parse_metrics_csv(path, &text)
+}
+
+fn parse_flag(path: &Path, line: usize, col: &str, s: &str) -> Result<bool> {
+    match s.trim() {
+        "1" | "true" => Ok(true),
+        "0" | "false" => Ok(false),
+        other => Err(bad(
+            path,
+            line,
+            format!("`{col}` = {other:?} is not 0 or 1"),
+        )),
+    }
+}
+
+/// Parse the text of a `final_eval.csv` (the format of `eval::write_outcomes_csv`).
+pub fn parse_outcomes_csv(path: &Path, text: &str) -> Result<Vec<EpisodeOutcome>> {
+    const COLS: [&str; 8] = [
+        "episode",
+        "success",
+        "steps",
+        "return",
+        "distance_mm",
+        "rotation_deg",
+        "collided",
+        "unstable",
+    ];
+    let mut lines = csv_lines(text);
+    let Some((_, header)) = lines.next() else {
+        return Err(bad(path, 1, "file is empty (no header)"));
+    };
+    let pos = column_positions(path, &header, &COLS)?;
+    let mut out = Vec::new();
+    for (line, fields) in lines {
+        if fields.len() != header.len() {
+            return Err(bad(
+                path,
+                line,
+                format!(
+                    "expected {} fields, got {} (truncated or malformed row)",
+                    header.len(),
+                    fields.len()
+                ),
+            ));
+        }
+        let num = |k: usize| -> Result<f32> {
+            parse_opt_f64(path, line, COLS[k], fields[pos[k]])?
+                .map(|v| v as f32)
+                .ok_or_else(|| bad(path, line, format!("`{}` is empty", COLS[k])))
+        };
+        out.push(EpisodeOutcome {
+            episode: parse_u64(path, line, "episode", fields[pos[0]])? as usize,
+            success: parse_flag(path, line, "success", fields[pos[1]])?,
+            steps: parse_u64(path, line, "steps", fields[pos[2]])? as usize,
+            episode_return: num(3)?,
+            distance_mm: num(4)?,
+            rotation_deg: num(5)?,
+            collided: parse_flag(path, line, "collided", fields[pos[6]])?,
+            unstable: parse_flag(path, line, "unstable", fields[pos[7]])?,
+        });
+    }
+    Ok(out)
+}
+
+/// Read a `final_eval.csv`.
+pub fn read_outcomes_csv(path: &Path) -> Result<Vec<EpisodeOutcome>> {
+    let text = std::fs::read_to_string(path).map_err(|e| Error::io("read", path, e))?;
+    parse_outcomes_csv(path, &text)
+}
+
+/// Read `done.json`, `None` when absent.
+pub fn read_done(dir: &Path) -> Result<Option<DoneInfo>> {
+    let path = dir.join("done.json");
+    if !path.exists() {
+        return Ok(None);
+    }
+    let text = std::fs::read_to_string(&path).map_err(|e| Error::io("read", &path, e))?;
+    serde_json::from_str(&text)
+        .map(Some)
+        .map_err(|e| Error::Json {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        })
+}
+
+/// Read one run folder. Returns the run and warnings about optional parts (final eval)
+/// that could not be read; fails when `metrics.csv` is missing or malformed.
+pub fn load_run(dir: &Path) -> Result<(RunData, Vec<String>)> {
+    let name = dir
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let (algo, seed) = parse_run_name(&name).ok_or_else(|| Error::Run {
+        path: dir.to_path_buf(),
+        reason: "folder name is not <algorithm>-s<seed>".into(),
+    })?;
+    let metrics_path = dir.join("metrics.csv");
+    if !metrics_path.is_file() {
+        return Err(Error::Run {
+            path: metrics_path,
+            reason: "missing".into(),
+        });
+    }
+    let metrics = read_metrics_csv(&metrics_path)?;
+    if metrics.is_empty() {
+        return Err(Error::Run {
+            path: metrics_path,
+            reason: "no evaluation rows yet".into(),
+        });
+    }
+    let mut warnings = Vec::new();
+    let done = match read_done(dir) {
+        Ok(d) => d,
+        Err(e) => {
+            warnings.push(e.to_string());
+            None
+        }
+    };
+    let eval_path = dir.join("final_eval.csv");
+    let final_eval = if eval_path.is_file() {
+        match read_outcomes_csv(&eval_path) {
+            Ok(o) => Some(o),
+            Err(e) => {
+                warnings.push(e.to_string());
+                None
+            }
+        }
+    } else {
+        None
+    };
+    Ok((
+        RunData {
+            name,
+            algo,
+            seed,
+            dir: dir.to_path_buf(),
+            metrics,
+            final_eval,
+            done,
+        },
+        warnings,
+    ))
+}
+
+/// Every run folder directly under `dir`: sub-folders named `<algo>-s<seed>`, or holding a
+/// `metrics.csv`. Other folders (`report`, `logs`) are ignored.
+pub fn load_runs(dir: &Path) -> Result<RunSet> {
+    let entries = std::fs::read_dir(dir).map_err(|e| Error::io("list", dir, e))?;
+    let mut paths: Vec<PathBuf> = Vec::new();
+    for entry in entries {
+        let entry = entry.map_err(|e| Error::io("list", dir, e))?;
+        let path = entry.path();
+        if !path.is_dir() {
+            continue;
+        }
+        let name = entry.file_name().to_string_lossy().into_owned();
+        if parse_run_name(&name).is_some() || path.join("metrics.csv").is_file() {
+            paths.push(path);
+        }
+    }
+    paths.sort();
+    let mut set = RunSet::default();
+    for path in paths {
+        match load_run(&path) {
+            Ok((run, warnings)) => {
+                set.runs.push(run);
+                set.warnings.extend(warnings);
+            }
+            Err(e) => set.skipped.push(Skipped {
+                path: path.clone(),
+                reason: e.to_string(),
+            }),
+        }
+    }
+    set.runs
+        .sort_by(|a, b| (&a.algo, a.seed).cmp(&(&b.algo, b.seed)));
+    Ok(set)
+}
+
+/// The last episode recorded in `dir/metrics.csv`, cheaply (for progress display); `None`
+/// when there is no readable row yet.
+pub fn last_episode(dir: &Path) -> Option<u64> {
+    let text = std::fs::read_to_string(dir.join("metrics.csv")).ok()?;
+    let last = text.lines().rev().find(|l| !l.trim().is_empty())?;
+    last.split(',').next()?.trim().parse().ok()
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn run_names_round_trip() {
+        assert_eq!(
+            parse_run_name("sac-median-s12"),
+            Some(("sac-median".into(), 12))
+        );
+        assert_eq!(parse_run_name(&run_name("sac", 0)), Some(("sac".into(), 0)));
+        assert_eq!(parse_run_name("report"), None);
+        assert_eq!(parse_run_name("sac-s"), None);
+        assert_eq!(parse_run_name("-s3"), None);
+    }
+
+    #[test]
+    fn metrics_rows_parse_with_empty_fields() {
+        let text = format!(
+            "{}\n25,9600,12.5,-3.0,384,0,-2.5,300,0.2,,,,800\n",
+            metrics_header().join(",")
+        );
+        let rows = parse_metrics_csv(Path::new("m.csv"), &text).expect("parse");
+        assert_eq!(rows.len(), 1);
+        assert_eq!(rows[0].episode, 25);
+        assert_eq!(rows[0].get(Metric::EvalSuccess), Some(0.2));
+        assert_eq!(rows[0].get(Metric::ActorLoss), None);
+        assert_eq!(rows[0].get(Metric::Sps), Some(800.0));
+    }
+
+    #[test]
+    fn bad_metrics_name_file_and_line() {
+        let h = metrics_header().join(",");
+        let cases = [
+            (format!("{h}\n25,1,1,,,,,,,,,,\n50,2,2,,,\n"), "line 3"),
+            (format!("{h}\n25,1,1,,,,,,x,,,,\n"), "line 2"),
+            (
+                format!("{h}\n50,1,1,,,,,,,,,,\n25,2,2,,,,,,,,,,\n"),
+                "line 3",
+            ),
+            (
+                "episode,env_steps\n".to_string(),
+                "header lacks column `wall_time_s`",
+            ),
+        ];
+        for (text, want) in cases {
+            let err = parse_metrics_csv(Path::new("runs/x/metrics.csv"), &text).unwrap_err();
+            let msg = err.to_string();
+            assert!(
+                msg.contains("runs/x/metrics.csv") && msg.contains(want),
+                "{msg}"
+            );
+        }
+    }
+}

@@ -1,0 +1,174 @@
+//! The results table (Markdown for people, CSV for scripts) and the aggregated curves
+//! as CSV.
+
+use super::aggregate::{Aggregate, AlgoResult, CI_LEVEL};
+use super::stats::MeanCi;
+
+fn opt(v: Option<f64>, digits: usize) -> String {
+    v.filter(|x| x.is_finite())
+        .map(|x| format!("{x:.digits$}"))
+        .unwrap_or_default()
+}
+
+fn pct_ci(s: Option<&MeanCi>) -> String {
+    match s {
+        None => "n/a".into(),
+        Some(s) if s.has_interval() => {
+            format!("{:.1} ± {:.1}", 100.0 * s.mean, 100.0 * s.half_width)
+        }
+        Some(s) => format!("{:.1} (n=1, no CI)", 100.0 * s.mean),
+    }
+}
+
+fn duration(s: f64) -> String {
+    if !s.is_finite() {
+        return "n/a".into();
+    }
+    if s < 120.0 {
+        format!("{s:.1} s")
+    } else if s < 7200.0 {
+        format!("{:.1} min", s / 60.0)
+    } else {
+        format!("{:.2} h", s / 3600.0)
+    }
+}
+
+fn delta_pp(r: &AlgoResult, base: Option<&AlgoResult>) -> String {
+    match (r.final_success, base.and_then(|b| b.final_success)) {
+        (Some(a), Some(b)) => format!("{:+.1}", 100.0 * (a.mean - b.mean)),
+        _ => "n/a".into(),
+    }
+}
+
+/// The results as a Markdown document: the table, then how to read it, then the runs
+/// that were left out.
+pub fn markdown(agg: &Aggregate) -> String {
+    let level = (CI_LEVEL * 100.0).round();
+    let base = agg.results.first();
+    let mut s = format!("# Results: {}\n\n", agg.budget.describe());
+    s.push_str(&format!(
+        "| algorithm | seeds (done) | final eval success, % (mean ± {level} % CI) | vs baseline, pp | last periodic eval success, % | median final distance, mm | median final rotation, deg | successful / test rollouts | env steps per run | wall time per run |\n"
+    ));
+    s.push_str("|---|---|---|---|---|---|---|---|---|---|\n");
+    for (i, r) in agg.results.iter().enumerate() {
+        let name = if i == 0 {
+            format!("{} (baseline)", r.algo)
+        } else {
+            r.algo.clone()
+        };
+        let successes = r.success_distance_mm.len();
+        s.push_str(&format!(
+            "| {name} | {} ({}) | {} | {} | {} | {} | {} | {successes} / {} | {} | {} |\n",
+            r.seeds.len(),
+            r.done_runs,
+            pct_ci(r.final_success.as_ref()),
+            if i == 0 {
+                "-".into()
+            } else {
+                delta_pp(r, base)
+            },
+            pct_ci(r.last_eval_success.as_ref()),
+            opt(r.median_distance_mm(), 2),
+            opt(r.median_rotation_deg(), 2),
+            r.test_rollouts,
+            r.env_steps
+                .map(|m| format!("{:.0}", m.mean))
+                .unwrap_or_default(),
+            r.wall_time_s
+                .map(|m| duration(m.mean))
+                .unwrap_or_else(|| "n/a".into()),
+        ));
+    }
+    s.push_str(&format!(
+        "\nHow to read it:\n\n\
+         - Success rates: per run, the share of successful episodes of the final deterministic evaluation on the held-out set; then mean and {level} % Student-t interval across seeds (n - 1 degrees of freedom). \"vs baseline\" is the difference of means in percentage points.\n\
+         - Last periodic eval success: the last evaluation during training of each run, across seeds.\n\
+         - Median distance and rotation: over the successful final-evaluation rollouts of all seeds pooled (the study reports successful rollouts only).\n\
+         - Learning curves aggregate each evaluation point over the runs that reached it, so an unfinished run shortens nothing; `curves.csv` gives n per point.\n\
+         - Smoothing of the curves: {}.\n",
+        if agg.smooth <= 1 {
+            "none".to_string()
+        } else {
+            format!(
+                "trailing mean over {} evaluation points per run, before averaging across seeds",
+                agg.smooth
+            )
+        }
+    ));
+    if !agg.skipped.is_empty() {
+        s.push_str("\nRuns left out:\n\n");
+        for k in &agg.skipped {
+            s.push_str(&format!("- {}\n", k.reason));
+        }
+    }
+    if !agg.warnings.is_empty() {
+        s.push_str("\nWarnings:\n\n");
+        for w in &agg.warnings {
+            s.push_str(&format!("- {w}\n"));
+        }
+    }
+    s
+}
+
+/// Header of [`results_csv`].
+pub const RESULTS_CSV_HEADER: &str = "algo,seeds,done_runs,episodes,final_runs,final_success_mean,final_success_ci_half,final_success_ci_lo,final_success_ci_hi,last_eval_success_mean,last_eval_success_ci_half,successful_rollouts,test_rollouts,median_distance_mm,median_rotation_deg,env_steps_mean,wall_time_s_mean";
+
+/// The results as CSV, one row per algorithm; rates as fractions; empty = not available.
+pub fn results_csv(agg: &Aggregate) -> String {
+    let mut s = format!("{RESULTS_CSV_HEADER}\n");
+    for r in &agg.results {
+        let fs = r.final_success;
+        let hw = |m: Option<MeanCi>| m.map(|m| m.half_width).filter(|h| h.is_finite());
+        let lo = fs.filter(|m| m.has_interval()).map(|m| m.lo());
+        let hi = fs.filter(|m| m.has_interval()).map(|m| m.hi());
+        s.push_str(&format!(
+            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
+            r.algo,
+            r.seeds.len(),
+            r.done_runs,
+            r.episodes,
+            r.final_runs,
+            opt(fs.map(|m| m.mean), 6),
+            opt(hw(fs), 6),
+            opt(lo, 6),
+            opt(hi, 6),
+            opt(r.last_eval_success.map(|m| m.mean), 6),
+            opt(hw(r.last_eval_success), 6),
+            r.success_distance_mm.len(),
+            r.test_rollouts,
+            opt(r.median_distance_mm(), 4),
+            opt(r.median_rotation_deg(), 4),
+            opt(r.env_steps.map(|m| m.mean), 1),
+            opt(r.wall_time_s.map(|m| m.mean), 3),
+        ));
+    }
+    s
+}
+
+/// Header of [`curves_csv`].
+pub const CURVES_CSV_HEADER: &str = "algo,metric,episode,env_steps_mean,n,mean,ci_lo,ci_hi";
+
+/// Every aggregated curve point as CSV (interval ends empty where n < 2).
+pub fn curves_csv(agg: &Aggregate) -> String {
+    let mut s = format!("{CURVES_CSV_HEADER}\n");
+    for c in &agg.curves {
+        for p in &c.points {
+            let st = p.stats;
+            let (lo, hi) = if st.has_interval() {
+                (format!("{}", st.lo()), format!("{}", st.hi()))
+            } else {
+                (String::new(), String::new())
+            };
+            s.push_str(&format!(
+                "{},{},{},{},{},{},{lo},{hi}\n",
+                c.algo,
+                c.metric.column(),
+                p.episode,
+                p.env_steps,
+                st.n,
+                st.mean
+            ));
+        }
+    }
+    s
+}
