@@ -245,8 +245,12 @@ pub fn build_report(runs_dir: &Path, out_dir: &Path, opts: &ReportOptions) -> Re
             .map(|(i, r)| {
                 let v = pick(r);
                 let label = match stats::median(v) {
-                    Some(m) => format!("{} (n = {}, median {m:.2} {unit})", r.algo, v.len()),
-                    None => format!("{} (n = 0)", r.algo),
+                    Some(m) => format!(
+                        "{}: {} successful rollouts, median {m:.2} {unit} (black line)",
+                        r.algo,
+                        v.len()
+                    ),
+                    None => r.algo.clone(),
                 };
                 (label, plot::color(i), v.clone())
             })

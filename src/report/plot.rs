@@ -85,7 +85,8 @@ pub struct LinePlot {
     pub series: Vec<BandSeries>,
 }
 
-/// Overlaid histograms, one per group, each normalised to percent of its own values.
+/// Histograms, one panel per group sharing both axes, each normalised to percent of its
+/// own values, the median marked.
 #[derive(Clone, Debug, PartialEq)]
 pub struct HistogramPlot {
     pub title: String,
@@ -135,7 +136,12 @@ fn legend_pos(l: LegendAt) -> SeriesLabelPosition {
 
 /// Tick labels without trailing noise: 1500000 -> "1.5M", 0.25 -> "0.25".
 pub fn tick(v: f64) -> String {
-    let a = v.abs();
+    tick_on_axis(v, v.abs())
+}
+
+/// Tick label of `v` on an axis reaching `axis_max` (absolute): one unit suffix for the
+/// whole axis, so 2000 and 10000 read "2k" and "10k", not "2000" and "10k".
+pub fn tick_on_axis(v: f64, axis_max: f64) -> String {
     let trim = |s: String| {
         if s.contains('.') {
             s.trim_end_matches('0').trim_end_matches('.').to_string()
@@ -143,11 +149,13 @@ pub fn tick(v: f64) -> String {
             s
         }
     };
-    if a >= 1e6 {
+    if v == 0.0 {
+        "0".into()
+    } else if axis_max >= 1e6 {
         format!("{}M", trim(format!("{:.2}", v / 1e6)))
-    } else if a >= 1e4 {
+    } else if axis_max >= 1e4 {
         format!("{}k", trim(format!("{:.1}", v / 1e3)))
-    } else if a >= 100.0 || a == 0.0 {
+    } else if axis_max >= 100.0 {
         format!("{v:.0}")
     } else {
         trim(format!("{v:.3}"))
@@ -238,8 +246,8 @@ fn draw_lines(root: &Area<'_>, plot: &LinePlot, size: Size) -> DrawResult {
         .y_desc(plot.y_label.as_str())
         .axis_desc_style(("sans-serif", f.label))
         .label_style(("sans-serif", f.tick))
-        .x_label_formatter(&|v| tick(*v))
-        .y_label_formatter(&|v| tick(*v))
+        .x_label_formatter(&|v| tick_on_axis(*v, x0.abs().max(x1.abs())))
+        .y_label_formatter(&|v| tick_on_axis(*v, y0.abs().max(y1.abs())))
         .light_line_style(RGBColor(235, 235, 235))
         .bold_line_style(RGBColor(210, 210, 210))
         .draw()?;
@@ -326,6 +334,9 @@ fn draw_histogram(root: &Area<'_>, plot: &HistogramPlot, size: Size) -> DrawResu
     let f = fonts(size);
     let (chart_area, note_area) = split_note(root, size, &f);
     draw_note(&note_area, &plot.note, &f)?;
+    let body = chart_area
+        .margin(f.tick / 2, 0, 0, 0)
+        .titled(&plot.title, ("sans-serif", f.title))?;
     let bins = plot.bins.max(1);
     let (lo, hi) = bin_edges(&plot.groups, bins);
     let w = (hi - lo) / bins as f64;
@@ -334,76 +345,85 @@ fn draw_histogram(root: &Area<'_>, plot: &HistogramPlot, size: Size) -> DrawResu
         .iter()
         .map(|g| histogram_percent(&g.2, lo, hi, bins))
         .collect();
+    // One y scale for all panels, so bar heights compare across algorithms.
     let ymax = shares
         .iter()
         .flatten()
         .copied()
         .fold(0.0f64, f64::max)
         .max(1.0)
-        * 1.1;
-    let mut chart = ChartBuilder::on(&chart_area)
-        .caption(&plot.title, ("sans-serif", f.title))
-        .margin(f.label)
-        .x_label_area_size(f.label * 3)
-        .y_label_area_size(f.label * 4)
-        .build_cartesian_2d(lo..hi, 0.0..ymax)?;
-    chart
-        .configure_mesh()
-        .x_desc(plot.x_label.as_str())
-        .y_desc("share of that algorithm's successful rollouts (%)")
-        .axis_desc_style(("sans-serif", f.label))
-        .label_style(("sans-serif", f.tick))
-        .x_label_formatter(&|v| tick(*v))
-        .y_label_formatter(&|v| tick(*v))
-        .light_line_style(RGBColor(235, 235, 235))
-        .bold_line_style(RGBColor(210, 210, 210))
-        .draw()?;
-    let mut any = false;
-    for ((label, c, values), share) in plot.groups.iter().zip(&shares) {
+        * 1.15;
+    let n = plot.groups.len().max(1);
+    let panels = body.split_evenly((n, 1));
+    for (k, (panel, ((label, c, values), share))) in panels
+        .iter()
+        .zip(plot.groups.iter().zip(&shares))
+        .enumerate()
+    {
         let c = *c;
+        let last = k + 1 == n;
+        let mut chart = ChartBuilder::on(panel)
+            .margin_left(f.label)
+            .margin_right(f.label * 2)
+            .margin_top(f.label + f.label / 2)
+            .x_label_area_size(if last { f.label * 3 } else { f.tick * 2 })
+            .y_label_area_size(f.label * 4)
+            .build_cartesian_2d(lo..hi, 0.0..ymax)?;
+        let xfmt = |v: &f64| tick_on_axis(*v, hi.abs());
+        let yfmt = |v: &f64| tick_on_axis(*v, ymax);
+        let mut mesh = chart.configure_mesh();
+        mesh.y_desc("% of rollouts")
+            .axis_desc_style(("sans-serif", f.label))
+            .label_style(("sans-serif", f.tick))
+            .x_label_formatter(&xfmt)
+            .y_label_formatter(&yfmt)
+            .y_labels(4)
+            .light_line_style(RGBColor(240, 240, 240))
+            .bold_line_style(RGBColor(215, 215, 215));
+        if last {
+            mesh.x_desc(plot.x_label.as_str());
+        }
+        mesh.draw()?;
         if values.is_empty() {
+            let style = ("sans-serif", f.label)
+                .into_font()
+                .color(&RGBColor(90, 90, 90));
+            panel.draw_text(
+                &format!("{label}: no successful test rollouts"),
+                &style,
+                ((size.width / 3) as i32, (f.label * 2) as i32),
+            )?;
             continue;
         }
-        any = true;
-        chart.draw_series(share.iter().enumerate().map(|(k, &p)| {
-            let x = lo + k as f64 * w;
-            Rectangle::new([(x, 0.0), (x + w, p)], c.mix(0.22).filled())
-        }))?;
-        // Step outline so overlapping groups stay distinguishable.
-        let mut outline = vec![(lo, 0.0)];
-        for (k, &p) in share.iter().enumerate() {
-            let x = lo + k as f64 * w;
-            outline.push((x, p));
-            outline.push((x + w, p));
-        }
-        outline.push((hi, 0.0));
-        chart
-            .draw_series(std::iter::once(PathElement::new(
-                outline,
-                c.stroke_width(2),
-            )))?
-            .label(label.as_str())
-            .legend(move |(x, y)| {
-                Rectangle::new([(x, y - 6), (x + 24, y + 6)], c.mix(0.6).filled())
-            });
-    }
-    if any {
-        chart
-            .configure_series_labels()
-            .position(SeriesLabelPosition::UpperRight)
-            .label_font(("sans-serif", f.label))
-            .background_style(WHITE.mix(0.85))
-            .border_style(RGBColor(150, 150, 150))
-            .draw()?;
-    } else {
-        let style = ("sans-serif", f.title)
-            .into_font()
-            .color(&RGBColor(90, 90, 90));
-        chart_area.draw_text(
-            "no successful test rollouts",
-            &style,
-            ((size.width / 3) as i32, (size.height / 2) as i32),
+        chart.draw_series(
+            share
+                .iter()
+                .enumerate()
+                .filter(|(_, &p)| p > 0.0)
+                .map(|(b, &p)| {
+                    let x = lo + b as f64 * w;
+                    Rectangle::new([(x, 0.0), (x + w, p)], c.mix(0.55).filled())
+                }),
         )?;
+        chart.draw_series(
+            share
+                .iter()
+                .enumerate()
+                .filter(|(_, &p)| p > 0.0)
+                .map(|(b, &p)| {
+                    let x = lo + b as f64 * w;
+                    Rectangle::new([(x, 0.0), (x + w, p)], c.stroke_width(1))
+                }),
+        )?;
+        if let Some(m) = super::stats::median(values) {
+            chart.draw_series(std::iter::once(PathElement::new(
+                vec![(m, 0.0), (m, ymax)],
+                BLACK.stroke_width(2),
+            )))?;
+        }
+        // The panel's label sits above its plot area, clear of the bars.
+        let style = ("sans-serif", f.label).into_font().color(&c);
+        panel.draw_text(label, &style, ((f.label * 5) as i32, 0))?;
     }
     Ok(())
 }

@@ -20,6 +20,15 @@ fn pct_ci(s: Option<&MeanCi>) -> String {
     }
 }
 
+/// Say on how many runs a value rests when that is not all of them.
+fn with_n(text: String, n: usize, of: usize) -> String {
+    if n == of {
+        text
+    } else {
+        format!("{text} ({n} of {of} runs)")
+    }
+}
+
 fn duration(s: f64) -> String {
     if !s.is_finite() {
         return "n/a".into();
@@ -61,7 +70,11 @@ pub fn markdown(agg: &Aggregate) -> String {
             "| {name} | {} ({}) | {} | {} | {} | {} | {} | {successes} / {} | {} | {} |\n",
             r.seeds.len(),
             r.done_runs,
-            pct_ci(r.final_success.as_ref()),
+            with_n(
+                pct_ci(r.final_success.as_ref()),
+                r.final_runs,
+                r.seeds.len()
+            ),
             if i == 0 {
                 "-".into()
             } else {

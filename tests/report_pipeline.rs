@@ -1,0 +1,646 @@
+//! The comparison end to end on synthetic run folders: report tables and PNGs, bad run
+//! folders reported by name, the experiment runner with a fake launcher (skip done,
+//! resume unfinished), the emitted Slurm / GNU parallel job files, and the two commands.
+
+use brickgrasp::eval::{write_outcomes_csv, EpisodeOutcome};
+use brickgrasp::report::experiment::{
+    emit_jobs, run_experiment, ExperimentPlan, JobsFormat, Launcher, Manifest, RunSpec, RunStatus,
+};
+use brickgrasp::report::plot::{Size, PALETTE};
+use brickgrasp::report::runs::metrics_header;
+use brickgrasp::report::{build_report, ReportOptions};
+use brickgrasp::{Error, Result};
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+use std::sync::Mutex;
+
+/// A finished synthetic run: `periods` evaluation rows, then a final eval of `n_eval`
+/// episodes of which the first `successes` succeed.
+fn write_run(dir: &Path, seed: u64, periods: u64, successes: usize, n_eval: usize) {
+    std::fs::create_dir_all(dir).expect("mkdir");
+    let mut text = metrics_header().join(",");
+    text.push('\n');
+    for k in 0..periods {
+        let ep = 25 * (k + 1);
+        let s = seed as f64;
+        let frac = (k as f64 + 1.0) / periods as f64;
+        // No update in the first period: the loss columns are empty there.
+        let losses = if k == 0 {
+            ",,".to_string()
+        } else {
+            format!("{},{},{}", -2.0 * frac + 0.1 * s, 5.0 - 3.0 * frac, 0.2)
+        };
+        text.push_str(&format!(
+            "{ep},{},{},{},{},{},{},{},{},{losses},{}\n",
+            ep * 300,
+            2.0 * (k as f64 + 1.0),
+            -100.0 + 60.0 * frac + s,
+            384.0 - 100.0 * frac,
+            0.6 * frac,
+            -90.0 + 55.0 * frac + 2.0 * s,
+            380.0 - 120.0 * frac,
+            (0.7 * frac + 0.05 * s).min(1.0),
+            900.0
+        ));
+    }
+    std::fs::write(dir.join("metrics.csv"), text).expect("metrics");
+    let outcomes: Vec<EpisodeOutcome> = (0..n_eval)
+        .map(|i| EpisodeOutcome {
+            episode: i,
+            success: i < successes,
+            steps: 100 + i,
+            episode_return: 1.0,
+            distance_mm: if i < successes {
+                2.0 + 0.5 * i as f32 + seed as f32
+            } else {
+                80.0
+            },
+            rotation_deg: if i < successes {
+                3.0 + 0.3 * i as f32
+            } else {
+                40.0
+            },
+            collided: false,
+            unstable: false,
+        })
+        .collect();
+    write_outcomes_csv(&dir.join("final_eval.csv"), &outcomes).expect("final eval");
+    std::fs::write(
+        dir.join("done.json"),
+        format!(
+            r#"{{"episodes":{},"env_steps":{},"wall_time_s":{}}}"#,
+            25 * periods,
+            25 * periods * 300,
+            2 * periods
+        ),
+    )
+    .expect("done");
+}
+
+/// sac: final success 5, 6, 7 of 10; sac-mean: 8, 8, 9 of 10.
+fn synthetic_experiment(root: &Path) {
+    for (seed, k) in [(0, 5), (1, 6), (2, 7)] {
+        write_run(&root.join(format!("sac-s{seed}")), seed, 6, k, 10);
+    }
+    for (seed, k) in [(0, 8), (1, 8), (2, 9)] {
+        write_run(&root.join(format!("sac-mean-s{seed}")), seed, 6, k, 10);
+    }
+}
+
+fn has_color(img: &image::RgbImage, c: plotters::style::RGBColor) -> bool {
+    img.pixels().any(|p| p.0 == [c.0, c.1, c.2])
+}
+
+fn check_png(path: &Path, size: Size, colors: &[plotters::style::RGBColor]) {
+    let img = image::open(path)
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()))
+        .to_rgb8();
+    assert_eq!(
+        img.dimensions(),
+        (size.width, size.height),
+        "{}",
+        path.display()
+    );
+    let ink = img.pixels().filter(|p| p.0 != [255, 255, 255]).count();
+    let share = ink as f64 / (size.width * size.height) as f64;
+    assert!(
+        share > 0.02,
+        "{}: only {share:.4} of pixels drawn",
+        path.display()
+    );
+    // Title text sits in the top band: the font must have rendered something dark there.
+    let dark_in_title = (0..size.width)
+        .flat_map(|x| (0..size.height / 12).map(move |y| (x, y)))
+        .filter(|&(x, y)| img.get_pixel(x, y).0.iter().all(|&v| v < 100))
+        .count();
+    assert!(dark_in_title > 50, "{}: no title text", path.display());
+    for &c in colors {
+        assert!(has_color(&img, c), "{}: no {c:?}", path.display());
+    }
+}
+
+fn csv_field(csv: &str, algo: &str, column: &str) -> String {
+    let mut lines = csv.lines();
+    let header: Vec<&str> = lines.next().expect("header").split(',').collect();
+    let k = header.iter().position(|h| *h == column).expect("column");
+    let row = lines
+        .find(|l| l.split(',').next() == Some(algo))
+        .expect("row");
+    row.split(',').nth(k).expect("field").to_string()
+}
+
+#[test]
+fn report_builds_tables_and_readable_pngs() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let root = tmp.path().join("exp");
+    synthetic_experiment(&root);
+    let size = Size {
+        width: 640,
+        height: 400,
+    };
+    let out = root.join("report");
+    let opts = ReportOptions {
+        size,
+        ..ReportOptions::default()
+    };
+    let rep = build_report(&root, &out, &opts).expect("report");
+    assert_eq!(rep.aggregate.algos, vec!["sac", "sac-mean"]);
+    assert!(rep.aggregate.skipped.is_empty());
+
+    for name in [
+        "eval_return.png",
+        "eval_steps.png",
+        "eval_success.png",
+        "train_return.png",
+        "actor_loss.png",
+        "critic_loss.png",
+    ] {
+        check_png(&out.join(name), size, &[PALETTE[0], PALETTE[1]]);
+    }
+    for name in ["final_distance.png", "final_rotation.png"] {
+        check_png(&out.join(name), size, &[]);
+    }
+
+    // Final success: sac 0.5, 0.6, 0.7 -> 0.6 ± 4.302653 * 0.1 / sqrt(3) = 0.248414.
+    let csv = std::fs::read_to_string(out.join("results.csv")).expect("csv");
+    let f = |a: &str, c: &str| csv_field(&csv, a, c).parse::<f64>().expect("number");
+    assert!((f("sac", "final_success_mean") - 0.6).abs() < 1e-9);
+    assert!((f("sac", "final_success_ci_half") - 0.248_414).abs() < 1e-5);
+    // sac-mean 0.8, 0.8, 0.9: s = 0.057735, half = 4.302653 * 0.057735 / sqrt(3) = 0.143422.
+    assert!((f("sac-mean", "final_success_mean") - 0.833_333).abs() < 1e-5);
+    assert!((f("sac-mean", "final_success_ci_half") - 0.143_422).abs() < 1e-5);
+    // Pooled successful distances of sac: 18 values, middle pair 4.0 and 4.5.
+    assert!((f("sac", "median_distance_mm") - 4.25).abs() < 1e-9);
+    assert_eq!(f("sac", "successful_rollouts"), 18.0);
+    assert_eq!(f("sac", "env_steps_mean"), 45_000.0);
+
+    let md = std::fs::read_to_string(out.join("results.md")).expect("md");
+    assert!(md.contains("# Results: 150 episodes x 3 seeds"), "{md}");
+    assert!(
+        md.contains("| sac (baseline) | 3 (3) | 60.0 ± 24.8 |"),
+        "{md}"
+    );
+    assert!(
+        md.contains("| sac-mean | 3 (3) | 83.3 ± 14.3 | +23.3 |"),
+        "{md}"
+    );
+
+    let curves = std::fs::read_to_string(out.join("curves.csv")).expect("curves");
+    // Actor loss is missing in the first period of every run: 5 points per algorithm.
+    let actor_rows = curves
+        .lines()
+        .filter(|l| l.starts_with("sac,losses/actor_loss,"))
+        .count();
+    assert_eq!(actor_rows, 5);
+}
+
+#[test]
+fn bad_run_folders_are_reported_by_name_and_the_rest_still_reports() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let root = tmp.path().join("exp");
+    synthetic_experiment(&root);
+    // A metrics file cut off in its second row.
+    let cut = root.join("sac-s3");
+    write_run(&cut, 3, 4, 1, 2);
+    let text = std::fs::read_to_string(cut.join("metrics.csv")).expect("read");
+    let keep: String = text.lines().take(2).map(|l| format!("{l}\n")).collect();
+    let third = text.lines().nth(2).expect("row");
+    std::fs::write(
+        cut.join("metrics.csv"),
+        format!("{keep}{}", &third[..third.len() / 2]),
+    )
+    .expect("truncate");
+    // A run folder without metrics at all.
+    std::fs::create_dir_all(root.join("sac-mean-s7")).expect("mkdir");
+    // A garbled final eval: the run stays, with a warning.
+    std::fs::write(
+        root.join("sac-mean-s2/final_eval.csv"),
+        "episode,success\n0,maybe\n",
+    )
+    .expect("garble");
+
+    let out = root.join("report");
+    let opts = ReportOptions {
+        size: Size {
+            width: 400,
+            height: 300,
+        },
+        ..ReportOptions::default()
+    };
+    let rep = build_report(&root, &out, &opts).expect("report despite bad runs");
+    let skipped: Vec<&str> = rep
+        .aggregate
+        .skipped
+        .iter()
+        .map(|s| s.reason.as_str())
+        .collect();
+    assert_eq!(skipped.len(), 2, "{skipped:?}");
+    assert!(
+        skipped
+            .iter()
+            .any(|r| r.contains("sac-s3/metrics.csv") && r.contains("line 3")),
+        "{skipped:?}"
+    );
+    assert!(
+        skipped
+            .iter()
+            .any(|r| r.contains("sac-mean-s7/metrics.csv") && r.contains("missing")),
+        "{skipped:?}"
+    );
+    assert!(
+        rep.aggregate
+            .warnings
+            .iter()
+            .any(|w| w.contains("sac-mean-s2/final_eval.csv")),
+        "{:?}",
+        rep.aggregate.warnings
+    );
+    let sac = &rep.aggregate.results[0];
+    assert_eq!(sac.seeds, vec![0, 1, 2]);
+    let mean = &rep.aggregate.results[1];
+    assert_eq!((mean.seeds.len(), mean.final_runs), (3, 2));
+    let md = std::fs::read_to_string(out.join("results.md")).expect("md");
+    assert!(md.contains("Runs left out:") && md.contains("sac-s3/metrics.csv: line 3"));
+}
+
+/// Writes a finished synthetic run for every launch and records the arguments.
+struct FakeLauncher {
+    calls: Mutex<Vec<Vec<String>>>,
+    fail: Option<&'static str>,
+}
+
+impl FakeLauncher {
+    fn new(fail: Option<&'static str>) -> Self {
+        FakeLauncher {
+            calls: Mutex::new(Vec::new()),
+            fail,
+        }
+    }
+
+    fn calls(&self) -> Vec<Vec<String>> {
+        self.calls.lock().expect("lock").clone()
+    }
+}
+
+impl Launcher for FakeLauncher {
+    fn launch(&self, spec: &RunSpec, args: &[String], _log: &Path) -> Result<()> {
+        self.calls.lock().expect("lock").push(args.to_vec());
+        if self.fail == Some(spec.name().as_str()) {
+            return Err(Error::Run {
+                path: spec.dir.clone(),
+                reason: "training exited with exit status: 3".into(),
+            });
+        }
+        let periods = spec.episodes.unwrap_or(50) / 25;
+        write_run(&spec.dir, spec.seed, periods, 1 + spec.seed as usize, 4);
+        Ok(())
+    }
+
+    fn program(&self) -> String {
+        "fake".into()
+    }
+}
+
+fn plan(out: &Path) -> ExperimentPlan {
+    ExperimentPlan {
+        out: out.to_path_buf(),
+        algos: vec!["sac".into(), "sac-mean".into()],
+        seeds: vec![0, 1],
+        episodes: Some(50),
+        config: None,
+        jobs: 2,
+        threads_per_job: 1,
+    }
+}
+
+fn no_events(_: brickgrasp::report::experiment::Event<'_>) {}
+
+#[test]
+fn experiment_runs_all_then_skips_done_and_resumes_unfinished() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let out = tmp.path().join("exp-tiny");
+    let plan = plan(&out);
+    let stop = AtomicBool::new(false);
+
+    let launcher = FakeLauncher::new(None);
+    let m = run_experiment(&plan, &launcher, &stop, &no_events).expect("experiment");
+    assert_eq!(m.count(RunStatus::Done), 4);
+    let calls = launcher.calls();
+    assert_eq!(calls.len(), 4);
+    for c in &calls {
+        assert!(!c.contains(&"--resume".to_string()), "{c:?}");
+        assert_eq!(&c[..2], ["train", "--algo"]);
+        let tail = c.join(" ");
+        assert!(
+            tail.contains("--episodes 50") && tail.contains("--threads 1"),
+            "{tail}"
+        );
+    }
+    let sac1 = out.join("sac-s1").display().to_string();
+    assert!(calls.iter().any(|c| c.join(" ")
+        == format!("train --algo sac --seed 1 --out {sac1} --episodes 50 --threads 1")));
+
+    let saved = Manifest::read(&out).expect("manifest");
+    assert_eq!(saved.algorithms, vec!["sac", "sac-mean"]);
+    assert_eq!(saved.seeds, vec![0, 1]);
+    assert_eq!(saved.episodes, Some(50));
+    assert!(saved.config_toml.contains("[task]"));
+    assert!(!saved.code_version.is_empty() && saved.finished_at.is_some());
+    assert!(saved
+        .runs
+        .iter()
+        .all(|r| r.status == RunStatus::Done && !r.resumed));
+
+    let rep_dir = out.join("report");
+    let opts = ReportOptions {
+        size: Size {
+            width: 400,
+            height: 300,
+        },
+        ..ReportOptions::default()
+    };
+    let rep = build_report(&out, &rep_dir, &opts).expect("report");
+    assert_eq!(rep.aggregate.results.len(), 2);
+    for f in [
+        "results.md",
+        "results.csv",
+        "eval_success.png",
+        "final_distance.png",
+    ] {
+        assert!(rep_dir.join(f).is_file(), "{f}");
+    }
+
+    // sac-mean-s1 interrupted (no done.json), sac-s1 never started.
+    std::fs::remove_file(out.join("sac-mean-s1/done.json")).expect("rm");
+    std::fs::remove_dir_all(out.join("sac-s1")).expect("rm");
+    let again = FakeLauncher::new(None);
+    let m = run_experiment(&plan, &again, &stop, &no_events).expect("again");
+    let calls = again.calls();
+    assert_eq!(calls.len(), 2, "{calls:?}");
+    let mean1 = out.join("sac-mean-s1").display().to_string();
+    assert!(calls
+        .iter()
+        .any(|c| c.join(" ") == format!("train --resume {mean1} --episodes 50 --threads 1")));
+    assert!(calls
+        .iter()
+        .any(|c| c.join(" ").starts_with("train --algo sac --seed 1 ")));
+    assert!(!calls.iter().flatten().any(|a| a.ends_with("-s0")));
+    assert_eq!(m.count(RunStatus::AlreadyDone), 2);
+    assert_eq!(m.count(RunStatus::Done), 2);
+    let resumed: Vec<&str> = m
+        .runs
+        .iter()
+        .filter(|r| r.resumed)
+        .map(|r| r.dir.as_str())
+        .collect();
+    assert_eq!(resumed, vec!["sac-mean-s1"]);
+}
+
+#[test]
+fn a_failed_training_is_recorded_and_the_others_finish() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let out = tmp.path().join("exp");
+    let launcher = FakeLauncher::new(Some("sac-mean-s0"));
+    let stop = AtomicBool::new(false);
+    let m = run_experiment(&plan(&out), &launcher, &stop, &no_events).expect("experiment");
+    assert_eq!(
+        (m.count(RunStatus::Done), m.count(RunStatus::Failed)),
+        (3, 1)
+    );
+    let failed = m
+        .runs
+        .iter()
+        .find(|r| r.status == RunStatus::Failed)
+        .expect("failed");
+    assert_eq!(failed.dir, "sac-mean-s0");
+    assert!(failed
+        .message
+        .as_deref()
+        .is_some_and(|s| s.contains("exit status: 3")));
+
+    // Stopped before anything starts: nothing launched, everything pending.
+    let out2 = tmp.path().join("exp2");
+    let stopped = AtomicBool::new(true);
+    let idle = FakeLauncher::new(None);
+    let m = run_experiment(&plan(&out2), &idle, &stopped, &no_events).expect("experiment");
+    assert!(idle.calls().is_empty());
+    assert_eq!(m.count(RunStatus::Pending), 4);
+}
+
+#[cfg(unix)]
+fn script(path: &Path, body: &str) {
+    use std::os::unix::fs::PermissionsExt;
+    std::fs::write(path, body).expect("script");
+    std::fs::set_permissions(path, std::fs::Permissions::from_mode(0o755)).expect("chmod");
+}
+
+#[cfg(unix)]
+fn have(program: &str) -> bool {
+    std::process::Command::new(program)
+        .arg("-c")
+        .arg("true")
+        .status()
+        .is_ok_and(|s| s.success())
+}
+
+#[cfg(unix)]
+#[test]
+fn emitted_job_files_skip_done_runs_and_resume_unfinished_ones() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let out = tmp.path().join("exp shared");
+    let calls = tmp.path().join("calls.txt");
+    let fake = tmp.path().join("fake-train");
+    script(
+        &fake,
+        &format!("#!/bin/sh\necho \"$@\" >> '{}'\n", calls.display()),
+    );
+    write_run(&out.join("sac-s0"), 0, 2, 1, 2); // done
+    std::fs::create_dir_all(out.join("sac-s1")).expect("mkdir"); // unfinished
+    let plan = plan(&out);
+
+    let check = |what: &str| {
+        let text = std::fs::read_to_string(&calls).expect("calls");
+        let lines: Vec<&str> = text.lines().collect();
+        assert_eq!(lines.len(), 3, "{what}: {lines:?}");
+        let s1 = out.join("sac-s1").display().to_string();
+        assert!(lines
+            .iter()
+            .any(|l| l.starts_with(&format!("train --resume {s1} "))));
+        assert_eq!(
+            lines
+                .iter()
+                .filter(|l| l.starts_with("train --algo sac-mean --seed "))
+                .count(),
+            2,
+            "{what}: {lines:?}"
+        );
+        assert!(!lines.iter().any(|l| l.contains("sac-s0")), "{what}");
+        std::fs::remove_file(&calls).expect("rm");
+        lines.iter().map(|l| l.to_string()).collect::<Vec<_>>()
+    };
+
+    let emitted = emit_jobs(&plan, JobsFormat::Parallel, &fake).expect("parallel");
+    assert_eq!(emitted.runs, 4);
+    assert!(emitted.instructions.contains("parallel --jobs 2"));
+    let jobs = std::fs::read_to_string(&emitted.path).expect("jobs");
+    assert_eq!(jobs.lines().count(), 4);
+    for line in jobs.lines() {
+        let st = std::process::Command::new("sh")
+            .args(["-c", line])
+            .output()
+            .expect("sh");
+        assert!(st.status.success(), "{line}");
+    }
+    check("parallel");
+    let m = Manifest::read(&out).expect("manifest");
+    assert_eq!(m.launcher, "parallel");
+    assert_eq!(m.count(RunStatus::AlreadyDone), 1);
+    assert_eq!(m.count(RunStatus::Emitted), 3);
+
+    if have("bash") {
+        let emitted = emit_jobs(&plan, JobsFormat::Slurm, &fake).expect("slurm");
+        let text = std::fs::read_to_string(&emitted.path).expect("script");
+        assert!(text.contains("#SBATCH --array=0-3"), "{text}");
+        assert!(emitted.instructions.contains("sbatch"));
+        for i in 0..4 {
+            let st = std::process::Command::new("bash")
+                .arg(&emitted.path)
+                .env("SLURM_ARRAY_TASK_ID", i.to_string())
+                .env("SLURM_CPUS_PER_TASK", "3")
+                .output()
+                .expect("bash");
+            assert!(st.status.success(), "task {i}: {st:?}");
+        }
+        let lines = check("slurm");
+        assert!(
+            lines.iter().all(|l| l.ends_with("--threads 3")),
+            "{lines:?}"
+        );
+    }
+}
+
+/// A stand-in for `brickgrasp train`: parses --out / --resume and writes a finished run
+/// folder (or fails for algorithm "fail").
+#[cfg(unix)]
+fn fake_train(path: &Path) {
+    let header = metrics_header().join(",");
+    script(
+        path,
+        &format!(
+            r#"#!/bin/sh
+echo "fake train $*"
+dir=""
+while [ $# -gt 0 ]; do
+  case "$1" in --out|--resume) dir="$2"; shift ;; esac
+  shift
+done
+case "$dir" in *fail-s*) echo "boom" >&2; exit 3 ;; esac
+mkdir -p "$dir"
+printf '%s\n' '{header}' '25,7500,1.5,-50,300,0.1,-40,280,0.2,,,,900' '50,14000,3,-30,260,0.3,-20,240,0.5,-1.5,2,0.1,950' > "$dir/metrics.csv"
+printf '%s\n' episode,success,steps,return,distance_mm,rotation_deg,collided,unstable 0,1,120,5,4.5,6,0,0 1,0,384,-20,80,30,0,0 > "$dir/final_eval.csv"
+echo '{{"episodes":50,"env_steps":14000,"wall_time_s":3.0}}' > "$dir/done.json"
+"#
+        ),
+    );
+}
+
+#[cfg(unix)]
+#[test]
+fn experiment_and_plot_commands_work_with_a_stand_in_trainer() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let fake = tmp.path().join("fake-train");
+    fake_train(&fake);
+    let out = tmp.path().join("exp");
+    let bin = env!("CARGO_BIN_EXE_brickgrasp");
+    let run = |args: &[&str]| {
+        std::process::Command::new(bin)
+            .args(args)
+            .output()
+            .expect("run brickgrasp")
+    };
+    let out_s = out.display().to_string();
+    let fake_s = fake.display().to_string();
+    let common = [
+        "experiment",
+        "--seeds",
+        "2",
+        "--episodes",
+        "50",
+        "--out",
+        &out_s,
+        "--jobs",
+        "2",
+        "--train-bin",
+        &fake_s,
+    ];
+    let mut args = common.to_vec();
+    args.extend(["--algos", "sac,sac-mean"]);
+    let o = run(&args);
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(
+        stdout.contains("| sac (baseline) | 2 (2) | 50.0 ± 0.0 |"),
+        "{stdout}"
+    );
+    let log = std::fs::read_to_string(out.join("logs/sac-s0.log")).expect("log");
+    assert!(
+        log.contains("fake train train --algo sac --seed 0 --out "),
+        "{log}"
+    );
+    for f in [
+        "manifest.json",
+        "report/results.md",
+        "report/eval_success.png",
+    ] {
+        assert!(out.join(f).is_file(), "{f}");
+    }
+
+    let plots = tmp.path().join("plots");
+    let o = run(&[
+        "plot",
+        "--runs",
+        &out_s,
+        "--out",
+        &plots.display().to_string(),
+        "--smooth",
+        "2",
+        "--width",
+        "500",
+        "--height",
+        "300",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let img = image::open(plots.join("eval_return.png")).expect("png");
+    assert_eq!((img.width(), img.height()), (500, 300));
+    let md = std::fs::read_to_string(plots.join("results.md")).expect("md");
+    assert!(md.contains("trailing mean over 2 evaluation points"));
+
+    // A failing trainer: the others still finish, the command says so and exits 1.
+    let mut args = common.to_vec();
+    args.extend(["--algos", "sac,fail"]);
+    let o = run(&args);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1), "{stderr}");
+    assert!(stderr.contains("2 of 4 trainings failed"), "{stderr}");
+    let m = Manifest::read(&out).expect("manifest");
+    assert_eq!(m.count(RunStatus::AlreadyDone), 2);
+
+    // Aggregate-only on a folder that is not there: one clear line, exit 1.
+    let o = run(&[
+        "experiment",
+        "--aggregate-only",
+        "--out",
+        "/nonexistent/exp",
+    ]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(
+        stderr.starts_with("error: --out /nonexistent/exp"),
+        "{stderr}"
+    );
+    let _ = PathBuf::new();
+}
