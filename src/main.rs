@@ -16,6 +16,10 @@ struct Cli {
 enum Command {
     /// Print a configuration as TOML (the defaults, or a file with flags applied).
     Config(cli::config::ConfigArgs),
+    /// Evaluate a policy on the held-out target poses: success, mm, degrees.
+    Eval(cli::eval::EvalArgs),
+    /// Measure physics, environment (and, with flags, training) speed on this machine.
+    Bench(cli::bench::BenchArgs),
     /// The study's comparison: train algorithms x seeds, then tables and figures.
     Experiment(cli::experiment::ExperimentArgs),
     /// Redraw the tables and figures of an experiment from its run folders.
@@ -26,6 +30,8 @@ fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Config(args) => cli::config::run(&args),
+        Command::Eval(args) => cli::eval::run(&args),
+        Command::Bench(args) => cli::bench::run(&args),
         Command::Experiment(args) => cli::experiment::run(&args),
         Command::Plot(args) => cli::plot::run(&args),
     };

@@ -1,5 +1,8 @@
 //! Subcommand implementations (binary only: `anyhow` and progress bars live here).
 
+pub mod bench;
 pub mod config;
+pub mod eval;
 pub mod experiment;
 pub mod plot;
+pub mod runs;
