@@ -65,6 +65,8 @@ fn write_run(dir: &Path, seed: u64, periods: u64, successes: usize, n_eval: usiz
         })
         .collect();
     write_outcomes_csv(&dir.join("final_eval.csv"), &outcomes).expect("final eval");
+    std::fs::create_dir_all(dir.join("checkpoint")).expect("mkdir");
+    std::fs::write(dir.join("checkpoint/meta.json"), "{}").expect("checkpoint");
     std::fs::write(
         dir.join("done.json"),
         format!(
@@ -307,6 +309,9 @@ fn plan(out: &Path) -> ExperimentPlan {
         algos: vec!["sac".into(), "sac-mean".into()],
         seeds: vec![0, 1],
         episodes: Some(50),
+        steps: None,
+        worlds: None,
+        task: None,
         config: None,
         jobs: 2,
         threads_per_job: 1,
@@ -370,13 +375,29 @@ fn experiment_runs_all_then_skips_done_and_resumes_unfinished() {
         assert!(rep_dir.join(f).is_file(), "{f}");
     }
 
-    // sac-mean-s1 interrupted (no done.json), sac-s1 never started.
+    // sac-mean-s1 interrupted after a checkpoint (no done.json), sac-s1 never started,
+    // sac-mean-s0 died before its first checkpoint.
     std::fs::remove_file(out.join("sac-mean-s1/done.json")).expect("rm");
     std::fs::remove_dir_all(out.join("sac-s1")).expect("rm");
+    std::fs::remove_file(out.join("sac-mean-s0/done.json")).expect("rm");
+    std::fs::remove_dir_all(out.join("sac-mean-s0/checkpoint")).expect("rm");
     let again = FakeLauncher::new(None);
     let m = run_experiment(&plan, &again, &stop, &no_events).expect("again");
     let calls = again.calls();
-    assert_eq!(calls.len(), 2, "{calls:?}");
+    assert_eq!(calls.len(), 3, "{calls:?}");
+    // The folder without checkpoint was kept aside and the run started afresh.
+    let stale: Vec<_> = std::fs::read_dir(out.join("stale"))
+        .expect("stale folder")
+        .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+        .collect();
+    assert!(
+        stale.len() == 1 && stale[0].starts_with("sac-mean-s0-"),
+        "{stale:?}"
+    );
+    assert!(calls
+        .iter()
+        .any(|c| c.join(" ").starts_with("train --algo sac-mean --seed 0 ")));
+    assert!(out.join("sac-mean-s0/done.json").is_file());
     let mean1 = out.join("sac-mean-s1").display().to_string();
     assert!(calls
         .iter()
@@ -384,9 +405,9 @@ fn experiment_runs_all_then_skips_done_and_resumes_unfinished() {
     assert!(calls
         .iter()
         .any(|c| c.join(" ").starts_with("train --algo sac --seed 1 ")));
-    assert!(!calls.iter().flatten().any(|a| a.ends_with("-s0")));
-    assert_eq!(m.count(RunStatus::AlreadyDone), 2);
-    assert_eq!(m.count(RunStatus::Done), 2);
+    assert!(!calls.iter().flatten().any(|a| a.ends_with("/sac-s0")));
+    assert_eq!(m.count(RunStatus::AlreadyDone), 1);
+    assert_eq!(m.count(RunStatus::Done), 3);
     let resumed: Vec<&str> = m
         .runs
         .iter()
@@ -455,8 +476,11 @@ fn emitted_job_files_skip_done_runs_and_resume_unfinished_ones() {
         &format!("#!/bin/sh\necho \"$@\" >> '{}'\n", calls.display()),
     );
     write_run(&out.join("sac-s0"), 0, 2, 1, 2); // done
-    std::fs::create_dir_all(out.join("sac-s1")).expect("mkdir"); // unfinished
+    std::fs::create_dir_all(out.join("sac-s1/checkpoint")).expect("mkdir"); // unfinished
+    std::fs::write(out.join("sac-s1/checkpoint/meta.json"), "{}").expect("ck");
     let plan = plan(&out);
+    // sac-mean-s1 died before its first checkpoint: moved aside, then started afresh.
+    let no_ck = out.join("sac-mean-s1");
 
     let check = |what: &str| {
         let text = std::fs::read_to_string(&calls).expect("calls");
@@ -475,10 +499,17 @@ fn emitted_job_files_skip_done_runs_and_resume_unfinished_ones() {
             "{what}: {lines:?}"
         );
         assert!(!lines.iter().any(|l| l.contains("sac-s0")), "{what}");
+        assert!(
+            !no_ck.exists(),
+            "{what}: the folder without checkpoint is still there"
+        );
+        let stale = std::fs::read_dir(out.join("stale")).expect("stale").count();
+        assert!(stale >= 1, "{what}");
         std::fs::remove_file(&calls).expect("rm");
         lines.iter().map(|l| l.to_string()).collect::<Vec<_>>()
     };
 
+    std::fs::create_dir_all(&no_ck).expect("mkdir");
     let emitted = emit_jobs(&plan, JobsFormat::Parallel, &fake).expect("parallel");
     assert_eq!(emitted.runs, 4);
     assert!(emitted.instructions.contains("parallel --jobs 2"));
@@ -498,6 +529,7 @@ fn emitted_job_files_skip_done_runs_and_resume_unfinished_ones() {
     assert_eq!(m.count(RunStatus::Emitted), 3);
 
     if have("bash") {
+        std::fs::create_dir_all(&no_ck).expect("mkdir");
         let emitted = emit_jobs(&plan, JobsFormat::Slurm, &fake).expect("slurm");
         let text = std::fs::read_to_string(&emitted.path).expect("script");
         assert!(text.contains("#SBATCH --array=0-3"), "{text}");
@@ -538,6 +570,7 @@ case "$dir" in *fail-s*) echo "boom" >&2; exit 3 ;; esac
 mkdir -p "$dir"
 printf '%s\n' '{header}' '25,7500,1.5,-50,300,0.1,-40,280,0.2,,,,900' '50,14000,3,-30,260,0.3,-20,240,0.5,-1.5,2,0.1,950' > "$dir/metrics.csv"
 printf '%s\n' episode,success,steps,return,distance_mm,rotation_deg,collided,unstable 0,1,120,5,4.5,6,0,0 1,0,384,-20,80,30,0,0 > "$dir/final_eval.csv"
+mkdir -p "$dir/checkpoint" && echo '{{}}' > "$dir/checkpoint/meta.json"
 echo '{{"episodes":50,"env_steps":14000,"wall_time_s":3.0}}' > "$dir/done.json"
 "#
         ),

@@ -32,8 +32,17 @@ pub struct ExperimentArgs {
     #[arg(long, default_value = "5")]
     pub seeds: String,
     /// Training episodes per run (default: the config's).
-    #[arg(long)]
+    #[arg(long, conflicts_with = "steps")]
     pub episodes: Option<u64>,
+    /// Training budget in env steps per run, instead of episodes.
+    #[arg(long)]
+    pub steps: Option<u64>,
+    /// Parallel worlds per training (default: the config's).
+    #[arg(long)]
+    pub worlds: Option<usize>,
+    /// Environment handed to `train --task` (default: the study's reach task).
+    #[arg(long)]
+    pub task: Option<String>,
     /// Experiment folder: one run folder per (algorithm, seed), manifest, logs, report.
     #[arg(long, default_value = "runs/experiment")]
     pub out: PathBuf,
@@ -78,6 +87,9 @@ fn plan(args: &ExperimentArgs) -> Result<ExperimentPlan> {
         algos: parse_algos(&args.algos)?,
         seeds: parse_seeds(&args.seeds)?,
         episodes: args.episodes,
+        steps: args.steps,
+        worlds: args.worlds,
+        task: args.task.clone(),
         config: args.config.clone(),
         jobs: args.jobs,
         threads_per_job: args
@@ -115,9 +127,10 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
         };
         let emitted = emit_jobs(&plan, format, &launcher.program)?;
         println!(
-            "wrote {} ({} trainings) and {}",
+            "wrote {} ({} training{}) and {}",
             emitted.path.display(),
             emitted.runs,
+            if emitted.runs == 1 { "" } else { "s" },
             plan.out.join(experiment::MANIFEST).display()
         );
         println!("{}", emitted.instructions);
@@ -182,10 +195,12 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
         let on_event = |e: Event<'_>| match e {
             Event::Skipped(s) => bar.println(format!("{}: already done, skipped", s.name())),
             Event::Started(s) => {
-                let how = if s.state == RunState::Unfinished {
-                    "resuming"
-                } else {
-                    "starting"
+                let how = match s.state {
+                    RunState::Unfinished => "resuming",
+                    RunState::NoCheckpoint => {
+                        "restarting (no checkpoint to resume; old folder moved to stale/)"
+                    }
+                    _ => "starting",
                 };
                 bar.set_message(s.name());
                 bar.println(format!(

@@ -1,7 +1,8 @@
 //! The comparison as a set of ordinary `train` runs: one run folder per (algorithm, seed)
 //! under the experiment folder, each trained by a child process of the same binary, so a
 //! run can be resumed, inspected or re-evaluated like any other. A run with `done.json`
-//! is skipped, a run folder without it is resumed, a missing one is started.
+//! is skipped, one with a checkpoint is resumed, a missing one is started, and a folder
+//! with neither (killed before its first checkpoint) is moved to `stale/` and restarted.
 //!
 //! Beyond one machine the same commands are written out as a Slurm array script or a
 //! GNU parallel job list ([`emit_jobs`]); scheduling is left to those tools.
@@ -104,21 +105,53 @@ pub fn threads_per_job(jobs: usize, cores: usize) -> usize {
 pub enum RunState {
     /// No folder yet: start it.
     Absent,
-    /// Folder without `done.json`: resume it.
+    /// A checkpoint but no `done.json`: resume it.
     Unfinished,
+    /// A folder with neither (the training died before its first checkpoint): nothing
+    /// to resume, and `train` will not start over a folder holding a run, so it is moved
+    /// to `<out>/stale/` and started afresh.
+    NoCheckpoint,
     /// `done.json` present: nothing to do.
     Done,
 }
+
+/// The file whose presence makes a run resumable (written last by a checkpoint).
+pub const CHECKPOINT_MARKER: &str = "checkpoint/meta.json";
 
 /// The state of the run folder `dir`.
 pub fn run_state(dir: &Path) -> RunState {
     if dir.join("done.json").is_file() {
         RunState::Done
-    } else if dir.is_dir() {
+    } else if dir.join(CHECKPOINT_MARKER).is_file() {
         RunState::Unfinished
+    } else if dir.exists() {
+        RunState::NoCheckpoint
     } else {
         RunState::Absent
     }
+}
+
+/// Move a run folder without a checkpoint to `<out>/stale/<name>-<unix time>` and
+/// return the new place.
+pub fn move_stale(out: &Path, dir: &Path) -> Result<PathBuf> {
+    let stale = out.join("stale");
+    std::fs::create_dir_all(&stale).map_err(|e| Error::io("create folder", &stale, e))?;
+    let name = dir
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let secs = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0);
+    let mut to = stale.join(format!("{name}-{secs}"));
+    let mut k = 1;
+    while to.exists() {
+        to = stale.join(format!("{name}-{secs}-{k}"));
+        k += 1;
+    }
+    std::fs::rename(dir, &to).map_err(|e| Error::io("move aside", dir, e))?;
+    Ok(to)
 }
 
 /// One training of the experiment.
@@ -128,10 +161,16 @@ pub struct RunSpec {
     pub seed: u64,
     /// The run folder, `<out>/<algo>-s<seed>`.
     pub dir: PathBuf,
-    /// Training episodes; `None` = the config's.
+    /// Training budget in episodes; `None` = the config's (or `steps`).
     pub episodes: Option<u64>,
+    /// Training budget in env steps instead of episodes.
+    pub steps: Option<u64>,
     /// Threads the training may use.
     pub threads: usize,
+    /// Parallel worlds per training; `None` = the config's.
+    pub worlds: Option<usize>,
+    /// `train --task` (the environment); `None` = train's default, the study's task.
+    pub task: Option<String>,
     /// Config file for a fresh run (a resumed run keeps its own).
     pub config: Option<PathBuf>,
     /// What the folder looked like when the experiment started.
@@ -146,8 +185,9 @@ impl RunSpec {
 }
 
 /// The `train` arguments for `spec` (without the program): a fresh run with
-/// `--algo --seed --out`, an unfinished one with `--resume`. `threads` is passed as text so
-/// job scripts can put a shell variable there.
+/// `--algo --seed --out`, an unfinished one with `--resume` (which keeps the run's own
+/// algorithm, seed and config). `threads` is passed as text so job scripts can put a
+/// shell variable there.
 pub fn train_args(spec: &RunSpec, threads: &str) -> Vec<String> {
     let dir = spec.dir.display().to_string();
     let mut a: Vec<String> = vec!["train".into()];
@@ -155,7 +195,7 @@ pub fn train_args(spec: &RunSpec, threads: &str) -> Vec<String> {
         RunState::Unfinished => {
             a.extend(["--resume".into(), dir]);
         }
-        RunState::Absent | RunState::Done => {
+        RunState::Absent | RunState::NoCheckpoint | RunState::Done => {
             a.extend([
                 "--algo".into(),
                 spec.algo.clone(),
@@ -172,6 +212,15 @@ pub fn train_args(spec: &RunSpec, threads: &str) -> Vec<String> {
     if let Some(n) = spec.episodes {
         a.extend(["--episodes".into(), n.to_string()]);
     }
+    if let Some(n) = spec.steps {
+        a.extend(["--steps".into(), n.to_string()]);
+    }
+    if let Some(w) = spec.worlds {
+        a.extend(["--worlds".into(), w.to_string()]);
+    }
+    if let Some(t) = &spec.task {
+        a.extend(["--task".into(), t.clone()]);
+    }
     a.extend(["--threads".into(), threads.to_string()]);
     a
 }
@@ -185,6 +234,12 @@ pub struct ExperimentPlan {
     pub seeds: Vec<u64>,
     /// Training episodes per run; `None` = the config's.
     pub episodes: Option<u64>,
+    /// Training env steps per run instead of episodes.
+    pub steps: Option<u64>,
+    /// Parallel worlds per training; `None` = the config's.
+    pub worlds: Option<usize>,
+    /// `train --task`; `None` = the study's task.
+    pub task: Option<String>,
     /// Config file handed to every fresh run.
     pub config: Option<PathBuf>,
     /// Trainings at once.
@@ -206,7 +261,10 @@ impl ExperimentPlan {
                     state: run_state(&dir),
                     dir,
                     episodes: self.episodes,
+                    steps: self.steps,
                     threads: self.threads_per_job,
+                    worlds: self.worlds,
+                    task: self.task.clone(),
                     config: self.config.clone(),
                 });
             }
@@ -234,10 +292,16 @@ impl ExperimentPlan {
                 reason: "must be at least 1".into(),
             });
         }
-        if self.episodes == Some(0) {
+        if self.episodes == Some(0) || self.steps == Some(0) || self.worlds == Some(0) {
             return Err(Error::InvalidArgument {
-                name: "episodes",
+                name: "episodes/steps/worlds",
                 reason: "must be at least 1".into(),
+            });
+        }
+        if self.episodes.is_some() && self.steps.is_some() {
+            return Err(Error::InvalidArgument {
+                name: "episodes/steps",
+                reason: "give the budget in episodes or in steps, not both".into(),
             });
         }
         Ok(())
@@ -306,6 +370,15 @@ pub struct Manifest {
     pub seeds: Vec<u64>,
     /// Episodes per run; `None` = the config's.
     pub episodes: Option<u64>,
+    /// Env steps per run, when the budget is in steps.
+    #[serde(default)]
+    pub steps: Option<u64>,
+    /// Worlds per training, when overridden.
+    #[serde(default)]
+    pub worlds: Option<usize>,
+    /// `train --task`, when given.
+    #[serde(default)]
+    pub task: Option<String>,
     /// The config file given, if any.
     pub config_path: Option<String>,
     /// The config as TOML text (the file's text, or the defaults).
@@ -482,6 +555,9 @@ fn new_manifest(
         algorithms: plan.algos.clone(),
         seeds: plan.seeds.clone(),
         episodes: plan.episodes,
+        steps: plan.steps,
+        worlds: plan.worlds,
+        task: plan.task.clone(),
         config_path: plan.config.as_ref().map(|p| p.display().to_string()),
         config_toml: plan.config_toml()?,
         code_version: code_version(),
@@ -560,15 +636,30 @@ pub fn run_experiment(
                 let Some(&i) = todo.get(k) else { break };
                 let spec = &specs[i];
                 let args = train_args(spec, &spec.threads.to_string());
+                let moved = if spec.state == RunState::NoCheckpoint {
+                    Some(move_stale(&plan.out, &spec.dir))
+                } else {
+                    None
+                };
                 update(i, &|r| {
                     r.status = RunStatus::Running;
                     r.resumed = spec.state == RunState::Unfinished;
                     r.started_at = Some(now());
-                    r.message = Some(args.join(" "));
+                    r.message = Some(match &moved {
+                        Some(Ok(to)) => format!(
+                            "{} (a folder without checkpoint was moved to {})",
+                            args.join(" "),
+                            to.display()
+                        ),
+                        _ => args.join(" "),
+                    });
                 });
                 on_event(Event::Started(spec));
                 let t0 = Instant::now();
-                let result = launcher.launch(spec, &args, &plan.log_path(spec));
+                let result = match moved {
+                    Some(Err(e)) => Err(e),
+                    _ => launcher.launch(spec, &args, &plan.log_path(spec)),
+                };
                 let wall = t0.elapsed().as_secs_f64();
                 let rec = update(i, &|r| {
                     r.finished_at = Some(now());
@@ -638,8 +729,7 @@ fn absolute(p: &Path) -> Result<PathBuf> {
     std::path::absolute(p).map_err(|e| Error::io("resolve", p, e))
 }
 
-/// The run command that does the right thing whatever the folder's state when it runs:
-/// nothing if done, resume if there, else start.
+/// The fresh and the resume command of a run, quoted for the shell.
 fn resumable_command(program: &str, spec: &RunSpec, threads: &str) -> (Vec<String>, Vec<String>) {
     let mut fresh = spec.clone();
     fresh.state = RunState::Absent;
@@ -686,6 +776,7 @@ pub fn emit_jobs(plan: &ExperimentPlan, format: JobsFormat, program: &Path) -> R
                  # A task does nothing for a finished run (done.json) and resumes an unfinished\n\
                  # one, so the array can be resubmitted after a time limit or preemption.\n\
                  set -euo pipefail\n\
+                 STALE={outq}/stale\n\
                  BRICKGRASP=\"${{BRICKGRASP:-{}}}\"\n\
                  THREADS=\"${{SLURM_CPUS_PER_TASK:-{t}}}\"\n\
                  case \"${{SLURM_ARRAY_TASK_ID:?submit with sbatch}}\" in\n",
@@ -704,7 +795,9 @@ pub fn emit_jobs(plan: &ExperimentPlan, format: JobsFormat, program: &Path) -> R
             s.push_str(
                 "  *) echo \"no run for array index $SLURM_ARRAY_TASK_ID\" >&2; exit 2 ;;\nesac\n\
                  if [ -f \"$DIR/done.json\" ]; then echo \"$DIR is done\"; exit 0; fi\n\
-                 if [ -d \"$DIR\" ]; then exec \"$BRICKGRASP\" \"${RESUME[@]}\"; fi\n\
+                 if [ -f \"$DIR/checkpoint/meta.json\" ]; then exec \"$BRICKGRASP\" \"${RESUME[@]}\"; fi\n\
+                 # Died before its first checkpoint: keep it aside, start over.\n\
+                 if [ -e \"$DIR\" ]; then mkdir -p \"$STALE\"; mv \"$DIR\" \"$STALE/$(basename \"$DIR\")-$(date +%s)\"; fi\n\
                  exec \"$BRICKGRASP\" \"${FRESH[@]}\"\n",
             );
             let path = out.join("jobs.slurm");
@@ -722,8 +815,11 @@ pub fn emit_jobs(plan: &ExperimentPlan, format: JobsFormat, program: &Path) -> R
                 let (fresh, resume) = resumable_command(&program, spec, &t);
                 let dir = sq(&spec.dir.display().to_string());
                 let done = sq(&spec.dir.join("done.json").display().to_string());
+                let ck = sq(&spec.dir.join(CHECKPOINT_MARKER).display().to_string());
+                let stale = sq(&out.join("stale").display().to_string());
+                let aside = sq(&out.join("stale").join(spec.name()).display().to_string());
                 s.push_str(&format!(
-                    "if [ -f {done} ]; then echo {dir} is done; elif [ -d {dir} ]; then {}; else {}; fi\n",
+                    "if [ -f {done} ]; then echo {dir} is done; elif [ -f {ck} ]; then {}; else if [ -e {dir} ]; then mkdir -p {stale} && mv {dir} {aside}-$(date +%s); fi; {}; fi\n",
                     resume.join(" "),
                     fresh.join(" ")
                 ));
