@@ -677,3 +677,88 @@ fn experiment_and_plot_commands_work_with_a_stand_in_trainer() {
     );
     let _ = PathBuf::new();
 }
+
+/// The real trainer on the toy point task, tiny budget: every run folder, the manifest and
+/// the report come out, curves of the seeds line up, and a second call trains nothing.
+/// Needs the `train` subcommand; says so and returns when the binary has none.
+#[test]
+fn experiment_with_the_real_trainer_on_the_point_task() {
+    let bin = env!("CARGO_BIN_EXE_brickgrasp");
+    let has_train = std::process::Command::new(bin)
+        .args(["train", "--help"])
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !has_train {
+        eprintln!("skipped: this build has no `train` subcommand");
+        return;
+    }
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let out = tmp.path().join("exp");
+    let out_s = out.display().to_string();
+    let args = [
+        "experiment",
+        "--algos",
+        "sac,sac-mean",
+        "--seeds",
+        "2",
+        "--episodes",
+        "50",
+        "--task",
+        "point",
+        "--jobs",
+        "1",
+        "--threads",
+        "1",
+        "--out",
+        &out_s,
+    ];
+    let t0 = std::time::Instant::now();
+    let o = std::process::Command::new(bin)
+        .args(args)
+        .output()
+        .expect("run");
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        o.status.success(),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    eprintln!(
+        "4 point-task trainings of 50 episodes + report: {:.1} s",
+        t0.elapsed().as_secs_f64()
+    );
+    let m = Manifest::read(&out).expect("manifest");
+    assert_eq!(m.count(RunStatus::Done), 4);
+    for run in ["sac-s0", "sac-s1", "sac-mean-s0", "sac-mean-s1"] {
+        for f in ["config.toml", "metrics.csv", "final_eval.csv", "done.json"] {
+            assert!(out.join(run).join(f).is_file(), "{run}/{f}");
+        }
+    }
+    assert!(stdout.contains("| sac (baseline) | 2 (2) |"), "{stdout}");
+    assert!(stdout.contains("| sac-mean | 2 (2) |"), "{stdout}");
+    // Both seeds land on the same evaluation grid, whatever their episode overshoot.
+    let curves = std::fs::read_to_string(out.join("report/curves.csv")).expect("curves");
+    for ep in [25, 50] {
+        let row = curves
+            .lines()
+            .find(|l| l.starts_with(&format!("sac,eval/success_rate,{ep},")))
+            .unwrap_or_else(|| panic!("no point at {ep}:\n{curves}"));
+        assert_eq!(row.split(',').nth(4), Some("2"), "{row}");
+    }
+    assert!(out.join("report/eval_success.png").is_file());
+
+    let log_len = std::fs::metadata(out.join("logs/sac-s0.log"))
+        .expect("log")
+        .len();
+    let o = std::process::Command::new(bin)
+        .args(args)
+        .output()
+        .expect("run again");
+    assert!(o.status.success());
+    let m = Manifest::read(&out).expect("manifest");
+    assert_eq!(m.count(RunStatus::AlreadyDone), 4);
+    let again = std::fs::metadata(out.join("logs/sac-s0.log"))
+        .expect("log")
+        .len();
+    assert_eq!(log_len, again, "a finished run was launched again");
+}

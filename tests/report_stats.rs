@@ -74,7 +74,13 @@ fn median_and_trailing_smoothing() {
     assert_eq!(smooth_trailing(&v, 1), v.to_vec());
 }
 
+/// A run whose k-th evaluation happens at episode 25 k + `overshoot` (several worlds
+/// finishing episodes in the same step push the count past the period boundary).
 fn run(seed: u64, success: &[f64]) -> RunData {
+    run_at(seed, success, 0)
+}
+
+fn run_at(seed: u64, success: &[f64], overshoot: u64) -> RunData {
     let metrics = success
         .iter()
         .enumerate()
@@ -82,7 +88,7 @@ fn run(seed: u64, success: &[f64]) -> RunData {
             let mut values = [None; 10];
             values[5] = Some(s); // eval/success_rate
             MetricsRow::new(
-                25 * (i as u64 + 1),
+                25 * (i as u64 + 1) + overshoot,
                 1000 * (i as u64 + 1) + seed,
                 1.0,
                 values,
@@ -95,6 +101,7 @@ fn run(seed: u64, success: &[f64]) -> RunData {
         seed,
         dir: format!("runs/x/sac-s{seed}").into(),
         metrics,
+        eval_every: 25,
         final_eval: None,
         done: None,
     }
@@ -102,7 +109,11 @@ fn run(seed: u64, success: &[f64]) -> RunData {
 
 #[test]
 fn curves_aggregate_each_point_over_the_runs_that_reached_it() {
-    let runs = [run(0, &[0.2, 0.5]), run(1, &[0.4, 0.7]), run(2, &[0.9])];
+    let runs = [
+        run(0, &[0.2, 0.5]),
+        run_at(1, &[0.4, 0.7], 7),
+        run_at(2, &[0.9], 24),
+    ];
     let refs: Vec<&RunData> = runs.iter().collect();
     let c = curve("sac", &refs, Metric::EvalSuccess, 1).expect("curve");
     assert_eq!(c.points.len(), 2);

@@ -1,6 +1,10 @@
 //! Aggregation across seeds: learning curves per algorithm (mean and 95 % t interval at
 //! every evaluation point) and the final results per algorithm.
 //!
+//! Evaluation points: each run's rows are put on the grid of its evaluation period
+//! (`RunData::period_episode`: the episode count floored to a multiple of the period), as
+//! runs with several worlds evaluate at slightly different episode counts per seed.
+//!
 //! Runs of different lengths: each evaluation point is aggregated over the runs that
 //! reached it, so late points of an unfinished comparison rest on fewer seeds; every
 //! point carries its own `n`, and the interval uses that `n`.
@@ -20,7 +24,7 @@ pub const ALGO_ORDER: [&str; 3] = ["sac", "sac-mean", "sac-median"];
 /// One aggregated evaluation point.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct CurvePoint {
-    /// Training episodes at this evaluation.
+    /// The evaluation period, as its nominal episode count (25, 50, ...).
     pub episode: u64,
     /// Mean env steps at this evaluation over the runs that contributed.
     pub env_steps: f64,
@@ -42,12 +46,18 @@ pub fn curve(algo: &str, runs: &[&RunData], metric: Metric, smooth: usize) -> Re
     for run in runs {
         let raw: Vec<Option<f64>> = run.metrics.iter().map(|r| r.get(metric)).collect();
         let smoothed = stats::smooth_trailing(&raw, smooth);
+        // One value per run and period: should two rows share a period (more episodes
+        // finishing in one step than the period is long), the later one stands.
+        let mut per_period: BTreeMap<u64, (f64, f64)> = BTreeMap::new();
         for (row, v) in run.metrics.iter().zip(smoothed) {
             if let Some(v) = v {
-                let e = at.entry(row.episode).or_default();
-                e.0.push(v);
-                e.1.push(row.env_steps as f64);
+                per_period.insert(run.period_episode(row), (v, row.env_steps as f64));
             }
+        }
+        for (period, (v, steps)) in per_period {
+            let e = at.entry(period).or_default();
+            e.0.push(v);
+            e.1.push(steps);
         }
     }
     let mut points = Vec::with_capacity(at.len());

@@ -55,17 +55,12 @@ pub struct ReportOutput {
     pub aggregate: Aggregate,
 }
 
-/// The most common gap between consecutive evaluations, in episodes.
-fn eval_period(agg: &Aggregate) -> Option<u64> {
-    let mut gaps: std::collections::BTreeMap<u64, usize> = Default::default();
-    for c in agg.curves.iter().filter(|c| c.metric == Metric::EvalReturn) {
-        for w in c.points.windows(2) {
-            *gaps.entry(w[1].episode - w[0].episode).or_default() += 1;
-        }
-    }
-    gaps.into_iter()
-        .max_by_key(|&(g, n)| (n, g))
-        .map(|(g, _)| g)
+/// The evaluation periods of the runs, in episodes (usually just one).
+fn eval_periods(set: &runs::RunSet) -> Vec<u64> {
+    let mut v: Vec<u64> = set.runs.iter().map(|r| r.eval_every).collect();
+    v.sort_unstable();
+    v.dedup();
+    v
 }
 
 fn band_note(agg: &Aggregate) -> String {
@@ -113,9 +108,18 @@ pub fn build_report(runs_dir: &Path, out_dir: &Path, opts: &ReportOptions) -> Re
     put("results.csv", table::results_csv(&agg).as_bytes())?;
     put("curves.csv", table::curves_csv(&agg).as_bytes())?;
 
-    let period = eval_period(&agg)
-        .map(|p| format!(" (evaluation every {p})"))
-        .unwrap_or_default();
+    let periods = eval_periods(&set);
+    let period = match periods.as_slice() {
+        [] => String::new(),
+        [p] => format!(" (evaluation every {p})"),
+        ps => format!(
+            " (evaluation every {} episodes)",
+            ps.iter()
+                .map(u64::to_string)
+                .collect::<Vec<_>>()
+                .join(" or ")
+        ),
+    };
     let note = band_note(&agg);
     let mut empty_metrics = Vec::new();
     let figures: [(Metric, &str, bool, LegendAt); 9] = [

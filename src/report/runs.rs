@@ -148,12 +148,27 @@ pub struct RunData {
     pub seed: u64,
     pub dir: PathBuf,
     pub metrics: Vec<MetricsRow>,
+    /// Training episodes per evaluation period (`train.eval_every_episodes` of the run's
+    /// config.toml; [`DEFAULT_EVAL_EVERY`] when the file does not say).
+    pub eval_every: u64,
     /// Outcomes of the final deterministic evaluation, when the run got that far.
     pub final_eval: Option<Vec<EpisodeOutcome>>,
     pub done: Option<DoneInfo>,
 }
 
+/// The study's evaluation period, episodes.
+pub const DEFAULT_EVAL_EVERY: u64 = 25;
+
 impl RunData {
+    /// The evaluation period a row belongs to, as its nominal episode: evaluations run
+    /// once the episode count reaches a multiple of `eval_every`, and several worlds can
+    /// finish episodes in one step, so row episodes overshoot (32, 56, ...) differently per
+    /// seed; flooring maps them back onto the shared grid (25, 50, ...).
+    pub fn period_episode(&self, row: &MetricsRow) -> u64 {
+        let p = self.eval_every.max(1);
+        row.episode / p * p
+    }
+
     /// Episodes trained (done.json, else the last metrics row).
     pub fn episodes(&self) -> u64 {
         self.done
@@ -397,8 +412,33 @@ pub fn read_done(dir: &Path) -> Result<Option<DoneInfo>> {
         })
 }
 
-/// Read one run folder. Returns the run and warnings about optional parts (final eval)
-/// that could not be read; fails when `metrics.csv` is missing or malformed.
+/// `train.eval_every_episodes` from a run's config.toml, read loosely (only that key) so
+/// the report does not depend on the config's other sections.
+pub fn read_eval_every(dir: &Path) -> Result<Option<u64>> {
+    let path = dir.join("config.toml");
+    if !path.is_file() {
+        return Ok(None);
+    }
+    let text = std::fs::read_to_string(&path).map_err(|e| Error::io("read", &path, e))?;
+    let table: toml::Table = toml::from_str(&text).map_err(|e| Error::ConfigParse {
+        path: path.display().to_string(),
+        message: e.message().to_string(),
+    })?;
+    match table
+        .get("train")
+        .and_then(|t| t.get("eval_every_episodes"))
+    {
+        None => Ok(None),
+        Some(toml::Value::Integer(n)) if *n > 0 => Ok(Some(*n as u64)),
+        Some(v) => Err(Error::Run {
+            path,
+            reason: format!("train.eval_every_episodes = {v} is not a positive integer"),
+        }),
+    }
+}
+
+/// Read one run folder. Returns the run and warnings about optional parts (final eval,
+/// config) that could not be read; fails when `metrics.csv` is missing or malformed.
 pub fn load_run(dir: &Path) -> Result<(RunData, Vec<String>)> {
     let name = dir
         .file_name()
@@ -423,6 +463,13 @@ pub fn load_run(dir: &Path) -> Result<(RunData, Vec<String>)> {
         });
     }
     let mut warnings = Vec::new();
+    let eval_every = match read_eval_every(dir) {
+        Ok(v) => v.unwrap_or(DEFAULT_EVAL_EVERY),
+        Err(e) => {
+            warnings.push(format!("{e} (assuming {DEFAULT_EVAL_EVERY} episodes)"));
+            DEFAULT_EVAL_EVERY
+        }
+    };
     let done = match read_done(dir) {
         Ok(d) => d,
         Err(e) => {
@@ -449,6 +496,7 @@ pub fn load_run(dir: &Path) -> Result<(RunData, Vec<String>)> {
             seed,
             dir: dir.to_path_buf(),
             metrics,
+            eval_every,
             final_eval,
             done,
         },

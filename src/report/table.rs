@@ -97,7 +97,7 @@ pub fn markdown(agg: &Aggregate) -> String {
          - Success rates: per run, the share of successful episodes of the final deterministic evaluation on the held-out set; then mean and {level} % Student-t interval across seeds (n - 1 degrees of freedom). \"vs baseline\" is the difference of means in percentage points.\n\
          - Last periodic eval success: the last evaluation during training of each run, across seeds.\n\
          - Median distance and rotation: over the successful final-evaluation rollouts of all seeds pooled (the study reports successful rollouts only).\n\
-         - Learning curves aggregate each evaluation point over the runs that reached it, so an unfinished run shortens nothing; `curves.csv` gives n per point.\n\
+         - Learning curves: each run's evaluations are placed on its evaluation-period grid (episode count floored to a multiple of the period: with several worlds a seed may evaluate at episode 32 where another does at 25), then each point is aggregated over the runs that reached it, so an unfinished run shortens nothing; `curves.csv` gives n per point.\n\
          - Smoothing of the curves: {}.\n",
         if agg.smooth <= 1 {
             "none".to_string()
