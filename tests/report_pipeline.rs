@@ -265,10 +265,15 @@ fn bad_run_folders_are_reported_by_name_and_the_rest_still_reports() {
     assert!(md.contains("Runs left out:") && md.contains("sac-s3/metrics.csv: line 3"));
 }
 
-/// Writes a finished synthetic run for every launch and records the arguments.
+/// Writes a finished synthetic run for every launch and records the arguments and how
+/// many launches overlapped.
 struct FakeLauncher {
     calls: Mutex<Vec<Vec<String>>>,
     fail: Option<&'static str>,
+    /// Return success without writing done.json for this run (a training stopped early).
+    no_done: Option<&'static str>,
+    active: std::sync::atomic::AtomicUsize,
+    max_active: std::sync::atomic::AtomicUsize,
 }
 
 impl FakeLauncher {
@@ -276,6 +281,9 @@ impl FakeLauncher {
         FakeLauncher {
             calls: Mutex::new(Vec::new()),
             fail,
+            no_done: None,
+            active: Default::default(),
+            max_active: Default::default(),
         }
     }
 
@@ -286,7 +294,13 @@ impl FakeLauncher {
 
 impl Launcher for FakeLauncher {
     fn launch(&self, spec: &RunSpec, args: &[String], _log: &Path) -> Result<()> {
+        use std::sync::atomic::Ordering::SeqCst;
         self.calls.lock().expect("lock").push(args.to_vec());
+        let now = self.active.fetch_add(1, SeqCst) + 1;
+        self.max_active.fetch_max(now, SeqCst);
+        // Long enough for the other worker to start its own launch meanwhile.
+        std::thread::sleep(std::time::Duration::from_millis(30));
+        self.active.fetch_sub(1, SeqCst);
         if self.fail == Some(spec.name().as_str()) {
             return Err(Error::Run {
                 path: spec.dir.clone(),
@@ -295,6 +309,9 @@ impl Launcher for FakeLauncher {
         }
         let periods = spec.episodes.unwrap_or(50) / 25;
         write_run(&spec.dir, spec.seed, periods, 1 + spec.seed as usize, 4);
+        if self.no_done == Some(spec.name().as_str()) {
+            std::fs::remove_file(spec.dir.join("done.json")).expect("rm");
+        }
         Ok(())
     }
 
@@ -330,6 +347,11 @@ fn experiment_runs_all_then_skips_done_and_resumes_unfinished() {
     let launcher = FakeLauncher::new(None);
     let m = run_experiment(&plan, &launcher, &stop, &no_events).expect("experiment");
     assert_eq!(m.count(RunStatus::Done), 4);
+    // --jobs 2: two trainings at a time, never more.
+    let overlap = launcher
+        .max_active
+        .load(std::sync::atomic::Ordering::SeqCst);
+    assert_eq!(overlap, 2);
     let calls = launcher.calls();
     assert_eq!(calls.len(), 4);
     for c in &calls {
@@ -438,6 +460,21 @@ fn a_failed_training_is_recorded_and_the_others_finish() {
         .message
         .as_deref()
         .is_some_and(|s| s.contains("exit status: 3")));
+
+    // A training that exits cleanly without done.json is not counted as done.
+    let out3 = tmp.path().join("exp3");
+    let mut early = FakeLauncher::new(None);
+    early.no_done = Some("sac-s1");
+    let m = run_experiment(&plan(&out3), &early, &stop, &no_events).expect("experiment");
+    assert_eq!(
+        (m.count(RunStatus::Done), m.count(RunStatus::Failed)),
+        (3, 1)
+    );
+    let r = m.runs.iter().find(|r| r.dir == "sac-s1").expect("run");
+    assert!(r
+        .message
+        .as_deref()
+        .is_some_and(|s| s.contains("without writing done.json")));
 
     // Stopped before anything starts: nothing launched, everything pending.
     let out2 = tmp.path().join("exp2");

@@ -37,6 +37,10 @@ pub fn report(runs: &Path, out: &Path, opts: &ReportOptions) -> Result<report::R
     for w in &rep.aggregate.warnings {
         eprintln!("warning: {w}");
     }
+    if !rep.empty_metrics.is_empty() {
+        let names: Vec<&str> = rep.empty_metrics.iter().map(|m| m.column()).collect();
+        println!("no data yet (no figure): {}", names.join(", "));
+    }
     if rep.aggregate.results.is_empty() {
         eprintln!("warning: no usable run folder under {}", runs.display());
     }

@@ -659,7 +659,20 @@ pub fn run_experiment(
                 let result = match moved {
                     Some(Err(e)) => Err(e),
                     _ => launcher.launch(spec, &args, &plan.log_path(spec)),
-                };
+                }
+                .and_then(|()| {
+                    // `train` also exits cleanly when stopped early (checkpoint written):
+                    // only done.json says the run is complete.
+                    if run_state(&spec.dir) == RunState::Done {
+                        Ok(())
+                    } else {
+                        Err(Error::Run {
+                            path: spec.dir.clone(),
+                            reason: "training exited without writing done.json (stopped early?)"
+                                .into(),
+                        })
+                    }
+                });
                 let wall = t0.elapsed().as_secs_f64();
                 let rec = update(i, &|r| {
                     r.finished_at = Some(now());
