@@ -10,6 +10,7 @@ pub mod env;
 pub mod error;
 pub mod policy;
 pub mod render;
+pub mod report;
 pub mod seed;
 pub mod trajectory;
 

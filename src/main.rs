@@ -20,6 +20,10 @@ enum Command {
     Eval(cli::eval::EvalArgs),
     /// Measure physics, environment (and, with flags, training) speed on this machine.
     Bench(cli::bench::BenchArgs),
+    /// The study's comparison: train algorithms x seeds, then tables and figures.
+    Experiment(cli::experiment::ExperimentArgs),
+    /// Redraw the tables and figures of an experiment from its run folders.
+    Plot(cli::plot::PlotArgs),
     /// Render a held-out episode as an MP4 clip or a PNG still (no window needed).
     Render(cli::render::RenderArgs),
 }
@@ -30,6 +34,8 @@ fn main() {
         Command::Config(args) => cli::config::run(&args),
         Command::Eval(args) => cli::eval::run(&args),
         Command::Bench(args) => cli::bench::run(&args),
+        Command::Experiment(args) => cli::experiment::run(&args),
+        Command::Plot(args) => cli::plot::run(&args),
         Command::Render(args) => cli::render::run(&args),
     };
     if let Err(err) = result {

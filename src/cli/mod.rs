@@ -3,5 +3,7 @@
 pub mod bench;
 pub mod config;
 pub mod eval;
+pub mod experiment;
+pub mod plot;
 pub mod render;
 pub mod runs;
