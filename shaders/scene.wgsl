@@ -85,7 +85,7 @@ fn grid_line(p: vec2<f32>, spacing: f32, width: f32) -> f32 {
 }
 
 @fragment
-fn fs_main(v: VsOut, @builtin(front_facing) front: bool) -> @location(0) vec4<f32> {
+fn fs_main(v: VsOut) -> @location(0) vec4<f32> {
     // Derivatives first, while control flow is still uniform.
     let minor = grid_line(v.world.xy, 0.25, 1.0);
     let major = grid_line(v.world.xy, 1.0, 1.6);
@@ -97,10 +97,7 @@ fn fs_main(v: VsOut, @builtin(front_facing) front: bool) -> @location(0) vec4<f3
         return vec4<f32>(v.color, 1.0);
     }
 
-    var n = normalize(v.normal);
-    if (!front) {
-        n = -n;
-    }
+    let n = normalize(v.normal);
     let l = g.light_dir.xyz;
     let view = normalize(g.eye.xyz - v.world);
     var albedo = v.color;

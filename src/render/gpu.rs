@@ -526,9 +526,10 @@ impl Renderer {
                 compilation_options: Default::default(),
                 buffers: &scene_vb,
             },
-            // No culling: the ground is seen from above only, and primitives from a
-            // hand-written trajectory may be seen from inside.
-            primitive: primitive(None),
+            // Every primitive is closed and wound outwards, and the ground faces up:
+            // culling back faces halves the work and keeps faces lying on the ground
+            // (the bottom of the base, of a brick) from showing through it.
+            primitive: primitive(Some(wgpu::Face::Back)),
             depth_stencil: Some(depth_state(
                 wgpu::CompareFunction::Less,
                 true,
