@@ -266,3 +266,26 @@ fn an_exploding_world_is_flagged_and_cut_without_touching_its_neighbours() {
     let a = alone.step(&[0.5; 6]);
     assert_eq!(a.obs, s.next_obs[12..24].to_vec());
 }
+
+#[test]
+fn collision_response_penalty_and_terminate_act_on_contact() {
+    let drive_down = |response: CollisionResponse| {
+        let mut c = cfg();
+        c.task.collision = response;
+        let mut env = make_env(&c, 4).expect("env");
+        env.reset();
+        for _ in 0..300 {
+            let s = env.step(&[0.0, 1.0, -0.3, 0.0, 0.0, 0.0]);
+            if s.info.collision {
+                return Some(s);
+            }
+        }
+        None
+    };
+    let ignored = drive_down(CollisionResponse::Ignore).expect("reaches the ground");
+    assert!(!ignored.terminated);
+    let penalised = drive_down(CollisionResponse::Penalty).expect("reaches the ground");
+    assert!(!penalised.terminated && (ignored.reward - penalised.reward - 1.0).abs() < 1e-4);
+    let ended = drive_down(CollisionResponse::Terminate).expect("reaches the ground");
+    assert!(ended.terminated && !ended.info.success);
+}
