@@ -159,7 +159,7 @@ fn ik_reference_policy_reaches_sampled_targets() {
     let make = |seed: u64| ReachEnv::new(robot.clone(), &c, seed);
     let outcomes = eval::run_episodes(&mut ik, &make, eval::DEFAULT_EVAL_SEED, 0..8).expect("eval");
     let ok = outcomes.iter().filter(|o| o.success).count();
-    assert!(ok >= 7, "IK reached {ok}/8: {outcomes:?}");
+    assert_eq!(ok, 8, "IK reached {ok}/8: {outcomes:?}");
 }
 
 #[test]
@@ -219,4 +219,73 @@ fn vec_env_is_deterministic_and_equals_single_envs() {
         }
     }
     assert_eq!(one, single);
+}
+
+#[test]
+fn relative_observation_carries_the_pose_error_and_ik_still_reaches() {
+    let mut c = cfg();
+    c.task.observation = crate::config::ObservationMode::Relative;
+    let mut env = make_env(&c, 3).expect("env");
+    let obs = env.reset();
+    assert_eq!(obs.len(), 18);
+    let (dp, rv) = relative_error(&env.tcp_pose(), &env.target().grasp);
+    assert!((f64::from(obs[6]) - dp.x).abs() < 1e-5 && (f64::from(obs[11]) - rv.z).abs() < 1e-5);
+    assert!((f64::from(obs[12]) - (dp.x / RELATIVE_FINE_DISTANCE).tanh()).abs() < 1e-5);
+    let robot = Arc::new(Robot::load_default().expect("robot"));
+    let mut ik = IkPolicy::new(robot.clone(), &c.task);
+    let make = |seed: u64| ReachEnv::new(robot.clone(), &c, seed);
+    let outcomes = eval::run_episodes(&mut ik, &make, eval::DEFAULT_EVAL_SEED, 0..4).expect("eval");
+    assert!(outcomes.iter().all(|o| o.success), "{outcomes:?}");
+}
+
+#[test]
+fn an_exploding_world_is_flagged_and_cut_without_touching_its_neighbours() {
+    let robot = Arc::new(Robot::load_default().expect("robot"));
+    let good = cfg();
+    let mut fragile = cfg();
+    // Any motion at all counts as a blow-up in this world.
+    fragile.sim.max_link_speed = 1e-6;
+    let envs = vec![
+        ReachEnv::new(robot.clone(), &fragile, 1).expect("env"),
+        ReachEnv::new(robot.clone(), &good, 1).expect("env"),
+    ];
+    let mut v = VecEnv::new(envs, 1).expect("vec");
+    v.reset();
+    let s = v.step(&[0.5; 12]).expect("step");
+    assert!(s.infos[0].unstable && s.truncated[0] && !s.terminated[0]);
+    assert!(s.next_obs.iter().all(|x| x.is_finite()));
+    assert!(s.infos[0].distance_mm.is_finite());
+    assert!(
+        s.finished[0].is_some(),
+        "the unstable episode ends and the world resets"
+    );
+    assert!(!s.infos[1].unstable && s.finished[1].is_none());
+    // The healthy world matches a single env stepped alone.
+    let mut alone = ReachEnv::new(robot, &good, 1).expect("env");
+    alone.reset();
+    let a = alone.step(&[0.5; 6]);
+    assert_eq!(a.obs, s.next_obs[12..24].to_vec());
+}
+
+#[test]
+fn collision_response_penalty_and_terminate_act_on_contact() {
+    let drive_down = |response: CollisionResponse| {
+        let mut c = cfg();
+        c.task.collision = response;
+        let mut env = make_env(&c, 4).expect("env");
+        env.reset();
+        for _ in 0..300 {
+            let s = env.step(&[0.0, 1.0, -0.3, 0.0, 0.0, 0.0]);
+            if s.info.collision {
+                return Some(s);
+            }
+        }
+        None
+    };
+    let ignored = drive_down(CollisionResponse::Ignore).expect("reaches the ground");
+    assert!(!ignored.terminated);
+    let penalised = drive_down(CollisionResponse::Penalty).expect("reaches the ground");
+    assert!(!penalised.terminated && (ignored.reward - penalised.reward - 1.0).abs() < 1e-4);
+    let ended = drive_down(CollisionResponse::Terminate).expect("reaches the ground");
+    assert!(ended.terminated && !ended.info.success);
 }

@@ -313,7 +313,8 @@ impl<'a, E: Env> Trainer<'a, E> {
         };
         let ck = match start {
             Start::New => {
-                if run_dir.join(checkpoint::DIR).exists() || run_dir.join(files::METRICS).exists() {
+                // A folder without a checkpoint cannot be resumed: starting over is safe.
+                if run_dir.join(checkpoint::DIR).exists() {
                     return Err(run_err(
                         "already holds a run: resume it (--resume) or choose another --out".into(),
                     ));
