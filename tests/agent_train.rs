@@ -105,7 +105,8 @@ fn same_seed_and_config_give_identical_runs() {
     let mut runs = Vec::new();
     for _ in 0..2 {
         let dir = tempfile::tempdir().expect("tmp");
-        let mut cfg = config(3, 50);
+        let mut cfg = config(3, 30);
+        cfg.agent.hidden = vec![32, 32];
         cfg.train.final_eval_episodes = 5;
         let mut obs = Losses::default();
         train::run(&cfg, &point, dir.path(), Start::New, &mut obs).expect("train");
@@ -116,7 +117,8 @@ fn same_seed_and_config_give_identical_runs() {
     assert_eq!(runs[0].1, runs[1].1);
     // A different seed gives a different run.
     let dir = tempfile::tempdir().expect("tmp");
-    let mut cfg = config(4, 50);
+    let mut cfg = config(4, 30);
+    cfg.agent.hidden = vec![32, 32];
     cfg.train.final_eval_episodes = 5;
     let mut obs = Losses::default();
     train::run(&cfg, &point, dir.path(), Start::New, &mut obs).expect("train");

@@ -54,8 +54,9 @@ pub mod files {
 #[serde(deny_unknown_fields, default)]
 pub struct TrainConfig {
     /// Stop after this many training episodes (all worlds); 0 = no episode limit.
-    /// Default 600 (about 25 min on two cores for the reach task; the study's protocol
-    /// is 15000).
+    /// Default 500: about 27 min for `sac` on the reach task on a shared 2-core machine
+    /// (600 took 33 min there), so the default run finishes with a checkpoint and a
+    /// final evaluation. The study's protocol is 15000.
     pub episodes: u64,
     /// Stop after this many environment steps; 0 = no step limit. Default 0.
     pub steps: u64,
@@ -85,7 +86,7 @@ pub struct TrainConfig {
 impl Default for TrainConfig {
     fn default() -> Self {
         TrainConfig {
-            episodes: 600,
+            episodes: 500,
             steps: 0,
             learning_starts: 10_000,
             updates_per_step: 0.25,
