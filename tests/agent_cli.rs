@@ -1,0 +1,98 @@
+//! `brickgrasp train` end to end on the point task: files, resume, refusals.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+fn bin(args: &[&str]) -> Output {
+    Command::new(env!("CARGO_BIN_EXE_brickgrasp"))
+        .args(args)
+        .output()
+        .expect("run brickgrasp")
+}
+
+fn stderr(o: &Output) -> String {
+    String::from_utf8_lossy(&o.stderr).into_owned()
+}
+
+fn metric_rows(dir: &Path) -> usize {
+    std::fs::read_to_string(dir.join("metrics.csv"))
+        .expect("metrics")
+        .lines()
+        .count()
+        - 1
+}
+
+#[test]
+fn train_resume_and_refusals() {
+    let tmp = tempfile::tempdir().expect("tmp");
+    let cfg = tmp.path().join("small.toml");
+    std::fs::write(
+        &cfg,
+        "[agent]\nhidden = [32, 32]\nbatch_size = 32\n[train]\nlearning_starts = 200\nfinal_eval_episodes = 5\neval_episodes = 5\n",
+    )
+    .expect("write config");
+    let run = tmp.path().join("run");
+    let (cfg_s, run_s) = (cfg.display().to_string(), run.display().to_string());
+    let o = bin(&[
+        "train",
+        "--task",
+        "point",
+        "--config",
+        &cfg_s,
+        "--episodes",
+        "30",
+        "--seed",
+        "2",
+        "--out",
+        &run_s,
+        "--threads",
+        "1",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("run folder"), "{stdout}");
+    for f in [
+        "config.toml",
+        "metrics.csv",
+        "final_eval.csv",
+        "final_eval.json",
+        "done.json",
+    ] {
+        assert!(run.join(f).is_file(), "{f}");
+    }
+    assert_eq!(metric_rows(&run), 1);
+    let saved = std::fs::read_to_string(run.join("config.toml")).expect("config");
+    assert!(
+        saved.contains("seed = 2") && saved.contains("episodes = 30"),
+        "{saved}"
+    );
+
+    // Flags that would change the run are refused on resume, in one line.
+    let o = bin(&["train", "--resume", &run_s, "--algo", "sac-mean"]);
+    assert_eq!(o.status.code(), Some(1));
+    let e = stderr(&o);
+    assert!(
+        e.starts_with("error: --algo cannot be combined with --resume"),
+        "{e}"
+    );
+    assert_eq!(e.trim_end().lines().count(), 1, "{e}");
+    // A second fresh run into the same folder is refused.
+    let o = bin(&["train", "--task", "point", "--out", &run_s]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("--resume"), "{}", stderr(&o));
+
+    // Extending the budget continues the same metrics file.
+    let o = bin(&[
+        "train",
+        "--task",
+        "point",
+        "--resume",
+        &run_s,
+        "--episodes",
+        "60",
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    assert_eq!(metric_rows(&run), 2);
+    let done = std::fs::read_to_string(run.join("done.json")).expect("done");
+    assert!(done.contains("\"episodes\": 6"), "{done}");
+}
