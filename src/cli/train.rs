@@ -301,8 +301,10 @@ pub fn run(args: &TrainArgs) -> Result<()> {
     set_threads(&mut cfg);
     match args.task {
         Task::Reach => {
+            // One parsed robot shared by every world and evaluation episode.
+            let robot = Arc::new(brickgrasp::robot::Robot::from_config(&cfg.robot)?);
             let c = cfg.clone();
-            let make = move |seed: u64| brickgrasp::task::make_env(&c, seed);
+            let make = move |seed: u64| brickgrasp::task::ReachEnv::new(robot.clone(), &c, seed);
             train_on(&cfg, &make, &run_dir, start)
         }
         Task::Point => {
