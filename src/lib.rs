@@ -10,10 +10,13 @@ pub mod config;
 pub mod env;
 pub mod error;
 pub mod policy;
+pub mod render;
+pub mod report;
 pub mod seed;
 pub mod trajectory;
 
 pub use error::{Error, Result};
+pub mod bench;
 pub mod eval;
 pub mod fsutil;
 pub mod robot;

@@ -18,6 +18,16 @@ enum Command {
     Config(cli::config::ConfigArgs),
     /// Train an agent (SAC family) and evaluate it on held-out targets.
     Train(cli::train::TrainArgs),
+    /// Evaluate a policy on the held-out target poses: success, mm, degrees.
+    Eval(cli::eval::EvalArgs),
+    /// Measure physics, environment (and, with flags, training) speed on this machine.
+    Bench(cli::bench::BenchArgs),
+    /// The study's comparison: train algorithms x seeds, then tables and figures.
+    Experiment(cli::experiment::ExperimentArgs),
+    /// Redraw the tables and figures of an experiment from its run folders.
+    Plot(cli::plot::PlotArgs),
+    /// Render a held-out episode as an MP4 clip or a PNG still (no window needed).
+    Render(cli::render::RenderArgs),
 }
 
 fn main() {
@@ -25,6 +35,11 @@ fn main() {
     let result = match cli.command {
         Command::Config(args) => cli::config::run(&args),
         Command::Train(args) => cli::train::run(&args),
+        Command::Eval(args) => cli::eval::run(&args),
+        Command::Bench(args) => cli::bench::run(&args),
+        Command::Experiment(args) => cli::experiment::run(&args),
+        Command::Plot(args) => cli::plot::run(&args),
+        Command::Render(args) => cli::render::run(&args),
     };
     if let Err(err) = result {
         // One line, the whole cause chain: scripts can grep it, people can read it.
