@@ -1,11 +1,12 @@
 //! Adam (no weight decay) whose moments live in plain vectors, so a checkpoint can save
-//! and restore them exactly; the parameter is updated in place (one fused loop per
-//! tensor, no temporaries). Also the polyak update of target networks.
+//! and restore them exactly; the parameter is updated in place (one fused, vectorised
+//! loop per tensor, no temporaries). Also the polyak update of target networks.
 
+use super::fused::{f32_slice_mut, multiversion, write, View};
 use crate::error::{Error, Result};
 use candle_core::backprop::GradStore;
 use candle_core::{CpuStorage, InplaceOp2, Layout, Tensor, Var};
-use std::cell::RefCell;
+use rayon::prelude::*;
 
 /// Adam hyperparameters.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -30,30 +31,14 @@ fn f32_slice<'a>(s: &'a CpuStorage, l: &Layout, what: &str) -> candle_core::Resu
         _ => candle_core::bail!("{what}: expected f32 storage"),
     };
     match l.contiguous_offsets() {
-        Some((a, b)) => Ok(&all[a..b]),
-        None => candle_core::bail!("{what}: expected a contiguous tensor"),
+        Some((a, b)) if b <= all.len() => Ok(&all[a..b]),
+        _ => candle_core::bail!("{what}: expected a contiguous tensor"),
     }
 }
 
-fn f32_slice_mut<'a>(
-    s: &'a mut CpuStorage,
-    l: &Layout,
-    what: &str,
-) -> candle_core::Result<&'a mut [f32]> {
-    let all = match s {
-        CpuStorage::F32(v) => v.as_mut_slice(),
-        _ => candle_core::bail!("{what}: expected f32 storage"),
-    };
-    match l.contiguous_offsets() {
-        Some((a, b)) => Ok(&mut all[a..b]),
-        None => candle_core::bail!("{what}: expected a contiguous tensor"),
-    }
-}
-
-/// One Adam step of one tensor: `dst` is the parameter, the source the gradient.
-struct AdamStep<'a> {
-    m: RefCell<&'a mut [f32]>,
-    v: RefCell<&'a mut [f32]>,
+/// The constants of one Adam step.
+#[derive(Clone, Copy)]
+struct AdamConsts {
     beta1: f32,
     beta2: f32,
     step_size: f32,
@@ -62,33 +47,30 @@ struct AdamStep<'a> {
     eps: f32,
 }
 
-impl InplaceOp2 for AdamStep<'_> {
-    fn name(&self) -> &'static str {
-        "adam-step"
-    }
-
-    fn cpu_fwd(
-        &self,
-        s1: &mut CpuStorage,
-        l1: &Layout,
-        s2: &CpuStorage,
-        l2: &Layout,
-    ) -> candle_core::Result<()> {
-        let p = f32_slice_mut(s1, l1, "adam parameter")?;
-        let g = f32_slice(s2, l2, "adam gradient")?;
-        let mut m = self.m.borrow_mut();
-        let mut v = self.v.borrow_mut();
-        if p.len() != g.len() || p.len() != m.len() || p.len() != v.len() {
-            candle_core::bail!("adam: parameter, gradient and moments differ in length");
-        }
-        let (b1, b2) = (self.beta1, self.beta2);
+multiversion! {
+    fn adam_kernel(p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32], k: AdamConsts) {
+        let (b1, b2) = (k.beta1, k.beta2);
         for (((p, &g), m), v) in p.iter_mut().zip(g).zip(m.iter_mut()).zip(v.iter_mut()) {
             *m = b1 * *m + (1.0 - b1) * g;
             *v = b2 * *v + (1.0 - b2) * g * g;
-            *p -= self.step_size * *m / (v.sqrt() / self.sqrt_bc2 + self.eps);
+            *p -= k.step_size * *m / (v.sqrt() / k.sqrt_bc2 + k.eps);
         }
-        Ok(())
     }
+}
+
+/// Apply one step to `var` with gradient `g`.
+fn adam_one(var: &Var, g: &[f32], m: &mut [f32], v: &mut [f32], k: AdamConsts) -> Result<()> {
+    if g.len() != m.len() || m.len() != v.len() || var.elem_count() != g.len() {
+        return Err(Error::Shape {
+            context: "adam gradient",
+            expected: var.elem_count(),
+            got: g.len(),
+        });
+    }
+    write(var.as_tensor(), |p| {
+        adam_kernel(p, g, m, v, k);
+        Ok(())
+    })
 }
 
 impl Adam {
@@ -120,32 +102,86 @@ impl Adam {
         &self.params
     }
 
-    /// Apply one step with learning rate `lr`. Variables without a gradient in `grads`
-    /// (not in the graph) are left alone.
-    pub fn step(&mut self, grads: &GradStore, lr: f64) -> Result<()> {
+    /// Index of `var` in [`Adam::params`].
+    pub fn index_of(&self, var: &Var) -> Option<usize> {
+        let id = var.as_tensor().id();
+        self.params
+            .iter()
+            .position(|(_, v)| v.as_tensor().id() == id)
+    }
+
+    fn next_consts(&mut self, lr: f64) -> AdamConsts {
         self.step += 1;
         let t = self.step as i32;
         let bc1 = 1.0 - self.hp.beta1.powi(t);
         let bc2 = 1.0 - self.hp.beta2.powi(t);
+        AdamConsts {
+            beta1: self.hp.beta1 as f32,
+            beta2: self.hp.beta2 as f32,
+            step_size: (lr / bc1) as f32,
+            sqrt_bc2: bc2.sqrt() as f32,
+            eps: self.hp.eps as f32,
+        }
+    }
+
+    /// Apply one step with learning rate `lr`. Variables without a gradient in `grads`
+    /// (not in the graph) are left alone.
+    pub fn step(&mut self, grads: &GradStore, lr: f64) -> Result<()> {
+        let k = self.next_consts(lr);
         for (i, (_, var)) in self.params.iter().enumerate() {
             let Some(g) = grads.get(var.as_tensor()) else {
                 continue;
             };
             let g = g.contiguous()?;
-            let op = AdamStep {
-                m: RefCell::new(self.m[i].as_mut_slice()),
-                v: RefCell::new(self.v[i].as_mut_slice()),
-                beta1: self.hp.beta1 as f32,
-                beta2: self.hp.beta2 as f32,
-                step_size: (lr / bc1) as f32,
-                sqrt_bc2: bc2.sqrt() as f32,
-                eps: self.hp.eps as f32,
-            };
-            var.as_tensor().inplace_op2(&g, &op)?;
+            let gv = View::of(&g)?;
+            adam_one(var, gv.slice(), &mut self.m[i], &mut self.v[i], k)?;
         }
         Ok(())
     }
 
+    /// Apply one step with learning rate `lr` from plain gradients, `grads[i]` for
+    /// parameter `i` of [`Adam::params`] (`None`: left alone). On `pool`, parameters
+    /// are stepped in parallel (each by one thread, so the result does not depend on it).
+    pub fn step_slices(
+        &mut self,
+        grads: &[Option<&[f32]>],
+        lr: f64,
+        pool: Option<&rayon::ThreadPool>,
+    ) -> Result<()> {
+        if grads.len() != self.params.len() {
+            return Err(Error::Shape {
+                context: "adam gradient count",
+                expected: self.params.len(),
+                got: grads.len(),
+            });
+        }
+        let k = self.next_consts(lr);
+        let job = |(((_, var), m), v): (((&String, &Var), &mut Vec<f32>), &mut Vec<f32>),
+                   g: &Option<&[f32]>|
+         -> Result<()> {
+            match g {
+                Some(g) => adam_one(var, g, m, v, k),
+                None => Ok(()),
+            }
+        };
+        let params = self.params.iter().map(|(n, v)| (n, v));
+        match pool {
+            Some(pool) => pool.install(|| {
+                self.params
+                    .par_iter()
+                    .map(|(n, v)| (n, v))
+                    .zip(self.m.par_iter_mut())
+                    .zip(self.v.par_iter_mut())
+                    .zip(grads.par_iter())
+                    .try_for_each(|(p, g)| job(p, g))
+            }),
+            None => params
+                .zip(self.m.iter_mut())
+                .zip(self.v.iter_mut())
+                .zip(grads)
+                .try_for_each(|(p, g)| job(p, g)),
+        }
+    }
     /// The moments as tensors `(m, v)` per parameter, in the order of [`Adam::params`].
     pub fn moments(&self) -> Result<Vec<(Tensor, Tensor)>> {
         let dev = super::device();
@@ -224,6 +260,16 @@ impl Default for ScalarAdam {
     }
 }
 
+multiversion! {
+    /// `t <- tau * s + (1 - tau) * t`.
+    fn polyak_kernel(t: &mut [f32], s: &[f32], tau: f32) {
+        let keep = 1.0 - tau;
+        for (t, &s) in t.iter_mut().zip(s) {
+            *t = tau * s + keep * *t;
+        }
+    }
+}
+
 /// `target <- tau * source + (1 - tau) * target`, in place.
 struct Polyak {
     tau: f32,
@@ -246,16 +292,23 @@ impl InplaceOp2 for Polyak {
         if t.len() != s.len() {
             candle_core::bail!("polyak: source and target differ in length");
         }
-        let keep = 1.0 - self.tau;
-        for (t, &s) in t.iter_mut().zip(s) {
-            *t = self.tau * s + keep * *t;
-        }
+        polyak_kernel(t, s, self.tau);
         Ok(())
     }
 }
 
 /// Polyak-average every `source` variable into the `target` variable at the same index.
 pub fn polyak(source: &[(String, Var)], target: &[(String, Var)], tau: f64) -> Result<()> {
+    polyak_on(None, source, target, tau)
+}
+
+/// [`polyak`], with the variables spread over `pool` when there is one.
+pub fn polyak_on(
+    pool: Option<&rayon::ThreadPool>,
+    source: &[(String, Var)],
+    target: &[(String, Var)],
+    tau: f64,
+) -> Result<()> {
     if source.len() != target.len() {
         return Err(Error::Shape {
             context: "polyak variable count",
@@ -264,10 +317,13 @@ pub fn polyak(source: &[(String, Var)], target: &[(String, Var)], tau: f64) -> R
         });
     }
     let op = Polyak { tau: tau as f32 };
-    for ((_, s), (_, t)) in source.iter().zip(target) {
-        t.as_tensor().inplace_op2(s.as_tensor(), &op)?;
+    let one = |((_, s), (_, t)): (&(String, Var), &(String, Var))| -> Result<()> {
+        Ok(t.as_tensor().inplace_op2(s.as_tensor(), &op)?)
+    };
+    match pool {
+        Some(pool) => pool.install(|| source.par_iter().zip(target).try_for_each(one)),
+        None => source.iter().zip(target).try_for_each(one),
     }
-    Ok(())
 }
 
 #[cfg(test)]

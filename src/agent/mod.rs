@@ -24,8 +24,10 @@
 pub mod adam;
 pub mod bench;
 pub mod checkpoint;
+pub mod fused;
 pub mod nets;
 pub mod normalizer;
+pub mod passes;
 pub mod policy;
 pub mod reduce;
 pub mod replay;

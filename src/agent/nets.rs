@@ -131,11 +131,11 @@ const LOG_SQRT_2PI: f64 = 0.918_938_533_204_672_7;
 /// Tanh-squashed diagonal Gaussian policy.
 #[derive(Clone, Debug)]
 pub struct Actor {
-    trunk: Mlp,
-    mean: Linear,
-    log_std: Linear,
-    log_std_min: f64,
-    log_std_max: f64,
+    pub(crate) trunk: Mlp,
+    pub(crate) mean: Linear,
+    pub(crate) log_std: Linear,
+    pub(crate) log_std_min: f64,
+    pub(crate) log_std_max: f64,
 }
 
 impl Actor {

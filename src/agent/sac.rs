@@ -1,8 +1,21 @@
 //! The SAC agent: networks, optimisers, temperature, and the whole gradient update in
 //! one place ([`Sac::update`]).
+//!
+//! The update runs on fused kernels ([`super::fused`], [`super::passes`]): hand-written
+//! forward and backward passes over `gemm`, computing only the gradients in use.
+//! [`Sac::update_autograd`] is the same update through Candle's autograd, kept as the
+//! reference the fused one is tested against.
+//!
+//! Threads: the update runs the critics (and the two actor passes, and the optimiser's
+//! tensors) as independent tasks on a private pool of [`default_threads`] workers
+//! ([`Sac::set_threads`] changes it); every matrix product inside a task is
+//! single-threaded. No sum is ever split between threads, so the result is bitwise the
+//! same for any thread count.
 
-use super::adam::{polyak, Adam, AdamParams, ScalarAdam};
-use super::nets::{builder, copy_vars, vars_under, Actor, Critics, Grad, Mlp};
+use super::adam::{polyak, polyak_on, Adam, AdamParams, ScalarAdam};
+use super::fused::{concat_cols, ensure_len, for_each, join, View};
+use super::nets::{builder, copy_vars, vars_under, Actor, Critics, Grad, Linear, Mlp};
+use super::passes::{self, actor_layers, dims_of, ActorWork, NetView, NetWork};
 use super::reduce::Reducer;
 use super::replay::Batch;
 use super::AgentConfig;
@@ -12,6 +25,105 @@ use candle_core::{Tensor, Var};
 use candle_nn::VarMap;
 use rand::Rng as _;
 use rand_distr::StandardNormal;
+
+/// Threads of the update unless set otherwise: `RAYON_NUM_THREADS` if set (the command
+/// line sets it from `train.update_threads`), else the physical core count (Candle's
+/// own rule, `candle_core::utils::get_num_threads`).
+pub fn default_threads() -> usize {
+    candle_core::utils::get_num_threads().max(1)
+}
+
+fn make_pool(threads: usize) -> Result<Option<rayon::ThreadPool>> {
+    if threads <= 1 {
+        return Ok(None);
+    }
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(threads)
+        .thread_name(|i| format!("sac-update-{i}"))
+        .build()
+        .map(Some)
+        .map_err(|e| Error::InvalidArgument {
+            name: "update threads",
+            reason: format!("cannot start {threads} threads: {e}"),
+        })
+}
+
+/// Indices `(weight, bias)` of each layer's variables in the optimiser group.
+fn index_pairs(opt: &Adam, layers: &[&Linear]) -> Result<Vec<(usize, usize)>> {
+    let find = |v: &Var| {
+        opt.index_of(v).ok_or_else(|| Error::InvalidArgument {
+            name: "optimiser",
+            reason: "a network variable is missing from its optimiser group".into(),
+        })
+    };
+    layers
+        .iter()
+        .map(|l| Ok((find(&l.weight)?, find(&l.bias)?)))
+        .collect()
+}
+
+/// Gradients of `layers` (`(index pair, weight grad, bias grad)` per layer, lengths
+/// from `dims`) placed at their optimiser indices.
+fn place_grads<'a>(
+    slots: &mut [Option<&'a [f32]>],
+    index: &[(usize, usize)],
+    gw: &'a [Vec<f32>],
+    gb: &'a [Vec<f32>],
+    sizes: impl Iterator<Item = (usize, usize)>,
+) {
+    for (((&(wi, bi), gw), gb), (nw, nb)) in index.iter().zip(gw).zip(gb).zip(sizes) {
+        slots[wi] = Some(&gw[..nw]);
+        slots[bi] = Some(&gb[..nb]);
+    }
+}
+
+/// Layer sizes `(weights, biases)` of an MLP with widths `dims`.
+fn layer_sizes(dims: &[usize]) -> impl Iterator<Item = (usize, usize)> + '_ {
+    dims.windows(2).map(|w| (w[0] * w[1], w[1]))
+}
+
+fn fill_noise(rng: &mut Rng, v: &mut Vec<f32>, n: usize) {
+    v.clear();
+    v.extend((0..n).map(|_| rng.sample::<f32, _>(StandardNormal)));
+}
+
+fn mean_f64(v: &[f32]) -> f64 {
+    v.iter().map(|&x| f64::from(x)).sum::<f64>() / v.len().max(1) as f64
+}
+
+/// Reused buffers of the fused update.
+#[derive(Default)]
+struct Workspace {
+    eps_now: Vec<f32>,
+    eps_next: Vec<f32>,
+    /// `[obs | action]` of the batch, of the next state with `a'`, of the state with `a_pi`.
+    sa: Vec<f32>,
+    s2a2: Vec<f32>,
+    sapi: Vec<f32>,
+    actor_now: ActorWork,
+    actor_next: ActorWork,
+    critics: Vec<NetWork>,
+    value: NetWork,
+    value_target: NetWork,
+    /// Q values `[batch, critics]`, their reduction, and its weights.
+    q: Vec<f32>,
+    red: Vec<f32>,
+    weights: Vec<f32>,
+    y: Vec<f32>,
+    v_target: Vec<f32>,
+    da: Vec<f32>,
+}
+
+/// Gather the outputs of the critics into `q` (`rows x n`).
+fn gather_q(q: &mut Vec<f32>, critics: &[NetWork], rows: usize) {
+    let n = critics.len();
+    ensure_len(q, rows * n);
+    for (i, cw) in critics.iter().enumerate() {
+        for r in 0..rows {
+            q[r * n + i] = cw.out[r];
+        }
+    }
+}
 
 /// Variable-name prefixes, which are also the safetensors key prefixes.
 pub mod names {
@@ -44,6 +156,7 @@ pub struct ValueNets {
     pub opt: Adam,
     online_vars: Vec<(String, Var)>,
     target_vars: Vec<(String, Var)>,
+    index: Vec<(usize, usize)>,
 }
 
 /// A Soft Actor-Critic agent with `n` critics.
@@ -72,6 +185,15 @@ pub struct Sac {
     pub rng: Rng,
     /// Gradient updates done.
     pub updates: u64,
+    threads: usize,
+    pool: Option<rayon::ThreadPool>,
+    critic_dims: Vec<usize>,
+    value_dims: Vec<usize>,
+    /// Optimiser indices of every critic layer, `[critic][layer]`, and of the actor's
+    /// layers in [`actor_layers`] order.
+    critic_index: Vec<Vec<(usize, usize)>>,
+    actor_index: Vec<(usize, usize)>,
+    work: Workspace,
 }
 
 impl Sac {
@@ -129,12 +251,15 @@ impl Sac {
             copy_vars(&vars, names::VALUE, names::VALUE_TARGET)?;
             let online_vars = vars_under(&vars, names::VALUE)?;
             let target_vars = vars_under(&vars, names::VALUE_TARGET)?;
+            let opt = Adam::new(online_vars.clone(), hp);
+            let index = index_pairs(&opt, &online.layers.iter().collect::<Vec<_>>())?;
             Some(ValueNets {
                 online,
                 target,
-                opt: Adam::new(online_vars.clone(), hp),
+                opt,
                 online_vars,
                 target_vars,
+                index,
             })
         } else {
             None
@@ -145,11 +270,27 @@ impl Sac {
         } else {
             Vec::new()
         };
+        let actor_opt = Adam::new(vars_under(&vars, names::ACTOR)?, hp);
+        let critic_opt = Adam::new(critic_vars.clone(), hp);
+        let actor_index = index_pairs(&actor_opt, &actor_layers(&actor))?;
+        let critic_index = critics
+            .nets
+            .iter()
+            .map(|net| index_pairs(&critic_opt, &net.layers.iter().collect::<Vec<_>>()))
+            .collect::<Result<Vec<_>>>()?;
+        let critic_dims = critics
+            .nets
+            .first()
+            .map_or(Vec::new(), |n| dims_of(&n.layers));
+        let value_dims = value
+            .as_ref()
+            .map_or(Vec::new(), |v| dims_of(&v.online.layers));
+        let threads = default_threads();
         Ok(Sac {
             obs_dim,
             act_dim,
-            actor_opt: Adam::new(vars_under(&vars, names::ACTOR)?, hp),
-            critic_opt: Adam::new(critic_vars.clone(), hp),
+            actor_opt,
+            critic_opt,
             vars,
             actor,
             critics,
@@ -165,8 +306,34 @@ impl Sac {
             critic_target_vars,
             rng: seed::rng(root_seed, seed::stream::AGENT, 0),
             updates: 0,
+            pool: make_pool(threads)?,
+            threads,
+            critic_dims,
+            value_dims,
+            critic_index,
+            actor_index,
+            work: Workspace {
+                critics: (0..n).map(|_| NetWork::default()).collect(),
+                ..Workspace::default()
+            },
             cfg,
         })
+    }
+
+    /// Threads of the update.
+    pub fn threads(&self) -> usize {
+        self.threads
+    }
+
+    /// Run the update on `threads` threads (1 = on the calling thread only). The
+    /// result does not depend on it.
+    pub fn set_threads(&mut self, threads: usize) -> Result<()> {
+        let threads = threads.max(1);
+        if threads != self.threads {
+            self.pool = make_pool(threads)?;
+            self.threads = threads;
+        }
+        Ok(())
     }
 
     /// The current temperature.
@@ -223,6 +390,315 @@ impl Sac {
     /// temperature loss, critic (and V) step, actor step on the updated critics,
     /// temperature step, polyak. A non-finite loss stops before its step is applied.
     pub fn update(&mut self, batch: &Batch, lr: f64) -> Result<UpdateStats> {
+        let b = batch.obs.dim(0)?;
+        let (od, ad) = (self.obs_dim, self.act_dim);
+        let sa_dim = od + ad;
+        let alpha = self.alpha();
+        let alpha32 = alpha as f32;
+        let gamma32 = self.cfg.gamma as f32;
+        let inv_b = (1.0 / b as f64) as f32;
+        let update_no = self.updates + 1;
+        let finite = |what: &str, v: f32| -> Result<f32> {
+            if v.is_finite() {
+                Ok(v)
+            } else {
+                Err(Error::Diverged {
+                    update: update_no,
+                    what: format!("{what} = {v}"),
+                })
+            }
+        };
+        let pool = self.pool.as_ref();
+        let w = &mut self.work;
+        fill_noise(&mut self.rng, &mut w.eps_now, b * ad);
+        fill_noise(&mut self.rng, &mut w.eps_next, b * ad);
+
+        let views = [
+            (&batch.obs, b * od, "batch obs"),
+            (&batch.actions, b * ad, "batch actions"),
+            (&batch.rewards, b, "batch rewards"),
+            (&batch.next_obs, b * od, "batch next_obs"),
+            (&batch.not_done, b, "batch not_done"),
+        ]
+        .map(|(t, n, what)| {
+            let v = View::of(t)?;
+            if v.slice().len() != n {
+                return Err(Error::Shape {
+                    context: what,
+                    expected: n,
+                    got: v.slice().len(),
+                });
+            }
+            Ok(v)
+        });
+        let [obs, actions, rewards, next_obs, not_done] = views;
+        let (obs, actions, rewards, next_obs, not_done) =
+            (obs?, actions?, rewards?, next_obs?, not_done?);
+        let (obs, actions, rewards, next_obs, not_done) = (
+            obs.slice(),
+            actions.slice(),
+            rewards.slice(),
+            next_obs.slice(),
+            not_done.slice(),
+        );
+        let n_critics = self.critics.len();
+        let critics = &self.critics;
+        let dims = &self.critic_dims[..];
+        let need_next = self.value.is_none();
+
+        // Policy at s (kept for the actor step) and at s' (for the target), side by side.
+        {
+            let actor = &self.actor;
+            let (eps_now, eps_next) = (&w.eps_now[..], &w.eps_next[..]);
+            let (now, next) = (&mut w.actor_now, &mut w.actor_next);
+            let (r1, r2) = join(
+                pool,
+                || passes::actor_forward(actor, obs, b, eps_now, now),
+                || {
+                    if need_next {
+                        passes::actor_forward(actor, next_obs, b, eps_next, next)
+                    } else {
+                        Ok(())
+                    }
+                },
+            );
+            r1?;
+            r2?;
+        }
+        let logp_mean = finite("log pi", mean_f64(&w.actor_now.logp[..b]) as f32)?;
+        // d/d(log alpha) of -(log alpha * (log pi + target entropy)).
+        let alpha_grad = -(f64::from(logp_mean) + self.target_entropy);
+        let alpha_loss = (self.log_alpha * alpha_grad) as f32;
+
+        // Target of the critics: next_value in `red`, then y.
+        ensure_len(&mut w.red, b);
+        match (&self.value, &self.critics_target) {
+            (Some(v), _) => {
+                let net = NetView::of(&v.target)?;
+                passes::scalar_forward(&net, &self.value_dims, next_obs, b, &mut w.value_target)?;
+                w.red[..b].copy_from_slice(&w.value_target.out[..b]);
+            }
+            (None, Some(targets)) => {
+                ensure_len(&mut w.s2a2, b * sa_dim);
+                concat_cols(
+                    &mut w.s2a2[..b * sa_dim],
+                    next_obs,
+                    od,
+                    &w.actor_next.action[..b * ad],
+                    ad,
+                );
+                let s2a2 = &w.s2a2[..b * sa_dim];
+                for_each(pool, &mut w.critics, |i, cw| {
+                    passes::scalar_forward(&NetView::of(&targets.nets[i])?, dims, s2a2, b, cw)
+                })?;
+                gather_q(&mut w.q, &w.critics, b);
+                self.target_reducer.reduce_rows(
+                    &w.q[..b * n_critics],
+                    n_critics,
+                    &mut w.red[..b],
+                    None,
+                );
+                for (v, &lp) in w.red[..b].iter_mut().zip(&w.actor_next.logp) {
+                    *v -= lp * alpha32;
+                }
+            }
+            (None, None) => {
+                return Err(Error::InvalidArgument {
+                    name: "agent",
+                    reason: "neither target critics nor a value network".into(),
+                })
+            }
+        }
+        ensure_len(&mut w.y, b);
+        for r in 0..b {
+            w.y[r] = rewards[r] + (not_done[r] * w.red[r]) * gamma32;
+        }
+
+        // [obs | a_pi]: for the target of V now and for the actor step later.
+        ensure_len(&mut w.sapi, b * sa_dim);
+        concat_cols(
+            &mut w.sapi[..b * sa_dim],
+            obs,
+            od,
+            &w.actor_now.action[..b * ad],
+            ad,
+        );
+        // Target of V (before the critic step, as in the original SAC).
+        if self.value.is_some() {
+            let sapi = &w.sapi[..b * sa_dim];
+            for_each(pool, &mut w.critics, |i, cw| {
+                passes::scalar_forward(&NetView::of(&critics.nets[i])?, dims, sapi, b, cw)
+            })?;
+            gather_q(&mut w.q, &w.critics, b);
+            ensure_len(&mut w.v_target, b);
+            self.target_reducer.reduce_rows(
+                &w.q[..b * n_critics],
+                n_critics,
+                &mut w.v_target[..b],
+                None,
+            );
+            for (v, &lp) in w.v_target[..b].iter_mut().zip(&w.actor_now.logp) {
+                *v -= lp * alpha32;
+            }
+        }
+
+        // Critic step: forward, loss and weight gradients of each critic as one task.
+        ensure_len(&mut w.sa, b * sa_dim);
+        concat_cols(&mut w.sa[..b * sa_dim], obs, od, actions, ad);
+        {
+            let (sa, y) = (&w.sa[..b * sa_dim], &w.y[..b]);
+            for_each(pool, &mut w.critics, |i, cw| {
+                let net = NetView::of(&critics.nets[i])?;
+                passes::scalar_forward(&net, dims, sa, b, cw)?;
+                ensure_len(&mut cw.dout, b);
+                let mut sse = 0.0f64;
+                for r in 0..b {
+                    let e = cw.out[r] - y[r];
+                    sse += f64::from(e) * f64::from(e);
+                    cw.dout[r] = e * inv_b;
+                }
+                cw.sse = sse;
+                passes::scalar_backward(&net, dims, sa, b, cw)
+            })?;
+        }
+        let qf = (w.critics.iter().map(|c| c.sse).sum::<f64>() * (0.5 / b as f64)) as f32;
+        let qf = finite("qf_loss", qf)?;
+        {
+            let mut slots: Vec<Option<&[f32]>> = vec![None; self.critic_opt.params().len()];
+            for (cw, index) in w.critics.iter().zip(&self.critic_index) {
+                place_grads(&mut slots, index, &cw.gw, &cw.gb, layer_sizes(dims));
+            }
+            self.critic_opt.step_slices(&slots, lr, pool)?;
+        }
+
+        // V step.
+        let vf_loss = match &mut self.value {
+            Some(v) => {
+                let vw = &mut w.value;
+                {
+                    let net = NetView::of(&v.online)?;
+                    passes::scalar_forward(&net, &self.value_dims, obs, b, vw)?;
+                    ensure_len(&mut vw.dout, b);
+                    let mut sse = 0.0f64;
+                    for r in 0..b {
+                        let e = vw.out[r] - w.v_target[r];
+                        sse += f64::from(e) * f64::from(e);
+                        vw.dout[r] = e * inv_b;
+                    }
+                    let l = finite("vf_loss", (0.5 * sse / b as f64) as f32)?;
+                    passes::scalar_backward(&net, &self.value_dims, obs, b, vw)?;
+                    vw.sse = f64::from(l);
+                }
+                let mut slots: Vec<Option<&[f32]>> = vec![None; v.opt.params().len()];
+                place_grads(
+                    &mut slots,
+                    &v.index,
+                    &vw.gw,
+                    &vw.gb,
+                    layer_sizes(&self.value_dims),
+                );
+                v.opt.step_slices(&slots, lr, pool)?;
+                Some(vw.sse as f32)
+            }
+            None => None,
+        };
+
+        // Actor step: the updated critics at (s, a_pi), their input gradients on the
+        // rows where the reducer passes gradient, then the actor's own backward pass.
+        let sapi = &w.sapi[..b * sa_dim];
+        for_each(pool, &mut w.critics, |i, cw| {
+            passes::scalar_forward(&NetView::of(&critics.nets[i])?, dims, sapi, b, cw)
+        })?;
+        gather_q(&mut w.q, &w.critics, b);
+        ensure_len(&mut w.weights, b * n_critics);
+        self.actor_reducer.reduce_rows(
+            &w.q[..b * n_critics],
+            n_critics,
+            &mut w.red[..b],
+            Some(&mut w.weights[..b * n_critics]),
+        );
+        let mut loss = 0.0f64;
+        for r in 0..b {
+            loss += f64::from(w.actor_now.logp[r] * alpha32 - w.red[r]);
+        }
+        let al = finite("actor_loss", (loss / b as f64) as f32)?;
+        {
+            let weights = &w.weights[..b * n_critics];
+            for_each(pool, &mut w.critics, |i, cw| {
+                cw.sel.clear();
+                cw.dout.clear();
+                for r in 0..b {
+                    let wt = weights[r * n_critics + i];
+                    if wt != 0.0 {
+                        cw.sel.push(r as u32);
+                        cw.dout.push(-wt * inv_b);
+                    }
+                }
+                passes::scalar_input_grad(&NetView::of(&critics.nets[i])?, dims, od, cw)
+            })?;
+        }
+        w.da.clear();
+        w.da.resize(b * ad, 0.0);
+        for cw in &w.critics {
+            for (j, &r) in cw.sel.iter().enumerate() {
+                let r = r as usize;
+                for k in 0..ad {
+                    w.da[r * ad + k] += cw.dx[j * ad + k];
+                }
+            }
+        }
+        passes::actor_backward(
+            &self.actor,
+            obs,
+            b,
+            &w.eps_now,
+            &w.da,
+            alpha32 * inv_b,
+            &mut w.actor_now,
+        )?;
+        {
+            let mut slots: Vec<Option<&[f32]>> = vec![None; self.actor_opt.params().len()];
+            let trunk = dims_of(&self.actor.trunk.layers);
+            let top = *trunk.last().unwrap_or(&0);
+            let sizes = layer_sizes(&trunk).chain([(top * ad, ad), (top * ad, ad)]);
+            place_grads(
+                &mut slots,
+                &self.actor_index,
+                &w.actor_now.gw,
+                &w.actor_now.gb,
+                sizes,
+            );
+            self.actor_opt.step_slices(&slots, lr, pool)?;
+        }
+
+        // Temperature step (the update above used the old alpha, as SB3).
+        self.log_alpha = self
+            .alpha_opt
+            .step(&self.hp, self.log_alpha, alpha_grad, lr);
+
+        // Targets.
+        let tau = self.cfg.tau;
+        if self.critics_target.is_some() {
+            polyak_on(pool, &self.critic_vars, &self.critic_target_vars, tau)?;
+        }
+        if let Some(v) = &self.value {
+            polyak_on(pool, &v.online_vars, &v.target_vars, tau)?;
+        }
+        self.updates += 1;
+        Ok(UpdateStats {
+            actor_loss: al,
+            qf_loss: qf,
+            vf_loss,
+            alpha: alpha as f32,
+            alpha_loss,
+            entropy: -logp_mean,
+        })
+    }
+
+    /// The same update as [`Sac::update`] through Candle's autograd: the straightforward
+    /// implementation, several times slower. It consumes the agent's random stream in
+    /// the same way, so the two agree up to float rounding.
+    pub fn update_autograd(&mut self, batch: &Batch, lr: f64) -> Result<UpdateStats> {
         let b = batch.obs.dim(0)?;
         let alpha = self.alpha();
         let eps_now = self.noise(b)?;

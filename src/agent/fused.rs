@@ -1,0 +1,416 @@
+//! Fused CPU kernels of the SAC update, working on the storage of Candle tensors.
+//!
+//! Candle's autograd computes the gradient of every operand of every op (also the
+//! weight gradients of frozen critics in the actor loss and the input gradients of the
+//! first layers), allocates and zero-fills a fresh buffer per op and runs each
+//! element-wise step as its own pass. The update here instead runs the forward and
+//! backward passes of the networks by hand:
+//!
+//! * matrix products go straight to `gemm` (the engine of Candle's CPU matmul) with
+//!   transposed operands as strides and, where it pays, accumulation into the output;
+//! * bias + ReLU, the ReLU mask + bias gradient, and the scalar head of a critic (its
+//!   forward dot product and the start of its backward pass) are single passes;
+//! * only the gradients that are used are computed: input gradients (action columns
+//!   only) for the critics in the actor loss, and only on the rows where the ensemble
+//!   reducer passes gradient to that critic (`min`, `median`);
+//! * activations live in buffers reused from update to update.
+//!
+//! Parameters stay Candle variables: the passes read them through read locks
+//! ([`View`]) and the optimiser writes them in place with an in-place custom op.
+//! Every `gemm` call is single-threaded ([`gemm::Parallelism::None`]): parallelism comes
+//! from running independent networks (critics) and independent products on separate
+//! workers, so results do not depend on the number of threads.
+
+use crate::error::{Error, Result};
+use candle_core::{CpuStorage, InplaceOp1, Layout, Storage, StorageRef, Tensor};
+use std::cell::RefCell;
+
+/// Evaluate `$body` as a function compiled three times (AVX-512, AVX2 + FMA, baseline)
+/// and call the best one the CPU supports. The loops inside are written so that the
+/// compiler vectorises them without reassociating any sum, so all three give the same
+/// bits.
+macro_rules! multiversion {
+    ($(#[$m:meta])* $vis:vis fn $name:ident($($arg:ident: $ty:ty),* $(,)?) $body:block) => {
+        $(#[$m])*
+        $vis fn $name($($arg: $ty),*) {
+            #[inline(always)]
+            fn imp($($arg: $ty),*) $body
+            #[cfg(target_arch = "x86_64")]
+            {
+                #[target_feature(enable = "avx512f,avx2,fma")]
+                unsafe fn v4($($arg: $ty),*) {
+                    imp($($arg),*)
+                }
+                #[target_feature(enable = "avx2,fma")]
+                unsafe fn v3($($arg: $ty),*) {
+                    imp($($arg),*)
+                }
+                if std::arch::is_x86_feature_detected!("avx512f") {
+                    // SAFETY: the CPU supports the features v4 is compiled for.
+                    return unsafe { v4($($arg),*) };
+                }
+                if std::arch::is_x86_feature_detected!("avx2")
+                    && std::arch::is_x86_feature_detected!("fma")
+                {
+                    // SAFETY: as above, for v3.
+                    return unsafe { v3($($arg),*) };
+                }
+            }
+            imp($($arg),*)
+        }
+    };
+}
+pub(crate) use multiversion;
+
+fn tensor_err(msg: String) -> Error {
+    Error::Tensor(candle_core::Error::Msg(msg))
+}
+
+/// A read-locked, contiguous f32 CPU tensor.
+pub struct View<'a> {
+    guard: StorageRef<'a>,
+    start: usize,
+    end: usize,
+}
+
+impl<'a> View<'a> {
+    pub fn of(t: &'a Tensor) -> Result<Self> {
+        let (guard, layout) = t.storage_and_layout();
+        let Some((start, end)) = layout.contiguous_offsets() else {
+            return Err(tensor_err("fused kernels need contiguous tensors".into()));
+        };
+        match &*guard {
+            Storage::Cpu(CpuStorage::F32(v)) if end <= v.len() => Ok(View { guard, start, end }),
+            _ => Err(tensor_err(
+                "fused kernels need f32 tensors on the CPU".into(),
+            )),
+        }
+    }
+
+    pub fn slice(&self) -> &[f32] {
+        match &*self.guard {
+            Storage::Cpu(CpuStorage::F32(v)) => &v[self.start..self.end],
+            // Checked in `of`.
+            _ => &[],
+        }
+    }
+}
+
+/// The mutable f32 slice of a CPU storage under `layout` (contiguous only).
+pub fn f32_slice_mut<'a>(
+    s: &'a mut CpuStorage,
+    l: &Layout,
+    what: &str,
+) -> candle_core::Result<&'a mut [f32]> {
+    let all = match s {
+        CpuStorage::F32(v) => v.as_mut_slice(),
+        _ => candle_core::bail!("{what}: expected f32 storage"),
+    };
+    match l.contiguous_offsets() {
+        Some((a, b)) if b <= all.len() => Ok(&mut all[a..b]),
+        _ => candle_core::bail!("{what}: expected a contiguous tensor"),
+    }
+}
+
+/// An in-place op that hands the tensor's slice to a closure.
+struct WriteWith<F>(RefCell<F>);
+
+impl<F: FnMut(&mut [f32]) -> candle_core::Result<()>> InplaceOp1 for WriteWith<F> {
+    fn name(&self) -> &'static str {
+        "fused-write"
+    }
+
+    fn cpu_fwd(&self, s: &mut CpuStorage, l: &Layout) -> candle_core::Result<()> {
+        let dst = f32_slice_mut(s, l, "fused write")?;
+        (self.0.borrow_mut())(dst)
+    }
+}
+
+/// Run `f` on the data of `t` in place (write-locked). `f` must not touch `t` otherwise.
+pub fn write(t: &Tensor, f: impl FnMut(&mut [f32]) -> candle_core::Result<()>) -> Result<()> {
+    Ok(t.inplace_op1(&WriteWith(RefCell::new(f)))?)
+}
+
+/// A matrix operand of [`matmul`]: `rows x cols` with element `(i, j)` at
+/// `data[i * rs + j * cs]`.
+#[derive(Clone, Copy, Debug)]
+pub struct Mat<'a> {
+    data: &'a [f32],
+    rows: usize,
+    cols: usize,
+    rs: usize,
+    cs: usize,
+}
+
+impl<'a> Mat<'a> {
+    /// A row-major `rows x cols` matrix.
+    pub fn new(data: &'a [f32], rows: usize, cols: usize) -> Self {
+        Mat {
+            data,
+            rows,
+            cols,
+            rs: cols,
+            cs: 1,
+        }
+    }
+
+    /// The transpose (no copy).
+    pub fn t(self) -> Self {
+        Mat {
+            data: self.data,
+            rows: self.cols,
+            cols: self.rows,
+            rs: self.cs,
+            cs: self.rs,
+        }
+    }
+
+    fn fits(&self) -> bool {
+        self.rows == 0
+            || self.cols == 0
+            || (self.rows - 1) * self.rs + (self.cols - 1) * self.cs < self.data.len()
+    }
+}
+
+/// `dst = a b` (or `dst += a b` with `accumulate`), `dst` row-major `a.rows x b.cols`.
+/// Single-threaded.
+pub fn matmul(dst: &mut [f32], a: Mat, b: Mat, accumulate: bool) -> Result<()> {
+    let (m, k, n) = (a.rows, a.cols, b.cols);
+    if b.rows != k || dst.len() < m * n || !a.fits() || !b.fits() {
+        return Err(tensor_err(format!(
+            "fused matmul: {}x{} by {}x{} into {} elements",
+            a.rows,
+            a.cols,
+            b.rows,
+            b.cols,
+            dst.len()
+        )));
+    }
+    if m == 0 || n == 0 {
+        return Ok(());
+    }
+    if k == 0 {
+        if !accumulate {
+            dst[..m * n].fill(0.0);
+        }
+        return Ok(());
+    }
+    // SAFETY: every operand was checked above to hold all the elements its shape and
+    // strides address; dst is contiguous row-major m x n and borrowed mutably.
+    unsafe {
+        gemm::gemm(
+            m,
+            n,
+            k,
+            dst.as_mut_ptr(),
+            1,
+            n as isize,
+            accumulate,
+            a.data.as_ptr(),
+            a.cs as isize,
+            a.rs as isize,
+            b.data.as_ptr(),
+            b.cs as isize,
+            b.rs as isize,
+            1.0,
+            1.0,
+            false,
+            false,
+            false,
+            gemm::Parallelism::None,
+        );
+    }
+    Ok(())
+}
+
+/// Sum of `a[i] * b[i]` with 16 interleaved partial sums (vectorises without
+/// reassociation, so the order is fixed by this code).
+#[inline(always)]
+pub fn dot(a: &[f32], b: &[f32]) -> f32 {
+    let mut acc = [0f32; 16];
+    let ca = a.chunks_exact(16);
+    let cb = b.chunks_exact(16);
+    let (ra, rb) = (ca.remainder(), cb.remainder());
+    for (x, y) in ca.zip(cb) {
+        for k in 0..16 {
+            acc[k] += x[k] * y[k];
+        }
+    }
+    let mut s = 0.0;
+    for v in acc {
+        s += v;
+    }
+    for (x, y) in ra.iter().zip(rb) {
+        s += x * y;
+    }
+    s
+}
+
+multiversion! {
+    /// `z[r, j] = relu(z[r, j] + b[j])`.
+    pub fn bias_relu(z: &mut [f32], b: &[f32]) {
+        let n = b.len();
+        for row in z.chunks_exact_mut(n) {
+            for (x, &bb) in row.iter_mut().zip(b) {
+                let v = *x + bb;
+                *x = if v > 0.0 { v } else { 0.0 };
+            }
+        }
+    }
+}
+
+multiversion! {
+    /// `z[r, j] += b[j]`.
+    pub fn add_bias(z: &mut [f32], b: &[f32]) {
+        let n = b.len();
+        for row in z.chunks_exact_mut(n) {
+            for (x, &bb) in row.iter_mut().zip(b) {
+                *x += bb;
+            }
+        }
+    }
+}
+
+multiversion! {
+    /// The scalar head: `out[r] = h[r, :] . w + b`.
+    pub fn head_dot(h: &[f32], w: &[f32], b: f32, out: &mut [f32]) {
+        let n = w.len();
+        for (row, o) in h.chunks_exact(n).zip(out.iter_mut()) {
+            *o = dot(row, w) + b;
+        }
+    }
+}
+
+multiversion! {
+    /// Backward through the scalar head and the ReLU below it, all rows, with weight
+    /// gradients: `dz[r, j] = (h[r, j] > 0) dq[r] w[j]`, `dw = h^T dq`, `db[j] = sum_r dz[r, j]`.
+    pub fn head_backward(
+        h: &[f32],
+        w: &[f32],
+        dq: &[f32],
+        dz: &mut [f32],
+        dw: &mut [f32],
+        db: &mut [f32],
+    ) {
+        let n = w.len();
+        dw.fill(0.0);
+        db.fill(0.0);
+        for ((hr, zr), &g) in h.chunks_exact(n).zip(dz.chunks_exact_mut(n)).zip(dq) {
+            for j in 0..n {
+                dw[j] += hr[j] * g;
+                let v = if hr[j] > 0.0 { g * w[j] } else { 0.0 };
+                zr[j] = v;
+                db[j] += v;
+            }
+        }
+    }
+}
+
+multiversion! {
+    /// Like [`head_backward`] without weight gradients, for the rows `sel` of `h`:
+    /// `dz[i, j] = (h[sel[i], j] > 0) dq[i] w[j]`.
+    pub fn head_backward_rows(h: &[f32], w: &[f32], dq: &[f32], sel: &[u32], dz: &mut [f32]) {
+        let n = w.len();
+        for ((&r, zr), &g) in sel.iter().zip(dz.chunks_exact_mut(n)).zip(dq) {
+            let r = r as usize;
+            let hr = &h[r * n..(r + 1) * n];
+            for j in 0..n {
+                zr[j] = if hr[j] > 0.0 { g * w[j] } else { 0.0 };
+            }
+        }
+    }
+}
+
+multiversion! {
+    /// ReLU backward and bias gradient: `d[r, j] *= (h[r, j] > 0)`, `db[j] = sum_r d[r, j]`.
+    pub fn relu_mask_colsum(d: &mut [f32], h: &[f32], db: &mut [f32]) {
+        let n = db.len();
+        db.fill(0.0);
+        for (dr, hr) in d.chunks_exact_mut(n).zip(h.chunks_exact(n)) {
+            for j in 0..n {
+                let v = if hr[j] > 0.0 { dr[j] } else { 0.0 };
+                dr[j] = v;
+                db[j] += v;
+            }
+        }
+    }
+}
+
+multiversion! {
+    /// ReLU backward on selected rows: `d[i, j] *= (h[sel[i], j] > 0)`, `n` columns.
+    pub fn relu_mask_rows(d: &mut [f32], h: &[f32], sel: &[u32], n: usize) {
+        for (dr, &r) in d.chunks_exact_mut(n).zip(sel) {
+            let r = r as usize;
+            let hr = &h[r * n..(r + 1) * n];
+            for j in 0..n {
+                dr[j] = if hr[j] > 0.0 { dr[j] } else { 0.0 };
+            }
+        }
+    }
+}
+
+multiversion! {
+    /// Column sums of a row-major matrix with `out.len()` columns.
+    pub fn colsum(d: &[f32], out: &mut [f32]) {
+        let n = out.len();
+        out.fill(0.0);
+        for dr in d.chunks_exact(n) {
+            for j in 0..n {
+                out[j] += dr[j];
+            }
+        }
+    }
+}
+
+/// Grow `v` to at least `n` elements (contents unspecified; every user overwrites).
+pub fn ensure_len(v: &mut Vec<f32>, n: usize) {
+    if v.len() < n {
+        v.resize(n, 0.0);
+    }
+}
+
+/// Copy `[a | b]` row by row into `dst` (`rows x (ca + cb)`).
+pub fn concat_cols(dst: &mut [f32], a: &[f32], ca: usize, b: &[f32], cb: usize) {
+    let w = ca + cb;
+    for ((d, ra), rb) in dst
+        .chunks_exact_mut(w)
+        .zip(a.chunks_exact(ca))
+        .zip(b.chunks_exact(cb))
+    {
+        d[..ca].copy_from_slice(ra);
+        d[ca..].copy_from_slice(rb);
+    }
+}
+
+/// Run `f(i, item)` for every item, on `pool` when there is one (in parallel, in any
+/// order) and in order on this thread otherwise. The first error is returned.
+pub fn for_each<T: Send>(
+    pool: Option<&rayon::ThreadPool>,
+    items: &mut [T],
+    f: impl Fn(usize, &mut T) -> Result<()> + Sync,
+) -> Result<()> {
+    match pool {
+        Some(pool) if items.len() > 1 => {
+            use rayon::prelude::*;
+            pool.install(|| {
+                items
+                    .par_iter_mut()
+                    .enumerate()
+                    .try_for_each(|(i, t)| f(i, t))
+            })
+        }
+        _ => items.iter_mut().enumerate().try_for_each(|(i, t)| f(i, t)),
+    }
+}
+
+/// Run `a` and `b`, in parallel on `pool` when there is one.
+pub fn join<A: Send, B: Send>(
+    pool: Option<&rayon::ThreadPool>,
+    a: impl FnOnce() -> A + Send,
+    b: impl FnOnce() -> B + Send,
+) -> (A, B) {
+    match pool {
+        Some(pool) => pool.join(a, b),
+        None => (a(), b()),
+    }
+}

@@ -1,0 +1,486 @@
+//! Forward and backward passes of the networks for the fused update ([`super::fused`]):
+//! scalar ReLU networks (critics, V) and the tanh-Gaussian actor. Each pass reads the
+//! parameters through a [`NetView`] and keeps its activations and gradients in a
+//! workspace that is reused from update to update.
+
+use super::fused::{
+    bias_relu, colsum, ensure_len, head_backward, head_backward_rows, head_dot, matmul,
+    relu_mask_colsum, relu_mask_rows, Mat, View,
+};
+use super::nets::{Actor, Linear, Mlp};
+use crate::error::{Error, Result};
+
+/// ln(sqrt(2 pi)).
+const LOG_SQRT_2PI: f64 = 0.918_938_533_204_672_7;
+
+/// Read views of the weights and biases of a stack of layers.
+pub struct NetView<'a> {
+    layers: Vec<(View<'a>, View<'a>)>,
+}
+
+impl<'a> NetView<'a> {
+    pub fn of_layers(layers: impl IntoIterator<Item = &'a Linear>) -> Result<Self> {
+        let layers = layers
+            .into_iter()
+            .map(|l| {
+                Ok((
+                    View::of(l.weight.as_tensor())?,
+                    View::of(l.bias.as_tensor())?,
+                ))
+            })
+            .collect::<Result<Vec<_>>>()?;
+        Ok(NetView { layers })
+    }
+
+    pub fn of(mlp: &'a Mlp) -> Result<Self> {
+        Self::of_layers(&mlp.layers)
+    }
+
+    fn w(&self, l: usize) -> &[f32] {
+        self.layers[l].0.slice()
+    }
+    fn b(&self, l: usize) -> &[f32] {
+        self.layers[l].1.slice()
+    }
+}
+
+/// Layer widths `[in, hidden..., out]` of an MLP.
+pub fn dims_of(layers: &[Linear]) -> Vec<usize> {
+    let mut d: Vec<usize> = layers.first().map(Linear::in_dim).into_iter().collect();
+    d.extend(layers.iter().map(Linear::out_dim));
+    d
+}
+
+fn check_dims(dims: &[usize], x: &[f32], rows: usize) -> Result<()> {
+    if dims.len() < 3 || *dims.last().unwrap_or(&0) != 1 {
+        return Err(Error::InvalidArgument {
+            name: "network",
+            reason: format!("{dims:?}: a scalar network needs a hidden layer and one output"),
+        });
+    }
+    if x.len() < rows * dims[0] {
+        return Err(Error::Shape {
+            context: "network input",
+            expected: rows * dims[0],
+            got: x.len(),
+        });
+    }
+    Ok(())
+}
+
+/// Buffers of one scalar network (critic or V): activations, output, gradients.
+#[derive(Default)]
+pub struct NetWork {
+    /// Hidden activations (after ReLU), one per hidden layer, `rows x width`.
+    pub acts: Vec<Vec<f32>>,
+    /// Output, `rows`.
+    pub out: Vec<f32>,
+    /// Backward ping-pong buffers.
+    d: [Vec<f32>; 2],
+    /// Gradient of the loss with respect to `out` (weight pass) or, for the input
+    /// gradient, with respect to the selected rows' outputs.
+    pub dout: Vec<f32>,
+    /// Weight and bias gradients per layer.
+    pub gw: Vec<Vec<f32>>,
+    pub gb: Vec<Vec<f32>>,
+    /// Rows that receive gradient in the input pass.
+    pub sel: Vec<u32>,
+    /// Input gradient of the selected rows, `sel.len() x (in - col0)`.
+    pub dx: Vec<f32>,
+    /// Loss of the last weight pass (sum of squared errors).
+    pub sse: f64,
+}
+
+/// Forward of a scalar network `dims = [in, hidden..., 1]` on `x` (`rows x in`).
+pub fn scalar_forward(
+    net: &NetView,
+    dims: &[usize],
+    x: &[f32],
+    rows: usize,
+    w: &mut NetWork,
+) -> Result<()> {
+    check_dims(dims, x, rows)?;
+    let nh = dims.len() - 2;
+    if w.acts.len() < nh {
+        w.acts.resize_with(nh, Vec::new);
+    }
+    for l in 0..nh {
+        let (lo, hi) = w.acts.split_at_mut(l);
+        let out = &mut hi[0];
+        ensure_len(out, rows * dims[l + 1]);
+        let out = &mut out[..rows * dims[l + 1]];
+        let input = if l == 0 {
+            &x[..rows * dims[0]]
+        } else {
+            &lo[l - 1][..rows * dims[l]]
+        };
+        matmul(
+            out,
+            Mat::new(input, rows, dims[l]),
+            Mat::new(net.w(l), dims[l], dims[l + 1]),
+            false,
+        )?;
+        bias_relu(out, net.b(l));
+    }
+    ensure_len(&mut w.out, rows);
+    head_dot(
+        &w.acts[nh - 1][..rows * dims[nh]],
+        net.w(nh),
+        net.b(nh)[0],
+        &mut w.out[..rows],
+    );
+    Ok(())
+}
+
+/// Weight gradients of a scalar network after [`scalar_forward`] on the same `x`, for
+/// the upstream gradient `w.dout` (`rows`). Fills `w.gw`, `w.gb`.
+pub fn scalar_backward(
+    net: &NetView,
+    dims: &[usize],
+    x: &[f32],
+    rows: usize,
+    w: &mut NetWork,
+) -> Result<()> {
+    check_dims(dims, x, rows)?;
+    let nl = dims.len() - 1;
+    let nh = nl - 1;
+    let widest = dims[1..nl].iter().copied().max().unwrap_or(0);
+    w.gw.resize_with(nl, Vec::new);
+    w.gb.resize_with(nl, Vec::new);
+    for l in 0..nl {
+        ensure_len(&mut w.gw[l], dims[l] * dims[l + 1]);
+        ensure_len(&mut w.gb[l], dims[l + 1]);
+    }
+    let [d0, d1] = &mut w.d;
+    ensure_len(d0, rows * widest);
+    ensure_len(d1, rows * widest);
+    let (mut cur, mut nxt) = (d0, d1);
+    let dq = &w.dout[..rows];
+    let top = dims[nh];
+    {
+        let (gw_lo, gw_hi) = w.gw.split_at_mut(nh);
+        let _ = gw_lo;
+        head_backward(
+            &w.acts[nh - 1][..rows * top],
+            net.w(nh),
+            dq,
+            &mut cur[..rows * top],
+            &mut gw_hi[0][..top],
+            &mut w.gb[nh - 1][..top],
+        );
+    }
+    let mut s = 0.0f32;
+    for &g in dq {
+        s += g;
+    }
+    w.gb[nh][0] = s;
+    for l in (0..nh).rev() {
+        let (n_in, n_out) = (dims[l], dims[l + 1]);
+        let input = if l == 0 {
+            &x[..rows * n_in]
+        } else {
+            &w.acts[l - 1][..rows * n_in]
+        };
+        let dz = &cur[..rows * n_out];
+        matmul(
+            &mut w.gw[l][..n_in * n_out],
+            Mat::new(input, rows, n_in).t(),
+            Mat::new(dz, rows, n_out),
+            false,
+        )?;
+        if l > 0 {
+            let dh = &mut nxt[..rows * n_in];
+            matmul(
+                dh,
+                Mat::new(dz, rows, n_out),
+                Mat::new(net.w(l), n_in, n_out).t(),
+                false,
+            )?;
+            relu_mask_colsum(dh, input, &mut w.gb[l - 1][..n_in]);
+            std::mem::swap(&mut cur, &mut nxt);
+        }
+    }
+    Ok(())
+}
+
+/// Gradient of the selected outputs with respect to input columns `col0..in`, after
+/// [`scalar_forward`]: rows `w.sel`, upstream `w.dout[..sel.len()]`, result in `w.dx`
+/// (`sel.len() x (in - col0)`). No weight gradients.
+pub fn scalar_input_grad(
+    net: &NetView,
+    dims: &[usize],
+    col0: usize,
+    w: &mut NetWork,
+) -> Result<()> {
+    let nl = dims.len() - 1;
+    let nh = nl - 1;
+    let r = w.sel.len();
+    let width = dims[0].saturating_sub(col0);
+    ensure_len(&mut w.dx, r * width);
+    if r == 0 || width == 0 {
+        return Ok(());
+    }
+    let widest = dims[1..nl].iter().copied().max().unwrap_or(0);
+    let [d0, d1] = &mut w.d;
+    ensure_len(d0, r * widest);
+    ensure_len(d1, r * widest);
+    let (mut cur, mut nxt) = (d0, d1);
+    let top = dims[nh];
+    head_backward_rows(
+        &w.acts[nh - 1],
+        net.w(nh),
+        &w.dout[..r],
+        &w.sel,
+        &mut cur[..r * top],
+    );
+    for l in (1..nh).rev() {
+        let (n_in, n_out) = (dims[l], dims[l + 1]);
+        let dh = &mut nxt[..r * n_in];
+        matmul(
+            dh,
+            Mat::new(&cur[..r * n_out], r, n_out),
+            Mat::new(net.w(l), n_in, n_out).t(),
+            false,
+        )?;
+        relu_mask_rows(dh, &w.acts[l - 1], &w.sel, n_in);
+        std::mem::swap(&mut cur, &mut nxt);
+    }
+    let h1 = dims[1];
+    let w0 = net.w(0);
+    matmul(
+        &mut w.dx[..r * width],
+        Mat::new(&cur[..r * h1], r, h1),
+        Mat::new(&w0[col0 * h1..], width, h1).t(),
+        false,
+    )?;
+    Ok(())
+}
+
+/// Buffers of the actor: activations, the sample and its log-probability, gradients.
+#[derive(Default)]
+pub struct ActorWork {
+    pub acts: Vec<Vec<f32>>,
+    mean: Vec<f32>,
+    /// Clamped log-std.
+    log_std: Vec<f32>,
+    /// 1 where the raw log-std lies inside the clamp range (gradient passes), else 0.
+    in_range: Vec<f32>,
+    std: Vec<f32>,
+    /// The squashed action, `rows x act`.
+    pub action: Vec<f32>,
+    /// log pi(a|s), `rows`.
+    pub logp: Vec<f32>,
+    d: [Vec<f32>; 2],
+    dmean: Vec<f32>,
+    dls: Vec<f32>,
+    /// Gradients: trunk layers, then the mean head, then the log-std head.
+    pub gw: Vec<Vec<f32>>,
+    pub gb: Vec<Vec<f32>>,
+}
+
+/// The actor's layers in gradient order: trunk, mean head, log-std head.
+pub fn actor_layers(actor: &Actor) -> Vec<&Linear> {
+    let mut v: Vec<&Linear> = actor.trunk.layers.iter().collect();
+    v.push(&actor.mean);
+    v.push(&actor.log_std);
+    v
+}
+
+/// Reparameterised sample of the actor on `obs` (`rows x obs_dim`) with noise `eps`
+/// (`rows x act_dim`); keeps what [`actor_backward`] needs.
+pub fn actor_forward(
+    actor: &Actor,
+    obs: &[f32],
+    rows: usize,
+    eps: &[f32],
+    w: &mut ActorWork,
+) -> Result<()> {
+    let net = NetView::of_layers(actor_layers(actor))?;
+    let dims = dims_of(&actor.trunk.layers);
+    let nh = dims.len() - 1;
+    let a = actor.act_dim();
+    if nh == 0 || obs.len() < rows * dims[0] || eps.len() < rows * a {
+        return Err(Error::Shape {
+            context: "actor pass input",
+            expected: rows * dims.first().copied().unwrap_or(0),
+            got: obs.len(),
+        });
+    }
+    if w.acts.len() < nh {
+        w.acts.resize_with(nh, Vec::new);
+    }
+    for l in 0..nh {
+        let (lo, hi) = w.acts.split_at_mut(l);
+        let out = &mut hi[0];
+        ensure_len(out, rows * dims[l + 1]);
+        let out = &mut out[..rows * dims[l + 1]];
+        let input = if l == 0 {
+            &obs[..rows * dims[0]]
+        } else {
+            &lo[l - 1][..rows * dims[l]]
+        };
+        matmul(
+            out,
+            Mat::new(input, rows, dims[l]),
+            Mat::new(net.w(l), dims[l], dims[l + 1]),
+            false,
+        )?;
+        bias_relu(out, net.b(l));
+    }
+    let top = dims[nh];
+    let h = &w.acts[nh - 1][..rows * top];
+    let n = rows * a;
+    for v in [
+        &mut w.mean,
+        &mut w.log_std,
+        &mut w.in_range,
+        &mut w.std,
+        &mut w.action,
+    ] {
+        ensure_len(v, n);
+    }
+    ensure_len(&mut w.logp, rows);
+    matmul(
+        &mut w.mean[..n],
+        Mat::new(h, rows, top),
+        Mat::new(net.w(nh), top, a),
+        false,
+    )?;
+    super::fused::add_bias(&mut w.mean[..n], net.b(nh));
+    matmul(
+        &mut w.log_std[..n],
+        Mat::new(h, rows, top),
+        Mat::new(net.w(nh + 1), top, a),
+        false,
+    )?;
+    super::fused::add_bias(&mut w.log_std[..n], net.b(nh + 1));
+    let (lo, hi) = (actor.log_std_min as f32, actor.log_std_max as f32);
+    let c = -LOG_SQRT_2PI as f32;
+    let one_eps = (1.0 + 1e-6) as f32;
+    for r in 0..rows {
+        let mut lp = 0.0f32;
+        for k in r * a..(r + 1) * a {
+            let raw = w.log_std[k];
+            w.in_range[k] = if raw >= lo && raw <= hi { 1.0 } else { 0.0 };
+            let ls = raw.clamp(lo, hi);
+            w.log_std[k] = ls;
+            let std = ls.exp();
+            w.std[k] = std;
+            let e = eps[k];
+            let act = (w.mean[k] + std * e).tanh();
+            w.action[k] = act;
+            let gauss = (e * e * -0.5 - ls) + c;
+            let squash = (act * act * -1.0 + one_eps).ln();
+            lp += gauss - squash;
+        }
+        w.logp[r] = lp;
+    }
+    Ok(())
+}
+
+/// Gradients of `J = mean_r(alpha logp_r) + sum_r <da_r, a_r>` (the caller folds the
+/// critics' part into `da`, `rows x act`) with respect to every actor parameter, after
+/// [`actor_forward`] on the same `obs`, `eps`. `c_logp` is `alpha / rows`.
+pub fn actor_backward(
+    actor: &Actor,
+    obs: &[f32],
+    rows: usize,
+    eps: &[f32],
+    da: &[f32],
+    c_logp: f32,
+    w: &mut ActorWork,
+) -> Result<()> {
+    let net = NetView::of_layers(actor_layers(actor))?;
+    let dims = dims_of(&actor.trunk.layers);
+    let nh = dims.len() - 1;
+    let a = actor.act_dim();
+    let n = rows * a;
+    if da.len() < n {
+        return Err(Error::Shape {
+            context: "actor action gradient",
+            expected: n,
+            got: da.len(),
+        });
+    }
+    ensure_len(&mut w.dmean, n);
+    ensure_len(&mut w.dls, n);
+    let one_eps = (1.0 + 1e-6) as f32;
+    for k in 0..n {
+        let act = w.action[k];
+        let a2 = act * act;
+        // d(-ln(1 - a^2 + 1e-6))/da, then through tanh.
+        let ga = da[k] + c_logp * (2.0 * act / (a2 * -1.0 + one_eps));
+        let gu = ga * (1.0 - a2);
+        w.dmean[k] = gu;
+        // u = mean + exp(ls) eps, and logp has -ls directly.
+        w.dls[k] = (gu * w.std[k] * eps[k] - c_logp) * w.in_range[k];
+    }
+    let nl = nh + 2;
+    w.gw.resize_with(nl, Vec::new);
+    w.gb.resize_with(nl, Vec::new);
+    for l in 0..nh {
+        ensure_len(&mut w.gw[l], dims[l] * dims[l + 1]);
+        ensure_len(&mut w.gb[l], dims[l + 1]);
+    }
+    let top = dims[nh];
+    for l in [nh, nh + 1] {
+        ensure_len(&mut w.gw[l], top * a);
+        ensure_len(&mut w.gb[l], a);
+    }
+    let widest = dims[1..].iter().copied().max().unwrap_or(0);
+    let [d0, d1] = &mut w.d;
+    ensure_len(d0, rows * widest);
+    ensure_len(d1, rows * widest);
+    let (mut cur, mut nxt) = (d0, d1);
+    let h = &w.acts[nh - 1][..rows * top];
+    for (l, g) in [(nh, &w.dmean), (nh + 1, &w.dls)] {
+        matmul(
+            &mut w.gw[l][..top * a],
+            Mat::new(h, rows, top).t(),
+            Mat::new(&g[..n], rows, a),
+            false,
+        )?;
+        colsum(&g[..n], &mut w.gb[l][..a]);
+    }
+    let dh = &mut cur[..rows * top];
+    matmul(
+        dh,
+        Mat::new(&w.dmean[..n], rows, a),
+        Mat::new(net.w(nh), top, a).t(),
+        false,
+    )?;
+    matmul(
+        dh,
+        Mat::new(&w.dls[..n], rows, a),
+        Mat::new(net.w(nh + 1), top, a).t(),
+        true,
+    )?;
+    relu_mask_colsum(dh, h, &mut w.gb[nh - 1][..top]);
+    for l in (0..nh).rev() {
+        let (n_in, n_out) = (dims[l], dims[l + 1]);
+        let input = if l == 0 {
+            &obs[..rows * n_in]
+        } else {
+            &w.acts[l - 1][..rows * n_in]
+        };
+        let dz = &cur[..rows * n_out];
+        matmul(
+            &mut w.gw[l][..n_in * n_out],
+            Mat::new(input, rows, n_in).t(),
+            Mat::new(dz, rows, n_out),
+            false,
+        )?;
+        if l > 0 {
+            let dh = &mut nxt[..rows * n_in];
+            matmul(
+                dh,
+                Mat::new(dz, rows, n_out),
+                Mat::new(net.w(l), n_in, n_out).t(),
+                false,
+            )?;
+            relu_mask_colsum(dh, input, &mut w.gb[l - 1][..n_in]);
+            std::mem::swap(&mut cur, &mut nxt);
+        }
+    }
+    Ok(())
+}

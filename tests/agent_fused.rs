@@ -1,0 +1,137 @@
+//! The fused update against the autograd reference, and its independence of the thread
+//! count.
+
+use brickgrasp::agent::checkpoint::state_tensors;
+use brickgrasp::agent::{bench, AgentConfig, Algo, Normalizer, Reducer, ReplayBuffer, Sac};
+
+fn small(algo: Algo) -> AgentConfig {
+    AgentConfig {
+        hidden: vec![32, 24],
+        batch_size: 40,
+        // A large epsilon keeps Adam's step linear in the gradient, so rounding-level
+        // differences of the two implementations stay rounding-level in the weights
+        // (with 1e-8, a gradient that is zero up to rounding takes a full-size step of
+        // either sign).
+        adam_eps: 1e-2,
+        ..AgentConfig::for_algo(algo)
+    }
+}
+
+fn params(sac: &Sac, norm: &Normalizer) -> Vec<(String, Vec<f32>)> {
+    state_tensors(sac, norm)
+        .expect("state")
+        .into_iter()
+        .filter(|(n, t)| !n.starts_with("optim.") && t.dtype() == candle_core::DType::F32)
+        .map(|(n, t)| (n, t.flatten_all().expect("flat").to_vec1().expect("vec")))
+        .collect()
+}
+
+fn run(
+    cfg: &AgentConfig,
+    updates: usize,
+    fused: bool,
+    threads: usize,
+) -> (Vec<[f32; 4]>, Vec<(String, Vec<f32>)>) {
+    let (mut sac, mut rb, norm): (Sac, ReplayBuffer, Normalizer) =
+        bench::setup(cfg, 5, 3, 600).expect("setup");
+    sac.set_threads(threads).expect("threads");
+    let mut stats = Vec::new();
+    for _ in 0..updates {
+        let b = rb
+            .sample(&mut sac.rng, cfg.batch_size, &norm)
+            .expect("sample");
+        let s = if fused {
+            sac.update(&b, 3e-3)
+        } else {
+            sac.update_autograd(&b, 3e-3)
+        }
+        .expect("update");
+        stats.push([s.actor_loss, s.qf_loss, s.alpha, s.vf_loss.unwrap_or(0.0)]);
+    }
+    (stats, params(&sac, &norm))
+}
+
+fn configs() -> Vec<(String, AgentConfig)> {
+    let mut v: Vec<(String, AgentConfig)> = Algo::ALL
+        .iter()
+        .map(|&a| (a.name().to_string(), small(a)))
+        .collect();
+    v.push((
+        "4 critics, median target, min actor".into(),
+        AgentConfig {
+            critics: Some(4),
+            reducer: Some(Reducer::Median),
+            actor_reducer: Some(Reducer::Min),
+            ..small(Algo::Sac)
+        },
+    ));
+    v.push((
+        "value network, 3 hidden layers".into(),
+        AgentConfig {
+            value_network: true,
+            hidden: vec![16, 20, 12],
+            ..small(Algo::SacMean)
+        },
+    ));
+    v
+}
+
+#[test]
+fn fused_update_matches_the_autograd_reference() {
+    for (name, cfg) in configs() {
+        let (sa, pa) = run(&cfg, 4, true, 1);
+        let (sb, pb) = run(&cfg, 4, false, 1);
+        for (k, (a, b)) in sa.iter().zip(&sb).enumerate() {
+            for j in 0..4 {
+                let tol = 1e-4 * (1.0 + b[j].abs());
+                assert!(
+                    (a[j] - b[j]).abs() <= tol,
+                    "{name}: update {k} stat {j}: fused {} vs autograd {}",
+                    a[j],
+                    b[j]
+                );
+            }
+        }
+        assert_eq!(pa.len(), pb.len());
+        let mut moved = 0usize;
+        for ((na, va), (nb, vb)) in pa.iter().zip(&pb) {
+            assert_eq!(na, nb);
+            for (x, y) in va.iter().zip(vb) {
+                assert!(
+                    (x - y).abs() <= 2e-6 * (1.0 + y.abs()),
+                    "{name}: {na}: fused {x} vs autograd {y}"
+                );
+            }
+            moved += va.len();
+        }
+        assert!(moved > 1000, "{name}: {moved} parameters compared");
+    }
+}
+
+#[test]
+fn fused_update_moves_the_weights_like_a_learning_step() {
+    // Guard against a test that passes because neither implementation changes anything.
+    let cfg = small(Algo::SacMedian);
+    let (_, before) = run(&cfg, 0, true, 1);
+    let (_, after) = run(&cfg, 2, true, 1);
+    for ((name, a), (_, b)) in before.iter().zip(&after) {
+        if name.starts_with("actor.") || name.starts_with("critic.") {
+            let changed = a.iter().zip(b).filter(|(x, y)| x != y).count();
+            assert!(
+                changed * 2 > a.len(),
+                "{name}: only {changed} of {} moved",
+                a.len()
+            );
+        }
+    }
+}
+
+#[test]
+fn fused_update_is_bitwise_the_same_on_one_and_three_threads() {
+    for (name, cfg) in configs() {
+        let (s1, p1) = run(&cfg, 3, true, 1);
+        let (s3, p3) = run(&cfg, 3, true, 3);
+        assert_eq!(s1, s3, "{name}");
+        assert_eq!(p1, p3, "{name}");
+    }
+}
