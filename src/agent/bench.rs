@@ -1,9 +1,12 @@
-//! Timing of the gradient update, for `brickgrasp bench` and `benches/update.rs`.
+//! Timing of the gradient update and of training, for `brickgrasp bench --train` and
+//! `benches/update.rs`.
 
 use super::{AgentConfig, Normalizer, ReplayBuffer, Sac};
-use crate::error::Result;
+use crate::env::{Env, VecEnv};
+use crate::error::{Error, Result};
 use crate::seed;
 use rand::Rng as _;
+use serde::Serialize;
 use std::time::Instant;
 
 /// An agent of `critics` critics (reducer of `algo`'s preset otherwise) and a replay
@@ -108,4 +111,120 @@ pub fn update_times(
         }
     }
     Ok(out)
+}
+
+/// Training throughput of one agent configuration on one environment.
+#[derive(Clone, Debug, Serialize)]
+pub struct TrainFigures {
+    /// Median milliseconds per gradient update (batch sampling included).
+    pub ms_per_update: f64,
+    /// Environment steps per second with one update per environment step: acting,
+    /// stepping the worlds, storing, normalising and updating, all included.
+    pub sps: f64,
+    /// Threads of the update.
+    pub threads: usize,
+    /// Worlds and the threads stepping them.
+    pub worlds: usize,
+    pub env_threads: usize,
+    pub critics: usize,
+    /// Environment steps timed.
+    pub steps: usize,
+    /// Share of the timed wall time spent in updates.
+    pub update_share: f64,
+}
+
+/// Measure training as the trainer runs it, with one update per environment step:
+/// `worlds` envs from `make_env` (on `env_threads` threads), an agent of `cfg` whose
+/// update runs on `update_threads` threads, a replay buffer first filled with
+/// `batch_size` random transitions, a few untimed steps, then `steps` timed
+/// environment steps (rounded up to whole steps of all worlds).
+pub fn train_throughput<E: Env>(
+    cfg: &AgentConfig,
+    make_env: &dyn Fn(u64) -> Result<E>,
+    worlds: usize,
+    env_threads: usize,
+    update_threads: usize,
+    steps: usize,
+) -> Result<TrainFigures> {
+    if worlds == 0 || steps == 0 {
+        return Err(Error::InvalidArgument {
+            name: "train bench",
+            reason: format!("{worlds} worlds and {steps} steps: both must be at least 1"),
+        });
+    }
+    let root = 0;
+    let envs = (0..worlds as u64)
+        .map(|i| make_env(seed::derive(root, seed::stream::WORLD, i)))
+        .collect::<Result<Vec<_>>>()?;
+    let mut vec = VecEnv::new(envs, env_threads)?;
+    let (obs_dim, act_dim) = (vec.obs_dim(), vec.act_dim());
+    let mut sac = Sac::new(cfg, obs_dim, act_dim, root)?;
+    sac.set_threads(update_threads)?;
+    let mut replay = ReplayBuffer::new(cfg.buffer_size, obs_dim, act_dim);
+    let mut norm = Normalizer::new(obs_dim, cfg.normalize_obs.then_some(cfg.obs_clip));
+    let obs = vec.reset().to_vec();
+    norm.update(&obs)?;
+    let mut buf = Vec::new();
+    let mut update_ms = Vec::new();
+    let mut update_s = 0.0;
+    // One environment step of all worlds; `learn`: act with the policy and update once
+    // per transition, else act at random.
+    let mut step = |vec: &mut VecEnv<E>,
+                    sac: &mut Sac,
+                    replay: &mut ReplayBuffer,
+                    norm: &mut Normalizer,
+                    learn: bool,
+                    timed: bool|
+     -> Result<()> {
+        let obs = vec.observations().to_vec();
+        let actions = if learn {
+            norm.normalize_into(&obs, &mut buf);
+            sac.act(&buf, worlds, false)?
+        } else {
+            sac.random_actions(worlds)
+        };
+        let out = vec.step(&actions)?;
+        replay.push_step(&obs, &actions, &out)?;
+        norm.update(&out.obs)?;
+        if learn {
+            for _ in 0..worlds {
+                let t0 = Instant::now();
+                let batch = replay.sample(&mut sac.rng, cfg.batch_size, norm)?;
+                sac.update(&batch, cfg.lr_start)?;
+                let dt = t0.elapsed().as_secs_f64();
+                if timed {
+                    update_ms.push(dt * 1000.0);
+                    update_s += dt;
+                }
+            }
+        }
+        Ok(())
+    };
+    while replay.len() < cfg.batch_size {
+        step(&mut vec, &mut sac, &mut replay, &mut norm, false, false)?;
+    }
+    for _ in 0..(16usize).div_ceil(worlds) {
+        step(&mut vec, &mut sac, &mut replay, &mut norm, true, false)?;
+    }
+    let vec_steps = steps.div_ceil(worlds);
+    let t0 = Instant::now();
+    for _ in 0..vec_steps {
+        step(&mut vec, &mut sac, &mut replay, &mut norm, true, true)?;
+    }
+    let wall = t0.elapsed().as_secs_f64();
+    let timed_steps = vec_steps * worlds;
+    Ok(TrainFigures {
+        ms_per_update: crate::bench::median(&mut update_ms),
+        sps: timed_steps as f64 / wall,
+        threads: sac.threads(),
+        worlds,
+        env_threads: if env_threads == 0 {
+            rayon::current_num_threads()
+        } else {
+            env_threads
+        },
+        critics: cfg.n_critics(),
+        steps: timed_steps,
+        update_share: update_s / wall,
+    })
 }

@@ -4,7 +4,7 @@
 //! workspace that is reused from update to update.
 
 use super::fused::{
-    bias_relu, colsum, ensure_len, head_backward, head_backward_rows, head_dot, matmul,
+    bias_relu, colsum, ensure_len, head_backward, head_backward_rows, head_dot, join, matmul,
     relu_mask_colsum, relu_mask_rows, Mat, View,
 };
 use super::nets::{Actor, Linear, Mlp};
@@ -133,13 +133,15 @@ pub fn scalar_forward(
 }
 
 /// Weight gradients of a scalar network after [`scalar_forward`] on the same `x`, for
-/// the upstream gradient `w.dout` (`rows`). Fills `w.gw`, `w.gb`.
+/// the upstream gradient `w.dout` (`rows`). Fills `w.gw`, `w.gb`. On `pool`, the weight
+/// gradient and the input gradient of each layer are computed side by side.
 pub fn scalar_backward(
     net: &NetView,
     dims: &[usize],
     x: &[f32],
     rows: usize,
     w: &mut NetWork,
+    pool: Option<&rayon::ThreadPool>,
 ) -> Result<()> {
     check_dims(dims, x, rows)?;
     let nl = dims.len() - 1;
@@ -157,50 +159,86 @@ pub fn scalar_backward(
     let (mut cur, mut nxt) = (d0, d1);
     let dq = &w.dout[..rows];
     let top = dims[nh];
-    {
-        let (gw_lo, gw_hi) = w.gw.split_at_mut(nh);
-        let _ = gw_lo;
-        head_backward(
-            &w.acts[nh - 1][..rows * top],
-            net.w(nh),
-            dq,
-            &mut cur[..rows * top],
-            &mut gw_hi[0][..top],
-            &mut w.gb[nh - 1][..top],
-        );
-    }
+    head_backward(
+        &w.acts[nh - 1][..rows * top],
+        net.w(nh),
+        dq,
+        &mut cur[..rows * top],
+        &mut w.gw[nh][..top],
+        &mut w.gb[nh - 1][..top],
+    );
     let mut s = 0.0f32;
     for &g in dq {
         s += g;
     }
     w.gb[nh][0] = s;
     for l in (0..nh).rev() {
-        let (n_in, n_out) = (dims[l], dims[l + 1]);
         let input = if l == 0 {
-            &x[..rows * n_in]
+            &x[..rows * dims[0]]
         } else {
-            &w.acts[l - 1][..rows * n_in]
+            &w.acts[l - 1][..rows * dims[l]]
         };
-        let dz = &cur[..rows * n_out];
+        let gb_below = if l > 0 {
+            Some(&mut w.gb[l - 1][..dims[l]])
+        } else {
+            None
+        };
+        layer_backward(
+            pool,
+            dims[l],
+            dims[l + 1],
+            rows,
+            input,
+            net.w(l),
+            &cur[..rows * dims[l + 1]],
+            &mut w.gw[l][..dims[l] * dims[l + 1]],
+            gb_below.map(|gb| (&mut nxt[..rows * dims[l]], gb)),
+        )?;
+        std::mem::swap(&mut cur, &mut nxt);
+    }
+    Ok(())
+}
+
+/// One layer of a backward pass: `gw = input^T dz` and, with `below = (dh, gb)`,
+/// `dh = (dz W^T) * relu'(input)` and `gb = colsum(dh)` (the gradients of the layer
+/// underneath, whose output is `input`). The two products run side by side on `pool`.
+#[allow(clippy::too_many_arguments)]
+fn layer_backward(
+    pool: Option<&rayon::ThreadPool>,
+    n_in: usize,
+    n_out: usize,
+    rows: usize,
+    input: &[f32],
+    weight: &[f32],
+    dz: &[f32],
+    gw: &mut [f32],
+    below: Option<(&mut [f32], &mut [f32])>,
+) -> Result<()> {
+    let mut weight_grad = move || {
         matmul(
-            &mut w.gw[l][..n_in * n_out],
+            gw,
             Mat::new(input, rows, n_in).t(),
             Mat::new(dz, rows, n_out),
             false,
-        )?;
-        if l > 0 {
-            let dh = &mut nxt[..rows * n_in];
-            matmul(
-                dh,
-                Mat::new(dz, rows, n_out),
-                Mat::new(net.w(l), n_in, n_out).t(),
-                false,
-            )?;
-            relu_mask_colsum(dh, input, &mut w.gb[l - 1][..n_in]);
-            std::mem::swap(&mut cur, &mut nxt);
+        )
+    };
+    match below {
+        None => weight_grad(),
+        Some((dh, gb)) => {
+            let input_grad = move || -> Result<()> {
+                matmul(
+                    dh,
+                    Mat::new(dz, rows, n_out),
+                    Mat::new(weight, n_in, n_out).t(),
+                    false,
+                )?;
+                relu_mask_colsum(dh, input, gb);
+                Ok(())
+            };
+            let (a, b) = join(pool, weight_grad, input_grad);
+            a.and(b)
         }
     }
-    Ok(())
 }
 
 /// Gradient of the selected outputs with respect to input columns `col0..in`, after
@@ -380,7 +418,9 @@ pub fn actor_forward(
 
 /// Gradients of `J = mean_r(alpha logp_r) + sum_r <da_r, a_r>` (the caller folds the
 /// critics' part into `da`, `rows x act`) with respect to every actor parameter, after
-/// [`actor_forward`] on the same `obs`, `eps`. `c_logp` is `alpha / rows`.
+/// [`actor_forward`] on the same `obs`, `eps`. `c_logp` is `alpha / rows`. On `pool`,
+/// independent products run side by side.
+#[allow(clippy::too_many_arguments)]
 pub fn actor_backward(
     actor: &Actor,
     obs: &[f32],
@@ -389,6 +429,7 @@ pub fn actor_backward(
     da: &[f32],
     c_logp: f32,
     w: &mut ActorWork,
+    pool: Option<&rayon::ThreadPool>,
 ) -> Result<()> {
     let net = NetView::of_layers(actor_layers(actor))?;
     let dims = dims_of(&actor.trunk.layers);
@@ -433,54 +474,70 @@ pub fn actor_backward(
     ensure_len(d1, rows * widest);
     let (mut cur, mut nxt) = (d0, d1);
     let h = &w.acts[nh - 1][..rows * top];
-    for (l, g) in [(nh, &w.dmean), (nh + 1, &w.dls)] {
-        matmul(
-            &mut w.gw[l][..top * a],
-            Mat::new(h, rows, top).t(),
-            Mat::new(&g[..n], rows, a),
-            false,
-        )?;
-        colsum(&g[..n], &mut w.gb[l][..a]);
-    }
-    let dh = &mut cur[..rows * top];
-    matmul(
-        dh,
-        Mat::new(&w.dmean[..n], rows, a),
-        Mat::new(net.w(nh), top, a).t(),
-        false,
-    )?;
-    matmul(
-        dh,
-        Mat::new(&w.dls[..n], rows, a),
-        Mat::new(net.w(nh + 1), top, a).t(),
-        true,
-    )?;
-    relu_mask_colsum(dh, h, &mut w.gb[nh - 1][..top]);
-    for l in (0..nh).rev() {
-        let (n_in, n_out) = (dims[l], dims[l + 1]);
-        let input = if l == 0 {
-            &obs[..rows * n_in]
-        } else {
-            &w.acts[l - 1][..rows * n_in]
+    let (dmean, dls) = (&w.dmean[..n], &w.dls[..n]);
+    let (wm, ws) = (net.w(nh), net.w(nh + 1));
+    {
+        // Head weight gradients beside the gradient reaching the trunk.
+        let (gw_trunk, gw_heads) = w.gw.split_at_mut(nh);
+        let (gb_trunk, gb_heads) = w.gb.split_at_mut(nh);
+        let (gwm, gws) = gw_heads.split_at_mut(1);
+        let (gbm, gbs) = gb_heads.split_at_mut(1);
+        let _ = gw_trunk;
+        let heads = || -> Result<()> {
+            for (gw, gb, g) in [
+                (&mut gwm[0], &mut gbm[0], dmean),
+                (&mut gws[0], &mut gbs[0], dls),
+            ] {
+                matmul(
+                    &mut gw[..top * a],
+                    Mat::new(h, rows, top).t(),
+                    Mat::new(g, rows, a),
+                    false,
+                )?;
+                colsum(g, &mut gb[..a]);
+            }
+            Ok(())
         };
-        let dz = &cur[..rows * n_out];
-        matmul(
-            &mut w.gw[l][..n_in * n_out],
-            Mat::new(input, rows, n_in).t(),
-            Mat::new(dz, rows, n_out),
-            false,
-        )?;
-        if l > 0 {
-            let dh = &mut nxt[..rows * n_in];
+        let dh = &mut cur[..rows * top];
+        let gb_top = &mut gb_trunk[nh - 1][..top];
+        let trunk = || -> Result<()> {
             matmul(
                 dh,
-                Mat::new(dz, rows, n_out),
-                Mat::new(net.w(l), n_in, n_out).t(),
+                Mat::new(dmean, rows, a),
+                Mat::new(wm, top, a).t(),
                 false,
             )?;
-            relu_mask_colsum(dh, input, &mut w.gb[l - 1][..n_in]);
-            std::mem::swap(&mut cur, &mut nxt);
-        }
+            matmul(dh, Mat::new(dls, rows, a), Mat::new(ws, top, a).t(), true)?;
+            relu_mask_colsum(dh, h, gb_top);
+            Ok(())
+        };
+        let (r1, r2) = join(pool, heads, trunk);
+        r1?;
+        r2?;
+    }
+    for l in (0..nh).rev() {
+        let input = if l == 0 {
+            &obs[..rows * dims[0]]
+        } else {
+            &w.acts[l - 1][..rows * dims[l]]
+        };
+        let gb_below = if l > 0 {
+            Some(&mut w.gb[l - 1][..dims[l]])
+        } else {
+            None
+        };
+        layer_backward(
+            pool,
+            dims[l],
+            dims[l + 1],
+            rows,
+            input,
+            net.w(l),
+            &cur[..rows * dims[l + 1]],
+            &mut w.gw[l][..dims[l] * dims[l + 1]],
+            gb_below.map(|gb| (&mut nxt[..rows * dims[l]], gb)),
+        )?;
+        std::mem::swap(&mut cur, &mut nxt);
     }
     Ok(())
 }

@@ -444,23 +444,59 @@ impl Sac {
         let n_critics = self.critics.len();
         let critics = &self.critics;
         let dims = &self.critic_dims[..];
-        let need_next = self.value.is_none();
 
-        // Policy at s (kept for the actor step) and at s' (for the target), side by side.
+        // The policy at s (kept for the actor step) beside the target side: the policy
+        // at s' and the target critics there (or the target V).
+        ensure_len(&mut w.s2a2, b * sa_dim);
         {
             let actor = &self.actor;
-            let (eps_now, eps_next) = (&w.eps_now[..], &w.eps_next[..]);
-            let (now, next) = (&mut w.actor_now, &mut w.actor_next);
+            let (value, targets) = (&self.value, &self.critics_target);
+            let value_dims = &self.value_dims[..];
+            let Workspace {
+                eps_now,
+                eps_next,
+                actor_now,
+                actor_next,
+                s2a2,
+                critics: cws,
+                value_target,
+                ..
+            } = &mut *w;
+            let eps_now = &eps_now[..];
+            let target_side = || -> Result<()> {
+                match (value, targets) {
+                    (Some(v), _) => passes::scalar_forward(
+                        &NetView::of(&v.target)?,
+                        value_dims,
+                        next_obs,
+                        b,
+                        value_target,
+                    ),
+                    (None, Some(targets)) => {
+                        passes::actor_forward(actor, next_obs, b, eps_next, actor_next)?;
+                        let s2a2 = &mut s2a2[..b * sa_dim];
+                        concat_cols(s2a2, next_obs, od, &actor_next.action[..b * ad], ad);
+                        let s2a2 = &*s2a2;
+                        for_each(pool, cws, |i, cw| {
+                            passes::scalar_forward(
+                                &NetView::of(&targets.nets[i])?,
+                                dims,
+                                s2a2,
+                                b,
+                                cw,
+                            )
+                        })
+                    }
+                    (None, None) => Err(Error::InvalidArgument {
+                        name: "agent",
+                        reason: "neither target critics nor a value network".into(),
+                    }),
+                }
+            };
             let (r1, r2) = join(
                 pool,
-                || passes::actor_forward(actor, obs, b, eps_now, now),
-                || {
-                    if need_next {
-                        passes::actor_forward(actor, next_obs, b, eps_next, next)
-                    } else {
-                        Ok(())
-                    }
-                },
+                || passes::actor_forward(actor, obs, b, eps_now, actor_now),
+                target_side,
             );
             r1?;
             r2?;
@@ -472,41 +508,18 @@ impl Sac {
 
         // Target of the critics: next_value in `red`, then y.
         ensure_len(&mut w.red, b);
-        match (&self.value, &self.critics_target) {
-            (Some(v), _) => {
-                let net = NetView::of(&v.target)?;
-                passes::scalar_forward(&net, &self.value_dims, next_obs, b, &mut w.value_target)?;
-                w.red[..b].copy_from_slice(&w.value_target.out[..b]);
-            }
-            (None, Some(targets)) => {
-                ensure_len(&mut w.s2a2, b * sa_dim);
-                concat_cols(
-                    &mut w.s2a2[..b * sa_dim],
-                    next_obs,
-                    od,
-                    &w.actor_next.action[..b * ad],
-                    ad,
-                );
-                let s2a2 = &w.s2a2[..b * sa_dim];
-                for_each(pool, &mut w.critics, |i, cw| {
-                    passes::scalar_forward(&NetView::of(&targets.nets[i])?, dims, s2a2, b, cw)
-                })?;
-                gather_q(&mut w.q, &w.critics, b);
-                self.target_reducer.reduce_rows(
-                    &w.q[..b * n_critics],
-                    n_critics,
-                    &mut w.red[..b],
-                    None,
-                );
-                for (v, &lp) in w.red[..b].iter_mut().zip(&w.actor_next.logp) {
-                    *v -= lp * alpha32;
-                }
-            }
-            (None, None) => {
-                return Err(Error::InvalidArgument {
-                    name: "agent",
-                    reason: "neither target critics nor a value network".into(),
-                })
+        if self.value.is_some() {
+            w.red[..b].copy_from_slice(&w.value_target.out[..b]);
+        } else {
+            gather_q(&mut w.q, &w.critics, b);
+            self.target_reducer.reduce_rows(
+                &w.q[..b * n_critics],
+                n_critics,
+                &mut w.red[..b],
+                None,
+            );
+            for (v, &lp) in w.red[..b].iter_mut().zip(&w.actor_next.logp) {
+                *v -= lp * alpha32;
             }
         }
         ensure_len(&mut w.y, b);
@@ -558,7 +571,7 @@ impl Sac {
                     cw.dout[r] = e * inv_b;
                 }
                 cw.sse = sse;
-                passes::scalar_backward(&net, dims, sa, b, cw)
+                passes::scalar_backward(&net, dims, sa, b, cw, pool)
             })?;
         }
         let qf = (w.critics.iter().map(|c| c.sse).sum::<f64>() * (0.5 / b as f64)) as f32;
@@ -586,7 +599,7 @@ impl Sac {
                         vw.dout[r] = e * inv_b;
                     }
                     let l = finite("vf_loss", (0.5 * sse / b as f64) as f32)?;
-                    passes::scalar_backward(&net, &self.value_dims, obs, b, vw)?;
+                    passes::scalar_backward(&net, &self.value_dims, obs, b, vw, pool)?;
                     vw.sse = f64::from(l);
                 }
                 let mut slots: Vec<Option<&[f32]>> = vec![None; v.opt.params().len()];
@@ -655,6 +668,7 @@ impl Sac {
             &w.da,
             alpha32 * inv_b,
             &mut w.actor_now,
+            pool,
         )?;
         {
             let mut slots: Vec<Option<&[f32]>> = vec![None; self.actor_opt.params().len()];

@@ -1,6 +1,9 @@
-//! `brickgrasp bench`: physics and environment figures on this machine.
+//! `brickgrasp bench`: physics and environment figures on this machine; with
+//! `--train`, training throughput (ms per update, env steps per second) of each named
+//! algorithm instead.
 
-use anyhow::Result;
+use anyhow::{Context, Result};
+use brickgrasp::agent::{self, AgentConfig, Algo};
 use brickgrasp::bench::{self, Machine};
 use std::path::PathBuf;
 
@@ -24,10 +27,95 @@ pub struct BenchArgs {
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
+    /// Measure training instead: ms per update and env steps per second with one
+    /// update per env step, for each algorithm of --algos.
+    #[arg(long)]
+    pub train: bool,
+    /// Algorithms for --train.
+    #[arg(long, value_delimiter = ',', default_value = "sac,sac-mean,sac-median")]
+    pub algos: Vec<String>,
+    /// Threads of the update for --train (0 = all cores; default: the config's
+    /// train.update_threads).
+    #[arg(long)]
+    pub update_threads: Option<usize>,
+    /// Worlds for --train (default: the config's env.worlds).
+    #[arg(long)]
+    pub train_worlds: Option<usize>,
+    /// Timed env steps per algorithm for --train.
+    #[arg(long, default_value_t = 300)]
+    pub train_steps: usize,
+}
+
+fn run_train(args: &BenchArgs, cfg: &brickgrasp::config::Config) -> Result<()> {
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let update_threads = match args.update_threads.unwrap_or(cfg.train.update_threads) {
+        0 => cores,
+        t => t,
+    };
+    let worlds = args.train_worlds.unwrap_or(cfg.env.worlds);
+    if worlds == 0 || args.train_steps == 0 {
+        anyhow::bail!("--train-worlds and --train-steps must be at least 1");
+    }
+    let env_threads = match cfg.env.threads {
+        0 => cores,
+        t => t,
+    };
+    let algos = args
+        .algos
+        .iter()
+        .map(|a| Algo::parse(a.trim()))
+        .collect::<brickgrasp::Result<Vec<_>>>()?;
+    let make_env = |seed: u64| brickgrasp::task::make_env(cfg, seed);
+    let mut out = serde_json::Map::new();
+    if !args.json {
+        println!(
+            "train: {worlds} worlds on {env_threads} threads, one update per env step, batch {}, update threads {update_threads}",
+            cfg.agent.batch_size
+        );
+    }
+    for algo in algos {
+        // The preset of each algorithm, with the rest of [agent] from the config.
+        let a = AgentConfig {
+            algo,
+            critics: None,
+            reducer: None,
+            actor_reducer: None,
+            ..cfg.agent.clone()
+        };
+        let f = agent::bench::train_throughput(
+            &a,
+            &make_env,
+            worlds,
+            env_threads,
+            update_threads,
+            args.train_steps,
+        )
+        .with_context(|| format!("training benchmark of {}", algo.name()))?;
+        if args.json {
+            out.insert(algo.name().to_string(), serde_json::to_value(&f)?);
+        } else {
+            println!(
+                "{:<11} ({} critics): {:7.2} ms/update {:8.1} env steps/s (updates {:.0}% of the time, {} steps)",
+                algo.name(),
+                f.critics,
+                f.ms_per_update,
+                f.sps,
+                100.0 * f.update_share,
+                f.steps
+            );
+        }
+    }
+    if args.json {
+        println!("{}", serde_json::Value::Object(out));
+    }
+    Ok(())
 }
 
 pub fn run(args: &BenchArgs) -> Result<()> {
     let cfg = crate::cli::config::load(args.config.as_deref())?;
+    if args.train {
+        return run_train(args, &cfg);
+    }
     let machine = Machine::detect();
     let physics = bench::physics(&cfg, 2400, args.repeats)?;
     let mut envs = Vec::new();
