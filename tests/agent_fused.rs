@@ -17,7 +17,10 @@ fn small(algo: Algo) -> AgentConfig {
     }
 }
 
-fn params(sac: &Sac, norm: &Normalizer) -> Vec<(String, Vec<f32>)> {
+/// Every f32 network tensor of an agent, by name.
+type Params = Vec<(String, Vec<f32>)>;
+
+fn params(sac: &Sac, norm: &Normalizer) -> Params {
     state_tensors(sac, norm)
         .expect("state")
         .into_iter()
@@ -26,12 +29,7 @@ fn params(sac: &Sac, norm: &Normalizer) -> Vec<(String, Vec<f32>)> {
         .collect()
 }
 
-fn run(
-    cfg: &AgentConfig,
-    updates: usize,
-    fused: bool,
-    threads: usize,
-) -> (Vec<[f32; 4]>, Vec<(String, Vec<f32>)>) {
+fn run(cfg: &AgentConfig, updates: usize, fused: bool, threads: usize) -> (Vec<[f32; 4]>, Params) {
     let (mut sac, mut rb, norm): (Sac, ReplayBuffer, Normalizer) =
         bench::setup(cfg, 5, 3, 600).expect("setup");
     sac.set_threads(threads).expect("threads");

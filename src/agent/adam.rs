@@ -156,32 +156,29 @@ impl Adam {
             });
         }
         let k = self.next_consts(lr);
-        let job = |(((_, var), m), v): (((&String, &Var), &mut Vec<f32>), &mut Vec<f32>),
-                   g: &Option<&[f32]>|
-         -> Result<()> {
-            match g {
-                Some(g) => adam_one(var, g, m, v, k),
-                None => Ok(()),
-            }
+        let job = |var: &Var, m: &mut Vec<f32>, v: &mut Vec<f32>, g: Option<&[f32]>| match g {
+            Some(g) => adam_one(var, g, m, v, k),
+            None => Ok(()),
         };
-        let params = self.params.iter().map(|(n, v)| (n, v));
         match pool {
             Some(pool) => pool.install(|| {
                 self.params
                     .par_iter()
-                    .map(|(n, v)| (n, v))
                     .zip(self.m.par_iter_mut())
                     .zip(self.v.par_iter_mut())
                     .zip(grads.par_iter())
-                    .try_for_each(|(p, g)| job(p, g))
+                    .try_for_each(|((((_, var), m), v), g)| job(var, m, v, *g))
             }),
-            None => params
+            None => self
+                .params
+                .iter()
                 .zip(self.m.iter_mut())
                 .zip(self.v.iter_mut())
                 .zip(grads)
-                .try_for_each(|(p, g)| job(p, g)),
+                .try_for_each(|((((_, var), m), v), g)| job(var, m, v, *g)),
         }
     }
+
     /// The moments as tensors `(m, v)` per parameter, in the order of [`Adam::params`].
     pub fn moments(&self) -> Result<Vec<(Tensor, Tensor)>> {
         let dev = super::device();

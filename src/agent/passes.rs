@@ -397,6 +397,7 @@ pub fn actor_forward(
     let one_eps = (1.0 + 1e-6) as f32;
     for r in 0..rows {
         let mut lp = 0.0f32;
+        #[allow(clippy::needless_range_loop)]
         for k in r * a..(r + 1) * a {
             let raw = w.log_std[k];
             w.in_range[k] = if raw >= lo && raw <= hi { 1.0 } else { 0.0 };
@@ -408,7 +409,7 @@ pub fn actor_forward(
             let act = (w.mean[k] + std * e).tanh();
             w.action[k] = act;
             let gauss = (e * e * -0.5 - ls) + c;
-            let squash = (act * act * -1.0 + one_eps).ln();
+            let squash = (one_eps - act * act).ln();
             lp += gauss - squash;
         }
         w.logp[r] = lp;
@@ -450,7 +451,7 @@ pub fn actor_backward(
         let act = w.action[k];
         let a2 = act * act;
         // d(-ln(1 - a^2 + 1e-6))/da, then through tanh.
-        let ga = da[k] + c_logp * (2.0 * act / (a2 * -1.0 + one_eps));
+        let ga = da[k] + c_logp * (2.0 * act / (one_eps - a2));
         let gu = ga * (1.0 - a2);
         w.dmean[k] = gu;
         // u = mean + exp(ls) eps, and logp has -ls directly.

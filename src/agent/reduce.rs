@@ -69,7 +69,7 @@ impl Reducer {
                         }
                     }
                     *o = row[best];
-                    if let Some(w) = wrow.as_deref_mut() {
+                    if let Some(w) = &mut wrow {
                         w[best] = 1.0;
                     }
                 }
@@ -80,7 +80,7 @@ impl Reducer {
                     }
                     let inv = (1.0 / n as f64) as f32;
                     *o = s * inv;
-                    if let Some(w) = wrow.as_deref_mut() {
+                    if let Some(w) = &mut wrow {
                         w.fill(inv);
                     }
                 }
@@ -93,13 +93,13 @@ impl Reducer {
                     if n % 2 == 1 {
                         let m = order[n / 2];
                         *o = row[m];
-                        if let Some(w) = wrow.as_deref_mut() {
+                        if let Some(w) = &mut wrow {
                             w[m] = 1.0;
                         }
                     } else {
                         let (a, b) = (order[n / 2 - 1], order[n / 2]);
                         *o = (row[a] + row[b]) * 0.5;
-                        if let Some(w) = wrow.as_deref_mut() {
+                        if let Some(w) = &mut wrow {
                             w[a] += 0.5;
                             w[b] += 0.5;
                         }

@@ -87,6 +87,17 @@ fn fill_noise(rng: &mut Rng, v: &mut Vec<f32>, n: usize) {
     v.extend((0..n).map(|_| rng.sample::<f32, _>(StandardNormal)));
 }
 
+/// Sum of squared errors of `pred` against `target`; `grad = (pred - target) * scale`.
+fn squared_error(pred: &[f32], target: &[f32], grad: &mut [f32], scale: f32) -> f64 {
+    let mut sse = 0.0f64;
+    for ((&p, &t), g) in pred.iter().zip(target).zip(grad.iter_mut()) {
+        let e = p - t;
+        sse += f64::from(e) * f64::from(e);
+        *g = e * scale;
+    }
+    sse
+}
+
 fn mean_f64(v: &[f32]) -> f64 {
     v.iter().map(|&x| f64::from(x)).sum::<f64>() / v.len().max(1) as f64
 }
@@ -564,13 +575,7 @@ impl Sac {
                 let net = NetView::of(&critics.nets[i])?;
                 passes::scalar_forward(&net, dims, sa, b, cw)?;
                 ensure_len(&mut cw.dout, b);
-                let mut sse = 0.0f64;
-                for r in 0..b {
-                    let e = cw.out[r] - y[r];
-                    sse += f64::from(e) * f64::from(e);
-                    cw.dout[r] = e * inv_b;
-                }
-                cw.sse = sse;
+                cw.sse = squared_error(&cw.out[..b], y, &mut cw.dout[..b], inv_b);
                 passes::scalar_backward(&net, dims, sa, b, cw, pool)
             })?;
         }
@@ -592,12 +597,8 @@ impl Sac {
                     let net = NetView::of(&v.online)?;
                     passes::scalar_forward(&net, &self.value_dims, obs, b, vw)?;
                     ensure_len(&mut vw.dout, b);
-                    let mut sse = 0.0f64;
-                    for r in 0..b {
-                        let e = vw.out[r] - w.v_target[r];
-                        sse += f64::from(e) * f64::from(e);
-                        vw.dout[r] = e * inv_b;
-                    }
+                    let sse =
+                        squared_error(&vw.out[..b], &w.v_target[..b], &mut vw.dout[..b], inv_b);
                     let l = finite("vf_loss", (0.5 * sse / b as f64) as f32)?;
                     passes::scalar_backward(&net, &self.value_dims, obs, b, vw, pool)?;
                     vw.sse = f64::from(l);
