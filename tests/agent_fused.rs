@@ -64,6 +64,14 @@ fn configs() -> Vec<(String, AgentConfig)> {
         },
     ));
     v.push((
+        "one critic, one hidden layer".into(),
+        AgentConfig {
+            critics: Some(1),
+            hidden: vec![48],
+            ..small(Algo::SacMedian)
+        },
+    ));
+    v.push((
         "value network, 3 hidden layers".into(),
         AgentConfig {
             value_network: true,

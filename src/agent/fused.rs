@@ -414,3 +414,89 @@ pub fn join<A: Send, B: Send>(
         None => (a(), b()),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn naive(a: &[f32], b: &[f32], m: usize, k: usize, n: usize) -> Vec<f32> {
+        let mut c = vec![0.0; m * n];
+        for i in 0..m {
+            for j in 0..n {
+                for l in 0..k {
+                    c[i * n + j] += a[i * k + l] * b[l * n + j];
+                }
+            }
+        }
+        c
+    }
+
+    fn transpose(a: &[f32], rows: usize, cols: usize) -> Vec<f32> {
+        let mut t = vec![0.0; a.len()];
+        for i in 0..rows {
+            for j in 0..cols {
+                t[j * rows + i] = a[i * cols + j];
+            }
+        }
+        t
+    }
+
+    #[test]
+    fn matmul_handles_transposed_operands_and_accumulation() {
+        let (m, k, n) = (7, 19, 5);
+        let a: Vec<f32> = (0..m * k).map(|i| ((i * 37) % 11) as f32 - 5.0).collect();
+        let b: Vec<f32> = (0..k * n).map(|i| ((i * 13) % 7) as f32 - 3.0).collect();
+        let expect = naive(&a, &b, m, k, n);
+        let (at, bt) = (transpose(&a, m, k), transpose(&b, k, n));
+        for (ta, tb) in [(false, false), (true, false), (false, true), (true, true)] {
+            let ma = if ta {
+                Mat::new(&at, k, m).t()
+            } else {
+                Mat::new(&a, m, k)
+            };
+            let mb = if tb {
+                Mat::new(&bt, n, k).t()
+            } else {
+                Mat::new(&b, k, n)
+            };
+            let mut c = vec![f32::NAN; m * n];
+            matmul(&mut c, ma, mb, false).expect("matmul");
+            assert_eq!(c, expect, "transposed {ta} {tb}");
+            matmul(&mut c, ma, mb, true).expect("accumulate");
+            let twice: Vec<f32> = expect.iter().map(|x| 2.0 * x).collect();
+            assert_eq!(c, twice, "accumulated {ta} {tb}");
+        }
+        let mut small = vec![0.0; m * n - 1];
+        assert!(matmul(&mut small, Mat::new(&a, m, k), Mat::new(&b, k, n), false).is_err());
+        assert!(matmul(
+            &mut vec![0.0; 64],
+            Mat::new(&a, m, k),
+            Mat::new(&a, m, k),
+            false
+        )
+        .is_err());
+    }
+
+    #[test]
+    fn fused_passes_match_their_definitions() {
+        let h = [1.0f32, -2.0, 0.5, 3.0, 0.0, -1.0];
+        let w = [0.5f32, 2.0, -1.0];
+        let mut z = h;
+        bias_relu(&mut z, &[0.5, 1.0, -1.0]);
+        assert_eq!(z, [1.5, 0.0, 0.0, 3.5, 1.0, 0.0]);
+        let mut q = [0.0f32; 2];
+        head_dot(&z, &w, 0.25, &mut q);
+        assert_eq!(q, [1.5 * 0.5 + 0.25, 3.5 * 0.5 + 2.0 + 0.25]);
+        let (mut dz, mut dw, mut db) = ([9.0f32; 6], [9.0f32; 3], [9.0f32; 3]);
+        head_backward(&z, &w, &[2.0, -1.0], &mut dz, &mut dw, &mut db);
+        assert_eq!(dz, [1.0, 0.0, 0.0, -0.5, -2.0, 0.0]);
+        assert_eq!(dw, [1.5 * 2.0 - 3.5, -1.0, 0.0]);
+        assert_eq!(db, [0.5, -2.0, 0.0]);
+        let mut d = [1.0f32, 2.0, 3.0, 4.0, 5.0, 6.0];
+        relu_mask_colsum(&mut d, &z, &mut db);
+        assert_eq!((d, db), ([1.0, 0.0, 0.0, 4.0, 5.0, 0.0], [5.0, 5.0, 0.0]));
+        let long: Vec<f32> = (0..37).map(|i| i as f32 * 0.5).collect();
+        let ones = vec![1.0f32; 37];
+        assert_eq!(dot(&long, &ones), long.iter().sum::<f32>());
+    }
+}
