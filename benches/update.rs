@@ -1,6 +1,11 @@
 //! ms per SAC gradient update at batch 256 (hidden 256x256, obs 12, act 6) for 2 and 5
-//! critics. Threads: `RAYON_NUM_THREADS` / `CANDLE_NUM_THREADS` (default 1 here), e.g.
-//! `RAYON_NUM_THREADS=2 CANDLE_NUM_THREADS=2 cargo bench --bench update`.
+//! critics. Threads of the update: `RAYON_NUM_THREADS` (default 1 here), e.g.
+//! `RAYON_NUM_THREADS=2 cargo bench --bench update`.
+//!
+//! Quick figures without criterion (medians of 40 updates after 10, both
+//! implementations, several thread counts in one run):
+//! `UPDATE_QUICK=2,5,10 UPDATE_THREADS=1,2 UPDATE_AUTOGRAD=1 cargo bench --bench update`;
+//! `UPDATE_MM=1` times single matrix products of the update's shapes instead.
 
 use brickgrasp::agent::{bench, AgentConfig, Algo};
 use criterion::Criterion;
@@ -70,9 +75,9 @@ fn main() {
                     };
                     let mut v = bench::update_times(&cfg, 12, 6, imp, t, 10, 40).expect("times");
                     let med = brickgrasp::bench::median(&mut v.wall_ms);
-                    let cpu = brickgrasp::bench::median(&mut v.cpu_ms);
+                    let cpu = v.cpu_ms_mean.unwrap_or(f64::NAN);
                     println!(
-                        "critics {n:2} {imp:?} threads {t}: wall median {med:7.2} ms min {:7.2} ms | calling-thread cpu median {cpu:7.2} ms",
+                        "critics {n:2} {imp:?} threads {t}: wall median {med:7.2} ms min {:7.2} ms | calling-thread cpu mean {cpu:7.2} ms",
                         v.wall_ms[0]
                     );
                 }

@@ -73,10 +73,11 @@ pub fn thread_cpu_ns() -> Option<u64> {
 pub struct UpdateTimes {
     /// Wall-clock milliseconds of each update.
     pub wall_ms: Vec<f64>,
-    /// Milliseconds the calling thread was on a CPU during each update (empty where
-    /// unknown). With one thread this is the update's cost without the time spent
+    /// Mean milliseconds per update that the calling thread was on a CPU, over all
+    /// timed updates (Linux; the counter advances at scheduler ticks, so only a long
+    /// span is exact). With one thread this is the update's cost without the time spent
     /// waiting for a core on a loaded machine.
-    pub cpu_ms: Vec<f64>,
+    pub cpu_ms_mean: Option<f64>,
 }
 
 /// Times of each of `iters` updates (batch sampling included) after `warmup`, on
@@ -94,21 +95,23 @@ pub fn update_times(
     sac.set_threads(threads)?;
     let b = cfg.batch_size;
     let mut out = UpdateTimes::default();
+    let mut cpu0 = None;
     for i in 0..warmup + iters {
-        let c0 = thread_cpu_ns();
+        if i == warmup {
+            cpu0 = thread_cpu_ns();
+        }
         let t0 = Instant::now();
         let batch = replay.sample(&mut sac.rng, b, &norm)?;
         match imp {
             UpdateImpl::Fused => sac.update(&batch, cfg.lr_start)?,
             UpdateImpl::Autograd => sac.update_autograd(&batch, cfg.lr_start)?,
         };
-        let wall = t0.elapsed().as_secs_f64() * 1000.0;
         if i >= warmup {
-            out.wall_ms.push(wall);
-            if let (Some(a), Some(b)) = (c0, thread_cpu_ns()) {
-                out.cpu_ms.push(b.saturating_sub(a) as f64 / 1e6);
-            }
+            out.wall_ms.push(t0.elapsed().as_secs_f64() * 1000.0);
         }
+    }
+    if let (Some(a), Some(b)) = (cpu0, thread_cpu_ns()) {
+        out.cpu_ms_mean = Some(b.saturating_sub(a) as f64 / 1e6 / iters.max(1) as f64);
     }
     Ok(out)
 }

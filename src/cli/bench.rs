@@ -59,7 +59,8 @@ fn run_train(args: &BenchArgs, cfg: &brickgrasp::config::Config) -> Result<()> {
     let env_threads = match cfg.env.threads {
         0 => cores,
         t => t,
-    };
+    }
+    .min(worlds);
     let algos = args
         .algos
         .iter()
@@ -69,7 +70,9 @@ fn run_train(args: &BenchArgs, cfg: &brickgrasp::config::Config) -> Result<()> {
     let mut out = serde_json::Map::new();
     if !args.json {
         println!(
-            "train: {worlds} worlds on {env_threads} threads, one update per env step, batch {}, update threads {update_threads}",
+            "train: {worlds} world{} on {env_threads} thread{}, one update per env step, batch {}, update threads {update_threads}",
+            if worlds == 1 { "" } else { "s" },
+            if env_threads == 1 { "" } else { "s" },
             cfg.agent.batch_size
         );
     }
