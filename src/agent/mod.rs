@@ -6,6 +6,11 @@
 //! * [`adam`]: Adam with state that can be checkpointed, and the polyak update.
 //! * [`replay`]: the replay buffer. [`normalizer`]: running observation statistics.
 //! * [`sac`]: the agent and its update (all of the update lives in [`sac::Sac::update`]).
+//! * [`fused`], [`passes`]: the kernels and the hand-written forward and backward passes
+//!   the update runs on (matrix products through `gemm`, only the gradients in use);
+//!   [`sac::Sac::update_autograd`] is the same update through Candle's autograd, the
+//!   reference the fused one is tested against.
+//! * [`bench`]: timing of updates and of training (`brickgrasp bench --train`).
 //! * [`checkpoint`]: safetensors + meta JSON. [`policy`]: a trained actor as a [`crate::policy::Policy`].
 //!
 //! Named algorithms ([`Algo`]): `sac` (2 critics, min: the study's baseline), `sac-mean`
