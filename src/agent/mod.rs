@@ -10,7 +10,7 @@
 //!   the update runs on (matrix products through `gemm`, only the gradients in use);
 //!   [`sac::Sac::update_autograd`] is the same update through Candle's autograd, the
 //!   reference the fused one is tested against.
-//! * [`bench`]: timing of updates and of training (`brickgrasp bench --train`).
+//! * [`mod@bench`]: timing of updates and of training (`brickgrasp bench --train`).
 //! * [`checkpoint`]: safetensors + meta JSON. [`policy`]: a trained actor as a [`crate::policy::Policy`].
 //!
 //! Named algorithms ([`Algo`]): `sac` (2 critics, min: the study's baseline), `sac-mean`
