@@ -2,7 +2,6 @@
 
 pub mod bench;
 pub mod config;
-
 pub mod eval;
 pub mod experiment;
 pub mod plot;

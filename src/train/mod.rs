@@ -54,8 +54,9 @@ pub mod files {
 #[serde(deny_unknown_fields, default)]
 pub struct TrainConfig {
     /// Stop after this many training episodes (all worlds); 0 = no episode limit.
-    /// Default 600 (about 25 min on two cores for the reach task; the study's protocol
-    /// is 15000).
+    /// Default 500: about 27 min for `sac` on the reach task on a shared 2-core machine
+    /// (600 took 33 min there), so the default run finishes with a checkpoint and a
+    /// final evaluation. The study's protocol is 15000.
     pub episodes: u64,
     /// Stop after this many environment steps; 0 = no step limit. Default 0.
     pub steps: u64,
@@ -85,7 +86,7 @@ pub struct TrainConfig {
 impl Default for TrainConfig {
     fn default() -> Self {
         TrainConfig {
-            episodes: 600,
+            episodes: 500,
             steps: 0,
             learning_starts: 10_000,
             updates_per_step: 0.25,
@@ -313,7 +314,8 @@ impl<'a, E: Env> Trainer<'a, E> {
         };
         let ck = match start {
             Start::New => {
-                if run_dir.join(checkpoint::DIR).exists() || run_dir.join(files::METRICS).exists() {
+                // A folder without a checkpoint cannot be resumed: starting over is safe.
+                if run_dir.join(checkpoint::DIR).exists() {
                     return Err(run_err(
                         "already holds a run: resume it (--resume) or choose another --out".into(),
                     ));
@@ -337,13 +339,6 @@ impl<'a, E: Env> Trainer<'a, E> {
                 Some(ck)
             }
         };
-        std::fs::create_dir_all(run_dir).map_err(|e| Error::io("create folder", run_dir, e))?;
-        write_atomic(&run_dir.join(files::CONFIG), cfg.to_toml()?.as_bytes())?;
-        let done = run_dir.join(files::DONE);
-        if done.exists() {
-            std::fs::remove_file(&done).map_err(|e| Error::io("remove", &done, e))?;
-        }
-
         let resumed_at = ck.as_ref().map(|c| c.meta.counters);
         let envs = (0..cfg.env.worlds as u64)
             .map(|i| {
@@ -373,6 +368,13 @@ impl<'a, E: Env> Trainer<'a, E> {
                 (sac, ck.normalizer()?, ck.meta.counters)
             }
         };
+        // Everything is checked; only now touch the folder.
+        std::fs::create_dir_all(run_dir).map_err(|e| Error::io("create folder", run_dir, e))?;
+        write_atomic(&run_dir.join(files::CONFIG), cfg.to_toml()?.as_bytes())?;
+        let done = run_dir.join(files::DONE);
+        if done.exists() {
+            std::fs::remove_file(&done).map_err(|e| Error::io("remove", &done, e))?;
+        }
         let metrics_path = run_dir.join(files::METRICS);
         let metrics = match &ck {
             None => MetricsLog::create(&metrics_path)?,
