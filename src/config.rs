@@ -86,12 +86,12 @@ pub enum RotationMetric {
 #[serde(rename_all = "kebab-case")]
 pub enum ObservationMode {
     /// The study's 12 values: joint angles, target position, target rotation angles.
-    #[default]
     Study,
     /// 18 values: joint angles; target position minus TCP position (m) and the rotation
     /// vector from TCP to target orientation (rad), both in the base frame; and the same
     /// six through `tanh(x / 50 mm)` and `tanh(x / 0.1 rad)`, which resolve the last
-    /// centimetres the success thresholds are about.
+    /// centimetres the success thresholds are about. The default.
+    #[default]
     Relative,
 }
 
@@ -103,6 +103,20 @@ impl ObservationMode {
             ObservationMode::Relative => 18,
         }
     }
+}
+
+/// Which objective the reach task pays (`task.reward`); see `task::reward`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Objective {
+    /// A never-positive cost of distance and rotation on a coarse (linear) and a fine
+    /// (exponential) scale, plus a terminal success reward: success is the optimum. The
+    /// default.
+    #[default]
+    Cost,
+    /// The study's exponential reward with its near and success bonuses (a preset for
+    /// reproducing the study; its optimum is hovering near the target, not success).
+    Study,
 }
 
 /// What to do when the arm touches something.
@@ -148,19 +162,40 @@ pub struct TaskConfig {
     pub action_scale_deg: f64,
     /// Initial joint angles A1..A6, deg. Default [0, -90, 90, 0, 90, 0].
     pub initial_joints_deg: [f64; 6],
-    /// Distance length scale of the exponential reward, mm. Default 250.
+    /// Objective: "cost" (never-positive cost + success reward) | "study". Default "cost".
+    pub reward: Objective,
+    /// Cost objective: weight of the linear coarse terms. Default 0.5.
+    pub cost_coarse_weight: f64,
+    /// Cost objective: distance at which the coarse distance cost reaches its weight, mm.
+    /// Default 500.
+    pub cost_coarse_distance_mm: f64,
+    /// Cost objective: rotation at which the coarse rotation cost reaches its weight, deg.
+    /// Default 57.29578 (1 rad).
+    pub cost_coarse_rotation_deg: f64,
+    /// Cost objective: weight of the exponential fine terms. Default 0.5.
+    pub cost_fine_weight: f64,
+    /// Cost objective: length scale of the fine distance term `1 - exp(-d / s)`, mm.
+    /// Default 20.
+    pub cost_fine_distance_mm: f64,
+    /// Cost objective: scale of the fine rotation term, deg. Default 5.729578 (0.1 rad).
+    pub cost_fine_rotation_deg: f64,
+    /// Cost objective: reward of the step that reaches success (which ends the
+    /// episode). Default 1.
+    pub success_reward: f64,
+    /// Study objective: distance length scale of the exponential reward, mm. Default 250.
     pub reward_distance_scale_mm: f64,
-    /// Rotation scale of the exponential reward, deg. Default 30.
+    /// Study objective: rotation scale of the exponential reward, deg. Default 30.
     pub reward_rotation_scale_deg: f64,
-    /// Bonus within the success thresholds. Default 0.2.
+    /// Study objective: bonus within the success thresholds. Default 0.2.
     pub success_bonus: f64,
-    /// Bonus when both the distance and the rotation parts are positive. Default 1.
+    /// Study objective: bonus when both the distance and the rotation parts are
+    /// positive. Default 1.
     pub near_bonus: f64,
     /// Penalty when a joint command leaves its range. Default 1.
     pub joint_limit_penalty: f64,
     /// Rotation error measure. Default "geodesic".
     pub rotation_metric: RotationMetric,
-    /// Observation layout. Default "study".
+    /// Observation layout: "relative" | "study". Default "relative".
     pub observation: ObservationMode,
     /// Response to contacts. Default "ignore".
     pub collision: CollisionResponse,
@@ -184,13 +219,21 @@ impl Default for TaskConfig {
             control_period_s: 0.05,
             action_scale_deg: 2.0,
             initial_joints_deg: [0.0, -90.0, 90.0, 0.0, 90.0, 0.0],
+            reward: Objective::Cost,
+            cost_coarse_weight: 0.5,
+            cost_coarse_distance_mm: 500.0,
+            cost_coarse_rotation_deg: 1f64.to_degrees(),
+            cost_fine_weight: 0.5,
+            cost_fine_distance_mm: 20.0,
+            cost_fine_rotation_deg: 0.1f64.to_degrees(),
+            success_reward: 1.0,
             reward_distance_scale_mm: 250.0,
             reward_rotation_scale_deg: 30.0,
             success_bonus: 0.2,
             near_bonus: 1.0,
             joint_limit_penalty: 1.0,
             rotation_metric: RotationMetric::Geodesic,
-            observation: ObservationMode::Study,
+            observation: ObservationMode::Relative,
             collision: CollisionResponse::Ignore,
             collision_penalty: 1.0,
         }
@@ -306,6 +349,14 @@ impl Config {
             || format!("{} is shorter than sim.dt = {}", t.control_period_s, s.dt),
         )?;
         check_positive("task.action_scale_deg", t.action_scale_deg)?;
+        for (key, v) in [
+            ("task.cost_coarse_distance_mm", t.cost_coarse_distance_mm),
+            ("task.cost_coarse_rotation_deg", t.cost_coarse_rotation_deg),
+            ("task.cost_fine_distance_mm", t.cost_fine_distance_mm),
+            ("task.cost_fine_rotation_deg", t.cost_fine_rotation_deg),
+        ] {
+            check_positive(key, v)?;
+        }
         check_positive("task.reward_distance_scale_mm", t.reward_distance_scale_mm)?;
         check_positive(
             "task.reward_rotation_scale_deg",
@@ -313,6 +364,9 @@ impl Config {
         )?;
         for (key, v) in [
             ("task.success_bonus", t.success_bonus),
+            ("task.success_reward", t.success_reward),
+            ("task.cost_coarse_weight", t.cost_coarse_weight),
+            ("task.cost_fine_weight", t.cost_fine_weight),
             ("task.near_bonus", t.near_bonus),
             ("task.joint_limit_penalty", t.joint_limit_penalty),
             ("task.collision_penalty", t.collision_penalty),

@@ -38,13 +38,40 @@ pub struct EpisodeOutcome {
 }
 
 /// Run held-out episodes `episodes` (indices into the set) with `policy`, acting
-/// deterministically, all worlds stepped together in one batch.
+/// deterministically, all worlds stepped together in one batch and in parallel on every
+/// core. The outcomes do not depend on the number of threads.
 pub fn run_episodes<E: Env>(
     policy: &mut dyn Policy,
     make_env: &dyn Fn(u64) -> Result<E>,
     eval_seed: u64,
     episodes: std::ops::Range<usize>,
 ) -> Result<Vec<EpisodeOutcome>> {
+    run_episodes_on(policy, make_env, eval_seed, episodes, 0)
+}
+
+/// [`run_episodes`] on `threads` worker threads (0 = one per core, 1 = the calling
+/// thread). A private pool, so a process-wide `RAYON_NUM_THREADS` (which the command
+/// line sets for the update's kernels) does not serialise the evaluation.
+pub fn run_episodes_on<E: Env>(
+    policy: &mut dyn Policy,
+    make_env: &dyn Fn(u64) -> Result<E>,
+    eval_seed: u64,
+    episodes: std::ops::Range<usize>,
+    threads: usize,
+) -> Result<Vec<EpisodeOutcome>> {
+    use rayon::prelude::*;
+    let threads = match threads {
+        0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
+        n => n,
+    };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(threads.min(episodes.len()).max(1))
+        .thread_name(|i| format!("brickgrasp-eval-{i}"))
+        .build()
+        .map_err(|e| Error::InvalidArgument {
+            name: "eval threads",
+            reason: e.to_string(),
+        })?;
     let mut envs = Vec::with_capacity(episodes.len());
     let mut obs = Vec::new();
     for k in episodes.clone() {
@@ -61,23 +88,30 @@ pub fn run_episodes<E: Env>(
     let mut returns = vec![0.0f32; n];
     let mut steps = vec![0usize; n];
     let mut collided = vec![false; n];
-    let mut active: Vec<usize> = (0..n).collect();
-    while !active.is_empty() {
-        let batch: Vec<f32> = active
-            .iter()
-            .flat_map(|&i| obs[i * obs_dim..(i + 1) * obs_dim].iter().copied())
+    // Position of each world in the current action batch (None once it has finished).
+    let mut slot: Vec<Option<usize>> = (0..n).map(Some).collect();
+    let mut active = n;
+    while active > 0 {
+        let batch: Vec<f32> = (0..n)
+            .filter(|&i| slot[i].is_some())
+            .flat_map(|i| obs[i * obs_dim..(i + 1) * obs_dim].iter().copied())
             .collect();
-        let actions = policy.act(&batch, active.len(), true)?;
-        if actions.len() != active.len() * act_dim {
+        let actions = policy.act(&batch, active, true)?;
+        if actions.len() != active * act_dim {
             return Err(Error::Shape {
                 context: "policy actions",
-                expected: active.len() * act_dim,
+                expected: active * act_dim,
                 got: actions.len(),
             });
         }
-        let mut still = Vec::with_capacity(active.len());
-        for (j, &i) in active.iter().enumerate() {
-            let step = envs[i].step(&actions[j * act_dim..(j + 1) * act_dim]);
+        let results: Vec<(usize, crate::env::Step)> = pool.install(|| {
+            envs.par_iter_mut()
+                .enumerate()
+                .filter_map(|(i, env)| slot[i].map(|j| (i, j, env)))
+                .map(|(i, j, env)| (i, env.step(&actions[j * act_dim..(j + 1) * act_dim])))
+                .collect()
+        });
+        for (i, step) in results {
             returns[i] += step.reward;
             steps[i] += 1;
             collided[i] |= step.info.collision;
@@ -90,11 +124,15 @@ pub fn run_episodes<E: Env>(
                     returns[i],
                     collided[i],
                 ));
-            } else {
-                still.push(i);
+                slot[i] = None;
             }
         }
-        active = still;
+        let mut j = 0;
+        for s in slot.iter_mut().flatten() {
+            *s = j;
+            j += 1;
+        }
+        active = j;
     }
     Ok(outcomes.into_iter().flatten().collect())
 }

@@ -33,6 +33,7 @@ fn config(seed: u64, episodes: u64) -> Config {
     cfg.train = TrainConfig {
         episodes,
         steps: 0,
+        minutes: 0.0,
         learning_starts: 500,
         updates_per_step: 0.5,
         eval_every_episodes: 25,
@@ -41,6 +42,7 @@ fn config(seed: u64, episodes: u64) -> Config {
         checkpoint_every_episodes: 50,
         eval_seed: 99,
         update_threads: 1,
+        overlap: true,
     };
     cfg
 }
@@ -71,6 +73,97 @@ fn sac_learns_point_reach_to_ninety_percent() {
     assert_eq!(metrics.lines().count(), 1 + 12, "{metrics}");
     let saved = Config::load(&dir.path().join(files::CONFIG)).expect("config");
     assert_eq!(saved.agent.critics, Some(2), "the saved config is resolved");
+}
+
+#[test]
+fn hindsight_relabelling_trains_and_learns_point_reach() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let mut cfg = config(1, 300);
+    cfg.agent.her_k = 4;
+    let out = train::run(&cfg, &point, dir.path(), Start::New, &mut Silent).expect("train");
+    let summary = out.final_eval.expect("final eval");
+    assert!(
+        summary.success_rate >= 0.9,
+        "success {}",
+        summary.success_rate
+    );
+    let saved = Config::load(&dir.path().join(files::CONFIG)).expect("config");
+    assert_eq!(saved.agent.her_k, 4);
+}
+
+/// A task without goals.
+struct NoGoals(PointReach);
+impl Env for NoGoals {
+    fn obs_dim(&self) -> usize {
+        self.0.obs_dim()
+    }
+    fn act_dim(&self) -> usize {
+        self.0.act_dim()
+    }
+    fn reset(&mut self) -> Vec<f32> {
+        self.0.reset()
+    }
+    fn step(&mut self, action: &[f32]) -> Step {
+        self.0.step(action)
+    }
+}
+
+#[test]
+fn hindsight_on_a_task_without_goals_is_refused_by_name() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let mut cfg = config(1, 10);
+    cfg.agent.her_k = 4;
+    let make = |seed: u64| point(seed).map(NoGoals);
+    let err = train::run(&cfg, &make, dir.path(), Start::New, &mut Silent).expect_err("no goals");
+    assert!(err.to_string().contains("agent.her_k"), "{err}");
+}
+
+#[test]
+fn a_time_budget_stops_with_a_checkpoint_and_the_final_evaluation() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let mut cfg = config(2, 0);
+    cfg.train.minutes = 0.03;
+    cfg.train.final_eval_episodes = 5;
+    let t0 = std::time::Instant::now();
+    let out = train::run(&cfg, &point, dir.path(), Start::New, &mut Silent).expect("train");
+    assert!(out.completed);
+    assert!(
+        out.counters.wall_time_s >= 1.8,
+        "{}",
+        out.counters.wall_time_s
+    );
+    // Generous: the budget is checked after every step of all worlds.
+    assert!(t0.elapsed().as_secs_f64() < 60.0);
+    assert_eq!(out.final_eval.expect("final eval").episodes, 5);
+    assert!(dir.path().join(files::DONE).is_file());
+    Checkpoint::load(dir.path()).expect("checkpoint");
+    // A run with no budget at all is refused by name.
+    cfg.train.minutes = 0.0;
+    let err = train::run(&cfg, &point, dir.path(), Start::New, &mut Silent).expect_err("no budget");
+    assert!(err.to_string().contains("train.episodes"), "{err}");
+}
+
+#[test]
+fn milestones_are_the_first_evaluations_at_each_success_rate() {
+    use train::MetricsRow;
+    let row = |episode: u64, s: Option<f64>| MetricsRow {
+        episode,
+        env_steps: episode * 10,
+        wall_time_s: episode as f64,
+        eval_success: s,
+        ..MetricsRow::default()
+    };
+    let rows = [
+        row(25, Some(0.5)),
+        row(50, None),
+        row(75, Some(0.95)),
+        row(100, Some(0.9)),
+        row(125, Some(1.0)),
+    ];
+    let m = train::milestones(&rows);
+    let at: Vec<(f64, u64)> = m.iter().map(|x| (x.success_rate, x.episode)).collect();
+    assert_eq!(at, vec![(0.6, 75), (0.9, 75), (0.95, 75), (0.99, 125)]);
+    assert_eq!(m[0].env_steps, 750);
 }
 
 /// Records the losses of every update.
@@ -123,6 +216,24 @@ fn same_seed_and_config_give_identical_runs() {
     let mut obs = Losses::default();
     train::run(&cfg, &point, dir.path(), Start::New, &mut obs).expect("train");
     assert_ne!(obs.0[..50], runs[0].0[..50]);
+}
+
+#[test]
+fn overlapped_stepping_gives_the_same_run_as_sequential() {
+    let mut runs = Vec::new();
+    for overlap in [true, false] {
+        let dir = tempfile::tempdir().expect("tmp");
+        let mut cfg = config(7, 30);
+        cfg.agent.hidden = vec![32, 32];
+        cfg.env.threads = 2;
+        cfg.train.overlap = overlap;
+        cfg.train.final_eval_episodes = 5;
+        let mut obs = Losses::default();
+        train::run(&cfg, &point, dir.path(), Start::New, &mut obs).expect("train");
+        runs.push((obs.0, metrics_without_timing(dir.path())));
+    }
+    assert!(runs[0].0.len() > 100);
+    assert_eq!(runs[0], runs[1]);
 }
 
 /// PointReach whose rewards turn NaN after `after` steps.

@@ -154,6 +154,10 @@ pub struct AgentConfig {
     pub normalize_obs: bool,
     /// Clip of normalised observations (absolute value). Default 10.
     pub obs_clip: f64,
+    /// Hindsight relabelling (HER, `future` strategy): relabel `her_k` of every
+    /// `her_k + 1` drawn transitions with a goal achieved later in their episode;
+    /// 0 = off. Needs a goal-conditioned env. Default 0.
+    pub her_k: usize,
 }
 
 impl Default for AgentConfig {
@@ -180,6 +184,7 @@ impl Default for AgentConfig {
             adam_eps: 1e-8,
             normalize_obs: true,
             obs_clip: 10.0,
+            her_k: 0,
         }
     }
 }

@@ -1,9 +1,17 @@
 //! A ring replay buffer of raw (unnormalised) transitions. Observations are normalised
 //! when a batch is drawn, with the statistics of that moment (as SB3 does with
 //! `VecNormalize`), so old transitions never carry stale statistics.
+//!
+//! With hindsight relabelling ([`ReplayBuffer::with_hindsight`]) the buffer also keeps the
+//! goals of each transition and stores whole episodes: a world's transitions wait in a
+//! staging list until its episode ends, then go into the ring one after the other, so
+//! "a later step of the same episode" is a later slot. When a batch is drawn, each
+//! transition is relabelled with probability `k / (k + 1)` (the `future` strategy): its
+//! goal becomes the goal achieved at a uniformly drawn step from it to the end of its
+//! episode, and the env recomputes its observations, reward and termination.
 
 use super::normalizer::Normalizer;
-use crate::env::VecStep;
+use crate::env::{Env, StepInfo, VecStep};
 use crate::error::{Error, Result};
 use crate::seed::Rng;
 use candle_core::Tensor;
@@ -28,6 +36,41 @@ pub struct ReplayBuffer {
     scratch_act: Vec<f32>,
     scratch_rew: Vec<f32>,
     scratch_not_done: Vec<f32>,
+    hindsight: Option<Hindsight>,
+}
+
+/// A transition's goals and flags, kept for relabelling.
+#[derive(Clone, Debug)]
+struct Staged {
+    obs: Vec<f32>,
+    action: Vec<f32>,
+    reward: f32,
+    next_obs: Vec<f32>,
+    terminated: bool,
+    achieved_before: Vec<f32>,
+    achieved_after: Vec<f32>,
+    desired: Vec<f32>,
+    info: StepInfo,
+}
+
+/// The goal storage of a hindsight buffer.
+struct Hindsight {
+    goal_dim: usize,
+    /// Relabel a drawn transition with probability `k / (k + 1)`.
+    k: usize,
+    achieved_before: Vec<f32>,
+    achieved_after: Vec<f32>,
+    desired: Vec<f32>,
+    infos: Vec<StepInfo>,
+    /// Per slot: its insertion number, and one past the insertion number of the last
+    /// transition of its episode.
+    inserted: Vec<u64>,
+    episode_end: Vec<u64>,
+    /// Transitions inserted so far.
+    written: u64,
+    /// Per world: the transitions of its running episode.
+    staging: Vec<Vec<Staged>>,
+    scratch_goal: Vec<f32>,
 }
 
 /// A minibatch on the agent device.
@@ -62,7 +105,43 @@ impl ReplayBuffer {
             scratch_act: Vec::new(),
             scratch_rew: Vec::new(),
             scratch_not_done: Vec::new(),
+            hindsight: None,
         }
+    }
+
+    /// A buffer that also keeps goals (`goal_dim` values each) and relabels drawn
+    /// transitions with later achieved goals of their episode with probability
+    /// `k / (k + 1)` (see the module docs). Fill it with [`ReplayBuffer::push_step`]
+    /// from a goal-conditioned env and draw with [`ReplayBuffer::sample_relabelled`].
+    pub fn with_hindsight(
+        capacity: usize,
+        obs_dim: usize,
+        act_dim: usize,
+        goal_dim: usize,
+        k: usize,
+    ) -> Self {
+        let mut rb = ReplayBuffer::new(capacity, obs_dim, act_dim);
+        rb.hindsight = Some(Hindsight {
+            goal_dim,
+            k,
+            achieved_before: Vec::new(),
+            achieved_after: Vec::new(),
+            desired: Vec::new(),
+            infos: Vec::new(),
+            inserted: Vec::new(),
+            episode_end: Vec::new(),
+            written: 0,
+            staging: Vec::new(),
+            scratch_goal: Vec::new(),
+        });
+        rb
+    }
+
+    /// Transitions waiting for their episode to end (hindsight buffers only).
+    pub fn staged(&self) -> usize {
+        self.hindsight
+            .as_ref()
+            .map_or(0, |h| h.staging.iter().map(Vec::len).sum())
     }
 
     pub fn len(&self) -> usize {
@@ -75,8 +154,26 @@ impl ReplayBuffer {
         self.capacity
     }
 
-    /// Add one transition.
+    /// Add one transition (not to a hindsight buffer, which takes whole steps of every
+    /// world through [`ReplayBuffer::push_step`]).
     pub fn push(
+        &mut self,
+        obs: &[f32],
+        action: &[f32],
+        reward: f32,
+        next_obs: &[f32],
+        terminated: bool,
+    ) -> Result<()> {
+        if self.hindsight.is_some() {
+            return Err(Error::InvalidArgument {
+                name: "replay",
+                reason: "a hindsight buffer stores whole episodes: use push_step".into(),
+            });
+        }
+        self.push_raw(obs, action, reward, next_obs, terminated)
+    }
+
+    fn push_raw(
         &mut self,
         obs: &[f32],
         action: &[f32],
@@ -132,6 +229,9 @@ impl ReplayBuffer {
                 got: obs.len() / o.max(1),
             });
         }
+        if self.hindsight.is_some() {
+            return self.stage_step(obs, actions, step);
+        }
         for i in 0..n {
             self.push(
                 &obs[i * o..(i + 1) * o],
@@ -144,8 +244,115 @@ impl ReplayBuffer {
         Ok(())
     }
 
+    /// Hindsight buffers: hold each world's transition until its episode ends, then
+    /// insert the whole episode.
+    fn stage_step(&mut self, obs: &[f32], actions: &[f32], step: &VecStep) -> Result<()> {
+        let (o, a) = (self.obs_dim, self.act_dim);
+        let n = step.rewards.len();
+        let g = self.hindsight.as_ref().map_or(0, |h| h.goal_dim);
+        for (what, got) in [
+            ("replay achieved_before", step.achieved_before.len()),
+            ("replay achieved_after", step.achieved_after.len()),
+            ("replay desired", step.desired.len()),
+        ] {
+            if got != n * g {
+                return Err(Error::Shape {
+                    context: what,
+                    expected: n * g,
+                    got,
+                });
+            }
+        }
+        let mut finished = Vec::new();
+        if let Some(h) = self.hindsight.as_mut() {
+            if h.staging.len() < n {
+                h.staging.resize_with(n, Vec::new);
+            }
+            for i in 0..n {
+                h.staging[i].push(Staged {
+                    obs: obs[i * o..(i + 1) * o].to_vec(),
+                    action: actions[i * a..(i + 1) * a].to_vec(),
+                    reward: step.rewards[i],
+                    next_obs: step.next_obs[i * o..(i + 1) * o].to_vec(),
+                    terminated: step.terminated[i],
+                    achieved_before: step.achieved_before[i * g..(i + 1) * g].to_vec(),
+                    achieved_after: step.achieved_after[i * g..(i + 1) * g].to_vec(),
+                    desired: step.desired[i * g..(i + 1) * g].to_vec(),
+                    info: step.infos.get(i).copied().unwrap_or_default(),
+                });
+                if step.terminated[i] || step.truncated[i] {
+                    finished.push(std::mem::take(&mut h.staging[i]));
+                }
+            }
+        }
+        for episode in finished {
+            self.insert_episode(episode)?;
+        }
+        Ok(())
+    }
+
+    fn insert_episode(&mut self, episode: Vec<Staged>) -> Result<()> {
+        let len = episode.len() as u64;
+        for t in episode {
+            self.push_raw(&t.obs, &t.action, t.reward, &t.next_obs, t.terminated)?;
+            if let Some(h) = self.hindsight.as_mut() {
+                // Only whole episodes enter a hindsight ring, so insertion w is in slot w % capacity.
+                let slot = (h.written % self.capacity as u64) as usize;
+                let g = h.goal_dim;
+                if h.inserted.len() <= slot {
+                    h.achieved_before.extend_from_slice(&t.achieved_before);
+                    h.achieved_after.extend_from_slice(&t.achieved_after);
+                    h.desired.extend_from_slice(&t.desired);
+                    h.infos.push(t.info);
+                    h.inserted.push(0);
+                    h.episode_end.push(0);
+                } else {
+                    h.achieved_before[slot * g..(slot + 1) * g].copy_from_slice(&t.achieved_before);
+                    h.achieved_after[slot * g..(slot + 1) * g].copy_from_slice(&t.achieved_after);
+                    h.desired[slot * g..(slot + 1) * g].copy_from_slice(&t.desired);
+                    h.infos[slot] = t.info;
+                }
+                h.inserted[slot] = h.written;
+                h.written += 1;
+            }
+        }
+        // Every transition of the episode now knows where the episode ends.
+        if let Some(h) = self.hindsight.as_mut() {
+            let end = h.written;
+            let cap = self.capacity as u64;
+            for k in (end - len)..end {
+                h.episode_end[(k % cap) as usize] = end;
+            }
+        }
+        Ok(())
+    }
+
     /// Draw `batch` transitions uniformly (with replacement) and normalise them with `norm`.
     pub fn sample(&mut self, rng: &mut Rng, batch: usize, norm: &Normalizer) -> Result<Batch> {
+        self.draw(rng, batch, norm, None)
+    }
+
+    /// Like [`ReplayBuffer::sample`], relabelling each drawn transition with probability
+    /// `k / (k + 1)` with a goal achieved later in its episode; `env` recomputes the
+    /// observations and the reward for the new goal. A plain buffer samples as
+    /// [`ReplayBuffer::sample`] does.
+    pub fn sample_relabelled(
+        &mut self,
+        rng: &mut Rng,
+        batch: usize,
+        norm: &Normalizer,
+        env: &dyn Env,
+    ) -> Result<Batch> {
+        self.draw(rng, batch, norm, Some(env))
+    }
+
+    fn draw(
+        &mut self,
+        rng: &mut Rng,
+        batch: usize,
+        norm: &Normalizer,
+        env: Option<&dyn Env>,
+    ) -> Result<Batch> {
         let n = self.len();
         if n == 0 {
             return Err(Error::InvalidArgument {
@@ -167,8 +374,41 @@ impl ReplayBuffer {
                 .extend_from_slice(&self.next_obs[i * o..(i + 1) * o]);
             self.scratch_act
                 .extend_from_slice(&self.actions[i * a..(i + 1) * a]);
-            self.scratch_rew.push(self.rewards[i]);
-            self.scratch_not_done.push(1.0 - self.terminated[i]);
+            let (mut reward, mut terminated) = (self.rewards[i], self.terminated[i] > 0.5);
+            if let (Some(env), Some(h)) = (env, self.hindsight.as_mut()) {
+                let relabel = h.k > 0 && rng.random_range(0..=h.k) > 0;
+                if relabel && !h.infos[i].unstable {
+                    let g = h.goal_dim;
+                    let cap = self.capacity as u64;
+                    let (from, end) = (h.inserted[i], h.episode_end[i]);
+                    let future = ((from + rng.random_range(0..end - from)) % cap) as usize;
+                    h.scratch_goal.clear();
+                    h.scratch_goal
+                        .extend_from_slice(&h.achieved_after[future * g..(future + 1) * g]);
+                    let goal = &h.scratch_goal;
+                    let row = self.scratch_obs.len() - o;
+                    env.relabel_observation(
+                        &mut self.scratch_obs[row..],
+                        &h.achieved_before[i * g..(i + 1) * g],
+                        goal,
+                    );
+                    env.relabel_observation(
+                        &mut self.scratch_next[row..],
+                        &h.achieved_after[i * g..(i + 1) * g],
+                        goal,
+                    );
+                    let info = h.infos[i];
+                    let (r, success) =
+                        env.goal_reward(&h.achieved_after[i * g..(i + 1) * g], goal, &info);
+                    // Only success depends on the goal; another terminal cause (a
+                    // contact under `collision = "terminate"`) stays terminal.
+                    terminated = success || (terminated && !info.success);
+                    reward = r;
+                }
+            }
+            self.scratch_rew.push(reward);
+            self.scratch_not_done
+                .push(if terminated { 0.0 } else { 1.0 });
         }
         norm.normalize_in_place(&mut self.scratch_obs);
         norm.normalize_in_place(&mut self.scratch_next);
@@ -213,5 +453,79 @@ mod tests {
         }
         assert_eq!(seen.into_iter().collect::<Vec<_>>(), vec![2, 3, 4]);
         assert!(rb.push(&[0.0, 1.0], &[0.0], 0.0, &[0.0], false).is_err());
+    }
+
+    /// One step of a single 1-D point world at `pos` moving to `pos + 0.1` towards `goal`.
+    fn point_step(pos: f32, goal: f32, end: bool) -> (Vec<f32>, VecStep) {
+        let next = pos + 0.1;
+        let d = (next - goal).abs();
+        let step = VecStep {
+            obs: vec![next, goal],
+            next_obs: vec![next, goal],
+            rewards: vec![-d],
+            terminated: vec![false],
+            truncated: vec![end],
+            infos: vec![StepInfo::default()],
+            finished: vec![None],
+            achieved_before: vec![pos],
+            achieved_after: vec![next],
+            desired: vec![goal],
+        };
+        (vec![pos, goal], step)
+    }
+
+    #[test]
+    fn hindsight_buffer_stores_whole_episodes_and_relabels_with_later_achieved_goals() {
+        use crate::env::point::PointReach;
+        let env = PointReach::new(1, 50, Rng::seed_from_u64(0));
+        let norm = Normalizer::new(2, None);
+        let mut rb = ReplayBuffer::with_hindsight(100, 2, 1, 1, 1_000_000);
+        // Episode 1: 0.0 -> 0.1 -> 0.2 -> 0.3 towards a goal at 0.9 (timed out).
+        for (t, pos) in [0.0f32, 0.1, 0.2].into_iter().enumerate() {
+            let (obs, step) = point_step(pos, 0.9, t == 2);
+            assert_eq!(rb.len(), 0, "nothing is sampled before the episode ends");
+            rb.push_step(&obs, &[1.0], &step).expect("push");
+        }
+        assert_eq!((rb.len(), rb.staged()), (3, 0));
+        // Episode 2 is still running: staged, not stored.
+        let (obs, step) = point_step(-0.5, -0.9, false);
+        rb.push_step(&obs, &[-1.0], &step).expect("push");
+        assert_eq!((rb.len(), rb.staged()), (3, 1));
+        let mut rng = Rng::seed_from_u64(3);
+        let mut goals_seen = std::collections::BTreeSet::new();
+        for _ in 0..50 {
+            let b = rb
+                .sample_relabelled(&mut rng, 8, &norm, &env)
+                .expect("sample");
+            let o: Vec<f32> = b.obs.flatten_all().expect("f").to_vec1().expect("v");
+            let n: Vec<f32> = b.next_obs.flatten_all().expect("f").to_vec1().expect("v");
+            let r: Vec<f32> = b.rewards.flatten_all().expect("f").to_vec1().expect("v");
+            let nd: Vec<f32> = b.not_done.flatten_all().expect("f").to_vec1().expect("v");
+            for k in 0..8 {
+                let (pos, goal, next) = (o[2 * k], o[2 * k + 1], n[2 * k]);
+                assert_eq!(goal, n[2 * k + 1], "obs and next_obs share the new goal");
+                // The goal was achieved at this step or a later one of the same episode.
+                assert!(goal >= next - 1e-6 && goal <= 0.3 + 1e-6, "{pos} {goal}");
+                let (reward, success) = env.goal_reward(&[next], &[goal], &StepInfo::default());
+                assert_eq!(r[k], reward);
+                assert_eq!(nd[k], if success { 0.0 } else { 1.0 });
+                goals_seen.insert((goal * 10.0).round() as i32);
+            }
+        }
+        assert_eq!(goals_seen.into_iter().collect::<Vec<_>>(), vec![1, 2, 3]);
+        // k = 0 keeps the stored goals and rewards.
+        let mut plain = ReplayBuffer::with_hindsight(100, 2, 1, 1, 0);
+        let (obs, step) = point_step(0.0, 0.9, true);
+        plain.push_step(&obs, &[1.0], &step).expect("push");
+        let b = plain
+            .sample_relabelled(&mut rng, 4, &norm, &env)
+            .expect("sample");
+        let o: Vec<f32> = b.obs.flatten_all().expect("f").to_vec1().expect("v");
+        assert!(o.chunks(2).all(|c| c[1] == 0.9));
+        // A hindsight buffer takes steps with goals only.
+        let (obs, mut step) = point_step(0.0, 0.9, true);
+        step.desired.clear();
+        assert!(plain.push_step(&obs, &[1.0], &step).is_err());
+        assert!(plain.push(&obs, &[1.0], 0.0, &obs, false).is_err());
     }
 }

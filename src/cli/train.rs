@@ -39,6 +39,10 @@ pub struct TrainArgs {
     /// Training budget in environment steps.
     #[arg(long)]
     pub steps: Option<u64>,
+    /// Wall-clock budget in minutes (alone, or with --episodes/--steps: whichever ends
+    /// first). Stops with a checkpoint and the final evaluation.
+    #[arg(long)]
+    pub minutes: Option<f64>,
     /// Parallel worlds.
     #[arg(long)]
     pub worlds: Option<usize>,
@@ -130,6 +134,14 @@ fn apply_budget_and_threads(cfg: &mut Config, args: &TrainArgs) {
         cfg.train.steps = s;
         cfg.train.episodes = 0;
     }
+    if let Some(m) = args.minutes {
+        cfg.train.minutes = m;
+        // A time budget alone replaces the configured episode/step budget.
+        if args.episodes.is_none() && args.steps.is_none() {
+            cfg.train.episodes = 0;
+            cfg.train.steps = 0;
+        }
+    }
     if let Some(w) = args.worlds {
         cfg.env.worlds = w;
     }
@@ -161,9 +173,17 @@ fn set_threads(cfg: &mut Config) {
     }
 }
 
+/// What the progress bar counts.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum BarUnit {
+    Episodes,
+    Steps,
+    Seconds,
+}
+
 struct Bar {
     pb: ProgressBar,
-    by_steps: bool,
+    unit: BarUnit,
     stop: Arc<AtomicBool>,
     last_msg: Instant,
 }
@@ -171,10 +191,10 @@ struct Bar {
 impl Observer for Bar {
     fn on_progress(&mut self, p: &Progress) {
         let c = &p.counters;
-        self.pb.set_position(if self.by_steps {
-            c.env_steps
-        } else {
-            c.episodes
+        self.pb.set_position(match self.unit {
+            BarUnit::Episodes => c.episodes,
+            BarUnit::Steps => c.env_steps,
+            BarUnit::Seconds => c.wall_time_s as u64,
         });
         if self.last_msg.elapsed() >= Duration::from_millis(250) {
             self.last_msg = Instant::now();
@@ -237,17 +257,18 @@ fn train_on<E: Env>(
         })
         .context("install the Ctrl-C handler")?;
     }
-    let by_steps = cfg.train.episodes == 0;
-    let total = if by_steps {
-        cfg.train.steps
+    let t = &cfg.train;
+    let (unit, total, label) = if t.episodes > 0 {
+        (BarUnit::Episodes, t.episodes, "episodes")
+    } else if t.steps > 0 {
+        (BarUnit::Steps, t.steps, "steps")
     } else {
-        cfg.train.episodes
+        (BarUnit::Seconds, (t.minutes * 60.0).ceil() as u64, "s")
     };
     let pb = ProgressBar::new(total);
     pb.set_style(
         ProgressStyle::with_template(&format!(
-            "{{bar:28}} {{pos}}/{{len}} {} {{msg}} [{{elapsed_precise}} < {{eta_precise}}]",
-            if by_steps { "steps" } else { "episodes" }
+            "{{bar:28}} {{pos}}/{{len}} {label} {{msg}} [{{elapsed_precise}} < {{eta_precise}}]"
         ))
         .context("progress bar template")?,
     );
@@ -264,7 +285,7 @@ fn train_on<E: Env>(
     );
     let mut bar = Bar {
         pb,
-        by_steps,
+        unit,
         stop,
         last_msg: Instant::now(),
     };
@@ -277,6 +298,21 @@ fn train_on<E: Env>(
         "{} episodes, {} env steps, {} updates, {:.0} s (this session: collect {:.0} s, update {:.0} s, eval {:.0} s)",
         c.episodes, c.env_steps, c.updates, c.wall_time_s, t.collect_s, t.update_s, t.eval_s
     );
+    for m in train::MILESTONES {
+        match outcome.milestones.iter().find(|x| x.success_rate == m) {
+            Some(x) => println!(
+                "held-out success first reached {:>3.0} % at {:.1} min, {} env steps (episode {})",
+                100.0 * m,
+                x.wall_time_s / 60.0,
+                x.env_steps,
+                x.episode
+            ),
+            None => println!(
+                "held-out success never reached {:>3.0} % in the periodic evaluations",
+                100.0 * m
+            ),
+        }
+    }
     match outcome.final_eval {
         Some(summary) => {
             println!("{}", summary.to_text());

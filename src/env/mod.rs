@@ -46,6 +46,32 @@ pub trait Env: Send {
     fn reset(&mut self) -> Vec<f32>;
     /// Apply one action (clipped to `[-1, 1]`).
     fn step(&mut self, action: &[f32]) -> Step;
+
+    // The goal-conditioned view, for hindsight relabelling (HER). A task that has a
+    // goal reports what the current state achieved and what the episode asks for, and
+    // can recompute an observation and a reward for any other goal. The defaults say
+    // "no goals" (`goal_dim() == 0`).
+
+    /// Length of a goal vector; 0 = the task is not goal-conditioned.
+    fn goal_dim(&self) -> usize {
+        0
+    }
+    /// The goal the current state achieves (`[goal_dim]`).
+    fn achieved_goal(&self) -> Vec<f32> {
+        Vec::new()
+    }
+    /// The goal of the current episode (`[goal_dim]`).
+    fn desired_goal(&self) -> Vec<f32> {
+        Vec::new()
+    }
+    /// Rewrite `obs`, observed in a state that achieved `achieved`, as if the episode's
+    /// goal were `desired`.
+    fn relabel_observation(&self, _obs: &mut [f32], _achieved: &[f32], _desired: &[f32]) {}
+    /// The reward, and whether it is a success, of a step that reached `achieved` with
+    /// the diagnostics `info` (joint limit, contact) when `desired` was asked.
+    fn goal_reward(&self, _achieved: &[f32], _desired: &[f32], _info: &StepInfo) -> (f32, bool) {
+        (0.0, false)
+    }
 }
 
 /// Return and length of a finished episode.
@@ -72,6 +98,11 @@ pub struct VecStep {
     pub infos: Vec<StepInfo>,
     /// `Some` for each world whose episode ended on this step.
     pub finished: Vec<Option<EpisodeStats>>,
+    /// Goal-conditioned envs only (else empty), `[num_envs * goal_dim]` each: the goal
+    /// achieved where the transition started, where it ended, and the episode's goal.
+    pub achieved_before: Vec<f32>,
+    pub achieved_after: Vec<f32>,
+    pub desired: Vec<f32>,
 }
 
 struct Slot<E> {
@@ -88,8 +119,11 @@ pub struct VecEnv<E: Env> {
     slots: Vec<Slot<E>>,
     pool: Option<rayon::ThreadPool>,
     obs: Vec<f32>,
+    /// The achieved goal of each world's current state (goal-conditioned envs only).
+    achieved: Vec<f32>,
     obs_dim: usize,
     act_dim: usize,
+    goal_dim: usize,
 }
 
 impl<E: Env> VecEnv<E> {
@@ -99,7 +133,7 @@ impl<E: Env> VecEnv<E> {
         let first = envs
             .first()
             .ok_or_else(|| Error::config("env.worlds", "must be at least 1"))?;
-        let (obs_dim, act_dim) = (first.obs_dim(), first.act_dim());
+        let (obs_dim, act_dim, goal_dim) = (first.obs_dim(), first.act_dim(), first.goal_dim());
         let pool = if threads == 1 {
             None
         } else {
@@ -121,10 +155,12 @@ impl<E: Env> VecEnv<E> {
             .collect::<Vec<_>>();
         Ok(VecEnv {
             obs: vec![0.0; slots.len() * obs_dim],
+            achieved: vec![0.0; slots.len() * goal_dim],
             slots,
             pool,
             obs_dim,
             act_dim,
+            goal_dim,
         })
     }
 
@@ -136,6 +172,10 @@ impl<E: Env> VecEnv<E> {
     }
     pub fn act_dim(&self) -> usize {
         self.act_dim
+    }
+    /// Length of a goal vector (0 = not goal-conditioned).
+    pub fn goal_dim(&self) -> usize {
+        self.goal_dim
     }
     /// The current observations, `[num_envs * obs_dim]`.
     pub fn observations(&self) -> &[f32] {
@@ -173,10 +213,13 @@ impl<E: Env> VecEnv<E> {
         let all = self.run(|slot, _| {
             slot.episode_return = 0.0;
             slot.length = 0;
-            slot.env.reset()
+            let obs = slot.env.reset();
+            (obs, slot.env.achieved_goal())
         });
-        for (i, o) in all.into_iter().enumerate() {
+        let g = self.goal_dim;
+        for (i, (o, a)) in all.into_iter().enumerate() {
             self.obs[i * self.obs_dim..(i + 1) * self.obs_dim].copy_from_slice(&o);
+            self.achieved[i * g..(i + 1) * g].copy_from_slice(&a);
         }
         &self.obs
     }
@@ -192,9 +235,11 @@ impl<E: Env> VecEnv<E> {
                 got: actions.len(),
             });
         }
-        let act_dim = self.act_dim;
+        let (act_dim, goal_dim) = (self.act_dim, self.goal_dim);
         let results = self.run(|slot, i| {
             let step = slot.env.step(&actions[i * act_dim..(i + 1) * act_dim]);
+            // The goals of this transition, read before an auto-reset replaces them.
+            let goals = (goal_dim > 0).then(|| (slot.env.achieved_goal(), slot.env.desired_goal()));
             slot.episode_return += step.reward;
             slot.length += 1;
             let mut finished = None;
@@ -210,7 +255,8 @@ impl<E: Env> VecEnv<E> {
                 slot.length = 0;
                 reset_obs = Some(slot.env.reset());
             }
-            (step, finished, reset_obs)
+            let achieved_now = (goal_dim > 0).then(|| slot.env.achieved_goal());
+            (step, finished, reset_obs, goals, achieved_now)
         });
         let n = self.slots.len();
         let mut out = VecStep {
@@ -221,8 +267,17 @@ impl<E: Env> VecEnv<E> {
             truncated: Vec::with_capacity(n),
             infos: Vec::with_capacity(n),
             finished: Vec::with_capacity(n),
+            achieved_before: std::mem::take(&mut self.achieved),
+            achieved_after: Vec::with_capacity(n * goal_dim),
+            desired: Vec::with_capacity(n * goal_dim),
         };
-        for (step, finished, reset_obs) in results {
+        let mut achieved_now_all = Vec::with_capacity(n * goal_dim);
+        for (step, finished, reset_obs, goals, achieved_now) in results {
+            if let (Some((after, desired)), Some(now)) = (goals, achieved_now) {
+                out.achieved_after.extend_from_slice(&after);
+                out.desired.extend_from_slice(&desired);
+                achieved_now_all.extend_from_slice(&now);
+            }
             out.next_obs.extend_from_slice(&step.obs);
             out.obs
                 .extend_from_slice(reset_obs.as_deref().unwrap_or(&step.obs));
@@ -233,6 +288,7 @@ impl<E: Env> VecEnv<E> {
             out.finished.push(finished);
         }
         self.obs.copy_from_slice(&out.obs);
+        self.achieved = achieved_now_all;
         Ok(out)
     }
 }

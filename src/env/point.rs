@@ -61,6 +61,28 @@ impl Env for PointReach {
         self.steps = 0;
         self.obs()
     }
+    fn goal_dim(&self) -> usize {
+        self.dim
+    }
+    fn achieved_goal(&self) -> Vec<f32> {
+        self.pos.clone()
+    }
+    fn desired_goal(&self) -> Vec<f32> {
+        self.goal.clone()
+    }
+    fn relabel_observation(&self, obs: &mut [f32], _achieved: &[f32], desired: &[f32]) {
+        obs[self.dim..].copy_from_slice(desired);
+    }
+    fn goal_reward(&self, achieved: &[f32], desired: &[f32], _info: &StepInfo) -> (f32, bool) {
+        let d = achieved
+            .iter()
+            .zip(desired)
+            .map(|(p, g)| (p - g) * (p - g))
+            .sum::<f32>()
+            .sqrt();
+        let success = d < Self::RADIUS;
+        (-d + if success { 1.0 } else { 0.0 }, success)
+    }
     fn step(&mut self, action: &[f32]) -> Step {
         for (p, a) in self.pos.iter_mut().zip(action) {
             *p = (*p + Self::STEP * a.clamp(-1.0, 1.0)).clamp(-1.0, 1.0);

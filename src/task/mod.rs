@@ -15,18 +15,19 @@
 //! * **Action (6).** In `[-1, 1]`, times `action_scale_deg` = joint-target change per
 //!   control step (default 2 deg per 50 ms), clipped to each joint's speed limit times the
 //!   period; a target leaving the joint range is clamped and penalised.
-//! * **Reward.** With distance `d` and rotation error `theta`:
-//!   `r_d = 2 exp(-d / s_d) - 1`, `r_theta = 2 exp(-theta / s_theta) - 1`,
-//!   `r = (r_d + r_theta) / 2 + 0.2 [d < 10 mm and theta < 15 deg] + 1 [r_d > 0 and r_theta > 0]
-//!   - 1 [joint range left] - c [contact, if configured]`.
+//! * **Reward.** `task.reward` names the objective ([`reward`]): by default a cost that is
+//!   never positive plus a terminal success reward, so success is the optimum; `"study"`
+//!   is the study's exponential reward, kept as a preset.
 //! * **Episode.** Starts at `initial_joints_deg`; terminated on success, truncated at
 //!   `max_steps` (a time-out is not a terminal state).
 
 mod ik;
 mod record;
+pub mod reward;
 
 pub use ik::IkPolicy;
 pub use record::record_episode;
+pub use reward::{is_success, reward, RewardTerms};
 
 use crate::config::{CollisionResponse, Config, ObservationMode, RotationMetric, TaskConfig};
 use crate::env::{Env, Step, StepInfo};
@@ -155,48 +156,6 @@ pub fn rotation_error(
             }
             da + (h1 - h2).abs()
         }
-    }
-}
-
-/// The reward terms of one step.
-#[derive(Clone, Copy, Debug, PartialEq)]
-pub struct RewardTerms {
-    pub distance: f64,
-    pub rotation: f64,
-    pub success: bool,
-    pub total: f64,
-}
-
-/// The study's reward for distance `d` (m) and rotation error `theta` (rad).
-pub fn reward(
-    cfg: &TaskConfig,
-    d: f64,
-    theta: f64,
-    joint_limit: bool,
-    collision: bool,
-) -> RewardTerms {
-    let r_d = 2.0 * (-d * 1000.0 / cfg.reward_distance_scale_mm).exp() - 1.0;
-    let r_t = 2.0 * (-theta.to_degrees() / cfg.reward_rotation_scale_deg).exp() - 1.0;
-    let success =
-        d * 1000.0 < cfg.success_distance_mm && theta.to_degrees() < cfg.success_rotation_deg;
-    let mut total = 0.5 * (r_d + r_t);
-    if success {
-        total += cfg.success_bonus;
-    }
-    if r_d > 0.0 && r_t > 0.0 {
-        total += cfg.near_bonus;
-    }
-    if joint_limit {
-        total -= cfg.joint_limit_penalty;
-    }
-    if collision && cfg.collision != CollisionResponse::Ignore {
-        total -= cfg.collision_penalty;
-    }
-    RewardTerms {
-        distance: r_d,
-        rotation: r_t,
-        success,
-        total,
     }
 }
 
@@ -371,21 +330,71 @@ impl ReachEnv {
 
     fn observe(&self) -> Vec<f32> {
         let q = self.world.joint_angles();
-        let tail: Vec<f64> = match self.cfg.task.observation {
-            ObservationMode::Study => {
-                let p = self.target.grasp.translation.vector;
-                let a = self.target.angles;
-                vec![p.x, p.y, p.z, a[0], a[1], a[2]]
-            }
-            ObservationMode::Relative => {
-                let (dp, rv) = relative_error(&self.tcp_pose(), &self.target.grasp);
-                let mut v = vec![dp.x, dp.y, dp.z, rv.x, rv.y, rv.z];
-                v.extend(dp.iter().map(|x| (x / RELATIVE_FINE_DISTANCE).tanh()));
-                v.extend(rv.iter().map(|x| (x / RELATIVE_FINE_ROTATION).tanh()));
-                v
-            }
-        };
+        let tail = goal_observation(
+            self.cfg.task.observation,
+            &self.tcp_pose(),
+            &self.target.grasp,
+            Some(self.target.angles),
+        );
         q.iter().chain(tail.iter()).map(|v| *v as f32).collect()
+    }
+}
+
+/// Length of the reach task's goal: a pose, position (m) then unit quaternion
+/// `(i, j, k, w)`, in the base frame.
+pub const GOAL_DIM: usize = 7;
+
+/// A pose as a goal vector.
+pub fn pose_to_goal(p: &Isometry3<f64>) -> Vec<f32> {
+    let t = p.translation.vector;
+    let q = p.rotation.coords;
+    [t.x, t.y, t.z, q.x, q.y, q.z, q.w]
+        .iter()
+        .map(|v| *v as f32)
+        .collect()
+}
+
+/// A goal vector as a pose (`None` if it is not 7 finite values).
+pub fn goal_to_pose(g: &[f32]) -> Option<Isometry3<f64>> {
+    if g.len() != GOAL_DIM || g.iter().any(|v| !v.is_finite()) {
+        return None;
+    }
+    let v: Vec<f64> = g.iter().map(|x| f64::from(*x)).collect();
+    let q = nalgebra::Quaternion::new(v[6], v[3], v[4], v[5]);
+    if q.norm() < 1e-6 {
+        return None;
+    }
+    Some(Isometry3::from_parts(
+        Translation3::new(v[0], v[1], v[2]),
+        UnitQuaternion::from_quaternion(q),
+    ))
+}
+
+/// The observation's goal block after the joint angles: for the study's layout the
+/// target position and its brick angles (`angles`, or recovered from the grasp pose),
+/// for the relative layout the pose error and its fine channels.
+fn goal_observation(
+    mode: ObservationMode,
+    tcp: &Isometry3<f64>,
+    grasp: &Isometry3<f64>,
+    angles: Option<[f64; 3]>,
+) -> Vec<f64> {
+    match mode {
+        ObservationMode::Study => {
+            let p = grasp.translation.vector;
+            let a = angles.unwrap_or_else(|| {
+                let (rx, ry, rz) = (grasp.rotation * grasp_rotation().inverse()).euler_angles();
+                [rx, ry, rz]
+            });
+            vec![p.x, p.y, p.z, a[0], a[1], a[2]]
+        }
+        ObservationMode::Relative => {
+            let (dp, rv) = relative_error(tcp, grasp);
+            let mut v = vec![dp.x, dp.y, dp.z, rv.x, rv.y, rv.z];
+            v.extend(dp.iter().map(|x| (x / RELATIVE_FINE_DISTANCE).tanh()));
+            v.extend(rv.iter().map(|x| (x / RELATIVE_FINE_ROTATION).tanh()));
+            v
+        }
     }
 }
 
@@ -412,6 +421,49 @@ impl Env for ReachEnv {
         self.last_obs = self.observe();
         self.last_errors = self.errors();
         self.last_obs.clone()
+    }
+
+    fn goal_dim(&self) -> usize {
+        GOAL_DIM
+    }
+
+    fn achieved_goal(&self) -> Vec<f32> {
+        let tcp = self.tcp_pose();
+        if tcp.translation.vector.iter().all(|v| v.is_finite()) {
+            pose_to_goal(&tcp)
+        } else {
+            // A blown-up state: report the target itself (such steps are never relabelled).
+            pose_to_goal(&self.target.grasp)
+        }
+    }
+
+    fn desired_goal(&self) -> Vec<f32> {
+        pose_to_goal(&self.target.grasp)
+    }
+
+    fn relabel_observation(&self, obs: &mut [f32], achieved: &[f32], desired: &[f32]) {
+        let (Some(tcp), Some(grasp)) = (goal_to_pose(achieved), goal_to_pose(desired)) else {
+            return;
+        };
+        let tail = goal_observation(self.cfg.task.observation, &tcp, &grasp, None);
+        let start = obs.len().saturating_sub(tail.len());
+        for (o, v) in obs[start..].iter_mut().zip(tail) {
+            *o = v as f32;
+        }
+    }
+
+    fn goal_reward(&self, achieved: &[f32], desired: &[f32], info: &StepInfo) -> (f32, bool) {
+        let (Some(tcp), Some(grasp)) = (goal_to_pose(achieved), goal_to_pose(desired)) else {
+            return (0.0, false);
+        };
+        let d = (tcp.translation.vector - grasp.translation.vector).norm();
+        let theta = rotation_error(
+            self.cfg.task.rotation_metric,
+            &tcp.rotation,
+            &grasp.rotation,
+        );
+        let terms = reward(&self.cfg.task, d, theta, info.joint_limit, info.collision);
+        (terms.total as f32, terms.success)
     }
 
     fn step(&mut self, action: &[f32]) -> Step {

@@ -57,9 +57,16 @@ fn geodesic_error_treats_q_and_minus_q_alike_and_study_metric_ignores_roll() {
     assert!(rotation_error(RotationMetric::StudyAzimuthAltitude, &a, &roll) < 1e-9);
 }
 
+fn study_task() -> TaskConfig {
+    TaskConfig {
+        reward: crate::config::Objective::Study,
+        ..TaskConfig::default()
+    }
+}
+
 #[test]
 fn reward_has_the_studys_bonuses_and_penalty() {
-    let t = TaskConfig::default();
+    let t = study_task();
     let far = reward(&t, 2.0, 1.0, false, false);
     assert!(far.total < 0.0 && !far.success);
     let near = reward(&t, 0.05, 5f64.to_radians(), false, false);
@@ -75,8 +82,59 @@ fn reward_has_the_studys_bonuses_and_penalty() {
 }
 
 #[test]
+fn cost_objective_is_never_positive_before_success_and_pays_success() {
+    let t = TaskConfig::default();
+    assert_eq!(t.reward, crate::config::Objective::Cost);
+    // Not positive anywhere outside the success region, from 3 m / 180 deg down to it.
+    for d_mm in [3000.0, 2000.0, 500.0, 100.0, 20.0, 10.5, 10.0] {
+        for t_deg in [180.0, 90.0, 15.0, 1.0, 0.0] {
+            let r = reward(&t, d_mm / 1000.0, f64::to_radians(t_deg), false, false);
+            if !r.success {
+                assert!(r.total <= 0.0, "{d_mm} mm {t_deg} deg: {}", r.total);
+            }
+        }
+    }
+    // Success beats hovering: the success step alone is worth more than 0, which is
+    // more than any discounted sum of non-positive steps.
+    let worst_success = reward(&t, 0.00999, f64::to_radians(14.99), false, false);
+    assert!(worst_success.success);
+    assert!(worst_success.total > 0.15, "{}", worst_success.total);
+    assert!(reward::max_cost_at_success(&t) < t.success_reward);
+    // A useful gradient at both ends: 2 m vs 1.9 m, 2 mm vs 1 mm, 180 vs 170 deg, 2 vs 1 deg.
+    let r =
+        |d_mm: f64, t_deg: f64| reward(&t, d_mm / 1000.0, t_deg.to_radians(), false, false).total;
+    assert!(r(1900.0, 90.0) - r(2000.0, 90.0) > 0.09);
+    assert!(r(11.0, 16.0) - r(12.0, 16.0) > 0.01);
+    assert!(r(500.0, 170.0) - r(500.0, 180.0) > 0.08);
+    // Inside the success region the fine terms still pay precision.
+    assert!(r(1.0, 1.0) - r(2.0, 2.0) > 0.02);
+    // The joint-limit penalty applies under both objectives.
+    let free = reward(&t, 0.3, 0.3, false, false).total;
+    let limit = reward(&t, 0.3, 0.3, true, false).total;
+    assert!((free - limit - t.joint_limit_penalty).abs() < 1e-12);
+}
+
+/// Regression for the study objective's trap: near the target, a discounted stream of
+/// hovering steps is worth far more than succeeding, while the cost objective reverses it.
+#[test]
+fn study_objective_pays_hovering_more_than_success_and_cost_does_not() {
+    let gamma: f64 = 0.99;
+    let hover_value = |t: &TaskConfig| {
+        let r = reward(t, 0.012, 5f64.to_radians(), false, false);
+        assert!(!r.success);
+        r.total * (1.0 - gamma.powi(300)) / (1.0 - gamma)
+    };
+    let success_value = |t: &TaskConfig| reward(t, 0.009, 5f64.to_radians(), false, false).total;
+    let study = study_task();
+    assert!(hover_value(&study) > 50.0 * success_value(&study));
+    let cost = TaskConfig::default();
+    assert!(success_value(&cost) > 0.0 && hover_value(&cost) < 0.0);
+}
+
+#[test]
 fn observation_holds_angles_target_position_and_rotation() {
-    let c = cfg();
+    let mut c = cfg();
+    c.task.observation = crate::config::ObservationMode::Study;
     let mut env = make_env(&c, 5).expect("env");
     let obs = env.reset();
     assert_eq!(obs.len(), OBS_DIM);
@@ -129,10 +187,28 @@ fn leaving_a_joint_range_is_clamped_and_penalised() {
 
 #[test]
 fn nan_actions_are_treated_as_zero() {
-    let mut env = make_env(&cfg(), 2).expect("env");
-    env.reset();
-    let s = env.step(&[f32::NAN; 6]);
-    assert!(s.obs.iter().all(|v| v.is_finite()) && !s.info.unstable);
+    // Two worlds in the same state: one gets NaNs (and a mix of NaN and infinity), the
+    // other zeros; every bit of the outcome must agree.
+    let mut with_nan = make_env(&cfg(), 2).expect("env");
+    let mut with_zero = make_env(&cfg(), 2).expect("env");
+    with_nan.reset();
+    with_zero.reset();
+    let mut nan_action = [f32::NAN; 6];
+    nan_action[3] = f32::INFINITY * 0.0;
+    for _ in 0..3 {
+        let a = with_nan.step(&nan_action);
+        let b = with_zero.step(&[0.0; 6]);
+        assert!(a.obs.iter().all(|v| v.is_finite()) && !a.info.unstable);
+        let bits = |s: &Step| {
+            s.obs
+                .iter()
+                .chain(std::iter::once(&s.reward))
+                .map(|x| x.to_bits())
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(bits(&a), bits(&b));
+        assert_eq!(a.info, b.info);
+    }
 }
 
 #[test]
@@ -206,16 +282,17 @@ fn vec_env_is_deterministic_and_equals_single_envs() {
         per_world.push(t);
     }
     // Re-interleave the single-env traces in VecEnv order.
+    let d = c.task.observation.dim();
     for w in &per_world {
-        single.extend_from_slice(&w[..12]);
+        single.extend_from_slice(&w[..d]);
     }
     for k in 0..10 {
-        let base = 12 + k * 13;
+        let base = d + k * (d + 1);
         for w in &per_world {
-            single.extend_from_slice(&w[base..base + 12]);
+            single.extend_from_slice(&w[base..base + d]);
         }
         for w in &per_world {
-            single.push(w[base + 12]);
+            single.push(w[base + d]);
         }
     }
     assert_eq!(one, single);
@@ -264,7 +341,8 @@ fn an_exploding_world_is_flagged_and_cut_without_touching_its_neighbours() {
     let mut alone = ReachEnv::new(robot, &good, 1).expect("env");
     alone.reset();
     let a = alone.step(&[0.5; 6]);
-    assert_eq!(a.obs, s.next_obs[12..24].to_vec());
+    let d = good.task.observation.dim();
+    assert_eq!(a.obs, s.next_obs[d..2 * d].to_vec());
 }
 
 #[test]
@@ -288,4 +366,42 @@ fn collision_response_penalty_and_terminate_act_on_contact() {
     assert!(!penalised.terminated && (ignored.reward - penalised.reward - 1.0).abs() < 1e-4);
     let ended = drive_down(CollisionResponse::Terminate).expect("reaches the ground");
     assert!(ended.terminated && !ended.info.success);
+}
+
+#[test]
+fn relabelling_with_the_episodes_own_goal_reproduces_observation_and_reward() {
+    for mode in [ObservationMode::Relative, ObservationMode::Study] {
+        let mut c = cfg();
+        c.task.observation = mode;
+        let robot = Arc::new(Robot::load_default().expect("robot"));
+        let mut env = ReachEnv::new(robot.clone(), &c, 11).expect("env");
+        let mut ik = IkPolicy::new(robot, &c.task);
+        let mut obs = env.reset();
+        for _ in 0..40 {
+            let a = crate::policy::Policy::act(&mut ik, &obs, 1, true).expect("act");
+            let step = env.step(&a);
+            let (achieved, desired) = (env.achieved_goal(), env.desired_goal());
+            let mut relabelled = step.obs.clone();
+            relabelled[6..].iter_mut().for_each(|v| *v = 0.0);
+            env.relabel_observation(&mut relabelled, &achieved, &desired);
+            for (a, b) in relabelled.iter().zip(&step.obs) {
+                assert!(
+                    (a - b).abs() < 2e-4,
+                    "{mode:?}: {relabelled:?} vs {:?}",
+                    step.obs
+                );
+            }
+            let (r, success) = env.goal_reward(&achieved, &desired, &step.info);
+            assert!((r - step.reward).abs() < 1e-3, "{r} vs {}", step.reward);
+            assert_eq!(success, step.info.success);
+            obs = step.obs;
+            if step.terminated {
+                break;
+            }
+        }
+        // Asking for the achieved pose itself is a success.
+        let here = env.achieved_goal();
+        let (r, success) = env.goal_reward(&here, &here, &StepInfo::default());
+        assert!(success && r > 0.0, "{r}");
+    }
 }

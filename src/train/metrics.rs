@@ -59,6 +59,41 @@ impl MetricsRow {
 pub struct MetricsLog {
     path: PathBuf,
     lines: Vec<String>,
+    /// The rows as values (those of a resumed file parsed back).
+    rows: Vec<MetricsRow>,
+}
+
+impl MetricsRow {
+    /// Parse one line written by [`MetricsRow::to_csv`].
+    pub fn from_csv(line: &str) -> Option<Self> {
+        let f: Vec<&str> = line.split(',').collect();
+        if f.len() != HEADER.split(',').count() {
+            return None;
+        }
+        let opt = |i: usize| -> Option<Option<f64>> {
+            let v = f[i].trim();
+            if v.is_empty() {
+                Some(None)
+            } else {
+                v.parse().ok().map(Some)
+            }
+        };
+        Some(MetricsRow {
+            episode: f[0].trim().parse().ok()?,
+            env_steps: f[1].trim().parse().ok()?,
+            wall_time_s: f[2].trim().parse().ok()?,
+            train_return: opt(3)?,
+            train_length: opt(4)?,
+            train_success: opt(5)?,
+            eval_return: opt(6)?,
+            eval_steps: opt(7)?,
+            eval_success: opt(8)?,
+            actor_loss: opt(9)?,
+            qf_loss: opt(10)?,
+            alpha: opt(11)?,
+            sps: f[12].trim().parse().ok()?,
+        })
+    }
 }
 
 impl MetricsLog {
@@ -67,6 +102,7 @@ impl MetricsLog {
         let log = MetricsLog {
             path: path.to_path_buf(),
             lines: Vec::new(),
+            rows: Vec::new(),
         };
         log.write()?;
         Ok(log)
@@ -101,9 +137,19 @@ impl MetricsLog {
                 }
             }
         }
+        let rows = lines
+            .iter()
+            .map(|l| {
+                MetricsRow::from_csv(l).ok_or_else(|| Error::Run {
+                    path: path.to_path_buf(),
+                    reason: format!("metrics.csv row `{l}` is malformed"),
+                })
+            })
+            .collect::<Result<Vec<_>>>()?;
         let log = MetricsLog {
             path: path.to_path_buf(),
             lines,
+            rows,
         };
         log.write()?;
         Ok(log)
@@ -111,11 +157,17 @@ impl MetricsLog {
 
     pub fn push(&mut self, row: &MetricsRow) -> Result<()> {
         self.lines.push(row.to_csv());
+        self.rows.push(*row);
         self.write()
     }
 
     pub fn rows(&self) -> usize {
         self.lines.len()
+    }
+
+    /// Every row so far, oldest first.
+    pub fn history(&self) -> &[MetricsRow] {
+        &self.rows
     }
 
     fn write(&self) -> Result<()> {
@@ -159,5 +211,8 @@ mod tests {
             lines[2]
         );
         assert_eq!(lines[2].split(',').count(), HEADER.split(',').count());
+        assert_eq!(log.history().len(), 2);
+        assert_eq!(log.history()[1].qf_loss, Some(1.5));
+        assert_eq!(log.history()[1].eval_success, None);
     }
 }

@@ -60,6 +60,12 @@ pub struct TrainConfig {
     pub episodes: u64,
     /// Stop after this many environment steps; 0 = no step limit. Default 0.
     pub steps: u64,
+    /// Stop after this much training wall time (summed over resumed sessions), minutes;
+    /// 0 = no time limit. The run then writes its checkpoint and final evaluation as at
+    /// any other budget. The learning-rate schedule follows `episodes`/`steps` only (a
+    /// wall-clock budget would make it depend on the machine); with neither set the rate
+    /// stays at `agent.lr_start`. Default 0.
+    pub minutes: f64,
     /// Uniform random actions, and no updates, for the first this many environment
     /// steps. Default 10000.
     pub learning_starts: u64,
@@ -81,6 +87,9 @@ pub struct TrainConfig {
     /// cores. Default 1: on a loaded 2-core machine two kernel threads made the update
     /// 4-5x slower (spinning workers), one thread never loses much.
     pub update_threads: usize,
+    /// Step the worlds on their own threads while the gradient updates run (the results
+    /// are bitwise the same either way). Default true.
+    pub overlap: bool,
 }
 
 impl Default for TrainConfig {
@@ -88,6 +97,7 @@ impl Default for TrainConfig {
         TrainConfig {
             episodes: 500,
             steps: 0,
+            minutes: 0.0,
             learning_starts: 10_000,
             updates_per_step: 0.25,
             eval_every_episodes: 25,
@@ -96,6 +106,7 @@ impl Default for TrainConfig {
             checkpoint_every_episodes: 100,
             eval_seed: eval::DEFAULT_EVAL_SEED,
             update_threads: 1,
+            overlap: true,
         }
     }
 }
@@ -103,10 +114,16 @@ impl Default for TrainConfig {
 impl TrainConfig {
     /// Reject values out of range, naming the key.
     pub fn validate(&self) -> Result<()> {
-        if self.episodes == 0 && self.steps == 0 {
+        if !(self.minutes.is_finite() && self.minutes >= 0.0) {
+            return Err(Error::config(
+                "train.minutes",
+                format!("{} must be >= 0", self.minutes),
+            ));
+        }
+        if self.episodes == 0 && self.steps == 0 && self.minutes == 0.0 {
             return Err(Error::config(
                 "train.episodes",
-                "episodes and steps are both 0: training would never stop",
+                "episodes, steps and minutes are all 0: training would never stop",
             ));
         }
         if !(self.updates_per_step.is_finite() && self.updates_per_step >= 0.0) {
@@ -130,8 +147,10 @@ impl TrainConfig {
         Ok(())
     }
 
-    /// Fraction of the budget done (the larger of the episode and step fractions), 0..1.
-    pub fn progress(&self, c: &Counters) -> f64 {
+    /// Fraction of the episode and step budget done (the larger of the two), 0..1; 0
+    /// when neither is set. It drives the learning-rate schedule, so it never reads the
+    /// clock.
+    pub fn schedule_progress(&self, c: &Counters) -> f64 {
         let mut f: f64 = 0.0;
         if self.episodes > 0 {
             f = f.max(c.episodes as f64 / self.episodes as f64);
@@ -142,10 +161,20 @@ impl TrainConfig {
         f.min(1.0)
     }
 
+    /// Fraction of the whole budget done, the time budget included, 0..1 (for display).
+    pub fn progress(&self, c: &Counters) -> f64 {
+        let mut f = self.schedule_progress(c);
+        if self.minutes > 0.0 {
+            f = f.max(c.wall_time_s / (self.minutes * 60.0));
+        }
+        f.min(1.0)
+    }
+
     /// Whether the budget is used up.
     pub fn finished(&self, c: &Counters) -> bool {
         (self.episodes > 0 && c.episodes >= self.episodes)
             || (self.steps > 0 && c.env_steps >= self.steps)
+            || (self.minutes > 0.0 && c.wall_time_s >= self.minutes * 60.0)
     }
 
     /// The seed of the validation set used by the periodic evaluations.
@@ -204,9 +233,10 @@ pub enum Start {
 /// Seconds spent in each phase of this session.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct Timing {
-    /// Acting and stepping the worlds.
+    /// Steps of the worlds without updates (the warm-up).
     pub collect_s: f64,
-    /// Gradient updates (including batch sampling).
+    /// Steps of the worlds with their gradient updates (overlapped with
+    /// `train.overlap`), batch sampling included.
     pub update_s: f64,
     /// Periodic and final evaluations.
     pub eval_s: f64,
@@ -221,14 +251,51 @@ pub struct Outcome {
     pub final_eval: Option<EvalSummary>,
     pub timing: Timing,
     pub run_dir: PathBuf,
+    /// First crossings of the success milestones so far (resumed sessions included).
+    pub milestones: Vec<Milestone>,
 }
 
 /// `done.json`.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Done {
     pub episodes: u64,
     pub env_steps: u64,
     pub wall_time_s: f64,
+    /// When the periodic held-out success first reached each of [`MILESTONES`].
+    #[serde(default)]
+    pub milestones: Vec<Milestone>,
+}
+
+/// The success rates whose first crossing a run reports.
+pub const MILESTONES: [f64; 4] = [0.6, 0.9, 0.95, 0.99];
+
+/// The first periodic evaluation whose success rate reached `success_rate`.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Milestone {
+    pub success_rate: f64,
+    pub episode: u64,
+    pub env_steps: u64,
+    pub wall_time_s: f64,
+}
+
+/// The first crossing of each of [`MILESTONES`] in a sequence of metrics rows.
+pub fn milestones<'r>(rows: impl IntoIterator<Item = &'r MetricsRow>) -> Vec<Milestone> {
+    let mut out: Vec<Milestone> = Vec::new();
+    for row in rows {
+        let Some(s) = row.eval_success else { continue };
+        for m in MILESTONES {
+            // A small tolerance: 19/20 must count as 95 %.
+            if s + 1e-9 >= m && !out.iter().any(|x| x.success_rate == m) {
+                out.push(Milestone {
+                    success_rate: m,
+                    episode: row.episode,
+                    env_steps: row.env_steps,
+                    wall_time_s: row.wall_time_s,
+                });
+            }
+        }
+    }
+    out
 }
 
 /// Read the resolved config a run folder was trained with.
@@ -268,6 +335,9 @@ struct Trainer<'a, E: Env> {
     make_env: &'a dyn Fn(u64) -> Result<E>,
     run_dir: PathBuf,
     worlds: VecEnv<E>,
+    /// A world of its own whose goal functions relabel replayed transitions (HER), so
+    /// relabelling never waits for the worlds being stepped.
+    goal_env: Option<E>,
     sac: Sac,
     norm: Normalizer,
     replay: ReplayBuffer,
@@ -352,6 +422,15 @@ impl<'a, E: Env> Trainer<'a, E> {
         let worlds = VecEnv::new(envs, cfg.env.threads)?;
         let (obs_dim, act_dim) = (worlds.obs_dim(), worlds.act_dim());
         let a = &cfg.agent;
+        let replay =
+            match (a.her_k, worlds.goal_dim()) {
+                (0, _) => ReplayBuffer::new(a.buffer_size, obs_dim, act_dim),
+                (_, 0) => return Err(Error::config(
+                    "agent.her_k",
+                    "hindsight relabelling needs a goal-conditioned task; this one has no goals",
+                )),
+                (k, g) => ReplayBuffer::with_hindsight(a.buffer_size, obs_dim, act_dim, g, k),
+            };
         let (sac, norm, counters) = match &ck {
             None => (
                 Sac::new(a, obs_dim, act_dim, cfg.seed)?,
@@ -380,10 +459,15 @@ impl<'a, E: Env> Trainer<'a, E> {
             None => MetricsLog::create(&metrics_path)?,
             Some(_) => MetricsLog::resume(&metrics_path, counters.episodes)?,
         };
+        let goal_env = match cfg.agent.her_k {
+            0 => None,
+            _ => Some(make_env(seed::derive(cfg.seed, "relabel", 0))?),
+        };
         Ok(Trainer {
+            goal_env,
             make_env,
             run_dir: run_dir.to_path_buf(),
-            replay: ReplayBuffer::new(a.buffer_size, obs_dim, act_dim),
+            replay,
             worlds,
             sac,
             norm,
@@ -422,6 +506,7 @@ impl<'a, E: Env> Trainer<'a, E> {
             final_eval,
             timing: self.timing,
             run_dir: self.run_dir.clone(),
+            milestones: milestones(self.metrics.history()),
         }
     }
 
@@ -440,18 +525,15 @@ impl<'a, E: Env> Trainer<'a, E> {
                 observer.on_message("interrupted: checkpoint written");
                 return Ok(self.outcome(false, None));
             }
-            let t0 = Instant::now();
-            self.collect()?;
-            let t1 = Instant::now();
-            self.timing.collect_s += (t1 - t0).as_secs_f64();
-            if self.replay.len() >= ready {
+            let updates = if self.replay.len() >= ready {
                 self.counters.update_credit += n as f64 * self.cfg.train.updates_per_step;
-                while self.counters.update_credit >= 1.0 {
-                    self.update(observer)?;
-                    self.counters.update_credit -= 1.0;
-                }
-            }
-            self.timing.update_s += t1.elapsed().as_secs_f64();
+                let k = self.counters.update_credit.floor();
+                self.counters.update_credit -= k;
+                k as usize
+            } else {
+                0
+            };
+            self.step_and_update(updates, observer)?;
             self.counters.wall_time_s = self.wall();
             observer.on_progress(&self.progress());
             if self.counters.episodes >= self.counters.next_eval_episode {
@@ -471,6 +553,7 @@ impl<'a, E: Env> Trainer<'a, E> {
             episodes: self.counters.episodes,
             env_steps: self.counters.env_steps,
             wall_time_s: self.wall(),
+            milestones: milestones(self.metrics.history()),
         };
         write_json(&self.run_dir.join(files::DONE), &done)?;
         Ok(self.outcome(true, Some(summary)))
@@ -493,8 +576,13 @@ impl<'a, E: Env> Trainer<'a, E> {
         }
     }
 
-    /// Act in every world, store the transitions, fold the finished episodes in.
-    fn collect(&mut self) -> Result<()> {
+    /// One step of every world and `updates` gradient updates. The actions come from the
+    /// policy before the updates, and the updates draw from the replay buffer before the
+    /// new transitions enter it, so stepping and updating are independent: with
+    /// `train.overlap` the worlds step on their own threads while the update runs here,
+    /// and the run is bitwise the same as without.
+    fn step_and_update(&mut self, updates: usize, observer: &mut dyn Observer) -> Result<()> {
+        let t0 = Instant::now();
         let n = self.worlds.num_envs();
         let obs = self.worlds.observations().to_vec();
         let actions = if self.counters.env_steps < self.cfg.train.learning_starts {
@@ -503,7 +591,66 @@ impl<'a, E: Env> Trainer<'a, E> {
             self.norm.normalize_into(&obs, &mut self.obs_buf);
             self.sac.act(&self.obs_buf, n, false)?
         };
-        let step = self.worlds.step(&actions)?;
+        let lr = learning_rate(&self.cfg, self.cfg.train.schedule_progress(&self.counters));
+        let Trainer {
+            worlds,
+            goal_env,
+            sac,
+            norm,
+            replay,
+            cfg,
+            ..
+        } = self;
+        let batch_size = cfg.agent.batch_size;
+        let mut run_updates = || -> (Vec<UpdateStats>, Option<Error>) {
+            let mut stats = Vec::with_capacity(updates);
+            for _ in 0..updates {
+                let batch = match goal_env.as_ref() {
+                    Some(env) => replay.sample_relabelled(&mut sac.rng, batch_size, norm, env),
+                    None => replay.sample(&mut sac.rng, batch_size, norm),
+                };
+                match batch.and_then(|b| sac.update(&b, lr)) {
+                    Ok(s) => stats.push(s),
+                    Err(e) => return (stats, Some(e)),
+                }
+            }
+            (stats, None)
+        };
+        let (step, (stats, failure)) = if cfg.train.overlap && updates > 0 {
+            std::thread::scope(|scope| {
+                let stepping = scope.spawn(|| worlds.step(&actions));
+                let updated = run_updates();
+                let step = stepping.join().unwrap_or_else(|_| {
+                    Err(Error::InvalidArgument {
+                        name: "worlds",
+                        reason: "a world panicked while stepping".into(),
+                    })
+                });
+                (step, updated)
+            })
+        } else {
+            let updated = run_updates();
+            (worlds.step(&actions), updated)
+        };
+        let step = step?;
+        let wall = t0.elapsed().as_secs_f64();
+        if updates > 0 {
+            self.timing.update_s += wall;
+        } else {
+            self.timing.collect_s += wall;
+        }
+        for s in &stats {
+            self.counters.updates = self.sac.updates;
+            let p = &mut self.period;
+            p.updates += 1;
+            p.actor_loss_sum += f64::from(s.actor_loss);
+            p.qf_loss_sum += f64::from(s.qf_loss);
+            p.alpha_sum += f64::from(s.alpha);
+            observer.on_update(s);
+        }
+        if let Some(e) = failure {
+            return Err(self.diverged(e)?);
+        }
         self.replay.push_step(&obs, &actions, &step)?;
         self.norm.update(&step.obs)?;
         self.counters.env_steps += n as u64;
@@ -522,40 +669,24 @@ impl<'a, E: Env> Trainer<'a, E> {
         Ok(())
     }
 
-    /// One gradient update; on divergence save the state if it is still finite.
-    fn update(&mut self, observer: &mut dyn Observer) -> Result<()> {
-        let lr = learning_rate(&self.cfg, self.cfg.train.progress(&self.counters));
-        let batch = self
-            .replay
-            .sample(&mut self.sac.rng, self.cfg.agent.batch_size, &self.norm)?;
-        match self.sac.update(&batch, lr) {
-            Ok(stats) => {
-                self.counters.updates = self.sac.updates;
-                let p = &mut self.period;
-                p.updates += 1;
-                p.actor_loss_sum += f64::from(stats.actor_loss);
-                p.qf_loss_sum += f64::from(stats.qf_loss);
-                p.alpha_sum += f64::from(stats.alpha);
-                observer.on_update(&stats);
-                Ok(())
-            }
-            Err(Error::Diverged { update, what }) => {
-                let kept = if self.sac.all_finite()? {
-                    self.save()?;
-                    format!(
-                        "the state before this update was saved to {}",
-                        self.run_dir.join(checkpoint::DIR).display()
-                    )
-                } else {
-                    "the parameters are not finite; the previous checkpoint was kept".into()
-                };
-                Err(Error::Diverged {
-                    update,
-                    what: format!("{what}; {kept}"),
-                })
-            }
-            Err(e) => Err(e),
-        }
+    /// A failed update: on divergence save the state if it is still finite, and say so.
+    fn diverged(&mut self, e: Error) -> Result<Error> {
+        let Error::Diverged { update, what } = e else {
+            return Ok(e);
+        };
+        let kept = if self.sac.all_finite()? {
+            self.save()?;
+            format!(
+                "the state before this update was saved to {}",
+                self.run_dir.join(checkpoint::DIR).display()
+            )
+        } else {
+            "the parameters are not finite; the previous checkpoint was kept".into()
+        };
+        Ok(Error::Diverged {
+            update,
+            what: format!("{what}; {kept}"),
+        })
     }
 
     fn policy(&self) -> ActorPolicy {
