@@ -160,6 +160,15 @@ pub struct TaskConfig {
     pub control_period_s: f64,
     /// Joint angle change at action 1.0, deg per control step. Default 2.
     pub action_scale_deg: f64,
+    /// Joint angle change at action 1.0 once the TCP is at the target, deg per control
+    /// step; between the target and `action_scale_near_mm` the scale grows linearly to
+    /// `action_scale_deg`. Finer steps near the target let a deterministic policy land
+    /// inside millimetre thresholds (2 deg of A1 moves the tool up to 87 mm). 0 = off
+    /// (the same scale everywhere). Default 0.
+    pub action_scale_near_deg: f64,
+    /// Distance over which the action scale grows from `action_scale_near_deg` to
+    /// `action_scale_deg`, mm. Default 200.
+    pub action_scale_near_mm: f64,
     /// Initial joint angles A1..A6, deg. Default [0, -90, 90, 0, 90, 0].
     pub initial_joints_deg: [f64; 6],
     /// Objective: "cost" (never-positive cost + success reward) | "study". Default "cost".
@@ -182,6 +191,11 @@ pub struct TaskConfig {
     /// Cost objective: reward of the step that reaches success (which ends the
     /// episode). Default 1.
     pub success_reward: f64,
+    /// Cost objective: extra reward of the success step for how deep inside the
+    /// thresholds it lands: `p * ((1 - d / d_success) + (1 - theta / theta_success)) / 2`.
+    /// It makes the policy aim at the centre of the success region rather than at its
+    /// edge. Default 0.
+    pub success_precision_reward: f64,
     /// Study objective: distance length scale of the exponential reward, mm. Default 250.
     pub reward_distance_scale_mm: f64,
     /// Study objective: rotation scale of the exponential reward, deg. Default 30.
@@ -218,6 +232,8 @@ impl Default for TaskConfig {
             max_steps: 384,
             control_period_s: 0.05,
             action_scale_deg: 2.0,
+            action_scale_near_deg: 0.0,
+            action_scale_near_mm: 200.0,
             initial_joints_deg: [0.0, -90.0, 90.0, 0.0, 90.0, 0.0],
             reward: Objective::Cost,
             cost_coarse_weight: 0.5,
@@ -227,6 +243,7 @@ impl Default for TaskConfig {
             cost_fine_distance_mm: 20.0,
             cost_fine_rotation_deg: 0.1f64.to_degrees(),
             success_reward: 1.0,
+            success_precision_reward: 0.0,
             reward_distance_scale_mm: 250.0,
             reward_rotation_scale_deg: 30.0,
             success_bonus: 0.2,
@@ -349,6 +366,19 @@ impl Config {
             || format!("{} is shorter than sim.dt = {}", t.control_period_s, s.dt),
         )?;
         check_positive("task.action_scale_deg", t.action_scale_deg)?;
+        check_positive("task.action_scale_near_mm", t.action_scale_near_mm)?;
+        check(
+            t.action_scale_near_deg.is_finite()
+                && t.action_scale_near_deg >= 0.0
+                && t.action_scale_near_deg <= t.action_scale_deg,
+            "task.action_scale_near_deg",
+            || {
+                format!(
+                    "{} must be in [0, action_scale_deg = {}]",
+                    t.action_scale_near_deg, t.action_scale_deg
+                )
+            },
+        )?;
         for (key, v) in [
             ("task.cost_coarse_distance_mm", t.cost_coarse_distance_mm),
             ("task.cost_coarse_rotation_deg", t.cost_coarse_rotation_deg),
@@ -365,6 +395,7 @@ impl Config {
         for (key, v) in [
             ("task.success_bonus", t.success_bonus),
             ("task.success_reward", t.success_reward),
+            ("task.success_precision_reward", t.success_precision_reward),
             ("task.cost_coarse_weight", t.cost_coarse_weight),
             ("task.cost_fine_weight", t.cost_fine_weight),
             ("task.near_bonus", t.near_bonus),

@@ -21,7 +21,10 @@ use std::sync::Arc;
 /// per control step and is reported by its final error like any other failure.
 pub struct IkPolicy {
     robot: Arc<Robot>,
-    /// Joint change at action 1.0, rad.
+    /// The task whose action scale (possibly finer near the target) maps joint changes
+    /// to actions.
+    task: TaskConfig,
+    /// Joint change at action 1.0 at the last target seen, rad.
     action_scale: f64,
     /// Damping of the least-squares solve (m).
     pub damping: f64,
@@ -41,6 +44,7 @@ impl IkPolicy {
     pub fn new(robot: Arc<Robot>, task: &TaskConfig) -> Self {
         IkPolicy {
             robot,
+            task: task.clone(),
             action_scale: task.action_scale_deg.to_radians(),
             damping: 0.01,
             rotation_weight: 0.5,
@@ -146,6 +150,9 @@ impl IkPolicy {
                 )
             }
         };
+        // The env scales actions by the distance at the last state; so does the policy.
+        let d = (target.translation.vector - self.robot.tcp_pose(&q).translation.vector).norm();
+        self.action_scale = super::action_scale(&self.task, d);
         // In the relative layout the target moves in the observation as the arm moves,
         // so the cache is keyed by the reconstructed target, rounded to 0.1 mm / 1e-4.
         let mut key = [0u32; 6];

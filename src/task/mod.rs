@@ -340,6 +340,17 @@ impl ReachEnv {
     }
 }
 
+/// Joint-target change at action 1.0 (rad) with the TCP `d` (m) from the target.
+pub fn action_scale(cfg: &TaskConfig, d: f64) -> f64 {
+    let far = cfg.action_scale_deg;
+    if cfg.action_scale_near_deg <= 0.0 {
+        return far.to_radians();
+    }
+    let near = cfg.action_scale_near_deg;
+    let f = (d * 1000.0 / cfg.action_scale_near_mm).clamp(0.0, 1.0);
+    (near + (far - near) * f).to_radians()
+}
+
 /// Length of the reach task's goal: a pose, position (m) then unit quaternion
 /// `(i, j, k, w)`, in the base frame.
 pub const GOAL_DIM: usize = 7;
@@ -467,7 +478,7 @@ impl Env for ReachEnv {
     }
 
     fn step(&mut self, action: &[f32]) -> Step {
-        let scale = self.cfg.task.action_scale_deg.to_radians();
+        let scale = action_scale(&self.cfg.task, self.last_errors.0);
         let limits = self.robot.arm_limits();
         let mut joint_limit = false;
         let targets: Vec<f64> = self

@@ -3,7 +3,9 @@
 //! * [`Objective::Cost`] (the default): a cost that is never positive, on a coarse and a
 //!   fine scale of distance and rotation, and a terminal success reward:
 //!   `r = -w_c (d / D_c + theta / R_c) - w_f ((1 - exp(-d / D_f)) + (1 - exp(-theta / R_f)))
-//!        + R_s [success] - p_j [joint range left] - p_c [contact, if configured]`.
+//!        + (R_s + P depth) [success] - p_j [joint range left] - p_c [contact, if configured]`,
+//!   where `depth = ((1 - d / d_s) + (1 - theta / theta_s)) / 2` in `(0, 1]` says how far
+//!   inside the success thresholds `d_s`, `theta_s` the step landed.
 //!   The linear coarse part pulls from 2 m away with the same slope as at 1 cm; the fine
 //!   part pays the last millimetres. Every step that does not succeed costs something and
 //!   success ends the episode, so no way of hovering can be worth more than reaching:
@@ -72,7 +74,13 @@ pub fn reward(
     let (distance, rotation, mut total) = match cfg.reward {
         Objective::Cost => {
             let (cd, cr) = cost_parts(cfg, d, theta);
-            let bonus = if success { cfg.success_reward } else { 0.0 };
+            let bonus = if success {
+                let depth = (1.0 - d * 1000.0 / cfg.success_distance_mm)
+                    + (1.0 - theta.to_degrees() / cfg.success_rotation_deg);
+                cfg.success_reward + cfg.success_precision_reward * depth / 2.0
+            } else {
+                0.0
+            };
             (-cd, -cr, bonus - cd - cr)
         }
         Objective::Study => {

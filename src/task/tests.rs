@@ -108,6 +108,18 @@ fn cost_objective_is_never_positive_before_success_and_pays_success() {
     assert!(r(500.0, 170.0) - r(500.0, 180.0) > 0.08);
     // Inside the success region the fine terms still pay precision.
     assert!(r(1.0, 1.0) - r(2.0, 2.0) > 0.02);
+    // A precision reward pays landing deep inside the thresholds.
+    let precise = TaskConfig {
+        success_precision_reward: 2.0,
+        ..t.clone()
+    };
+    let edge = reward(&precise, 0.0099, f64::to_radians(14.9), false, false).total;
+    let centre = reward(&precise, 0.001, f64::to_radians(1.0), false, false).total;
+    let plain_centre = reward(&t, 0.001, f64::to_radians(1.0), false, false).total;
+    assert!(
+        centre - plain_centre > 1.8 && centre - edge > 2.0,
+        "{edge} {centre}"
+    );
     // The joint-limit penalty applies under both objectives.
     let free = reward(&t, 0.3, 0.3, false, false).total;
     let limit = reward(&t, 0.3, 0.3, true, false).total;
@@ -404,4 +416,38 @@ fn relabelling_with_the_episodes_own_goal_reproduces_observation_and_reward() {
         let (r, success) = env.goal_reward(&here, &here, &StepInfo::default());
         assert!(success && r > 0.0, "{r}");
     }
+}
+
+#[test]
+fn action_scale_shrinks_near_the_target_and_ik_still_reaches() {
+    let mut c = cfg();
+    assert_eq!(
+        action_scale(&c.task, 0.0),
+        2f64.to_radians(),
+        "off by default"
+    );
+    c.task.action_scale_near_deg = 0.5;
+    c.task.action_scale_near_mm = 200.0;
+    let s = |d_mm: f64| action_scale(&c.task, d_mm / 1000.0).to_degrees();
+    assert!((s(0.0) - 0.5).abs() < 1e-12);
+    assert!((s(100.0) - 1.25).abs() < 1e-12);
+    assert!((s(200.0) - 2.0).abs() < 1e-12 && (s(2000.0) - 2.0).abs() < 1e-12);
+    // A full action at the target moves A1 by the near scale only.
+    let mut env = make_env(&c, 4).expect("env");
+    env.reset();
+    let before = env.world().joint_targets()[0];
+    let far = env.errors().0;
+    env.step(&[1.0, 0.0, 0.0, 0.0, 0.0, 0.0]);
+    let moved = (env.world().joint_targets()[0] - before).to_degrees();
+    let expected = action_scale(&c.task, far).to_degrees();
+    assert!((moved - expected).abs() < 1e-9, "{moved} vs {expected}");
+    let robot = Arc::new(Robot::load_default().expect("robot"));
+    let mut ik = IkPolicy::new(robot.clone(), &c.task);
+    let make = |seed: u64| ReachEnv::new(robot.clone(), &c, seed);
+    let outcomes = eval::run_episodes(&mut ik, &make, eval::DEFAULT_EVAL_SEED, 0..4).expect("eval");
+    assert!(outcomes.iter().all(|o| o.success), "{outcomes:?}");
+    // A near scale above the far one is refused by name.
+    c.task.action_scale_near_deg = 3.0;
+    let err = c.validate().expect_err("bad scale").to_string();
+    assert!(err.contains("task.action_scale_near_deg"), "{err}");
 }
