@@ -26,6 +26,8 @@ enum Command {
     Experiment(cli::experiment::ExperimentArgs),
     /// Redraw the tables and figures of an experiment from its run folders.
     Plot(cli::plot::PlotArgs),
+    /// Held-out success against wall minutes and env steps, 95 % band over seeds.
+    Curves(cli::curves::CurvesArgs),
     /// Render a held-out episode as an MP4 clip or a PNG still (no window needed).
     Render(cli::render::RenderArgs),
 }
@@ -39,6 +41,7 @@ fn main() {
         Command::Bench(args) => cli::bench::run(&args),
         Command::Experiment(args) => cli::experiment::run(&args),
         Command::Plot(args) => cli::plot::run(&args),
+        Command::Curves(args) => cli::curves::run(&args),
         Command::Render(args) => cli::render::run(&args),
     };
     if let Err(err) = result {

@@ -2,6 +2,7 @@
 
 pub mod bench;
 pub mod config;
+pub mod curves;
 pub mod eval;
 pub mod experiment;
 pub mod plot;

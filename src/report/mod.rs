@@ -7,6 +7,7 @@
 
 pub mod aggregate;
 pub mod experiment;
+pub mod learning;
 pub mod plot;
 pub mod runs;
 pub mod stats;
