@@ -59,25 +59,38 @@ pub fn run_episodes_on<E: Env>(
     episodes: std::ops::Range<usize>,
     threads: usize,
 ) -> Result<Vec<EpisodeOutcome>> {
+    let mut envs = Vec::with_capacity(episodes.len());
+    for k in episodes.clone() {
+        envs.push(make_env(episode_seed(eval_seed, k))?);
+    }
+    run_built_episodes(policy, envs, episodes.start, threads)
+}
+
+/// Run one held-out episode in each of `envs` (already built for episodes
+/// `first_episode..`, not yet reset) on `threads` worker threads, as
+/// [`run_episodes_on`] does. Envs built on one thread can be evaluated on another.
+pub fn run_built_episodes<E: Env>(
+    policy: &mut dyn Policy,
+    mut envs: Vec<E>,
+    first_episode: usize,
+    threads: usize,
+) -> Result<Vec<EpisodeOutcome>> {
     use rayon::prelude::*;
     let threads = match threads {
         0 => std::thread::available_parallelism().map_or(1, |n| n.get()),
         n => n,
     };
     let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(threads.min(episodes.len()).max(1))
+        .num_threads(threads.min(envs.len()).max(1))
         .thread_name(|i| format!("brickgrasp-eval-{i}"))
         .build()
         .map_err(|e| Error::InvalidArgument {
             name: "eval threads",
             reason: e.to_string(),
         })?;
-    let mut envs = Vec::with_capacity(episodes.len());
     let mut obs = Vec::new();
-    for k in episodes.clone() {
-        let mut env = make_env(episode_seed(eval_seed, k))?;
+    for env in envs.iter_mut() {
         obs.extend(env.reset());
-        envs.push(env);
     }
     let n = envs.len();
     if n == 0 {
@@ -118,7 +131,7 @@ pub fn run_episodes_on<E: Env>(
             obs[i * obs_dim..(i + 1) * obs_dim].copy_from_slice(&step.obs);
             if step.terminated || step.truncated {
                 outcomes[i] = Some(outcome(
-                    episodes.start + i,
+                    first_episode + i,
                     &step.info,
                     steps[i],
                     returns[i],

@@ -43,6 +43,7 @@ fn config(seed: u64, episodes: u64) -> Config {
         eval_seed: 99,
         update_threads: 1,
         overlap: true,
+        background_eval: true,
     };
     cfg
 }
@@ -219,7 +220,7 @@ fn same_seed_and_config_give_identical_runs() {
 }
 
 #[test]
-fn overlapped_stepping_gives_the_same_run_as_sequential() {
+fn overlapped_stepping_and_background_evaluation_give_the_same_run_as_sequential() {
     let mut runs = Vec::new();
     for overlap in [true, false] {
         let dir = tempfile::tempdir().expect("tmp");
@@ -227,6 +228,7 @@ fn overlapped_stepping_gives_the_same_run_as_sequential() {
         cfg.agent.hidden = vec![32, 32];
         cfg.env.threads = 2;
         cfg.train.overlap = overlap;
+        cfg.train.background_eval = overlap;
         cfg.train.final_eval_episodes = 5;
         let mut obs = Losses::default();
         train::run(&cfg, &point, dir.path(), Start::New, &mut obs).expect("train");

@@ -279,3 +279,43 @@ pub fn copy_vars(vm: &VarMap, from: &str, to: &str) -> Result<()> {
 pub fn builder(vm: &VarMap) -> VarBuilder<'static> {
     VarBuilder::from_varmap(vm, DType::F32, &super::device())
 }
+
+// Deep copies: a `Var` clone shares its storage, which the fused update overwrites in
+// place; a policy evaluated on another thread while training goes on needs its own.
+
+impl Linear {
+    /// A copy with its own storage.
+    pub fn deep_copy(&self) -> Result<Self> {
+        Ok(Linear {
+            weight: Var::from_tensor(&self.weight.as_tensor().copy()?)?,
+            bias: Var::from_tensor(&self.bias.as_tensor().copy()?)?,
+        })
+    }
+}
+
+impl Mlp {
+    /// A copy with its own storage.
+    pub fn deep_copy(&self) -> Result<Self> {
+        Ok(Mlp {
+            layers: self
+                .layers
+                .iter()
+                .map(Linear::deep_copy)
+                .collect::<Result<Vec<_>>>()?,
+            relu_last: self.relu_last,
+        })
+    }
+}
+
+impl Actor {
+    /// A copy with its own storage, unaffected by later updates of this one.
+    pub fn deep_copy(&self) -> Result<Self> {
+        Ok(Actor {
+            trunk: self.trunk.deep_copy()?,
+            mean: self.mean.deep_copy()?,
+            log_std: self.log_std.deep_copy()?,
+            log_std_min: self.log_std_min,
+            log_std_max: self.log_std_max,
+        })
+    }
+}

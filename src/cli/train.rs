@@ -239,7 +239,7 @@ impl Observer for Bar {
     }
 }
 
-fn train_on<E: Env>(
+fn train_on<E: Env + 'static>(
     cfg: &Config,
     make_env: &dyn Fn(u64) -> brickgrasp::Result<E>,
     run_dir: &Path,

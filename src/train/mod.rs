@@ -90,6 +90,10 @@ pub struct TrainConfig {
     /// Step the worlds on their own threads while the gradient updates run (the results
     /// are bitwise the same either way). Default true.
     pub overlap: bool,
+    /// Run each periodic evaluation on its own thread, on a snapshot of the policy,
+    /// while training goes on (the rows are the same either way; they appear one
+    /// period later). Default true.
+    pub background_eval: bool,
 }
 
 impl Default for TrainConfig {
@@ -107,6 +111,7 @@ impl Default for TrainConfig {
             eval_seed: eval::DEFAULT_EVAL_SEED,
             update_threads: 1,
             overlap: true,
+            background_eval: true,
         }
     }
 }
@@ -352,12 +357,21 @@ struct Trainer<'a, E: Env> {
     timing: Timing,
     /// Normalised observations for the actor.
     obs_buf: Vec<f32>,
+    /// A periodic evaluation running on its own thread (`train.background_eval`).
+    pending_eval: Option<PendingEval>,
+}
+
+/// A periodic evaluation of a snapshot of the policy, running while training goes on,
+/// and the metrics row it completes.
+struct PendingEval {
+    handle: std::thread::JoinHandle<Result<Vec<eval::EpisodeOutcome>>>,
+    row: MetricsRow,
 }
 
 /// Train (or continue training) in `run_dir`. See the module docs for seeds, resume
 /// and threads. On `Start::Resume`, `cfg` must agree with the checkpoint on `seed` and
 /// `[agent]`; the budget (`[train]`) and thread counts may differ.
-pub fn run<E: Env>(
+pub fn run<E: Env + 'static>(
     cfg: &Config,
     make_env: &dyn Fn(u64) -> Result<E>,
     run_dir: &Path,
@@ -369,7 +383,7 @@ pub fn run<E: Env>(
     t.train(observer)
 }
 
-impl<'a, E: Env> Trainer<'a, E> {
+impl<'a, E: Env + 'static> Trainer<'a, E> {
     fn open(
         cfg: &Config,
         make_env: &'a dyn Fn(u64) -> Result<E>,
@@ -485,6 +499,7 @@ impl<'a, E: Env> Trainer<'a, E> {
             session_start: Instant::now(),
             timing: Timing::default(),
             obs_buf: Vec::new(),
+            pending_eval: None,
             cfg,
         })
     }
@@ -521,6 +536,7 @@ impl<'a, E: Env> Trainer<'a, E> {
             .max(self.cfg.train.learning_starts as usize);
         while !self.cfg.train.finished(&self.counters) {
             if observer.stop_requested() {
+                self.finish_pending_eval(observer)?;
                 self.save()?;
                 observer.on_message("interrupted: checkpoint written");
                 return Ok(self.outcome(false, None));
@@ -547,6 +563,7 @@ impl<'a, E: Env> Trainer<'a, E> {
                 self.save()?;
             }
         }
+        self.finish_pending_eval(observer)?;
         self.save()?;
         let summary = self.final_eval(observer)?;
         let done = Done {
@@ -693,36 +710,18 @@ impl<'a, E: Env> Trainer<'a, E> {
         ActorPolicy::new(self.sac.actor.clone(), self.norm.clone(), self.cfg.seed)
     }
 
-    /// Close the evaluation period: run the periodic evaluation, write the metrics row.
+    /// Close the evaluation period: start the periodic evaluation of a snapshot of the
+    /// policy (on its own thread with `train.background_eval`, so training goes on
+    /// meanwhile), and write the period's metrics row once it is done. The row carries
+    /// the counters and wall time of the snapshot, so the curves say what the policy of
+    /// that moment could do; a background evaluation only makes its row appear later.
     fn evaluate_period(&mut self, observer: &mut dyn Observer) -> Result<()> {
         let every = self.cfg.train.eval_every_episodes;
         while self.counters.next_eval_episode <= self.counters.episodes {
             self.counters.next_eval_episode += every;
         }
+        self.finish_pending_eval(observer)?;
         let t0 = Instant::now();
-        let k = self.cfg.train.eval_episodes;
-        let (mut eval_return, mut eval_steps, mut eval_success) = (None, None, None);
-        if k > 0 {
-            let mut pol = self.policy();
-            let outcomes = eval::run_episodes(
-                &mut pol,
-                self.make_env,
-                self.cfg.train.validation_seed(),
-                0..k,
-            )?;
-            let m = outcomes.len().max(1) as f64;
-            eval_return = Some(
-                outcomes
-                    .iter()
-                    .map(|o| f64::from(o.episode_return))
-                    .sum::<f64>()
-                    / m,
-            );
-            eval_steps = Some(outcomes.iter().map(|o| o.steps as f64).sum::<f64>() / m);
-            eval_success = Some(outcomes.iter().filter(|o| o.success).count() as f64 / m);
-        }
-        self.timing.eval_s += t0.elapsed().as_secs_f64();
-        self.eval_success = eval_success;
         let wall = self.wall();
         let p = &self.period;
         let dt = wall - p.start_wall;
@@ -733,9 +732,9 @@ impl<'a, E: Env> Trainer<'a, E> {
             train_return: mean(p.return_sum, p.episodes),
             train_length: mean(p.length_sum, p.episodes),
             train_success: mean(p.successes as f64, p.episodes),
-            eval_return,
-            eval_steps,
-            eval_success,
+            eval_return: None,
+            eval_steps: None,
+            eval_success: None,
             actor_loss: mean(p.actor_loss_sum, p.updates),
             qf_loss: mean(p.qf_loss_sum, p.updates),
             alpha: mean(p.alpha_sum, p.updates),
@@ -745,12 +744,71 @@ impl<'a, E: Env> Trainer<'a, E> {
                 0.0
             },
         };
-        self.metrics.push(&row)?;
         self.period = Period {
             start_wall: wall,
             start_steps: self.counters.env_steps,
             ..Period::default()
         };
+        let k = self.cfg.train.eval_episodes;
+        if k == 0 {
+            return self.complete_row(row, Vec::new(), observer);
+        }
+        let seed = self.cfg.train.validation_seed();
+        let envs = (0..k)
+            .map(|i| (self.make_env)(eval::episode_seed(seed, i)))
+            .collect::<Result<Vec<_>>>()?;
+        let mut pol = ActorPolicy::new(self.sac.actor.deep_copy()?, self.norm.clone(), self.cfg.seed);
+        if self.cfg.train.background_eval {
+            // One thread: the core the update leaves over; the worlds step in bursts.
+            let handle = std::thread::Builder::new()
+                .name("brickgrasp-periodic-eval".into())
+                .spawn(move || eval::run_built_episodes(&mut pol, envs, 0, 1))
+                .map_err(|e| Error::InvalidArgument {
+                    name: "periodic evaluation thread",
+                    reason: e.to_string(),
+                })?;
+            self.pending_eval = Some(PendingEval { handle, row });
+            self.timing.eval_s += t0.elapsed().as_secs_f64();
+            Ok(())
+        } else {
+            let outcomes = eval::run_built_episodes(&mut pol, envs, 0, 0)?;
+            self.timing.eval_s += t0.elapsed().as_secs_f64();
+            self.complete_row(row, outcomes, observer)
+        }
+    }
+
+    /// Wait for a background evaluation, if one runs, and write its row.
+    fn finish_pending_eval(&mut self, observer: &mut dyn Observer) -> Result<()> {
+        let Some(p) = self.pending_eval.take() else {
+            return Ok(());
+        };
+        let t0 = Instant::now();
+        let outcomes = p.handle.join().unwrap_or_else(|_| {
+            Err(Error::InvalidArgument {
+                name: "periodic evaluation",
+                reason: "the evaluation thread panicked".into(),
+            })
+        })?;
+        self.timing.eval_s += t0.elapsed().as_secs_f64();
+        self.complete_row(p.row, outcomes, observer)
+    }
+
+    /// Fill a period's row with its evaluation and write it.
+    fn complete_row(
+        &mut self,
+        mut row: MetricsRow,
+        outcomes: Vec<eval::EpisodeOutcome>,
+        observer: &mut dyn Observer,
+    ) -> Result<()> {
+        if !outcomes.is_empty() {
+            let m = outcomes.len() as f64;
+            let sum = |f: &dyn Fn(&eval::EpisodeOutcome) -> f64| outcomes.iter().map(f).sum::<f64>();
+            row.eval_return = Some(sum(&|o| f64::from(o.episode_return)) / m);
+            row.eval_steps = Some(sum(&|o| o.steps as f64) / m);
+            row.eval_success = Some(sum(&|o| f64::from(u8::from(o.success))) / m);
+            self.eval_success = row.eval_success;
+        }
+        self.metrics.push(&row)?;
         observer.on_eval(&row);
         Ok(())
     }
