@@ -169,6 +169,11 @@ pub struct TaskConfig {
     /// Distance over which the action scale grows from `action_scale_near_deg` to
     /// `action_scale_deg`, mm. Default 200.
     pub action_scale_near_mm: f64,
+    /// Shape of the action map: a joint-target change of `scale * sign(a) * |a|^p`. Above
+    /// 1 small actions move finely while a full action keeps the full speed; unlike
+    /// `action_scale_near_deg` it does not depend on the goal, so hindsight relabelling
+    /// stays exact. Default 1 (linear, the study's).
+    pub action_exponent: f64,
     /// Initial joint angles A1..A6, deg. Default [0, -90, 90, 0, 90, 0].
     pub initial_joints_deg: [f64; 6],
     /// Objective: "cost" (never-positive cost + success reward) | "study". Default "cost".
@@ -234,6 +239,7 @@ impl Default for TaskConfig {
             action_scale_deg: 2.0,
             action_scale_near_deg: 0.0,
             action_scale_near_mm: 200.0,
+            action_exponent: 1.0,
             initial_joints_deg: [0.0, -90.0, 90.0, 0.0, 90.0, 0.0],
             reward: Objective::Cost,
             cost_coarse_weight: 0.5,
@@ -367,6 +373,11 @@ impl Config {
         )?;
         check_positive("task.action_scale_deg", t.action_scale_deg)?;
         check_positive("task.action_scale_near_mm", t.action_scale_near_mm)?;
+        check(
+            t.action_exponent.is_finite() && (1.0..=4.0).contains(&t.action_exponent),
+            "task.action_exponent",
+            || format!("{} must be in [1, 4]", t.action_exponent),
+        )?;
         check(
             t.action_scale_near_deg.is_finite()
                 && t.action_scale_near_deg >= 0.0

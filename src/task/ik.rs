@@ -208,10 +208,10 @@ impl Policy for IkPolicy {
         let mut out = Vec::with_capacity(n * ACT_DIM);
         for o in obs.chunks_exact(dim) {
             let dq = self.joint_step(o);
-            out.extend(
-                dq.iter()
-                    .map(|v| (v / self.action_scale).clamp(-1.0, 1.0) as f32),
-            );
+            out.extend(dq.iter().map(|v| {
+                let x = (v / self.action_scale).clamp(-1.0, 1.0);
+                super::unshape_action(x, self.task.action_exponent) as f32
+            }));
         }
         Ok(out)
     }

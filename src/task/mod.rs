@@ -351,6 +351,24 @@ pub fn action_scale(cfg: &TaskConfig, d: f64) -> f64 {
     (near + (far - near) * f).to_radians()
 }
 
+/// The action map's shape: `sign(a) |a|^p` (the identity for `p = 1`).
+pub fn shape_action(a: f64, p: f64) -> f64 {
+    if p == 1.0 {
+        a
+    } else {
+        a.signum() * a.abs().powf(p)
+    }
+}
+
+/// The inverse of [`shape_action`]: the action that moves by the fraction `x` of the scale.
+pub fn unshape_action(x: f64, p: f64) -> f64 {
+    if p == 1.0 {
+        x
+    } else {
+        x.signum() * x.abs().powf(1.0 / p)
+    }
+}
+
 /// Length of the reach task's goal: a pose, position (m) then unit quaternion
 /// `(i, j, k, w)`, in the base frame.
 pub const GOAL_DIM: usize = 7;
@@ -479,6 +497,7 @@ impl Env for ReachEnv {
 
     fn step(&mut self, action: &[f32]) -> Step {
         let scale = action_scale(&self.cfg.task, self.last_errors.0);
+        let p = self.cfg.task.action_exponent;
         let limits = self.robot.arm_limits();
         let mut joint_limit = false;
         let targets: Vec<f64> = self
@@ -493,7 +512,8 @@ impl Env for ReachEnv {
                     .filter(|a| a.is_finite())
                     .unwrap_or(0.0)
                     .clamp(-1.0, 1.0);
-                let delta = (f64::from(a) * scale).clamp(-self.max_delta[i], self.max_delta[i]);
+                let delta = (shape_action(f64::from(a), p) * scale)
+                    .clamp(-self.max_delta[i], self.max_delta[i]);
                 let (lo, hi) = limits[i];
                 let next = t + delta;
                 if next < lo || next > hi {

@@ -451,3 +451,31 @@ fn action_scale_shrinks_near_the_target_and_ik_still_reaches() {
     let err = c.validate().expect_err("bad scale").to_string();
     assert!(err.contains("task.action_scale_near_deg"), "{err}");
 }
+
+#[test]
+fn action_exponent_moves_finely_near_zero_and_ik_inverts_it() {
+    for (a, p, x) in [
+        (0.5, 2.0, 0.25),
+        (-0.5, 2.0, -0.25),
+        (1.0, 3.0, 1.0),
+        (0.3, 1.0, 0.3),
+    ] {
+        assert!((shape_action(a, p) - x).abs() < 1e-12);
+        assert!((unshape_action(x, p) - a).abs() < 1e-12);
+    }
+    let mut c = cfg();
+    c.task.action_exponent = 2.0;
+    let mut env = make_env(&c, 4).expect("env");
+    env.reset();
+    let before = env.world().joint_targets()[1];
+    env.step(&[0.0, 0.5, 0.0, 0.0, 0.0, 0.0]);
+    let moved = (env.world().joint_targets()[1] - before).to_degrees();
+    assert!((moved - 0.5).abs() < 1e-9, "{moved}");
+    let robot = Arc::new(Robot::load_default().expect("robot"));
+    let mut ik = IkPolicy::new(robot.clone(), &c.task);
+    let make = |seed: u64| ReachEnv::new(robot.clone(), &c, seed);
+    let outcomes = eval::run_episodes(&mut ik, &make, eval::DEFAULT_EVAL_SEED, 0..4).expect("eval");
+    assert!(outcomes.iter().all(|o| o.success), "{outcomes:?}");
+    c.task.action_exponent = 0.5;
+    assert!(c.validate().is_err());
+}

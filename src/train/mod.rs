@@ -757,7 +757,11 @@ impl<'a, E: Env + 'static> Trainer<'a, E> {
         let envs = (0..k)
             .map(|i| (self.make_env)(eval::episode_seed(seed, i)))
             .collect::<Result<Vec<_>>>()?;
-        let mut pol = ActorPolicy::new(self.sac.actor.deep_copy()?, self.norm.clone(), self.cfg.seed);
+        let mut pol = ActorPolicy::new(
+            self.sac.actor.deep_copy()?,
+            self.norm.clone(),
+            self.cfg.seed,
+        );
         if self.cfg.train.background_eval {
             // One thread: the core the update leaves over; the worlds step in bursts.
             let handle = std::thread::Builder::new()
@@ -802,7 +806,8 @@ impl<'a, E: Env + 'static> Trainer<'a, E> {
     ) -> Result<()> {
         if !outcomes.is_empty() {
             let m = outcomes.len() as f64;
-            let sum = |f: &dyn Fn(&eval::EpisodeOutcome) -> f64| outcomes.iter().map(f).sum::<f64>();
+            let sum =
+                |f: &dyn Fn(&eval::EpisodeOutcome) -> f64| outcomes.iter().map(f).sum::<f64>();
             row.eval_return = Some(sum(&|o| f64::from(o.episode_return)) / m);
             row.eval_steps = Some(sum(&|o| o.steps as f64) / m);
             row.eval_success = Some(sum(&|o| f64::from(u8::from(o.success))) / m);
