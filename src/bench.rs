@@ -69,12 +69,7 @@ pub struct PhysicsFigures {
 /// how far the measured angles lag the motor targets.
 pub fn physics(cfg: &Config, steps: usize, repeats: usize) -> Result<PhysicsFigures> {
     let robot = Robot::from_config(&cfg.robot)?;
-    let q0: Vec<f64> = cfg
-        .task
-        .initial_joints_deg
-        .iter()
-        .map(|d| d.to_radians())
-        .collect();
+    let q0: Vec<f64> = cfg.task.initial_joints_rad();
     let brick = nalgebra::Isometry3::translation(1.5, 1.0, 0.3);
     let limits = robot.arm_limits();
     let mut times = Vec::with_capacity(repeats);

@@ -6,6 +6,11 @@ use crate::error::{Error, Result};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
+/// Root seed of the held-out evaluation set unless configured otherwise (`train`, `eval`
+/// and `render` share it). It is not the training seed, so every run is measured on the
+/// same poses.
+pub const DEFAULT_EVAL_SEED: u64 = 20_240_601;
+
 /// Root of the configuration file.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -16,8 +21,8 @@ pub struct Config {
     pub sim: SimConfig,
     pub task: TaskConfig,
     pub env: EnvConfig,
-    pub agent: crate::agent::AgentConfig,
-    pub train: crate::train::TrainConfig,
+    pub agent: AgentConfig,
+    pub train: TrainConfig,
 }
 
 /// Which robot to load.
@@ -132,10 +137,24 @@ pub enum CollisionResponse {
     Terminate,
 }
 
+/// Which task the worlds run (`task.kind`); `task::env_factory` builds it.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TaskKind {
+    /// The study's reach task (the robot, the brick and every key of `[task]`).
+    #[default]
+    Reach,
+    /// A 2-D point-reaching toy task (seconds to learn; for smoke tests). It reads no
+    /// other key of `[task]`.
+    Point,
+}
+
 /// The study's reach task. Angles in degrees, lengths in millimetres.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TaskConfig {
+    /// Task: "reach" | "point". Default "reach".
+    pub kind: TaskKind,
     /// Brick base-corner x range, mm. Default [800, 2000].
     pub corner_x_mm: [f64; 2],
     /// Brick base-corner y range, mm. Default [400, 1400].
@@ -206,6 +225,7 @@ pub struct TaskConfig {
 impl Default for TaskConfig {
     fn default() -> Self {
         TaskConfig {
+            kind: TaskKind::Reach,
             corner_x_mm: [800.0, 2000.0],
             corner_y_mm: [400.0, 1400.0],
             corner_z_mm: [200.0, 600.0],
@@ -240,6 +260,16 @@ impl Default for TaskConfig {
     }
 }
 
+impl TaskConfig {
+    /// `initial_joints_deg` in radians, the unit the robot works in.
+    pub fn initial_joints_rad(&self) -> Vec<f64> {
+        self.initial_joints_deg
+            .iter()
+            .map(|d| d.to_radians())
+            .collect()
+    }
+}
+
 /// Vectorised environment settings.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -257,28 +287,6 @@ impl Default for EnvConfig {
             threads: 0,
         }
     }
-}
-
-fn check(ok: bool, key: &str, reason: impl FnOnce() -> String) -> Result<()> {
-    if ok {
-        Ok(())
-    } else {
-        Err(Error::config(key, reason()))
-    }
-}
-
-fn check_range(key: &str, r: [f64; 2]) -> Result<()> {
-    check(
-        r[0].is_finite() && r[1].is_finite() && r[0] <= r[1],
-        key,
-        || format!("range [{}, {}] is empty or not finite", r[0], r[1]),
-    )
-}
-
-fn check_positive(key: &str, v: f64) -> Result<()> {
-    check(v.is_finite() && v > 0.0, key, || {
-        format!("{v} must be positive")
-    })
 }
 
 impl Config {
@@ -310,18 +318,10 @@ impl Config {
     pub fn validate(&self) -> Result<()> {
         let s = &self.sim;
         check_positive("sim.dt", f64::from(s.dt))?;
-        check(s.solver_iterations >= 1, "sim.solver_iterations", || {
-            "must be at least 1".into()
-        })?;
+        check_at_least("sim.solver_iterations", s.solver_iterations, 1)?;
         check_positive("sim.motor_stiffness", f64::from(s.motor_stiffness))?;
-        check(
-            s.motor_damping >= 0.0 && s.motor_damping.is_finite(),
-            "sim.motor_damping",
-            || format!("{} must be >= 0", s.motor_damping),
-        )?;
-        check(s.gravity.is_finite(), "sim.gravity", || {
-            "must be finite".into()
-        })?;
+        check_non_negative("sim.motor_damping", f64::from(s.motor_damping))?;
+        check_finite("sim.gravity", f64::from(s.gravity))?;
         check_positive("sim.max_link_speed", f64::from(s.max_link_speed))?;
         let t = &self.task;
         check_range("task.corner_x_mm", t.corner_x_mm)?;
@@ -333,67 +333,456 @@ impl Config {
             check_positive(&format!("task.brick_size_mm[{i}]"), *v)?;
         }
         for (i, v) in t.grasp_offset_mm.iter().enumerate() {
-            check(v.is_finite(), &format!("task.grasp_offset_mm[{i}]"), || {
-                "must be finite".into()
-            })?;
+            check_finite(&format!("task.grasp_offset_mm[{i}]"), *v)?;
         }
-        check_positive("task.success_distance_mm", t.success_distance_mm)?;
-        check_positive("task.success_rotation_deg", t.success_rotation_deg)?;
-        check(t.max_steps >= 1, "task.max_steps", || {
-            "must be at least 1".into()
-        })?;
+        check_at_least("task.max_steps", t.max_steps, 1)?;
         check_positive("task.control_period_s", t.control_period_s)?;
         check(
             t.control_period_s >= f64::from(s.dt) * 0.999,
             "task.control_period_s",
             || format!("{} is shorter than sim.dt = {}", t.control_period_s, s.dt),
         )?;
-        check_positive("task.action_scale_deg", t.action_scale_deg)?;
-        for (key, v) in [
-            ("task.cost_coarse_distance_mm", t.cost_coarse_distance_mm),
-            ("task.cost_coarse_rotation_deg", t.cost_coarse_rotation_deg),
-            ("task.cost_fine_distance_mm", t.cost_fine_distance_mm),
-            ("task.cost_fine_rotation_deg", t.cost_fine_rotation_deg),
+        // (key, value, whether 0 is allowed): rates, scales and lengths are positive,
+        // weights, bonuses and penalties only non-negative.
+        for (key, v, zero_ok) in [
+            ("task.success_distance_mm", t.success_distance_mm, false),
+            ("task.success_rotation_deg", t.success_rotation_deg, false),
+            ("task.action_scale_deg", t.action_scale_deg, false),
+            (
+                "task.cost_coarse_distance_mm",
+                t.cost_coarse_distance_mm,
+                false,
+            ),
+            (
+                "task.cost_coarse_rotation_deg",
+                t.cost_coarse_rotation_deg,
+                false,
+            ),
+            ("task.cost_fine_distance_mm", t.cost_fine_distance_mm, false),
+            (
+                "task.cost_fine_rotation_deg",
+                t.cost_fine_rotation_deg,
+                false,
+            ),
+            (
+                "task.reward_distance_scale_mm",
+                t.reward_distance_scale_mm,
+                false,
+            ),
+            (
+                "task.reward_rotation_scale_deg",
+                t.reward_rotation_scale_deg,
+                false,
+            ),
+            ("task.success_bonus", t.success_bonus, true),
+            ("task.success_reward", t.success_reward, true),
+            ("task.cost_coarse_weight", t.cost_coarse_weight, true),
+            ("task.cost_fine_weight", t.cost_fine_weight, true),
+            ("task.near_bonus", t.near_bonus, true),
+            ("task.joint_limit_penalty", t.joint_limit_penalty, true),
+            ("task.collision_penalty", t.collision_penalty, true),
         ] {
-            check_positive(key, v)?;
-        }
-        check_positive("task.reward_distance_scale_mm", t.reward_distance_scale_mm)?;
-        check_positive(
-            "task.reward_rotation_scale_deg",
-            t.reward_rotation_scale_deg,
-        )?;
-        for (key, v) in [
-            ("task.success_bonus", t.success_bonus),
-            ("task.success_reward", t.success_reward),
-            ("task.cost_coarse_weight", t.cost_coarse_weight),
-            ("task.cost_fine_weight", t.cost_fine_weight),
-            ("task.near_bonus", t.near_bonus),
-            ("task.joint_limit_penalty", t.joint_limit_penalty),
-            ("task.collision_penalty", t.collision_penalty),
-        ] {
-            check(v.is_finite() && v >= 0.0, key, || {
-                format!("{v} must be >= 0")
-            })?;
+            if zero_ok {
+                check_non_negative(key, v)?;
+            } else {
+                check_positive(key, v)?;
+            }
         }
         for (i, v) in t.initial_joints_deg.iter().enumerate() {
-            check(
-                v.is_finite(),
-                &format!("task.initial_joints_deg[{i}]"),
-                || "must be finite".into(),
-            )?;
+            check_finite(&format!("task.initial_joints_deg[{i}]"), *v)?;
         }
-        check(self.env.worlds >= 1, "env.worlds", || {
-            "must be at least 1".into()
-        })?;
+        check_at_least("env.worlds", self.env.worlds, 1)?;
         self.agent.validate()?;
-        self.train.validate()?;
-        Ok(())
+        self.train.validate()
     }
 
     /// Physics steps per control step.
     pub fn substeps(&self) -> usize {
         ((self.task.control_period_s / f64::from(self.sim.dt)).round() as usize).max(1)
     }
+}
+
+/// How the Q values of the ensemble are combined.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Reducer {
+    /// Minimum (clipped double Q for two critics).
+    Min,
+    /// Arithmetic mean.
+    Mean,
+    /// Median; for an even count, the mean of the two middle values.
+    Median,
+}
+
+impl Reducer {
+    pub fn name(self) -> &'static str {
+        match self {
+            Reducer::Min => "min",
+            Reducer::Mean => "mean",
+            Reducer::Median => "median",
+        }
+    }
+}
+
+/// A named SAC variant: a preset of critic count and reducer.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum Algo {
+    /// Two critics, minimum (the study's baseline).
+    #[default]
+    Sac,
+    /// Five critics, mean.
+    SacMean,
+    /// Five critics, median.
+    SacMedian,
+}
+
+impl Algo {
+    /// All named algorithms.
+    pub const ALL: [Algo; 3] = [Algo::Sac, Algo::SacMean, Algo::SacMedian];
+
+    /// The name used on the command line and in run names.
+    pub fn name(self) -> &'static str {
+        match self {
+            Algo::Sac => "sac",
+            Algo::SacMean => "sac-mean",
+            Algo::SacMedian => "sac-median",
+        }
+    }
+
+    /// Parse a command-line name.
+    pub fn parse(s: &str) -> Result<Self> {
+        Algo::ALL
+            .into_iter()
+            .find(|a| a.name() == s)
+            .ok_or_else(|| Error::InvalidArgument {
+                name: "algo",
+                reason: format!("`{s}` is not one of sac, sac-mean, sac-median"),
+            })
+    }
+
+    /// Critic count of the preset.
+    pub fn critics(self) -> usize {
+        match self {
+            Algo::Sac => 2,
+            Algo::SacMean | Algo::SacMedian => 5,
+        }
+    }
+
+    /// Reducer of the preset.
+    pub fn reducer(self) -> Reducer {
+        match self {
+            Algo::Sac => Reducer::Min,
+            Algo::SacMean => Reducer::Mean,
+            Algo::SacMedian => Reducer::Median,
+        }
+    }
+}
+
+/// The agent's hyperparameters (`[agent]`). Defaults follow the study (SB3 SAC).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct AgentConfig {
+    /// Named variant: "sac" | "sac-mean" | "sac-median". Default "sac".
+    pub algo: Algo,
+    /// Number of critics; unset = the algorithm's (2 or 5). Explicit values win over `algo`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub critics: Option<usize>,
+    /// Reducer of the critic ensemble where the TD (or V) target is formed:
+    /// "min" | "mean" | "median"; unset = the algorithm's.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub reducer: Option<Reducer>,
+    /// Reducer in the actor loss; unset = the same as `reducer`.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub actor_reducer: Option<Reducer>,
+    /// Use a state-value network V with a target copy (original SAC). Default false.
+    pub value_network: bool,
+    /// Hidden layer widths of every network. Default [256, 256].
+    pub hidden: Vec<usize>,
+    /// Learning rate at the start of training; decays linearly to `lr_end`. Default 8e-4.
+    pub lr_start: f64,
+    /// Learning rate at the end of the budget. Default 3e-4.
+    pub lr_end: f64,
+    /// Minibatch size, transitions. Default 256.
+    pub batch_size: usize,
+    /// Replay capacity, transitions. Default 1000000.
+    pub buffer_size: usize,
+    /// Discount factor. Default 0.99.
+    pub gamma: f64,
+    /// Polyak coefficient of the target networks, per update. Default 0.005.
+    pub tau: f64,
+    /// Initial entropy temperature alpha. Default 1.0.
+    pub init_alpha: f64,
+    /// Target entropy; unset = -dim(A).
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub target_entropy: Option<f64>,
+    /// Lower clamp of the actor's log standard deviation. Default -20.
+    pub log_std_min: f64,
+    /// Upper clamp of the actor's log standard deviation. Default 2.
+    pub log_std_max: f64,
+    /// Adam first-moment decay. Default 0.9.
+    pub adam_beta1: f64,
+    /// Adam second-moment decay. Default 0.999.
+    pub adam_beta2: f64,
+    /// Adam epsilon. Default 1e-8.
+    pub adam_eps: f64,
+    /// Normalise observations with running mean/variance. Default true.
+    pub normalize_obs: bool,
+    /// Clip of normalised observations (absolute value). Default 10.
+    pub obs_clip: f64,
+    /// Hindsight relabelling (HER, `future` strategy): relabel `her_k` of every
+    /// `her_k + 1` drawn transitions with a goal achieved later in their episode;
+    /// 0 = off. Needs a goal-conditioned env. Default 0.
+    pub her_k: usize,
+}
+
+impl Default for AgentConfig {
+    fn default() -> Self {
+        AgentConfig {
+            algo: Algo::Sac,
+            critics: None,
+            reducer: None,
+            actor_reducer: None,
+            value_network: false,
+            hidden: vec![256, 256],
+            lr_start: 8e-4,
+            lr_end: 3e-4,
+            batch_size: 256,
+            buffer_size: 1_000_000,
+            gamma: 0.99,
+            tau: 0.005,
+            init_alpha: 1.0,
+            target_entropy: None,
+            log_std_min: -20.0,
+            log_std_max: 2.0,
+            adam_beta1: 0.9,
+            adam_beta2: 0.999,
+            adam_eps: 1e-8,
+            normalize_obs: true,
+            obs_clip: 10.0,
+            her_k: 0,
+        }
+    }
+}
+
+impl AgentConfig {
+    /// The preset of `algo` with everything else at its default.
+    pub fn for_algo(algo: Algo) -> Self {
+        AgentConfig {
+            algo,
+            ..AgentConfig::default()
+        }
+    }
+
+    /// Number of critics in effect.
+    pub fn n_critics(&self) -> usize {
+        self.critics.unwrap_or_else(|| self.algo.critics())
+    }
+
+    /// Reducer of the TD/V target in effect.
+    pub fn target_reducer(&self) -> Reducer {
+        self.reducer.unwrap_or_else(|| self.algo.reducer())
+    }
+
+    /// Reducer of the actor loss in effect.
+    pub fn actor_loss_reducer(&self) -> Reducer {
+        self.actor_reducer.unwrap_or_else(|| self.target_reducer())
+    }
+
+    /// Target entropy in effect for an action space of `act_dim` dimensions.
+    pub fn target_entropy_for(&self, act_dim: usize) -> f64 {
+        self.target_entropy.unwrap_or(-(act_dim as f64))
+    }
+
+    /// Fill every "unset = preset" field with the value in effect, so a saved config
+    /// says exactly what ran.
+    pub fn resolved(&self) -> Self {
+        AgentConfig {
+            critics: Some(self.n_critics()),
+            reducer: Some(self.target_reducer()),
+            actor_reducer: Some(self.actor_loss_reducer()),
+            ..self.clone()
+        }
+    }
+
+    /// Reject values out of range, naming the key.
+    pub fn validate(&self) -> Result<()> {
+        check_at_least("agent.critics", self.n_critics(), 1)?;
+        check(
+            !self.hidden.is_empty() && !self.hidden.contains(&0),
+            "agent.hidden",
+            || format!("{:?} must list at least one positive width", self.hidden),
+        )?;
+        check_positive("agent.lr_start", self.lr_start)?;
+        check_positive("agent.lr_end", self.lr_end)?;
+        check_at_least("agent.batch_size", self.batch_size, 1)?;
+        check(
+            self.buffer_size >= self.batch_size,
+            "agent.buffer_size",
+            || {
+                format!(
+                    "{} is smaller than batch_size {}",
+                    self.buffer_size, self.batch_size
+                )
+            },
+        )?;
+        check(
+            self.gamma.is_finite() && (0.0..=1.0).contains(&self.gamma),
+            "agent.gamma",
+            || format!("{} must be in [0, 1]", self.gamma),
+        )?;
+        check(
+            self.tau.is_finite() && self.tau > 0.0 && self.tau <= 1.0,
+            "agent.tau",
+            || format!("{} must be in (0, 1]", self.tau),
+        )?;
+        check_positive("agent.init_alpha", self.init_alpha)?;
+        if let Some(t) = self.target_entropy {
+            check_finite("agent.target_entropy", t)?;
+        }
+        check_range("agent.log_std_min", [self.log_std_min, self.log_std_max])?;
+        check(
+            self.log_std_min < self.log_std_max,
+            "agent.log_std_min",
+            || "log_std_min must be below log_std_max".into(),
+        )?;
+        for (key, v) in [
+            ("agent.adam_beta1", self.adam_beta1),
+            ("agent.adam_beta2", self.adam_beta2),
+        ] {
+            check(v.is_finite() && (0.0..1.0).contains(&v), key, || {
+                format!("{v} must be in [0, 1)")
+            })?;
+        }
+        check_positive("agent.adam_eps", self.adam_eps)?;
+        check_positive("agent.obs_clip", self.obs_clip)
+    }
+}
+
+/// Training schedule (`[train]`).
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields, default)]
+pub struct TrainConfig {
+    /// Stop after this many training episodes (all worlds); 0 = no episode limit.
+    /// Default 500: about 27 min for `sac` on the reach task on a shared 2-core machine
+    /// (600 took 33 min there), so the default run finishes with a checkpoint and a
+    /// final evaluation. The study's protocol is 15000.
+    pub episodes: u64,
+    /// Stop after this many environment steps; 0 = no step limit. Default 0.
+    pub steps: u64,
+    /// Stop after this much training wall time (summed over resumed sessions), minutes;
+    /// 0 = no time limit. The run then writes its checkpoint and final evaluation as at
+    /// any other budget. The learning-rate schedule follows `episodes`/`steps` only (a
+    /// wall-clock budget would make it depend on the machine); with neither set the rate
+    /// stays at `agent.lr_start`. Default 0.
+    pub minutes: f64,
+    /// Uniform random actions, and no updates, for the first this many environment
+    /// steps. Default 10000.
+    pub learning_starts: u64,
+    /// Gradient updates per environment transition (UTD ratio); fractions accumulate.
+    /// Default 0.25.
+    pub updates_per_step: f64,
+    /// Evaluation period, training episodes. Default 25 (the study's).
+    pub eval_every_episodes: u64,
+    /// Deterministic episodes per periodic evaluation; 0 = none. Default 20.
+    pub eval_episodes: usize,
+    /// Deterministic held-out episodes after training. Default 100.
+    pub final_eval_episodes: usize,
+    /// Checkpoint period, training episodes. Default 100.
+    pub checkpoint_every_episodes: u64,
+    /// Root seed of the held-out evaluation set. Default 20240601.
+    pub eval_seed: u64,
+    /// Threads of the tensor kernels in the update (`RAYON_NUM_THREADS` /
+    /// `CANDLE_NUM_THREADS`, set by the command line before any tensor work); 0 = all
+    /// cores. Default 1: on a loaded 2-core machine two kernel threads made the update
+    /// 4-5x slower (spinning workers), one thread never loses much.
+    pub update_threads: usize,
+    /// Step the worlds on their own threads while the gradient updates run (the results
+    /// are bitwise the same either way). Default true.
+    pub overlap: bool,
+}
+
+impl Default for TrainConfig {
+    fn default() -> Self {
+        TrainConfig {
+            episodes: 500,
+            steps: 0,
+            minutes: 0.0,
+            learning_starts: 10_000,
+            updates_per_step: 0.25,
+            eval_every_episodes: 25,
+            eval_episodes: 20,
+            final_eval_episodes: 100,
+            checkpoint_every_episodes: 100,
+            eval_seed: DEFAULT_EVAL_SEED,
+            update_threads: 1,
+            overlap: true,
+        }
+    }
+}
+
+impl TrainConfig {
+    /// Reject values out of range, naming the key.
+    pub fn validate(&self) -> Result<()> {
+        check_non_negative("train.minutes", self.minutes)?;
+        check(
+            self.episodes > 0 || self.steps > 0 || self.minutes > 0.0,
+            "train.episodes",
+            || "episodes, steps and minutes are all 0: training would never stop".into(),
+        )?;
+        check_non_negative("train.updates_per_step", self.updates_per_step)?;
+        check_at_least("train.eval_every_episodes", self.eval_every_episodes, 1)?;
+        check_at_least(
+            "train.checkpoint_every_episodes",
+            self.checkpoint_every_episodes,
+            1,
+        )
+    }
+
+    /// The seed of the validation set used by the periodic evaluations.
+    pub fn validation_seed(&self) -> u64 {
+        crate::seed::derive(self.eval_seed, "validation", 0)
+    }
+}
+
+// The check helpers every section's `validate` uses, so that a bad value is always
+// reported the same way: the key, then the reason.
+
+fn check(ok: bool, key: &str, reason: impl FnOnce() -> String) -> Result<()> {
+    if ok {
+        Ok(())
+    } else {
+        Err(Error::config(key, reason()))
+    }
+}
+
+fn check_range(key: &str, r: [f64; 2]) -> Result<()> {
+    check(
+        r[0].is_finite() && r[1].is_finite() && r[0] <= r[1],
+        key,
+        || format!("range [{}, {}] is empty or not finite", r[0], r[1]),
+    )
+}
+
+fn check_finite(key: &str, v: f64) -> Result<()> {
+    check(v.is_finite(), key, || "must be finite".into())
+}
+
+fn check_positive(key: &str, v: f64) -> Result<()> {
+    check(v.is_finite() && v > 0.0, key, || {
+        format!("{v} must be positive")
+    })
+}
+
+fn check_non_negative(key: &str, v: f64) -> Result<()> {
+    check(v.is_finite() && v >= 0.0, key, || {
+        format!("{v} must be >= 0")
+    })
+}
+
+fn check_at_least<T: PartialOrd + std::fmt::Display>(key: &str, v: T, min: T) -> Result<()> {
+    let ok = v >= min;
+    check(ok, key, || format!("{v} must be at least {min}"))
 }
 
 #[cfg(test)]

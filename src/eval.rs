@@ -10,9 +10,7 @@ use crate::seed;
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
-/// Root seed of the held-out evaluation set unless configured otherwise. It is not the
-/// training seed, so every run is measured on the same poses.
-pub const DEFAULT_EVAL_SEED: u64 = 20_240_601;
+pub use crate::config::DEFAULT_EVAL_SEED;
 
 /// The seed of held-out episode `k`.
 pub fn episode_seed(eval_seed: u64, k: usize) -> u64 {

@@ -17,9 +17,12 @@ pub mod trajectory;
 
 pub use error::{Error, Result};
 pub mod bench;
+pub mod civil_time;
 pub mod eval;
+pub mod experiment;
 pub mod fsutil;
 pub mod robot;
+pub mod run_dir;
 pub mod sim;
 pub mod task;
 pub mod train;

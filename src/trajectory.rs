@@ -124,6 +124,21 @@ pub struct Trajectory {
 }
 
 impl Frame {
+    /// Step `step` with no bodies, both triads at the origin and nothing reached (a
+    /// placeholder to fill in).
+    pub fn empty(step: usize) -> Frame {
+        Frame {
+            step,
+            body_poses: Vec::new(),
+            target: Pose::IDENTITY,
+            tcp: Pose::IDENTITY,
+            distance_mm: 0.0,
+            rotation_deg: 0.0,
+            success: false,
+            collision: false,
+        }
+    }
+
     /// The one-line caption drawn on the frame.
     pub fn caption(&self) -> String {
         format!(

@@ -95,4 +95,11 @@ fn train_resume_and_refusals() {
     assert_eq!(metric_rows(&run), 2);
     let done = std::fs::read_to_string(run.join("done.json")).expect("done");
     assert!(done.contains("\"episodes\": 6"), "{done}");
+    // The task is saved with the run: eval builds the point task without being told.
+    let o = bin(&["eval", "--run", &run_s, "--episodes", "3", "--json"]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    // ... and a different task on resume is refused by name.
+    let o = bin(&["train", "--task", "reach", "--resume", &run_s]);
+    assert_eq!(o.status.code(), Some(1));
+    assert!(stderr(&o).contains("--task"), "{}", stderr(&o));
 }

@@ -1,12 +1,12 @@
 //! Agent-level tests: TD target, temperature, policy density, determinism, value
 //! network, config, checkpoints.
 
-use brickgrasp::agent::checkpoint::{self, state_tensors, Checkpoint, Counters};
-use brickgrasp::agent::{
-    bench, load_policy, AgentConfig, Algo, Normalizer, Reducer, ReplayBuffer, Sac,
-};
+use brickgrasp::agent::checkpoint::state_tensors;
+use brickgrasp::agent::{bench, AgentConfig, Algo, Normalizer, Reducer, ReplayBuffer, Sac};
 use brickgrasp::config::Config;
 use brickgrasp::env::VecStep;
+use brickgrasp::run_dir;
+use brickgrasp::train::{load_policy, state, Checkpoint, Counters};
 use candle_core::{Device, Tensor};
 
 fn small(algo: Algo) -> AgentConfig {
@@ -237,7 +237,7 @@ fn save(dir: &std::path::Path, cfg: &AgentConfig, sac: &Sac, norm: &Normalizer) 
         updates: sac.updates,
         ..Counters::default()
     };
-    checkpoint::save(dir, sac, norm, &checkpoint::meta_of(sac, &config, counters)).expect("save");
+    state::save(dir, sac, norm, &config, counters).expect("save");
 }
 
 #[test]
@@ -339,43 +339,43 @@ fn missing_or_corrupt_checkpoints_give_clear_errors() {
     let cfg = small(Algo::Sac);
     let (sac, norm) = trained(&cfg, 1);
     save(dir.path(), &cfg, &sac, &norm);
-    let ck = dir.path().join(checkpoint::DIR);
-    let tensors = std::fs::read(ck.join(checkpoint::TENSORS_FILE)).expect("read");
-    let meta = std::fs::read_to_string(ck.join(checkpoint::META_FILE)).expect("read");
+    let ck = dir.path().join(run_dir::CHECKPOINT_DIR);
+    let tensors = std::fs::read(ck.join(run_dir::CHECKPOINT_TENSORS)).expect("read");
+    let meta = std::fs::read_to_string(ck.join(run_dir::CHECKPOINT_META)).expect("read");
 
     std::fs::write(
-        ck.join(checkpoint::TENSORS_FILE),
+        ck.join(run_dir::CHECKPOINT_TENSORS),
         &tensors[..tensors.len() / 2],
     )
     .expect("write");
     let e = msg(load_policy(dir.path()));
     assert!(e.contains("agent.safetensors"), "{e}");
-    std::fs::write(ck.join(checkpoint::TENSORS_FILE), b"garbage").expect("write");
+    std::fs::write(ck.join(run_dir::CHECKPOINT_TENSORS), b"garbage").expect("write");
     let e = msg(load_policy(dir.path()));
     assert!(e.contains("not a valid safetensors file"), "{e}");
-    std::fs::write(ck.join(checkpoint::TENSORS_FILE), &tensors).expect("write");
+    std::fs::write(ck.join(run_dir::CHECKPOINT_TENSORS), &tensors).expect("write");
 
     let updates = format!("\"updates\": {}", sac.updates);
     std::fs::write(
-        ck.join(checkpoint::META_FILE),
+        ck.join(run_dir::CHECKPOINT_META),
         meta.replace(&updates, "\"updates\": 999"),
     )
     .expect("write");
     let e = msg(load_policy(dir.path()));
     assert!(e.contains("different saves"), "{e}");
-    std::fs::write(ck.join(checkpoint::META_FILE), "{ not json").expect("write");
+    std::fs::write(ck.join(run_dir::CHECKPOINT_META), "{ not json").expect("write");
     let e = msg(load_policy(dir.path()));
     assert!(
         e.contains("meta.json") && e.contains("not a valid checkpoint meta"),
         "{e}"
     );
     std::fs::write(
-        ck.join(checkpoint::META_FILE),
+        ck.join(run_dir::CHECKPOINT_META),
         meta.replace("\"format_version\": 1", "\"format_version\": 99"),
     )
     .expect("write");
     let e = msg(load_policy(dir.path()));
     assert!(e.contains("format version 99"), "{e}");
-    std::fs::write(ck.join(checkpoint::META_FILE), &meta).expect("write");
+    std::fs::write(ck.join(run_dir::CHECKPOINT_META), &meta).expect("write");
     assert!(load_policy(dir.path()).is_ok());
 }

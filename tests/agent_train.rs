@@ -1,12 +1,13 @@
 //! The training loop on the PointReach toy task: learning, determinism, divergence,
 //! interruption and resume.
 
-use brickgrasp::agent::checkpoint::Checkpoint;
 use brickgrasp::agent::UpdateStats;
 use brickgrasp::config::Config;
+use brickgrasp::config::TrainConfig;
 use brickgrasp::env::point::PointReach;
 use brickgrasp::env::{Env, Step};
-use brickgrasp::train::{self, files, Observer, Progress, Silent, Start, TrainConfig};
+use brickgrasp::train::Checkpoint;
+use brickgrasp::train::{self, files, Observer, Progress, Silent, Start};
 use brickgrasp::Error;
 use rand::SeedableRng;
 
@@ -348,6 +349,19 @@ fn an_interrupted_run_resumes_with_the_same_metrics_and_counters() {
     assert_eq!(rows.len(), 4, "{rows:?}");
     assert!(rows.windows(2).all(|w| w[0] < w[1]), "{rows:?}");
     assert!(dir.path().join(files::DONE).is_file());
+    // Killed during the final evaluation (budget reached, no done.json): resuming
+    // finishes that evaluation and nothing else.
+    let summary = std::fs::read_to_string(dir.path().join(files::FINAL_EVAL_JSON)).expect("json");
+    std::fs::remove_file(dir.path().join(files::DONE)).expect("remove done");
+    std::fs::remove_file(dir.path().join(files::FINAL_EVAL_JSON)).expect("remove eval");
+    let again = train::run(&cfg2, &point, dir.path(), Start::Resume, &mut Silent).expect("finish");
+    assert!(again.completed && again.final_eval.is_some());
+    assert_eq!(again.counters.episodes, out.counters.episodes);
+    assert!(dir.path().join(files::DONE).is_file());
+    assert_eq!(
+        std::fs::read_to_string(dir.path().join(files::FINAL_EVAL_JSON)).expect("json"),
+        summary
+    );
     // Nothing left to do at the same budget; a changed agent is refused.
     let err = train::run(&cfg2, &point, dir.path(), Start::Resume, &mut Silent).expect_err("done");
     assert!(err.to_string().contains("raise --episodes"), "{err}");

@@ -3,12 +3,14 @@
 //! resume unfinished), the emitted Slurm / GNU parallel job files, and the two commands.
 
 use brickgrasp::eval::{write_outcomes_csv, EpisodeOutcome};
-use brickgrasp::report::experiment::{
+use brickgrasp::experiment::{
     emit_jobs, run_experiment, ExperimentPlan, JobsFormat, Launcher, Manifest, RunSpec, RunStatus,
 };
 use brickgrasp::report::plot::{Size, PALETTE};
 use brickgrasp::report::runs::metrics_header;
 use brickgrasp::report::{build_report, ReportOptions};
+use brickgrasp::run_dir::{self, Done, MetricsRow};
+use brickgrasp::train::MetricsLog;
 use brickgrasp::{Error, Result};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
@@ -18,32 +20,30 @@ use std::sync::Mutex;
 /// episodes of which the first `successes` succeed.
 fn write_run(dir: &Path, seed: u64, periods: u64, successes: usize, n_eval: usize) {
     std::fs::create_dir_all(dir).expect("mkdir");
-    let mut text = metrics_header().join(",");
-    text.push('\n');
+    let mut log = MetricsLog::create(&dir.join(run_dir::METRICS)).expect("metrics");
     for k in 0..periods {
         let ep = 25 * (k + 1);
         let s = seed as f64;
         let frac = (k as f64 + 1.0) / periods as f64;
         // No update in the first period: the loss columns are empty there.
-        let losses = if k == 0 {
-            ",,".to_string()
-        } else {
-            format!("{},{},{}", -2.0 * frac + 0.1 * s, 5.0 - 3.0 * frac, 0.2)
-        };
-        text.push_str(&format!(
-            "{ep},{},{},{},{},{},{},{},{},{losses},{}\n",
-            ep * 300,
-            2.0 * (k as f64 + 1.0),
-            -100.0 + 60.0 * frac + s,
-            384.0 - 100.0 * frac,
-            0.6 * frac,
-            -90.0 + 55.0 * frac + 2.0 * s,
-            380.0 - 120.0 * frac,
-            (0.7 * frac + 0.05 * s).min(1.0),
-            900.0
-        ));
+        let loss = |v: f64| (k > 0).then_some(v);
+        log.push(&MetricsRow {
+            episode: ep,
+            env_steps: ep * 300,
+            wall_time_s: 2.0 * (k as f64 + 1.0),
+            train_return: Some(-100.0 + 60.0 * frac + s),
+            train_length: Some(384.0 - 100.0 * frac),
+            train_success: Some(0.6 * frac),
+            eval_return: Some(-90.0 + 55.0 * frac + 2.0 * s),
+            eval_steps: Some(380.0 - 120.0 * frac),
+            eval_success: Some((0.7 * frac + 0.05 * s).min(1.0)),
+            actor_loss: loss(-2.0 * frac + 0.1 * s),
+            qf_loss: loss(5.0 - 3.0 * frac),
+            alpha: loss(0.2),
+            sps: Some(900.0),
+        })
+        .expect("row");
     }
-    std::fs::write(dir.join("metrics.csv"), text).expect("metrics");
     let outcomes: Vec<EpisodeOutcome> = (0..n_eval)
         .map(|i| EpisodeOutcome {
             episode: i,
@@ -67,15 +67,13 @@ fn write_run(dir: &Path, seed: u64, periods: u64, successes: usize, n_eval: usiz
     write_outcomes_csv(&dir.join("final_eval.csv"), &outcomes).expect("final eval");
     std::fs::create_dir_all(dir.join("checkpoint")).expect("mkdir");
     std::fs::write(dir.join("checkpoint/meta.json"), "{}").expect("checkpoint");
-    std::fs::write(
-        dir.join("done.json"),
-        format!(
-            r#"{{"episodes":{},"env_steps":{},"wall_time_s":{}}}"#,
-            25 * periods,
-            25 * periods * 300,
-            2 * periods
-        ),
-    )
+    Done {
+        episodes: 25 * periods,
+        env_steps: 25 * periods * 300,
+        wall_time_s: (2 * periods) as f64,
+        milestones: Vec::new(),
+    }
+    .write(dir)
     .expect("done");
 }
 
@@ -194,6 +192,35 @@ fn report_builds_tables_and_readable_pngs() {
         .filter(|l| l.starts_with("sac,losses/actor_loss,"))
         .count();
     assert_eq!(actor_rows, 5);
+}
+
+#[test]
+fn runs_with_a_final_evaluation_but_no_periodic_one_are_in_the_table() {
+    // `experiment --episodes 2`: shorter than one evaluation period.
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let root = tmp.path().join("exp");
+    for seed in 0..2 {
+        write_run(&root.join(format!("sac-s{seed}")), seed, 0, 3, 10);
+    }
+    let out = root.join("report");
+    let opts = ReportOptions {
+        size: Size {
+            width: 320,
+            height: 200,
+        },
+        ..ReportOptions::default()
+    };
+    let rep = build_report(&root, &out, &opts).expect("report");
+    assert!(
+        rep.aggregate.skipped.is_empty(),
+        "{:?}",
+        rep.aggregate.skipped
+    );
+    let csv = std::fs::read_to_string(out.join("results.csv")).expect("csv");
+    let mean: f64 = csv_field(&csv, "sac", "final_success_mean")
+        .parse()
+        .expect("number");
+    assert!((mean - 0.3).abs() < 1e-9, "{csv}");
 }
 
 #[test]
@@ -335,7 +362,7 @@ fn plan(out: &Path) -> ExperimentPlan {
     }
 }
 
-fn no_events(_: brickgrasp::report::experiment::Event<'_>) {}
+fn no_events(_: brickgrasp::experiment::Event<'_>) {}
 
 #[test]
 fn experiment_runs_all_then_skips_done_and_resumes_unfinished() {

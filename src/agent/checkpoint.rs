@@ -1,13 +1,12 @@
-//! Checkpoints: `checkpoint/agent.safetensors` (every network, the target networks, the
-//! Adam moments of every group, log alpha and its Adam state, the normaliser) and
-//! `checkpoint/meta.json` (format version, config, counters, RNG state, optimiser step
-//! counts). Each file is written atomically, tensors first; both carry the update and
-//! step counters, so a pair from two different saves (a crash between the two renames)
-//! is detected on load instead of silently mixed.
+//! The agent's own state on disk: every network, the target networks, the Adam moments
+//! of every group, log alpha and its Adam state, and the normaliser, in one safetensors
+//! file; plus [`AgentMeta`] (dimensions, RNG position, optimiser step counts), which the
+//! run's metadata file embeds. What a run adds around it (config, counters, the
+//! file names) lives in [`crate::train::state`] and [`crate::run_dir`].
 
 use super::normalizer::Normalizer;
 use super::sac::Sac;
-use crate::config::Config;
+use crate::config::AgentConfig;
 use crate::error::{Error, Result};
 use crate::fsutil::write_atomic;
 use crate::seed::Rng;
@@ -16,33 +15,8 @@ use serde::{Deserialize, Serialize};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
-/// Version of the checkpoint layout; bumped on any incompatible change.
-pub const FORMAT_VERSION: u32 = 1;
 /// Value of the `format` entry in the safetensors header.
 pub const FORMAT_NAME: &str = "brickgrasp-sac";
-/// Folder of a run that holds the latest checkpoint.
-pub const DIR: &str = "checkpoint";
-pub const TENSORS_FILE: &str = "agent.safetensors";
-pub const META_FILE: &str = "meta.json";
-
-/// Progress counters of a run.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct Counters {
-    /// Training episodes finished (all worlds).
-    pub episodes: u64,
-    /// Environment transitions collected (all worlds).
-    pub env_steps: u64,
-    /// Gradient updates done.
-    pub updates: u64,
-    /// Training wall time so far, seconds (summed over resumed sessions).
-    pub wall_time_s: f64,
-    /// Fractional update credit carried to the next step (updates per step < 1).
-    pub update_credit: f64,
-    /// Episode count at which the next periodic evaluation happens.
-    pub next_eval_episode: u64,
-    /// Episode count at which the next periodic checkpoint is written.
-    pub next_checkpoint_episode: u64,
-}
 
 /// A serialisable ChaCha8 position.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -96,25 +70,31 @@ pub struct OptimSteps {
     pub alpha: u64,
 }
 
-/// `meta.json`.
+/// What the agent stores beside its tensors (flattened into the run's `meta.json`).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Meta {
-    pub format_version: u32,
-    /// The run's resolved configuration.
-    pub config: Config,
+pub struct AgentMeta {
     pub obs_dim: usize,
     pub act_dim: usize,
-    pub counters: Counters,
     /// The agent's random stream (policy noise, replay sampling).
     pub rng: RngState,
     pub optim_steps: OptimSteps,
 }
 
-/// A checkpoint read from disk.
-pub struct Checkpoint {
-    pub dir: PathBuf,
-    pub meta: Meta,
-    pub tensors: HashMap<String, Tensor>,
+impl AgentMeta {
+    /// The meta block of `sac`.
+    pub fn of(sac: &Sac) -> Self {
+        AgentMeta {
+            obs_dim: sac.obs_dim,
+            act_dim: sac.act_dim,
+            rng: RngState::of(&sac.rng),
+            optim_steps: OptimSteps {
+                actor: sac.actor_opt.steps(),
+                critic: sac.critic_opt.steps(),
+                value: sac.value.as_ref().map(|v| v.opt.steps()),
+                alpha: sac.alpha_opt.step,
+            },
+        }
+    }
 }
 
 fn optim_key(group: &str, moment: &str, name: &str) -> String {
@@ -164,127 +144,65 @@ pub fn state_tensors(sac: &Sac, norm: &Normalizer) -> Result<Vec<(String, Tensor
     Ok(out)
 }
 
-/// The meta block of `sac` with the run's `config` and `counters`.
-pub fn meta_of(sac: &Sac, config: &Config, counters: Counters) -> Meta {
-    Meta {
-        format_version: FORMAT_VERSION,
-        config: config.clone(),
-        obs_dim: sac.obs_dim,
-        act_dim: sac.act_dim,
-        counters,
-        rng: RngState::of(&sac.rng),
-        optim_steps: OptimSteps {
-            actor: sac.actor_opt.steps(),
-            critic: sac.critic_opt.steps(),
-            value: sac.value.as_ref().map(|v| v.opt.steps()),
-            alpha: sac.alpha_opt.step,
-        },
-    }
-}
-
-fn header(meta: &Meta) -> HashMap<String, String> {
-    HashMap::from([
-        ("format".to_string(), FORMAT_NAME.to_string()),
-        (
-            "format_version".to_string(),
-            meta.format_version.to_string(),
-        ),
-        ("updates".to_string(), meta.counters.updates.to_string()),
-        ("env_steps".to_string(), meta.counters.env_steps.to_string()),
-    ])
-}
-
-/// Write the checkpoint of `sac` + `norm` into `run_dir/checkpoint/`.
-pub fn save(run_dir: &Path, sac: &Sac, norm: &Normalizer, meta: &Meta) -> Result<()> {
-    let dir = run_dir.join(DIR);
+/// Write the tensors of `sac` + `norm` to `path` atomically. `stamp` goes into the
+/// safetensors header beside the format name (the caller's counters, so that a tensor
+/// file can be matched with the metadata written after it).
+pub fn write_tensors(
+    path: &Path,
+    sac: &Sac,
+    norm: &Normalizer,
+    stamp: &[(&str, String)],
+) -> Result<()> {
     let tensors = state_tensors(sac, norm)?;
-    let bytes = safetensors::serialize(
-        tensors.iter().map(|(k, t)| (k.as_str(), t)),
-        Some(header(meta)),
-    )
-    .map_err(|e| Error::Checkpoint {
-        path: dir.join(TENSORS_FILE),
-        reason: format!("serialise: {e}"),
-    })?;
-    write_atomic(&dir.join(TENSORS_FILE), &bytes)?;
-    let json = serde_json::to_vec_pretty(meta).map_err(|e| Error::Json {
-        path: dir.join(META_FILE).display().to_string(),
-        message: e.to_string(),
-    })?;
-    write_atomic(&dir.join(META_FILE), &json)
+    let mut header = HashMap::from([("format".to_string(), FORMAT_NAME.to_string())]);
+    header.extend(stamp.iter().map(|(k, v)| (k.to_string(), v.clone())));
+    let bytes = safetensors::serialize(tensors.iter().map(|(k, t)| (k.as_str(), t)), Some(header))
+        .map_err(|e| Error::Checkpoint {
+            path: path.to_path_buf(),
+            reason: format!("serialise: {e}"),
+        })?;
+    write_atomic(path, &bytes)
 }
 
-impl Checkpoint {
-    /// Read `run_dir/checkpoint/`, checking the format and that both files belong together.
-    pub fn load(run_dir: &Path) -> Result<Self> {
-        let dir = run_dir.join(DIR);
-        let err = |path: &Path, reason: String| Error::Checkpoint {
+/// A tensor file read back, with its header.
+pub struct AgentTensors {
+    pub path: PathBuf,
+    /// The safetensors header (`format` and the writer's stamp).
+    pub header: HashMap<String, String>,
+    pub tensors: HashMap<String, Tensor>,
+}
+
+impl AgentTensors {
+    /// Read `path`, checking that it is a brickgrasp agent file.
+    pub fn read(path: &Path) -> Result<Self> {
+        let err = |reason: String| Error::Checkpoint {
             path: path.to_path_buf(),
             reason,
         };
-        let meta_path = dir.join(META_FILE);
-        let tensors_path = dir.join(TENSORS_FILE);
-        for p in [&meta_path, &tensors_path] {
-            if !p.is_file() {
-                return Err(err(
-                    p,
-                    "missing (no checkpoint has been written to this run)".into(),
-                ));
-            }
-        }
-        let meta_text = std::fs::read(&meta_path).map_err(|e| Error::io("read", &meta_path, e))?;
-        let meta: Meta = serde_json::from_slice(&meta_text)
-            .map_err(|e| err(&meta_path, format!("not a valid checkpoint meta file: {e}")))?;
-        if meta.format_version != FORMAT_VERSION {
-            return Err(err(
-                &meta_path,
-                format!(
-                    "format version {} is not supported (this build reads {FORMAT_VERSION})",
-                    meta.format_version
-                ),
-            ));
-        }
-        meta.config
-            .validate()
-            .map_err(|e| err(&meta_path, format!("stored config is invalid: {e}")))?;
-        let bytes =
-            std::fs::read(&tensors_path).map_err(|e| Error::io("read", &tensors_path, e))?;
+        let bytes = std::fs::read(path).map_err(|e| Error::io("read", path, e))?;
         let (_, st_meta) = safetensors::SafeTensors::read_metadata(&bytes)
-            .map_err(|e| err(&tensors_path, format!("not a valid safetensors file: {e}")))?;
-        let info = st_meta.metadata().clone().unwrap_or_default();
-        if info.get("format").map(String::as_str) != Some(FORMAT_NAME) {
-            return Err(err(
-                &tensors_path,
-                format!("not a {FORMAT_NAME} checkpoint"),
-            ));
-        }
-        let expect = header(&meta);
-        for key in ["format_version", "updates", "env_steps"] {
-            if info.get(key) != expect.get(key) {
-                return Err(err(
-                    &dir,
-                    format!(
-                        "{TENSORS_FILE} and {META_FILE} come from different saves ({key}: {:?} vs {:?}); the last write was interrupted",
-                        info.get(key),
-                        expect.get(key)
-                    ),
-                ));
-            }
+            .map_err(|e| err(format!("not a valid safetensors file: {e}")))?;
+        let header = st_meta.metadata().clone().unwrap_or_default();
+        if header.get("format").map(String::as_str) != Some(FORMAT_NAME) {
+            return Err(err(format!("not a {FORMAT_NAME} checkpoint")));
         }
         let tensors = candle_core::safetensors::load_buffer(&bytes, &super::device())
-            .map_err(|e| err(&tensors_path, format!("cannot read tensors: {e}")))?;
-        Ok(Checkpoint { dir, meta, tensors })
+            .map_err(|e| err(format!("cannot read tensors: {e}")))?;
+        Ok(AgentTensors {
+            path: path.to_path_buf(),
+            header,
+            tensors,
+        })
     }
 
     fn get(&self, name: &str, shape: &[usize], dtype: DType) -> Result<&Tensor> {
-        let path = self.dir.join(TENSORS_FILE);
         let t = self.tensors.get(name).ok_or_else(|| Error::Checkpoint {
-            path: path.clone(),
+            path: self.path.clone(),
             reason: format!("tensor `{name}` is missing"),
         })?;
         if t.dims() != shape || t.dtype() != dtype {
             return Err(Error::Checkpoint {
-                path,
+                path: self.path.clone(),
                 reason: format!(
                     "tensor `{name}` is {:?} {:?}, expected {:?} {:?}",
                     t.dtype(),
@@ -301,18 +219,17 @@ impl Checkpoint {
         Ok(self.get(name, &[1], DType::F64)?.to_vec1::<f64>()?[0])
     }
 
-    /// The normaliser stored with the model (clip from the stored config).
-    pub fn normalizer(&self) -> Result<Normalizer> {
-        let d = self.meta.obs_dim;
-        let a = &self.meta.config.agent;
-        let mut n = Normalizer::new(d, a.normalize_obs.then_some(a.obs_clip));
+    /// The normaliser stored with the model (`cfg` gives its clip).
+    pub fn normalizer(&self, obs_dim: usize, cfg: &AgentConfig) -> Result<Normalizer> {
+        let d = obs_dim;
+        let mut n = Normalizer::new(d, cfg.normalize_obs.then_some(cfg.obs_clip));
         n.mean = self.get("normalizer.mean", &[d], DType::F64)?.to_vec1()?;
         n.var = self.get("normalizer.var", &[d], DType::F64)?.to_vec1()?;
         n.count = self.scalar("normalizer.count")?;
         Ok(n)
     }
 
-    /// Copy every variable under `prefix` (all if empty) of `vars` from the checkpoint.
+    /// Copy every variable under `prefix` (all if empty) of `vars` from the file.
     pub fn restore_vars(&self, vars: &candle_nn::VarMap, prefix: &str) -> Result<()> {
         let data = vars
             .data()
@@ -325,23 +242,14 @@ impl Checkpoint {
         Ok(())
     }
 
-    /// A fresh agent (built from the stored config) with every tensor and optimiser state
-    /// and the RNG position restored.
-    pub fn agent(&self) -> Result<Sac> {
-        let m = &self.meta;
-        let mut sac = Sac::new(&m.config.agent, m.obs_dim, m.act_dim, m.config.seed)?;
-        self.restore_agent(&mut sac)?;
-        Ok(sac)
-    }
-
-    /// Restore `sac` (built with the same config and dimensions) from the checkpoint.
-    pub fn restore_agent(&self, sac: &mut Sac) -> Result<()> {
-        let path = self.dir.join(TENSORS_FILE);
+    /// Restore `sac` (built with the same config and dimensions): every tensor, the
+    /// optimiser states, the RNG position (from `meta`) and the update count `updates`.
+    pub fn restore_agent(&self, sac: &mut Sac, meta: &AgentMeta, updates: u64) -> Result<()> {
         let bad = |reason: String| Error::Checkpoint {
-            path: path.clone(),
+            path: self.path.clone(),
             reason,
         };
-        let m = &self.meta;
+        let m = meta;
         if (sac.obs_dim, sac.act_dim) != (m.obs_dim, m.act_dim) {
             return Err(bad(format!(
                 "stored dimensions obs {} / act {} differ from the environment's {} / {}",
@@ -395,11 +303,8 @@ impl Checkpoint {
         sac.alpha_opt.m = self.scalar("optim.alpha.m")?;
         sac.alpha_opt.v = self.scalar("optim.alpha.v")?;
         sac.alpha_opt.step = m.optim_steps.alpha;
-        sac.rng = m.rng.restore().map_err(|e| Error::Checkpoint {
-            path: self.dir.join(META_FILE),
-            reason: e,
-        })?;
-        sac.updates = m.counters.updates;
+        sac.rng = m.rng.restore().map_err(bad)?;
+        sac.updates = updates;
         Ok(())
     }
 }

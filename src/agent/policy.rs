@@ -1,11 +1,11 @@
 //! A trained actor with its frozen normaliser, as a [`Policy`] for `eval`, `render`
 //! and the evaluations during training.
 
-use super::checkpoint::Checkpoint;
+use super::checkpoint::AgentTensors;
 use super::nets::{builder, Actor, Grad};
 use super::normalizer::Normalizer;
 use super::sac::names;
-use crate::config::Config;
+use crate::config::AgentConfig;
 use crate::error::{Error, Result};
 use crate::policy::Policy;
 use crate::seed::{self, Rng};
@@ -13,7 +13,6 @@ use candle_core::Tensor;
 use candle_nn::VarMap;
 use rand::Rng as _;
 use rand_distr::StandardNormal;
-use std::path::Path;
 
 /// Actor + normaliser. Raw observations in, actions in `[-1, 1]` out.
 pub struct ActorPolicy {
@@ -35,29 +34,27 @@ impl ActorPolicy {
         }
     }
 
-    /// Load the actor and normaliser of the latest checkpoint of a run folder.
-    pub fn from_run(run_dir: &Path) -> Result<(Config, Self)> {
-        if !run_dir.is_dir() {
-            return Err(Error::Run {
-                path: run_dir.to_path_buf(),
-                reason: "no such run folder".into(),
-            });
-        }
-        let ck = Checkpoint::load(run_dir)?;
-        let cfg = ck.meta.config.clone();
+    /// The actor and normaliser stored in an agent tensor file, for an agent of `cfg`
+    /// with these dimensions (noise seeded by `noise_seed`).
+    pub fn from_tensors(
+        tensors: &AgentTensors,
+        cfg: &AgentConfig,
+        (obs_dim, act_dim): (usize, usize),
+        noise_seed: u64,
+    ) -> Result<Self> {
         let vars = VarMap::new();
         let actor = Actor::new(
             &vars,
             &builder(&vars).pp(names::ACTOR),
-            ck.meta.obs_dim,
-            ck.meta.act_dim,
-            &cfg.agent.hidden,
-            (cfg.agent.log_std_min, cfg.agent.log_std_max),
+            obs_dim,
+            act_dim,
+            &cfg.hidden,
+            (cfg.log_std_min, cfg.log_std_max),
             0,
         )?;
-        ck.restore_vars(&vars, &format!("{}.", names::ACTOR))?;
-        let norm = ck.normalizer()?;
-        Ok((cfg.clone(), ActorPolicy::new(actor, norm, cfg.seed)))
+        tensors.restore_vars(&vars, &format!("{}.", names::ACTOR))?;
+        let norm = tensors.normalizer(obs_dim, cfg)?;
+        Ok(ActorPolicy::new(actor, norm, noise_seed))
     }
 
     pub fn obs_dim(&self) -> usize {
@@ -92,12 +89,4 @@ impl Policy for ActorPolicy {
         };
         Ok(a.flatten_all()?.to_vec1()?)
     }
-}
-
-/// Load the trained policy of `run_dir` (its latest checkpoint) and the run's config.
-/// The policy takes raw observations and normalises them with the statistics saved
-/// with the model (frozen).
-pub fn load_policy(run_dir: &Path) -> Result<(Config, Box<dyn Policy>)> {
-    let (cfg, p) = ActorPolicy::from_run(run_dir)?;
-    Ok((cfg, Box::new(p)))
 }

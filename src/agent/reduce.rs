@@ -2,29 +2,10 @@
 
 use crate::error::Result;
 use candle_core::Tensor;
-use serde::{Deserialize, Serialize};
 
-/// How the Q values of the ensemble are combined.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Reducer {
-    /// Minimum (clipped double Q for two critics).
-    Min,
-    /// Arithmetic mean.
-    Mean,
-    /// Median; for an even count, the mean of the two middle values.
-    Median,
-}
+pub use crate::config::Reducer;
 
 impl Reducer {
-    pub fn name(self) -> &'static str {
-        match self {
-            Reducer::Min => "min",
-            Reducer::Mean => "mean",
-            Reducer::Median => "median",
-        }
-    }
-
     /// Reduce `q` (`[batch, critics]`) along the critics to `[batch, 1]`. Differentiable.
     pub fn reduce(self, q: &Tensor) -> Result<Tensor> {
         let n = q.dim(1)?;

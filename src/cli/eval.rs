@@ -6,7 +6,7 @@ use brickgrasp::eval::{self, EvalSummary};
 use brickgrasp::fsutil::write_atomic;
 use brickgrasp::policy::Policy;
 use brickgrasp::robot::Robot;
-use brickgrasp::task::{IkPolicy, ReachEnv};
+use brickgrasp::task::IkPolicy;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
 use std::sync::Arc;
@@ -66,8 +66,7 @@ pub fn run(args: &EvalArgs) -> Result<()> {
         args.run.as_deref(),
         args.config.as_deref(),
     )?;
-    let robot = Arc::new(Robot::from_config(&cfg.robot)?);
-    let make = |seed: u64| ReachEnv::new(robot.clone(), &cfg, seed);
+    let make = brickgrasp::task::env_factory(&cfg)?;
     let bar = if args.json {
         ProgressBar::hidden()
     } else {

@@ -3,7 +3,7 @@
 //! writes a Slurm / GNU parallel job file instead; or only aggregates what is there.
 
 use anyhow::{bail, Context, Result};
-use brickgrasp::report::experiment::{
+use brickgrasp::experiment::{
     self, emit_jobs, parse_algos, parse_seeds, run_experiment, Event, ExperimentPlan, JobsFormat,
     ProcessLauncher, RunState, RunStatus, DEFAULT_ALGOS,
 };

@@ -1,7 +1,8 @@
 //! `brickgrasp plot`: redraw the report (tables and figures) from existing run folders.
 
 use anyhow::{bail, Context, Result};
-use brickgrasp::report::{self, experiment::parse_algos, plot::Size, ReportOptions};
+use brickgrasp::experiment::parse_algos;
+use brickgrasp::report::{self, plot::Size, ReportOptions};
 use std::path::{Path, PathBuf};
 
 #[derive(clap::Args)]

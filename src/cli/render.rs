@@ -68,7 +68,7 @@ fn latest_run(root: &Path) -> Result<PathBuf> {
         .with_context(|| format!("no runs folder {} ({hint})", root.display()))?;
     let mut best: Option<(std::time::SystemTime, PathBuf)> = None;
     for entry in entries.flatten() {
-        let meta = entry.path().join("checkpoint").join("meta.json");
+        let meta = brickgrasp::run_dir::checkpoint_meta(&entry.path());
         let Ok(modified) = std::fs::metadata(&meta).and_then(|m| m.modified()) else {
             continue;
         };

@@ -10,5 +10,5 @@ pub fn load_trained(run: &Path) -> Result<(Config, Box<dyn Policy>)> {
     if !run.is_dir() {
         bail!("run folder {} does not exist", run.display());
     }
-    Ok(brickgrasp::agent::load_policy(run)?)
+    Ok(brickgrasp::train::load_policy(run)?)
 }

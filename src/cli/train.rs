@@ -3,8 +3,7 @@
 
 use anyhow::{bail, Context, Result};
 use brickgrasp::agent::Algo;
-use brickgrasp::config::Config;
-use brickgrasp::env::point::PointReach;
+use brickgrasp::config::{Config, TaskKind};
 use brickgrasp::env::Env;
 use brickgrasp::train::{self, MetricsRow, Observer, Progress, Start};
 use indicatif::{ProgressBar, ProgressStyle};
@@ -13,13 +12,22 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
-/// Which environment to train on.
+/// Which environment to train on (`task.kind`).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
 pub enum Task {
-    /// The study's reach task (KR 50 R2500, 12-d observation, 6-d action).
+    /// The study's reach task (KR 50 R2500, 6-d action).
     Reach,
     /// A 2-D point-reaching toy task (seconds to learn; for smoke tests).
     Point,
+}
+
+impl Task {
+    fn kind(self) -> TaskKind {
+        match self {
+            Task::Reach => TaskKind::Reach,
+            Task::Point => TaskKind::Point,
+        }
+    }
 }
 
 #[derive(clap::Args)]
@@ -58,34 +66,10 @@ pub struct TrainArgs {
     /// Continue the run in this folder (same metrics file and counters).
     #[arg(long)]
     pub resume: Option<PathBuf>,
-    /// Environment.
-    #[arg(long, value_enum, default_value_t = Task::Reach)]
-    pub task: Task,
-}
-
-/// `YYYYMMDD-HHMMSS` in UTC.
-fn timestamp() -> String {
-    let secs = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map(|d| d.as_secs())
-        .unwrap_or(0);
-    let (days, rem) = ((secs / 86_400) as i64, secs % 86_400);
-    // Civil date from days since 1970-01-01 (proleptic Gregorian).
-    let z = days + 719_468;
-    let era = z.div_euclid(146_097);
-    let doe = z.rem_euclid(146_097);
-    let yoe = (doe - doe / 1460 + doe / 36_524 - doe / 146_096) / 365;
-    let doy = doe - (365 * yoe + yoe / 4 - yoe / 100);
-    let mp = (5 * doy + 2) / 153;
-    let d = doy - (153 * mp + 2) / 5 + 1;
-    let m = if mp < 10 { mp + 3 } else { mp - 9 };
-    let y = yoe + era * 400 + i64::from(m <= 2);
-    format!(
-        "{y:04}{m:02}{d:02}-{:02}{:02}{:02}",
-        rem / 3600,
-        (rem / 60) % 60,
-        rem % 60
-    )
+    /// Environment (default: the config's `task.kind`, "reach"). Saved in the run's
+    /// config, so `eval`, `render` and `--resume` use the same task.
+    #[arg(long, value_enum)]
+    pub task: Option<Task>,
 }
 
 /// Resolve the config and the run folder from the flags.
@@ -101,6 +85,14 @@ fn resolve(args: &TrainArgs) -> Result<(Config, PathBuf, Start)> {
             }
         }
         let mut cfg = train::load_run_config(dir)?;
+        // The task is part of the run's config; naming it again is allowed, changing it not.
+        if let Some(task) = args.task.filter(|t| t.kind() != cfg.task.kind) {
+            bail!(
+                "--task {:?} cannot be combined with --resume: this run trains on {:?}",
+                task.kind(),
+                cfg.task.kind
+            );
+        }
         apply_budget_and_threads(&mut cfg, args);
         cfg.validate()?;
         return Ok((cfg, dir.clone(), Start::Resume));
@@ -112,6 +104,9 @@ fn resolve(args: &TrainArgs) -> Result<(Config, PathBuf, Start)> {
     if let Some(s) = args.seed {
         cfg.seed = s;
     }
+    if let Some(task) = args.task {
+        cfg.task.kind = task.kind();
+    }
     apply_budget_and_threads(&mut cfg, args);
     cfg.validate()?;
     let out = args.out.clone().unwrap_or_else(|| {
@@ -119,7 +114,7 @@ fn resolve(args: &TrainArgs) -> Result<(Config, PathBuf, Start)> {
             "{}-s{}-{}",
             cfg.agent.algo.name(),
             cfg.seed,
-            timestamp()
+            brickgrasp::civil_time::utc_compact(std::time::SystemTime::now())
         ))
     });
     Ok((cfg, out, Start::New))
@@ -224,7 +219,7 @@ impl Observer for Bar {
             f(r.qf_loss),
             f(r.actor_loss),
             f(r.alpha),
-            r.sps
+            r.sps.unwrap_or(0.0)
         );
         // suspend prints even when the bar is hidden (output not a terminal).
         self.pb.suspend(|| println!("{line}"));
@@ -319,9 +314,9 @@ fn train_on<E: Env>(
             println!(
                 "run folder {}: config.toml, metrics.csv, checkpoint/, {}, {}, {}",
                 run_dir.display(),
-                train::files::FINAL_EVAL_CSV,
-                train::files::FINAL_EVAL_JSON,
-                train::files::DONE
+                brickgrasp::run_dir::FINAL_EVAL_CSV,
+                brickgrasp::run_dir::FINAL_EVAL_JSON,
+                brickgrasp::run_dir::DONE
             );
         }
         None => println!(
@@ -335,23 +330,6 @@ fn train_on<E: Env>(
 pub fn run(args: &TrainArgs) -> Result<()> {
     let (mut cfg, run_dir, start) = resolve(args)?;
     set_threads(&mut cfg);
-    match args.task {
-        Task::Reach => {
-            // One parsed robot shared by every world and evaluation episode.
-            let robot = Arc::new(brickgrasp::robot::Robot::from_config(&cfg.robot)?);
-            let c = cfg.clone();
-            let make = move |seed: u64| brickgrasp::task::ReachEnv::new(robot.clone(), &c, seed);
-            train_on(&cfg, &make, &run_dir, start)
-        }
-        Task::Point => {
-            let make = |seed: u64| {
-                Ok(PointReach::new(
-                    2,
-                    50,
-                    <brickgrasp::seed::Rng as rand::SeedableRng>::seed_from_u64(seed),
-                ))
-            };
-            train_on(&cfg, &make, &run_dir, start)
-        }
-    }
+    let make = brickgrasp::task::env_factory(&cfg)?;
+    train_on(&cfg, &make, &run_dir, start)
 }

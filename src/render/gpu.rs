@@ -517,108 +517,56 @@ impl Renderer {
             blend: Some(wgpu::BlendState::ALPHA_BLENDING),
             write_mask: wgpu::ColorWrites::ALL,
         })];
-        let scene_pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("scene"),
-            layout: Some(&scene_pl),
-            vertex: wgpu::VertexState {
-                module: &scene_mod,
-                entry_point: Some("vs_main"),
-                compilation_options: Default::default(),
-                buffers: &scene_vb,
-            },
+        let scene = PipelineSpec {
+            label: "scene",
+            layout: &scene_pl,
+            module: &scene_mod,
+            vertex_entry: "vs_main",
+            buffers: &scene_vb,
             // Every primitive is closed and wound outwards, and the ground faces up:
             // culling back faces halves the work and keeps faces lying on the ground
             // (the bottom of the base, of a brick) from showing through it.
             primitive: primitive(Some(wgpu::Face::Back)),
-            depth_stencil: Some(depth_state(
-                wgpu::CompareFunction::Less,
-                true,
-                wgpu::DepthBiasState::default(),
-            )),
+            depth: depth_state(wgpu::CompareFunction::Less, true, Default::default()),
             multisample: msaa_state,
-            fragment: Some(wgpu::FragmentState {
-                module: &scene_mod,
-                entry_point: Some("fs_main"),
-                compilation_options: Default::default(),
-                targets: &opaque,
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
-        let xray_pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("triads x-ray"),
-            layout: Some(&scene_pl),
-            vertex: wgpu::VertexState {
-                module: &scene_mod,
-                entry_point: Some("vs_main"),
-                compilation_options: Default::default(),
-                buffers: &scene_vb,
-            },
-            primitive: primitive(Some(wgpu::Face::Back)),
-            depth_stencil: Some(depth_state(
-                wgpu::CompareFunction::Greater,
-                false,
-                wgpu::DepthBiasState::default(),
-            )),
-            multisample: msaa_state,
-            fragment: Some(wgpu::FragmentState {
-                module: &scene_mod,
-                entry_point: Some("fs_xray"),
-                compilation_options: Default::default(),
-                targets: &blended,
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
-        let shadow_pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("shadow"),
-            layout: Some(&shadow_pl),
-            vertex: wgpu::VertexState {
-                module: &scene_mod,
-                entry_point: Some("vs_shadow"),
-                compilation_options: Default::default(),
-                buffers: &scene_vb,
-            },
+            fragment: Some(("fs_main", &opaque)),
+        };
+        let xray = PipelineSpec {
+            label: "triads x-ray",
+            depth: depth_state(wgpu::CompareFunction::Greater, false, Default::default()),
+            fragment: Some(("fs_xray", &blended)),
+            ..scene.clone()
+        };
+        let shadow_bias = wgpu::DepthBiasState {
+            constant: 2,
+            slope_scale: 2.0,
+            clamp: 0.0,
+        };
+        let shadow = PipelineSpec {
+            label: "shadow",
+            layout: &shadow_pl,
+            vertex_entry: "vs_shadow",
             primitive: primitive(None),
-            depth_stencil: Some(depth_state(
-                wgpu::CompareFunction::Less,
-                true,
-                wgpu::DepthBiasState {
-                    constant: 2,
-                    slope_scale: 2.0,
-                    clamp: 0.0,
-                },
-            )),
+            depth: depth_state(wgpu::CompareFunction::Less, true, shadow_bias),
             multisample: wgpu::MultisampleState::default(),
             fragment: None,
-            multiview_mask: None,
-            cache: None,
-        });
-        let text_pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("text"),
-            layout: Some(&text_pl),
-            vertex: wgpu::VertexState {
-                module: &text_mod,
-                entry_point: Some("vs_text"),
-                compilation_options: Default::default(),
-                buffers: &text_vb,
-            },
+            ..scene.clone()
+        };
+        let text = PipelineSpec {
+            label: "text",
+            layout: &text_pl,
+            module: &text_mod,
+            vertex_entry: "vs_text",
+            buffers: &text_vb,
             primitive: primitive(None),
-            depth_stencil: Some(depth_state(
-                wgpu::CompareFunction::Always,
-                false,
-                wgpu::DepthBiasState::default(),
-            )),
-            multisample: msaa_state,
-            fragment: Some(wgpu::FragmentState {
-                module: &text_mod,
-                entry_point: Some("fs_text"),
-                compilation_options: Default::default(),
-                targets: &blended,
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
+            depth: depth_state(wgpu::CompareFunction::Always, false, Default::default()),
+            fragment: Some(("fs_text", &blended)),
+            ..scene.clone()
+        };
+        let scene_pipeline = create_pipeline(&device, scene);
+        let xray_pipeline = create_pipeline(&device, xray);
+        let shadow_pipeline = create_pipeline(&device, shadow);
+        let text_pipeline = create_pipeline(&device, text);
 
         let padded_row = (width * 4).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT)
             * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
@@ -925,4 +873,43 @@ impl Renderer {
             sky: [SKY[0], SKY[1], SKY[2], 1.0],
         }
     }
+}
+
+/// What differs between the renderer's pipelines.
+#[derive(Clone)]
+struct PipelineSpec<'a> {
+    label: &'a str,
+    layout: &'a wgpu::PipelineLayout,
+    module: &'a wgpu::ShaderModule,
+    vertex_entry: &'a str,
+    buffers: &'a [Option<wgpu::VertexBufferLayout<'a>>],
+    primitive: wgpu::PrimitiveState,
+    depth: wgpu::DepthStencilState,
+    multisample: wgpu::MultisampleState,
+    /// Fragment entry point (in `module`) and colour targets; `None` renders depth only.
+    fragment: Option<(&'a str, &'a [Option<wgpu::ColorTargetState>])>,
+}
+
+fn create_pipeline(device: &wgpu::Device, s: PipelineSpec<'_>) -> wgpu::RenderPipeline {
+    device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+        label: Some(s.label),
+        layout: Some(s.layout),
+        vertex: wgpu::VertexState {
+            module: s.module,
+            entry_point: Some(s.vertex_entry),
+            compilation_options: Default::default(),
+            buffers: s.buffers,
+        },
+        primitive: s.primitive,
+        depth_stencil: Some(s.depth),
+        multisample: s.multisample,
+        fragment: s.fragment.map(|(entry, targets)| wgpu::FragmentState {
+            module: s.module,
+            entry_point: Some(entry),
+            compilation_options: Default::default(),
+            targets,
+        }),
+        multiview_mask: None,
+        cache: None,
+    })
 }

@@ -415,18 +415,12 @@ mod tests {
         }];
         let meshes = SceneMeshes::new(&bodies).expect("meshes");
         let mut frame = Frame {
-            step: 3,
             body_poses: vec![Pose {
                 translation: [1.0, 2.0, 3.0],
                 // 90 degrees about z, not normalised on purpose.
                 rotation: [0.0, 0.0, 2.0, 2.0],
             }],
-            target: Pose::IDENTITY,
-            tcp: Pose::IDENTITY,
-            distance_mm: 0.0,
-            rotation_deg: 0.0,
-            success: false,
-            collision: false,
+            ..Frame::empty(3)
         };
         let mut out = Vec::new();
         let r = meshes.build_frame(&frame, &mut out).expect("frame");

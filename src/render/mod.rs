@@ -288,24 +288,13 @@ pub fn render_to_file(
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::trajectory::{Frame, Pose};
+    use crate::trajectory::Frame;
 
     fn traj(n: usize, dt: f32) -> Trajectory {
         Trajectory {
             frame_dt: dt,
             bodies: vec![],
-            frames: (0..n)
-                .map(|step| Frame {
-                    step,
-                    body_poses: vec![],
-                    target: Pose::IDENTITY,
-                    tcp: Pose::IDENTITY,
-                    distance_mm: 0.0,
-                    rotation_deg: 0.0,
-                    success: false,
-                    collision: false,
-                })
-                .collect(),
+            frames: (0..n).map(Frame::empty).collect(),
         }
     }
 

@@ -1,12 +1,11 @@
-//! The study's comparison: run many trainings ([`experiment`]), read their run folders
-//! ([`runs`]), aggregate across seeds with 95 % Student-t intervals ([`aggregate`],
+//! The study's comparison, once its trainings have run ([`crate::experiment`] runs
+//! them): read their run folders ([`runs`]), aggregate across seeds with 95 % Student-t intervals ([`aggregate`],
 //! [`stats`]), and write a results table ([`table`]) and PNG plots ([`plot`]).
 //!
 //! [`build_report`] turns an experiment folder (`<algo>-s<seed>/` run folders) into
 //! `report/`: `results.md`, `results.csv`, `curves.csv` and the figures.
 
 pub mod aggregate;
-pub mod experiment;
 pub mod plot;
 pub mod runs;
 pub mod stats;
@@ -81,7 +80,7 @@ fn band_note(agg: &Aggregate) -> String {
 /// Build the report for the run folders under `runs_dir` into `out_dir`.
 pub fn build_report(runs_dir: &Path, out_dir: &Path, opts: &ReportOptions) -> Result<ReportOutput> {
     let set = runs::load_runs(runs_dir)?;
-    let manifest = experiment::Manifest::read(runs_dir).ok();
+    let manifest = crate::experiment::Manifest::read(runs_dir).ok();
     let preferred = if opts.algos.is_empty() {
         manifest
             .as_ref()

@@ -181,6 +181,17 @@ fn fonts(size: Size) -> Fonts {
 
 /// Draw `plot` and return the PNG bytes (`path` only names the plot in errors).
 pub fn render_lines(plot: &LinePlot, size: Size, path: &Path) -> Result<Vec<u8>> {
+    render_png(size, path, |root| draw_lines(root, plot, size))
+}
+
+type Area<'a> = DrawingArea<BitMapBackend<'a, RGBPixel>, plotters::coord::Shift>;
+
+/// A white `size` canvas drawn on by `draw`, as PNG bytes.
+fn render_png(
+    size: Size,
+    path: &Path,
+    draw: impl FnOnce(&Area<'_>) -> DrawResult,
+) -> Result<Vec<u8>> {
     ensure_font()?;
     let mut buf = vec![255u8; size.width as usize * size.height as usize * 3];
     {
@@ -189,13 +200,11 @@ pub fn render_lines(plot: &LinePlot, size: Size, path: &Path) -> Result<Vec<u8>>
                 .map_err(|e| plot_err(path, e))?;
         let root = backend.into_drawing_area();
         root.fill(&WHITE).map_err(|e| plot_err(path, e))?;
-        draw_lines(&root, plot, size).map_err(|e| plot_err(path, e))?;
+        draw(&root).map_err(|e| plot_err(path, e))?;
         root.present().map_err(|e| plot_err(path, e))?;
     }
     encode_png(&buf, size, path)
 }
-
-type Area<'a> = DrawingArea<BitMapBackend<'a, RGBPixel>, plotters::coord::Shift>;
 type DrawResult = std::result::Result<(), Box<dyn std::error::Error>>;
 
 fn split_note<'a>(root: &Area<'a>, size: Size, f: &Fonts) -> (Area<'a>, Area<'a>) {
@@ -293,18 +302,7 @@ fn draw_lines(root: &Area<'_>, plot: &LinePlot, size: Size) -> DrawResult {
 
 /// Draw `plot` and return the PNG bytes.
 pub fn render_histogram(plot: &HistogramPlot, size: Size, path: &Path) -> Result<Vec<u8>> {
-    ensure_font()?;
-    let mut buf = vec![255u8; size.width as usize * size.height as usize * 3];
-    {
-        let backend =
-            BitMapBackend::<RGBPixel>::with_buffer_and_format(&mut buf, (size.width, size.height))
-                .map_err(|e| plot_err(path, e))?;
-        let root = backend.into_drawing_area();
-        root.fill(&WHITE).map_err(|e| plot_err(path, e))?;
-        draw_histogram(&root, plot, size).map_err(|e| plot_err(path, e))?;
-        root.present().map_err(|e| plot_err(path, e))?;
-    }
-    encode_png(&buf, size, path)
+    render_png(size, path, |root| draw_histogram(root, plot, size))
 }
 
 /// Bin edges shared by all groups: `bins` equal bins from 0 (or the minimum, if

@@ -4,55 +4,12 @@
 
 use crate::error::{Error, Result};
 use crate::eval::EpisodeOutcome;
-use serde::Deserialize;
+use crate::run_dir;
 use std::path::{Path, PathBuf};
 
-/// The optional per-period columns of `metrics.csv` (empty field = not available).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
-pub enum Metric {
-    TrainReturn,
-    TrainLength,
-    TrainSuccess,
-    EvalReturn,
-    EvalSteps,
-    EvalSuccess,
-    ActorLoss,
-    QfLoss,
-    Alpha,
-    Sps,
-}
+pub use crate::run_dir::{metrics_header, Done as DoneInfo, Metric, MetricsRow};
 
 impl Metric {
-    /// All metrics, in column order.
-    pub const ALL: [Metric; 10] = [
-        Metric::TrainReturn,
-        Metric::TrainLength,
-        Metric::TrainSuccess,
-        Metric::EvalReturn,
-        Metric::EvalSteps,
-        Metric::EvalSuccess,
-        Metric::ActorLoss,
-        Metric::QfLoss,
-        Metric::Alpha,
-        Metric::Sps,
-    ];
-
-    /// The column name in `metrics.csv`.
-    pub fn column(self) -> &'static str {
-        match self {
-            Metric::TrainReturn => "train/episodic_return",
-            Metric::TrainLength => "train/episodic_length",
-            Metric::TrainSuccess => "train/success_rate",
-            Metric::EvalReturn => "eval/mean_return",
-            Metric::EvalSteps => "eval/mean_steps",
-            Metric::EvalSuccess => "eval/success_rate",
-            Metric::ActorLoss => "losses/actor_loss",
-            Metric::QfLoss => "losses/qf_loss",
-            Metric::Alpha => "losses/alpha",
-            Metric::Sps => "charts/SPS",
-        }
-    }
-
     /// Axis label with the unit.
     pub fn label(self) -> &'static str {
         match self {
@@ -89,54 +46,6 @@ impl Metric {
     pub fn is_rate(self) -> bool {
         matches!(self, Metric::TrainSuccess | Metric::EvalSuccess)
     }
-
-    fn index(self) -> usize {
-        self as usize
-    }
-}
-
-/// Column names every `metrics.csv` must have, in the order `train` writes them.
-pub fn metrics_header() -> Vec<&'static str> {
-    let mut h = vec!["episode", "env_steps", "wall_time_s"];
-    h.extend(Metric::ALL.iter().map(|m| m.column()));
-    h
-}
-
-/// One evaluation period of a run.
-#[derive(Clone, Debug, PartialEq)]
-pub struct MetricsRow {
-    /// Training episodes finished at the end of the period.
-    pub episode: u64,
-    /// Environment steps so far.
-    pub env_steps: u64,
-    /// Wall time since the run started, s.
-    pub wall_time_s: f64,
-    values: [Option<f64>; 10],
-}
-
-impl MetricsRow {
-    /// A row from its parts (`values` in [`Metric::ALL`] order).
-    pub fn new(episode: u64, env_steps: u64, wall_time_s: f64, values: [Option<f64>; 10]) -> Self {
-        MetricsRow {
-            episode,
-            env_steps,
-            wall_time_s,
-            values,
-        }
-    }
-
-    /// The value of `metric`, if the period had one.
-    pub fn get(&self, metric: Metric) -> Option<f64> {
-        self.values[metric.index()]
-    }
-}
-
-/// What `done.json` says about a finished run.
-#[derive(Clone, Copy, Debug, PartialEq, Deserialize)]
-pub struct DoneInfo {
-    pub episodes: u64,
-    pub env_steps: u64,
-    pub wall_time_s: f64,
 }
 
 /// One run folder, read.
@@ -169,28 +78,29 @@ impl RunData {
         row.episode / p * p
     }
 
-    /// Episodes trained (done.json, else the last metrics row).
+    /// (episodes, environment steps, wall time s) at the end of the run: from
+    /// done.json, else the last metrics row, else zeros.
+    fn totals(&self) -> (u64, u64, f64) {
+        match (&self.done, self.metrics.last()) {
+            (Some(d), _) => (d.episodes, d.env_steps, d.wall_time_s),
+            (None, Some(r)) => (r.episode, r.env_steps, r.wall_time_s),
+            (None, None) => (0, 0, 0.0),
+        }
+    }
+
+    /// Episodes trained.
     pub fn episodes(&self) -> u64 {
-        self.done
-            .map(|d| d.episodes)
-            .or_else(|| self.metrics.last().map(|r| r.episode))
-            .unwrap_or(0)
+        self.totals().0
     }
 
-    /// Environment steps taken (done.json, else the last metrics row).
+    /// Environment steps taken.
     pub fn env_steps(&self) -> u64 {
-        self.done
-            .map(|d| d.env_steps)
-            .or_else(|| self.metrics.last().map(|r| r.env_steps))
-            .unwrap_or(0)
+        self.totals().1
     }
 
-    /// Wall time of the run, s (done.json, else the last metrics row).
+    /// Wall time of the run, s.
     pub fn wall_time_s(&self) -> f64 {
-        self.done
-            .map(|d| d.wall_time_s)
-            .or_else(|| self.metrics.last().map(|r| r.wall_time_s))
-            .unwrap_or(0.0)
+        self.totals().2
     }
 }
 
@@ -212,19 +122,7 @@ pub struct RunSet {
     pub warnings: Vec<String>,
 }
 
-/// Split a run folder name `<algo>-s<seed>` into its parts.
-pub fn parse_run_name(name: &str) -> Option<(String, u64)> {
-    let (algo, seed) = name.rsplit_once("-s")?;
-    if algo.is_empty() || seed.is_empty() || !seed.bytes().all(|b| b.is_ascii_digit()) {
-        return None;
-    }
-    Some((algo.to_string(), seed.parse().ok()?))
-}
-
-/// The folder name of the run of `algo` with `seed`.
-pub fn run_name(algo: &str, seed: u64) -> String {
-    format!("{algo}-s{seed}")
-}
+pub use crate::run_dir::{parse_run_name, run_name};
 
 fn bad(path: &Path, line: usize, reason: impl std::fmt::Display) -> Error {
     Error::Run {
@@ -399,23 +297,13 @@ pub fn read_outcomes_csv(path: &Path) -> Result<Vec<EpisodeOutcome>> {
 
 /// Read `done.json`, `None` when absent.
 pub fn read_done(dir: &Path) -> Result<Option<DoneInfo>> {
-    let path = dir.join("done.json");
-    if !path.exists() {
-        return Ok(None);
-    }
-    let text = std::fs::read_to_string(&path).map_err(|e| Error::io("read", &path, e))?;
-    serde_json::from_str(&text)
-        .map(Some)
-        .map_err(|e| Error::Json {
-            path: path.display().to_string(),
-            message: e.to_string(),
-        })
+    DoneInfo::read(dir)
 }
 
 /// `train.eval_every_episodes` from a run's config.toml, read loosely (only that key) so
 /// the report does not depend on the config's other sections.
 pub fn read_eval_every(dir: &Path) -> Result<Option<u64>> {
-    let path = dir.join("config.toml");
+    let path = dir.join(run_dir::CONFIG);
     if !path.is_file() {
         return Ok(None);
     }
@@ -448,7 +336,7 @@ pub fn load_run(dir: &Path) -> Result<(RunData, Vec<String>)> {
         path: dir.to_path_buf(),
         reason: "folder name is not <algorithm>-s<seed>".into(),
     })?;
-    let metrics_path = dir.join("metrics.csv");
+    let metrics_path = dir.join(run_dir::METRICS);
     if !metrics_path.is_file() {
         return Err(Error::Run {
             path: metrics_path,
@@ -456,12 +344,6 @@ pub fn load_run(dir: &Path) -> Result<(RunData, Vec<String>)> {
         });
     }
     let metrics = read_metrics_csv(&metrics_path)?;
-    if metrics.is_empty() {
-        return Err(Error::Run {
-            path: metrics_path,
-            reason: "no evaluation rows yet".into(),
-        });
-    }
     let mut warnings = Vec::new();
     let eval_every = match read_eval_every(dir) {
         Ok(v) => v.unwrap_or(DEFAULT_EVAL_EVERY),
@@ -477,7 +359,7 @@ pub fn load_run(dir: &Path) -> Result<(RunData, Vec<String>)> {
             None
         }
     };
-    let eval_path = dir.join("final_eval.csv");
+    let eval_path = dir.join(run_dir::FINAL_EVAL_CSV);
     let final_eval = if eval_path.is_file() {
         match read_outcomes_csv(&eval_path) {
             Ok(o) => Some(o),
@@ -489,6 +371,14 @@ pub fn load_run(dir: &Path) -> Result<(RunData, Vec<String>)> {
     } else {
         None
     };
+    // A run shorter than one evaluation period has no metrics rows but may still have
+    // its final evaluation, which the table shows.
+    if metrics.is_empty() && final_eval.is_none() {
+        return Err(Error::Run {
+            path: metrics_path,
+            reason: "no evaluation rows yet".into(),
+        });
+    }
     Ok((
         RunData {
             name,
@@ -516,7 +406,7 @@ pub fn load_runs(dir: &Path) -> Result<RunSet> {
             continue;
         }
         let name = entry.file_name().to_string_lossy().into_owned();
-        if parse_run_name(&name).is_some() || path.join("metrics.csv").is_file() {
+        if parse_run_name(&name).is_some() || path.join(run_dir::METRICS).is_file() {
             paths.push(path);
         }
     }
@@ -542,7 +432,7 @@ pub fn load_runs(dir: &Path) -> Result<RunSet> {
 /// The last episode recorded in `dir/metrics.csv`, cheaply (for progress display); `None`
 /// when there is no readable row yet.
 pub fn last_episode(dir: &Path) -> Option<u64> {
-    let text = std::fs::read_to_string(dir.join("metrics.csv")).ok()?;
+    let text = std::fs::read_to_string(dir.join(run_dir::METRICS)).ok()?;
     let last = text.lines().rev().find(|l| !l.trim().is_empty())?;
     last.split(',').next()?.trim().parse().ok()
 }

@@ -21,10 +21,12 @@
 //! * **Episode.** Starts at `initial_joints_deg`; terminated on success, truncated at
 //!   `max_steps` (a time-out is not a terminal state).
 
+mod factory;
 mod ik;
 mod record;
 pub mod reward;
 
+pub use factory::{env_factory, TaskEnv, POINT_DIM, POINT_MAX_STEPS};
 pub use ik::IkPolicy;
 pub use record::record_episode;
 pub use reward::{is_success, reward, RewardTerms};
@@ -225,12 +227,7 @@ impl ReachEnv {
             });
         }
         check_reachable(&robot, &cfg.task)?;
-        let q0: Vec<f64> = cfg
-            .task
-            .initial_joints_deg
-            .iter()
-            .map(|d| d.to_radians())
-            .collect();
+        let q0: Vec<f64> = cfg.task.initial_joints_rad();
         for (i, (lo, hi)) in robot.arm_limits().into_iter().enumerate() {
             if q0[i] < lo || q0[i] > hi {
                 return Err(Error::config(

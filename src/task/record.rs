@@ -69,7 +69,9 @@ pub fn record_episode(
     eval_seed: u64,
     episode: usize,
 ) -> Result<Trajectory> {
-    let mut env = super::make_env(cfg, crate::eval::episode_seed(eval_seed, episode))?;
+    // Only the reach task has frames to draw; other kinds fail here by name.
+    let make = super::env_factory(cfg)?;
+    let mut env = make(crate::eval::episode_seed(eval_seed, episode))?.reach()?;
     let mut obs = env.reset();
     let mut frames = vec![env.frame(false)];
     loop {

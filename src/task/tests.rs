@@ -10,12 +10,7 @@ fn cfg() -> Config {
 fn target_at_zero_angles_matches_the_initial_tool_orientation() {
     let c = cfg();
     let robot = Robot::load_default().expect("robot");
-    let q0: Vec<f64> = c
-        .task
-        .initial_joints_deg
-        .iter()
-        .map(|d| d.to_radians())
-        .collect();
+    let q0: Vec<f64> = c.task.initial_joints_rad();
     let tcp = robot.tcp_pose(&q0);
     let t = Target::new(
         Vector3::new(1.0, 0.5, 0.3),

@@ -2,58 +2,8 @@
 
 use crate::error::{Error, Result};
 use crate::fsutil::write_atomic;
+use crate::run_dir::{MetricsRow, HEADER};
 use std::path::{Path, PathBuf};
-
-/// The header of `metrics.csv`.
-pub const HEADER: &str = "episode,env_steps,wall_time_s,train/episodic_return,train/episodic_length,train/success_rate,eval/mean_return,eval/mean_steps,eval/success_rate,losses/actor_loss,losses/qf_loss,losses/alpha,charts/SPS";
-
-/// One evaluation period. `None` = not available (written as an empty field).
-#[derive(Clone, Copy, Debug, Default, PartialEq)]
-pub struct MetricsRow {
-    /// Training episodes finished so far.
-    pub episode: u64,
-    pub env_steps: u64,
-    pub wall_time_s: f64,
-    /// Means over the training episodes that finished in the period.
-    pub train_return: Option<f64>,
-    pub train_length: Option<f64>,
-    pub train_success: Option<f64>,
-    /// The period's deterministic evaluation.
-    pub eval_return: Option<f64>,
-    pub eval_steps: Option<f64>,
-    pub eval_success: Option<f64>,
-    /// Means over the period's updates.
-    pub actor_loss: Option<f64>,
-    pub qf_loss: Option<f64>,
-    pub alpha: Option<f64>,
-    /// Environment steps per second over the period.
-    pub sps: f64,
-}
-
-fn field(v: Option<f64>) -> String {
-    v.map(|x| format!("{x}")).unwrap_or_default()
-}
-
-impl MetricsRow {
-    pub fn to_csv(&self) -> String {
-        format!(
-            "{},{},{:.3},{},{},{},{},{},{},{},{},{},{:.1}",
-            self.episode,
-            self.env_steps,
-            self.wall_time_s,
-            field(self.train_return),
-            field(self.train_length),
-            field(self.train_success),
-            field(self.eval_return),
-            field(self.eval_steps),
-            field(self.eval_success),
-            field(self.actor_loss),
-            field(self.qf_loss),
-            field(self.alpha),
-            self.sps
-        )
-    }
-}
 
 /// The rows of a run's `metrics.csv`, rewritten atomically after each new row.
 pub struct MetricsLog {
@@ -61,39 +11,6 @@ pub struct MetricsLog {
     lines: Vec<String>,
     /// The rows as values (those of a resumed file parsed back).
     rows: Vec<MetricsRow>,
-}
-
-impl MetricsRow {
-    /// Parse one line written by [`MetricsRow::to_csv`].
-    pub fn from_csv(line: &str) -> Option<Self> {
-        let f: Vec<&str> = line.split(',').collect();
-        if f.len() != HEADER.split(',').count() {
-            return None;
-        }
-        let opt = |i: usize| -> Option<Option<f64>> {
-            let v = f[i].trim();
-            if v.is_empty() {
-                Some(None)
-            } else {
-                v.parse().ok().map(Some)
-            }
-        };
-        Some(MetricsRow {
-            episode: f[0].trim().parse().ok()?,
-            env_steps: f[1].trim().parse().ok()?,
-            wall_time_s: f[2].trim().parse().ok()?,
-            train_return: opt(3)?,
-            train_length: opt(4)?,
-            train_success: opt(5)?,
-            eval_return: opt(6)?,
-            eval_steps: opt(7)?,
-            eval_success: opt(8)?,
-            actor_loss: opt(9)?,
-            qf_loss: opt(10)?,
-            alpha: opt(11)?,
-            sps: f[12].trim().parse().ok()?,
-        })
-    }
 }
 
 impl MetricsLog {
@@ -195,6 +112,7 @@ mod tests {
             log.push(&MetricsRow {
                 episode: ep,
                 qf_loss: Some(1.5),
+                sps: Some(0.0),
                 ..MetricsRow::default()
             })
             .expect("push");

@@ -24,163 +24,27 @@
 //! Same seed + config + thread counts gives an identical run.
 
 pub mod metrics;
+pub mod state;
 
-pub use metrics::{MetricsLog, MetricsRow};
+pub use crate::run_dir::{milestones, Done, MetricsRow, Milestone, MILESTONES};
+pub use metrics::MetricsLog;
+pub use state::{load_policy, Checkpoint, Counters, Meta};
 
-use crate::agent::checkpoint::{self, Checkpoint, Counters};
 use crate::agent::{ActorPolicy, Normalizer, ReplayBuffer, Sac, UpdateStats};
 use crate::config::Config;
 use crate::env::{Env, VecEnv};
 use crate::error::{Error, Result};
 use crate::eval::{self, EvalSummary};
 use crate::fsutil::write_atomic;
+use crate::run_dir;
 use crate::seed;
-use serde::{Deserialize, Serialize};
 use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-/// File names inside a run folder.
+/// File names inside a run folder (kept for callers; [`crate::run_dir`] is the home).
 pub mod files {
-    pub const CONFIG: &str = "config.toml";
-    pub const METRICS: &str = "metrics.csv";
-    pub const FINAL_EVAL_CSV: &str = "final_eval.csv";
-    pub const FINAL_EVAL_JSON: &str = "final_eval.json";
-    pub const DONE: &str = "done.json";
-}
-
-/// Training schedule (`[train]`).
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-#[serde(deny_unknown_fields, default)]
-pub struct TrainConfig {
-    /// Stop after this many training episodes (all worlds); 0 = no episode limit.
-    /// Default 500: about 27 min for `sac` on the reach task on a shared 2-core machine
-    /// (600 took 33 min there), so the default run finishes with a checkpoint and a
-    /// final evaluation. The study's protocol is 15000.
-    pub episodes: u64,
-    /// Stop after this many environment steps; 0 = no step limit. Default 0.
-    pub steps: u64,
-    /// Stop after this much training wall time (summed over resumed sessions), minutes;
-    /// 0 = no time limit. The run then writes its checkpoint and final evaluation as at
-    /// any other budget. The learning-rate schedule follows `episodes`/`steps` only (a
-    /// wall-clock budget would make it depend on the machine); with neither set the rate
-    /// stays at `agent.lr_start`. Default 0.
-    pub minutes: f64,
-    /// Uniform random actions, and no updates, for the first this many environment
-    /// steps. Default 10000.
-    pub learning_starts: u64,
-    /// Gradient updates per environment transition (UTD ratio); fractions accumulate.
-    /// Default 0.25.
-    pub updates_per_step: f64,
-    /// Evaluation period, training episodes. Default 25 (the study's).
-    pub eval_every_episodes: u64,
-    /// Deterministic episodes per periodic evaluation; 0 = none. Default 20.
-    pub eval_episodes: usize,
-    /// Deterministic held-out episodes after training. Default 100.
-    pub final_eval_episodes: usize,
-    /// Checkpoint period, training episodes. Default 100.
-    pub checkpoint_every_episodes: u64,
-    /// Root seed of the held-out evaluation set. Default 20240601.
-    pub eval_seed: u64,
-    /// Threads of the tensor kernels in the update (`RAYON_NUM_THREADS` /
-    /// `CANDLE_NUM_THREADS`, set by the command line before any tensor work); 0 = all
-    /// cores. Default 1: on a loaded 2-core machine two kernel threads made the update
-    /// 4-5x slower (spinning workers), one thread never loses much.
-    pub update_threads: usize,
-    /// Step the worlds on their own threads while the gradient updates run (the results
-    /// are bitwise the same either way). Default true.
-    pub overlap: bool,
-}
-
-impl Default for TrainConfig {
-    fn default() -> Self {
-        TrainConfig {
-            episodes: 500,
-            steps: 0,
-            minutes: 0.0,
-            learning_starts: 10_000,
-            updates_per_step: 0.25,
-            eval_every_episodes: 25,
-            eval_episodes: 20,
-            final_eval_episodes: 100,
-            checkpoint_every_episodes: 100,
-            eval_seed: eval::DEFAULT_EVAL_SEED,
-            update_threads: 1,
-            overlap: true,
-        }
-    }
-}
-
-impl TrainConfig {
-    /// Reject values out of range, naming the key.
-    pub fn validate(&self) -> Result<()> {
-        if !(self.minutes.is_finite() && self.minutes >= 0.0) {
-            return Err(Error::config(
-                "train.minutes",
-                format!("{} must be >= 0", self.minutes),
-            ));
-        }
-        if self.episodes == 0 && self.steps == 0 && self.minutes == 0.0 {
-            return Err(Error::config(
-                "train.episodes",
-                "episodes, steps and minutes are all 0: training would never stop",
-            ));
-        }
-        if !(self.updates_per_step.is_finite() && self.updates_per_step >= 0.0) {
-            return Err(Error::config(
-                "train.updates_per_step",
-                format!("{} must be >= 0", self.updates_per_step),
-            ));
-        }
-        if self.eval_every_episodes == 0 {
-            return Err(Error::config(
-                "train.eval_every_episodes",
-                "must be at least 1",
-            ));
-        }
-        if self.checkpoint_every_episodes == 0 {
-            return Err(Error::config(
-                "train.checkpoint_every_episodes",
-                "must be at least 1",
-            ));
-        }
-        Ok(())
-    }
-
-    /// Fraction of the episode and step budget done (the larger of the two), 0..1; 0
-    /// when neither is set. It drives the learning-rate schedule, so it never reads the
-    /// clock.
-    pub fn schedule_progress(&self, c: &Counters) -> f64 {
-        let mut f: f64 = 0.0;
-        if self.episodes > 0 {
-            f = f.max(c.episodes as f64 / self.episodes as f64);
-        }
-        if self.steps > 0 {
-            f = f.max(c.env_steps as f64 / self.steps as f64);
-        }
-        f.min(1.0)
-    }
-
-    /// Fraction of the whole budget done, the time budget included, 0..1 (for display).
-    pub fn progress(&self, c: &Counters) -> f64 {
-        let mut f = self.schedule_progress(c);
-        if self.minutes > 0.0 {
-            f = f.max(c.wall_time_s / (self.minutes * 60.0));
-        }
-        f.min(1.0)
-    }
-
-    /// Whether the budget is used up.
-    pub fn finished(&self, c: &Counters) -> bool {
-        (self.episodes > 0 && c.episodes >= self.episodes)
-            || (self.steps > 0 && c.env_steps >= self.steps)
-            || (self.minutes > 0.0 && c.wall_time_s >= self.minutes * 60.0)
-    }
-
-    /// The seed of the validation set used by the periodic evaluations.
-    pub fn validation_seed(&self) -> u64 {
-        seed::derive(self.eval_seed, "validation", 0)
-    }
+    pub use crate::run_dir::{CONFIG, DONE, FINAL_EVAL_CSV, FINAL_EVAL_JSON, METRICS};
 }
 
 /// The learning rate at budget fraction `progress`: linear from `lr_start` to `lr_end`.
@@ -255,52 +119,9 @@ pub struct Outcome {
     pub milestones: Vec<Milestone>,
 }
 
-/// `done.json`.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Done {
-    pub episodes: u64,
-    pub env_steps: u64,
-    pub wall_time_s: f64,
-    /// When the periodic held-out success first reached each of [`MILESTONES`].
-    #[serde(default)]
-    pub milestones: Vec<Milestone>,
-}
-
-/// The success rates whose first crossing a run reports.
-pub const MILESTONES: [f64; 4] = [0.6, 0.9, 0.95, 0.99];
-
-/// The first periodic evaluation whose success rate reached `success_rate`.
-#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
-pub struct Milestone {
-    pub success_rate: f64,
-    pub episode: u64,
-    pub env_steps: u64,
-    pub wall_time_s: f64,
-}
-
-/// The first crossing of each of [`MILESTONES`] in a sequence of metrics rows.
-pub fn milestones<'r>(rows: impl IntoIterator<Item = &'r MetricsRow>) -> Vec<Milestone> {
-    let mut out: Vec<Milestone> = Vec::new();
-    for row in rows {
-        let Some(s) = row.eval_success else { continue };
-        for m in MILESTONES {
-            // A small tolerance: 19/20 must count as 95 %.
-            if s + 1e-9 >= m && !out.iter().any(|x| x.success_rate == m) {
-                out.push(Milestone {
-                    success_rate: m,
-                    episode: row.episode,
-                    env_steps: row.env_steps,
-                    wall_time_s: row.wall_time_s,
-                });
-            }
-        }
-    }
-    out
-}
-
 /// Read the resolved config a run folder was trained with.
 pub fn load_run_config(run_dir: &Path) -> Result<Config> {
-    let p = run_dir.join(files::CONFIG);
+    let p = run_dir.join(run_dir::CONFIG);
     if !p.is_file() {
         return Err(Error::Run {
             path: run_dir.to_path_buf(),
@@ -385,7 +206,7 @@ impl<'a, E: Env> Trainer<'a, E> {
         let ck = match start {
             Start::New => {
                 // A folder without a checkpoint cannot be resumed: starting over is safe.
-                if run_dir.join(checkpoint::DIR).exists() {
+                if run_dir::checkpoint_dir(run_dir).exists() {
                     return Err(run_err(
                         "already holds a run: resume it (--resume) or choose another --out".into(),
                     ));
@@ -400,7 +221,10 @@ impl<'a, E: Env> Trainer<'a, E> {
                         "the seed or [agent] section differs from the checkpoint's; a resumed run keeps them".into(),
                     ));
                 }
-                if cfg.train.finished(&ck.meta.counters) {
+                // A run stopped after its budget but before `done.json` (killed during
+                // the final evaluation) resumes straight into that evaluation.
+                let done = run_dir::RunState::of(run_dir) == run_dir::RunState::Done;
+                if done && ck.meta.counters.finished(&cfg.train) {
                     return Err(run_err(format!(
                         "already trained to its budget ({} episodes, {} steps); raise --episodes or --steps to continue",
                         ck.meta.counters.episodes, ck.meta.counters.env_steps
@@ -435,11 +259,7 @@ impl<'a, E: Env> Trainer<'a, E> {
             None => (
                 Sac::new(a, obs_dim, act_dim, cfg.seed)?,
                 Normalizer::new(obs_dim, a.normalize_obs.then_some(a.obs_clip)),
-                Counters {
-                    next_eval_episode: cfg.train.eval_every_episodes,
-                    next_checkpoint_episode: cfg.train.checkpoint_every_episodes,
-                    ..Counters::default()
-                },
+                Counters::start(&cfg.train),
             ),
             Some(ck) => {
                 let mut sac = Sac::new(a, obs_dim, act_dim, cfg.seed)?;
@@ -449,12 +269,12 @@ impl<'a, E: Env> Trainer<'a, E> {
         };
         // Everything is checked; only now touch the folder.
         std::fs::create_dir_all(run_dir).map_err(|e| Error::io("create folder", run_dir, e))?;
-        write_atomic(&run_dir.join(files::CONFIG), cfg.to_toml()?.as_bytes())?;
-        let done = run_dir.join(files::DONE);
+        write_atomic(&run_dir.join(run_dir::CONFIG), cfg.to_toml()?.as_bytes())?;
+        let done = run_dir.join(run_dir::DONE);
         if done.exists() {
             std::fs::remove_file(&done).map_err(|e| Error::io("remove", &done, e))?;
         }
-        let metrics_path = run_dir.join(files::METRICS);
+        let metrics_path = run_dir.join(run_dir::METRICS);
         let metrics = match &ck {
             None => MetricsLog::create(&metrics_path)?,
             Some(_) => MetricsLog::resume(&metrics_path, counters.episodes)?,
@@ -495,8 +315,13 @@ impl<'a, E: Env> Trainer<'a, E> {
 
     fn save(&mut self) -> Result<()> {
         self.counters.wall_time_s = self.wall();
-        let meta = checkpoint::meta_of(&self.sac, &self.cfg, self.counters);
-        checkpoint::save(&self.run_dir, &self.sac, &self.norm, &meta)
+        state::save(
+            &self.run_dir,
+            &self.sac,
+            &self.norm,
+            &self.cfg,
+            self.counters,
+        )
     }
 
     fn outcome(&self, completed: bool, final_eval: Option<EvalSummary>) -> Outcome {
@@ -511,15 +336,19 @@ impl<'a, E: Env> Trainer<'a, E> {
     }
 
     fn train(&mut self, observer: &mut dyn Observer) -> Result<Outcome> {
-        let obs = self.worlds.reset().to_vec();
-        self.norm.update(&obs)?;
+        // A resumed run already at its budget only has its final evaluation left: the
+        // worlds are not reset, so the normaliser stays as it was saved.
+        if !self.counters.finished(&self.cfg.train) {
+            let obs = self.worlds.reset().to_vec();
+            self.norm.update(&obs)?;
+        }
         let n = self.worlds.num_envs();
         let ready = self
             .cfg
             .agent
             .batch_size
             .max(self.cfg.train.learning_starts as usize);
-        while !self.cfg.train.finished(&self.counters) {
+        while !self.counters.finished(&self.cfg.train) {
             if observer.stop_requested() {
                 self.save()?;
                 observer.on_message("interrupted: checkpoint written");
@@ -555,7 +384,7 @@ impl<'a, E: Env> Trainer<'a, E> {
             wall_time_s: self.wall(),
             milestones: milestones(self.metrics.history()),
         };
-        write_json(&self.run_dir.join(files::DONE), &done)?;
+        done.write(&self.run_dir)?;
         Ok(self.outcome(true, Some(summary)))
     }
 
@@ -563,7 +392,7 @@ impl<'a, E: Env> Trainer<'a, E> {
         let elapsed = self.session_start.elapsed().as_secs_f64();
         Progress {
             counters: self.counters,
-            fraction: self.cfg.train.progress(&self.counters),
+            fraction: self.counters.progress(&self.cfg.train),
             sps: if elapsed > 0.0 {
                 (self.counters.env_steps - self.steps_at_start) as f64 / elapsed
             } else {
@@ -591,7 +420,7 @@ impl<'a, E: Env> Trainer<'a, E> {
             self.norm.normalize_into(&obs, &mut self.obs_buf);
             self.sac.act(&self.obs_buf, n, false)?
         };
-        let lr = learning_rate(&self.cfg, self.cfg.train.schedule_progress(&self.counters));
+        let lr = learning_rate(&self.cfg, self.counters.schedule_progress(&self.cfg.train));
         let Trainer {
             worlds,
             goal_env,
@@ -678,7 +507,7 @@ impl<'a, E: Env> Trainer<'a, E> {
             self.save()?;
             format!(
                 "the state before this update was saved to {}",
-                self.run_dir.join(checkpoint::DIR).display()
+                run_dir::checkpoint_dir(&self.run_dir).display()
             )
         } else {
             "the parameters are not finite; the previous checkpoint was kept".into()
@@ -739,11 +568,11 @@ impl<'a, E: Env> Trainer<'a, E> {
             actor_loss: mean(p.actor_loss_sum, p.updates),
             qf_loss: mean(p.qf_loss_sum, p.updates),
             alpha: mean(p.alpha_sum, p.updates),
-            sps: if dt > 0.0 {
+            sps: Some(if dt > 0.0 {
                 (self.counters.env_steps - p.start_steps) as f64 / dt
             } else {
                 0.0
-            },
+            }),
         };
         self.metrics.push(&row)?;
         self.period = Period {
@@ -763,18 +592,9 @@ impl<'a, E: Env> Trainer<'a, E> {
         let seed = self.cfg.train.eval_seed;
         let outcomes = eval::run_episodes(&mut pol, self.make_env, seed, 0..k)?;
         self.timing.eval_s += t0.elapsed().as_secs_f64();
-        eval::write_outcomes_csv(&self.run_dir.join(files::FINAL_EVAL_CSV), &outcomes)?;
+        eval::write_outcomes_csv(&self.run_dir.join(run_dir::FINAL_EVAL_CSV), &outcomes)?;
         let summary = EvalSummary::from_outcomes(self.cfg.agent.algo.name(), seed, &outcomes);
-        write_json(&self.run_dir.join(files::FINAL_EVAL_JSON), &summary)?;
+        run_dir::write_json(&self.run_dir.join(run_dir::FINAL_EVAL_JSON), &summary)?;
         Ok(summary)
     }
-}
-
-fn write_json<T: Serialize>(path: &Path, value: &T) -> Result<()> {
-    let mut bytes = serde_json::to_vec_pretty(value).map_err(|e| Error::Json {
-        path: path.display().to_string(),
-        message: e.to_string(),
-    })?;
-    bytes.push(b'\n');
-    write_atomic(path, &bytes)
 }

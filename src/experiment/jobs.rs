@@ -1,0 +1,179 @@
+//! Slurm array scripts and GNU parallel job lists, for running an experiment beyond
+//! one machine.
+
+use super::*;
+use crate::error::{Error, Result};
+use crate::fsutil::write_atomic;
+use crate::run_dir::{self, RunState};
+use std::path::{Path, PathBuf};
+
+/// Job-list formats for external schedulers.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum JobsFormat {
+    /// A Slurm array script, one array task per (algorithm, seed).
+    Slurm,
+    /// A GNU parallel job list, one command per line.
+    Parallel,
+}
+
+/// What [`emit_jobs`] wrote.
+#[derive(Clone, Debug, PartialEq)]
+pub struct EmittedJobs {
+    pub path: PathBuf,
+    /// How many runs the file covers (finished ones included: they exit at once).
+    pub runs: usize,
+    /// How to submit it and then build the report, for the user.
+    pub instructions: String,
+}
+
+/// Shell-quote a word unless it is plainly safe. `"$THREADS"` passes through.
+pub(super) fn sq(s: &str) -> String {
+    if s == THREADS_VAR {
+        return s.to_string();
+    }
+    let safe = !s.is_empty()
+        && s.bytes()
+            .all(|b| b.is_ascii_alphanumeric() || b"_./:=+-@%,".contains(&b));
+    if safe {
+        s.to_string()
+    } else {
+        format!("'{}'", s.replace('\'', r"'\''"))
+    }
+}
+
+const THREADS_VAR: &str = "\"$THREADS\"";
+
+fn absolute(p: &Path) -> Result<PathBuf> {
+    std::path::absolute(p).map_err(|e| Error::io("resolve", p, e))
+}
+
+/// The fresh and the resume command of a run, quoted for the shell.
+fn resumable_command(program: &str, spec: &RunSpec, threads: &str) -> (Vec<String>, Vec<String>) {
+    let mut fresh = spec.clone();
+    fresh.state = RunState::Absent;
+    let mut resume = spec.clone();
+    resume.state = RunState::Unfinished;
+    let q = |s: &RunSpec| {
+        let mut v = vec![sq(program)];
+        v.extend(train_args(s, threads).iter().map(|a| sq(a)));
+        v
+    };
+    (q(&fresh), q(&resume))
+}
+
+/// Write a Slurm array script (`jobs.slurm`) or a GNU parallel job list (`jobs.txt`) for
+/// `plan` into its folder, with absolute paths so it runs from anywhere on a shared file
+/// system, plus the manifest. Every command skips a finished run and resumes an unfinished
+/// one, so the whole file can be resubmitted.
+pub fn emit_jobs(plan: &ExperimentPlan, format: JobsFormat, program: &Path) -> Result<EmittedJobs> {
+    plan.validate()?;
+    let out = absolute(&plan.out)?;
+    let program = absolute(program)?.display().to_string();
+    let config = plan.config.as_deref().map(absolute).transpose()?;
+    let abs_plan = ExperimentPlan {
+        out: out.clone(),
+        config,
+        ..plan.clone()
+    };
+    std::fs::create_dir_all(out.join("logs"))
+        .map_err(|e| Error::io("create folder", out.join("logs"), e))?;
+    let specs = abs_plan.specs();
+    let n = specs.len();
+    let t = plan.threads_per_job;
+    let outq = sq(&out.display().to_string());
+    let (path, text, instructions, launcher) = match format {
+        JobsFormat::Slurm => {
+            let mut s = String::from("#!/bin/bash\n");
+            s.push_str(&format!(
+                "#SBATCH --job-name=brickgrasp-experiment\n#SBATCH --array=0-{}\n#SBATCH --cpus-per-task={t}\n#SBATCH --output={}/logs/slurm-%A_%a.log\n",
+                n - 1,
+                out.display()
+            ));
+            s.push_str(&format!(
+                "# {n} trainings of the experiment in {}: one array task per (algorithm, seed).\n\
+                 # A task does nothing for a finished run (done.json) and resumes an unfinished\n\
+                 # one, so the array can be resubmitted after a time limit or preemption.\n\
+                 set -euo pipefail\n\
+                 STALE={outq}/stale\n\
+                 BRICKGRASP=\"${{BRICKGRASP:-{}}}\"\n\
+                 THREADS=\"${{SLURM_CPUS_PER_TASK:-{t}}}\"\n\
+                 case \"${{SLURM_ARRAY_TASK_ID:?submit with sbatch}}\" in\n",
+                out.display(),
+                program
+            ));
+            for (i, spec) in specs.iter().enumerate() {
+                let (fresh, resume) = resumable_command("$BRICKGRASP", spec, THREADS_VAR);
+                s.push_str(&format!(
+                    "  {i}) DIR={}\n     FRESH=({})\n     RESUME=({}) ;;\n",
+                    sq(&spec.dir.display().to_string()),
+                    fresh[1..].join(" "),
+                    resume[1..].join(" ")
+                ));
+            }
+            s.push_str(
+                &                "  *) echo \"no run for array index $SLURM_ARRAY_TASK_ID\" >&2; exit 2 ;;\nesac\n\
+                 if [ -f \"$DIR/{done}\" ]; then echo \"$DIR is done\"; exit 0; fi\n\
+                 if [ -f \"$DIR/{marker}\" ]; then exec \"$BRICKGRASP\" \"${RESUME[@]}\"; fi\n\
+                 # Died before its first checkpoint: keep it aside, start over.\n\
+                 if [ -e \"$DIR\" ]; then mkdir -p \"$STALE\"; mv \"$DIR\" \"$STALE/$(basename \"$DIR\")-$(date +%s)\"; fi\n\
+                 exec \"$BRICKGRASP\" \"${FRESH[@]}\"\n"
+                .replace("{done}", run_dir::DONE)
+                .replace(
+                    "{marker}",
+                    &format!("{}/{}", run_dir::CHECKPOINT_DIR, run_dir::CHECKPOINT_META),
+                ),
+            );
+            let path = out.join("jobs.slurm");
+            let how = format!(
+                "submit:   sbatch {}\nafterwards: {} experiment --aggregate-only --out {outq}",
+                sq(&path.display().to_string()),
+                sq(&program)
+            );
+            (path, s, how, "slurm")
+        }
+        JobsFormat::Parallel => {
+            let mut s = String::new();
+            for spec in &specs {
+                let t = t.to_string();
+                let (fresh, resume) = resumable_command(&program, spec, &t);
+                let dir = sq(&spec.dir.display().to_string());
+                let done = sq(&spec.dir.join(run_dir::DONE).display().to_string());
+                let ck = sq(&run_dir::checkpoint_meta(&spec.dir).display().to_string());
+                let stale = sq(&out.join("stale").display().to_string());
+                let aside = sq(&out.join("stale").join(spec.name()).display().to_string());
+                s.push_str(&format!(
+                    "if [ -f {done} ]; then echo {dir} is done; elif [ -f {ck} ]; then {}; else if [ -e {dir} ]; then mkdir -p {stale} && mv {dir} {aside}-$(date +%s); fi; {}; fi\n",
+                    resume.join(" "),
+                    fresh.join(" ")
+                ));
+            }
+            let path = out.join("jobs.txt");
+            let how = format!(
+                "run:      parallel --jobs {} --joblog {}/logs/parallel.joblog < {}\n\
+                 (several machines sharing this folder: add --sshloginfile HOSTS)\n\
+                 afterwards: {} experiment --aggregate-only --out {outq}",
+                plan.jobs,
+                out.display(),
+                sq(&path.display().to_string()),
+                sq(&program)
+            );
+            (path, s, how, "parallel")
+        }
+    };
+    write_atomic(&path, text.as_bytes())?;
+    #[cfg(unix)]
+    if format == JobsFormat::Slurm {
+        use std::os::unix::fs::PermissionsExt;
+        let _ = std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o755));
+    }
+    let mut m = new_manifest(&abs_plan, &specs, launcher, program)?;
+    for r in m.runs.iter_mut().filter(|r| r.status == RunStatus::Pending) {
+        r.status = RunStatus::Emitted;
+    }
+    m.write(&out)?;
+    Ok(EmittedJobs {
+        path,
+        runs: n,
+        instructions,
+    })
+}

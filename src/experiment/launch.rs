@@ -1,0 +1,261 @@
+//! Running the trainings on this machine: child processes of the same binary, `jobs`
+//! at a time, the manifest updated after every change.
+
+use super::*;
+use crate::error::{Error, Result};
+use crate::run_dir::RunState;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
+use std::sync::Mutex;
+use std::time::{Instant, SystemTime, UNIX_EPOCH};
+
+/// The state of the run folder `dir`.
+pub fn run_state(dir: &Path) -> RunState {
+    RunState::of(dir)
+}
+
+/// Move a run folder without a checkpoint to `<out>/stale/<name>-<unix time>` and
+/// return the new place.
+pub fn move_stale(out: &Path, dir: &Path) -> Result<PathBuf> {
+    let stale = out.join("stale");
+    std::fs::create_dir_all(&stale).map_err(|e| Error::io("create folder", &stale, e))?;
+    let name = dir
+        .file_name()
+        .map(|n| n.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let secs = SystemTime::now()
+        .duration_since(UNIX_EPOCH)
+        .map(|d| d.as_secs())
+        .unwrap_or(0);
+    let mut to = stale.join(format!("{name}-{secs}"));
+    let mut k = 1;
+    while to.exists() {
+        to = stale.join(format!("{name}-{secs}-{k}"));
+        k += 1;
+    }
+    std::fs::rename(dir, &to).map_err(|e| Error::io("move aside", dir, e))?;
+    Ok(to)
+}
+
+/// Starts one training and waits for it. `Err` means the training failed; its message
+/// goes into the manifest.
+pub trait Launcher: Sync {
+    fn launch(&self, spec: &RunSpec, args: &[String], log: &Path) -> Result<()>;
+    /// The program named in the manifest.
+    fn program(&self) -> String;
+}
+
+/// Runs `program train ...` as a child process, stdout and stderr appended to the log.
+#[derive(Clone, Debug)]
+pub struct ProcessLauncher {
+    pub program: PathBuf,
+}
+
+impl ProcessLauncher {
+    /// The running binary itself.
+    pub fn current_exe() -> Result<Self> {
+        let program = std::env::current_exe().map_err(|e| Error::io("locate", "current exe", e))?;
+        Ok(ProcessLauncher { program })
+    }
+}
+
+impl Launcher for ProcessLauncher {
+    fn launch(&self, spec: &RunSpec, args: &[String], log: &Path) -> Result<()> {
+        if let Some(dir) = log.parent() {
+            std::fs::create_dir_all(dir).map_err(|e| Error::io("create folder", dir, e))?;
+        }
+        let file = std::fs::OpenOptions::new()
+            .create(true)
+            .append(true)
+            .open(log)
+            .map_err(|e| Error::io("open log", log, e))?;
+        let err_file = file
+            .try_clone()
+            .map_err(|e| Error::io("open log", log, e))?;
+        let status = std::process::Command::new(&self.program)
+            .args(args)
+            .stdin(std::process::Stdio::null())
+            .stdout(file)
+            .stderr(err_file)
+            .status()
+            .map_err(|e| Error::io("start", &self.program, e))?;
+        if status.success() {
+            Ok(())
+        } else {
+            Err(Error::Run {
+                path: spec.dir.clone(),
+                reason: format!("training exited with {status}; see {}", log.display()),
+            })
+        }
+    }
+
+    fn program(&self) -> String {
+        self.program.display().to_string()
+    }
+}
+
+/// Progress of an experiment, for the command line to show.
+#[derive(Debug)]
+pub enum Event<'a> {
+    /// Already finished; not launched.
+    Skipped(&'a RunSpec),
+    Started(&'a RunSpec),
+    Finished(&'a RunSpec, &'a RunRecord),
+}
+
+pub(super) fn new_manifest(
+    plan: &ExperimentPlan,
+    specs: &[RunSpec],
+    launcher: &str,
+    program: String,
+) -> Result<Manifest> {
+    Ok(Manifest {
+        algorithms: plan.algos.clone(),
+        seeds: plan.seeds.clone(),
+        episodes: plan.episodes,
+        steps: plan.steps,
+        worlds: plan.worlds,
+        task: plan.task.clone(),
+        config_path: plan.config.as_ref().map(|p| p.display().to_string()),
+        config_toml: plan.config_toml()?,
+        code_version: code_version(),
+        crate_version: env!("CARGO_PKG_VERSION").to_string(),
+        launcher: launcher.to_string(),
+        program,
+        jobs: plan.jobs,
+        threads_per_job: plan.threads_per_job,
+        started_at: now(),
+        finished_at: None,
+        runs: specs
+            .iter()
+            .map(|s| RunRecord {
+                algo: s.algo.clone(),
+                seed: s.seed,
+                dir: s.name(),
+                status: if s.state == RunState::Done {
+                    RunStatus::AlreadyDone
+                } else {
+                    RunStatus::Pending
+                },
+                resumed: false,
+                started_at: None,
+                finished_at: None,
+                wall_s: None,
+                message: None,
+            })
+            .collect(),
+    })
+}
+
+/// Run every unfinished training of `plan`, `plan.jobs` at a time, through `launcher`.
+/// Finished runs are skipped, unfinished ones resumed. When `stop` becomes true no new
+/// training starts (running ones are left to finish or checkpoint). A failed training does
+/// not stop the others: check the returned manifest.
+pub fn run_experiment(
+    plan: &ExperimentPlan,
+    launcher: &dyn Launcher,
+    stop: &AtomicBool,
+    on_event: &(dyn Fn(Event<'_>) + Sync),
+) -> Result<Manifest> {
+    plan.validate()?;
+    std::fs::create_dir_all(&plan.out).map_err(|e| Error::io("create folder", &plan.out, e))?;
+    let specs = plan.specs();
+    let manifest = new_manifest(plan, &specs, "local", launcher.program())?;
+    manifest.write(&plan.out)?;
+    for s in specs.iter().filter(|s| s.state == RunState::Done) {
+        on_event(Event::Skipped(s));
+    }
+    let todo: Vec<usize> = (0..specs.len())
+        .filter(|&i| specs[i].state != RunState::Done)
+        .collect();
+    let manifest = Mutex::new(manifest);
+    // The first write error stops new launches and is returned at the end.
+    let write_error: Mutex<Option<Error>> = Mutex::new(None);
+    let update = |i: usize, f: &dyn Fn(&mut RunRecord)| -> RunRecord {
+        let mut m = manifest.lock().unwrap_or_else(|p| p.into_inner());
+        f(&mut m.runs[i]);
+        if let Err(e) = m.write(&plan.out) {
+            write_error
+                .lock()
+                .unwrap_or_else(|p| p.into_inner())
+                .get_or_insert(e);
+            stop.store(true, Ordering::SeqCst);
+        }
+        m.runs[i].clone()
+    };
+    let next = AtomicUsize::new(0);
+    std::thread::scope(|scope| {
+        for _ in 0..plan.jobs.min(todo.len()) {
+            scope.spawn(|| loop {
+                if stop.load(Ordering::SeqCst) {
+                    break;
+                }
+                let k = next.fetch_add(1, Ordering::SeqCst);
+                let Some(&i) = todo.get(k) else { break };
+                let spec = &specs[i];
+                let args = train_args(spec, &spec.threads.to_string());
+                let moved = if spec.state == RunState::NoCheckpoint {
+                    Some(move_stale(&plan.out, &spec.dir))
+                } else {
+                    None
+                };
+                update(i, &|r| {
+                    r.status = RunStatus::Running;
+                    r.resumed = spec.state == RunState::Unfinished;
+                    r.started_at = Some(now());
+                    r.message = Some(match &moved {
+                        Some(Ok(to)) => format!(
+                            "{} (a folder without checkpoint was moved to {})",
+                            args.join(" "),
+                            to.display()
+                        ),
+                        _ => args.join(" "),
+                    });
+                });
+                on_event(Event::Started(spec));
+                let t0 = Instant::now();
+                let result = match moved {
+                    Some(Err(e)) => Err(e),
+                    _ => launcher.launch(spec, &args, &plan.log_path(spec)),
+                }
+                .and_then(|()| {
+                    // `train` also exits cleanly when stopped early (checkpoint written):
+                    // only done.json says the run is complete.
+                    if run_state(&spec.dir) == RunState::Done {
+                        Ok(())
+                    } else {
+                        Err(Error::Run {
+                            path: spec.dir.clone(),
+                            reason: "training exited without writing done.json (stopped early?)"
+                                .into(),
+                        })
+                    }
+                });
+                let wall = t0.elapsed().as_secs_f64();
+                let rec = update(i, &|r| {
+                    r.finished_at = Some(now());
+                    r.wall_s = Some(wall);
+                    match &result {
+                        Ok(()) => r.status = RunStatus::Done,
+                        Err(e) => {
+                            r.status = if stop.load(Ordering::SeqCst) {
+                                RunStatus::Interrupted
+                            } else {
+                                RunStatus::Failed
+                            };
+                            r.message = Some(e.to_string());
+                        }
+                    }
+                });
+                on_event(Event::Finished(spec, &rec));
+            });
+        }
+    });
+    let mut m = manifest.into_inner().unwrap_or_else(|p| p.into_inner());
+    if let Some(e) = write_error.into_inner().unwrap_or_else(|p| p.into_inner()) {
+        return Err(e);
+    }
+    m.finished_at = Some(now());
+    m.write(&plan.out)?;
+    Ok(m)
+}

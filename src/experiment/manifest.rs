@@ -1,0 +1,142 @@
+//! `manifest.json`: what an experiment ran and how each run ended, and the source
+//! version it ran.
+
+use crate::error::{Error, Result};
+use crate::fsutil::write_atomic;
+use serde::{Deserialize, Serialize};
+use std::path::Path;
+use std::time::SystemTime;
+
+/// File name of the manifest inside the experiment folder.
+pub const MANIFEST: &str = "manifest.json";
+
+/// Status of one run in the manifest.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum RunStatus {
+    /// Not started (yet, or the experiment was stopped first).
+    Pending,
+    Running,
+    /// Trained by this invocation.
+    Done,
+    /// Already finished before this invocation; skipped.
+    AlreadyDone,
+    /// The training exited with an error.
+    Failed,
+    /// The training was stopped by Ctrl-C; resumable.
+    Interrupted,
+    /// Written into a job script for an external scheduler.
+    Emitted,
+}
+
+/// One run as recorded in the manifest.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RunRecord {
+    pub algo: String,
+    pub seed: u64,
+    /// Folder name inside the experiment folder.
+    pub dir: String,
+    pub status: RunStatus,
+    /// Launched with `--resume`.
+    pub resumed: bool,
+    pub started_at: Option<String>,
+    pub finished_at: Option<String>,
+    /// Wall time of this invocation's training, s.
+    pub wall_s: Option<f64>,
+    /// Why it failed, or the command it was given.
+    pub message: Option<String>,
+}
+
+/// What an experiment ran: written to `<out>/manifest.json` at the start and after every
+/// change, so an interrupted experiment still says what happened.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Manifest {
+    pub algorithms: Vec<String>,
+    pub seeds: Vec<u64>,
+    /// Episodes per run; `None` = the config's.
+    pub episodes: Option<u64>,
+    /// Env steps per run, when the budget is in steps.
+    #[serde(default)]
+    pub steps: Option<u64>,
+    /// Worlds per training, when overridden.
+    #[serde(default)]
+    pub worlds: Option<usize>,
+    /// `train --task`, when given.
+    #[serde(default)]
+    pub task: Option<String>,
+    /// The config file given, if any.
+    pub config_path: Option<String>,
+    /// The config as TOML text (the file's text, or the defaults).
+    pub config_toml: String,
+    /// `git describe --always --dirty` of the source tree, or the crate version.
+    pub code_version: String,
+    pub crate_version: String,
+    /// "local", "slurm" or "parallel".
+    pub launcher: String,
+    /// The binary that trains.
+    pub program: String,
+    pub jobs: usize,
+    pub threads_per_job: usize,
+    pub started_at: String,
+    pub finished_at: Option<String>,
+    pub runs: Vec<RunRecord>,
+}
+
+impl Manifest {
+    /// Read `<dir>/manifest.json`.
+    pub fn read(dir: &Path) -> Result<Manifest> {
+        let path = dir.join(MANIFEST);
+        let text = std::fs::read_to_string(&path).map_err(|e| Error::io("read", &path, e))?;
+        serde_json::from_str(&text).map_err(|e| Error::Json {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        })
+    }
+
+    /// Write `<dir>/manifest.json` atomically.
+    pub fn write(&self, dir: &Path) -> Result<()> {
+        let path = dir.join(MANIFEST);
+        let text = serde_json::to_string_pretty(self).map_err(|e| Error::Json {
+            path: path.display().to_string(),
+            message: e.to_string(),
+        })?;
+        write_atomic(&path, text.as_bytes())
+    }
+
+    /// Runs with `status`.
+    pub fn count(&self, status: RunStatus) -> usize {
+        self.runs.iter().filter(|r| r.status == status).count()
+    }
+}
+
+/// The source version: `git describe --always --dirty` in the source tree when git and
+/// the tree are there, else the crate version.
+pub fn code_version() -> String {
+    let out = std::process::Command::new("git")
+        .args([
+            "-C",
+            env!("CARGO_MANIFEST_DIR"),
+            "describe",
+            "--always",
+            "--dirty",
+        ])
+        .stderr(std::process::Stdio::null())
+        .output();
+    match out {
+        Ok(o) if o.status.success() => {
+            let s = String::from_utf8_lossy(&o.stdout).trim().to_string();
+            if s.is_empty() {
+                format!("brickgrasp {}", env!("CARGO_PKG_VERSION"))
+            } else {
+                format!("git {s}")
+            }
+        }
+        _ => format!("brickgrasp {}", env!("CARGO_PKG_VERSION")),
+    }
+}
+
+pub use crate::civil_time::utc_rfc3339;
+
+pub(super) fn now() -> String {
+    utc_rfc3339(SystemTime::now())
+}

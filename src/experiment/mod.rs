@@ -1,0 +1,69 @@
+//! The comparison as a set of ordinary `train` runs: one run folder per (algorithm, seed)
+//! under the experiment folder, each trained by a child process of the same binary, so a
+//! run can be resumed, inspected or re-evaluated like any other. A run with `done.json`
+//! is skipped, one with a checkpoint is resumed, a missing one is started, and a folder
+//! with neither (killed before its first checkpoint) is moved to `stale/` and restarted.
+//!
+//! Beyond one machine the same commands are written out as a Slurm array script or a
+//! GNU parallel job list ([`emit_jobs`]); scheduling is left to those tools.
+
+mod jobs;
+mod launch;
+mod manifest;
+mod plan;
+
+pub use crate::run_dir::RunState;
+pub use jobs::*;
+pub use launch::*;
+pub use manifest::*;
+pub use plan::*;
+
+#[cfg(test)]
+mod tests {
+    use super::jobs::sq;
+    use super::*;
+    use std::time::UNIX_EPOCH;
+
+    #[test]
+    fn seeds_parse_as_count_range_or_list() {
+        assert_eq!(parse_seeds("3").expect("count"), vec![0, 1, 2]);
+        assert_eq!(parse_seeds("2..5").expect("range"), vec![2, 3, 4]);
+        assert_eq!(parse_seeds("7,1").expect("list"), vec![7, 1]);
+        for bad in ["0", "5..5", "1,1", "x", "-1"] {
+            assert!(parse_seeds(bad).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn algos_are_folder_safe_and_unique() {
+        assert_eq!(
+            parse_algos(DEFAULT_ALGOS).expect("default"),
+            vec!["sac", "sac-mean", "sac-median"]
+        );
+        for bad in ["", "sac,sac", "SAC", "sac/../x"] {
+            assert!(parse_algos(bad).is_err(), "{bad}");
+        }
+    }
+
+    #[test]
+    fn rfc3339_of_known_instants() {
+        let t = |s: u64| utc_rfc3339(UNIX_EPOCH + std::time::Duration::from_secs(s));
+        assert_eq!(t(0), "1970-01-01T00:00:00Z");
+        assert_eq!(t(951_782_400), "2000-02-29T00:00:00Z");
+        assert_eq!(t(1_717_243_199), "2024-06-01T11:59:59Z");
+    }
+
+    #[test]
+    fn threads_split_the_cores() {
+        assert_eq!(threads_per_job(3, 16), 5);
+        assert_eq!(threads_per_job(4, 2), 1);
+        assert_eq!(threads_per_job(0, 8), 8);
+    }
+
+    #[test]
+    fn quoting_is_shell_safe() {
+        assert_eq!(sq("runs/exp-a"), "runs/exp-a");
+        assert_eq!(sq("my dir"), "'my dir'");
+        assert_eq!(sq("it's"), r"'it'\''s'");
+    }
+}

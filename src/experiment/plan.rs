@@ -1,0 +1,258 @@
+//! What an experiment runs: algorithms, seeds, one [`RunSpec`] per run and the `train`
+//! arguments of each.
+
+use super::*;
+use crate::error::{Error, Result};
+use crate::run_dir::{run_name, RunState};
+use std::path::PathBuf;
+
+/// The study's comparison: the baseline and the two variants.
+pub const DEFAULT_ALGOS: &str = "sac,sac-mean,sac-median";
+
+/// Parse `sac,sac-mean`: names made of lowercase letters, digits and `-` (they become
+/// folder names), no duplicates.
+pub fn parse_algos(s: &str) -> Result<Vec<String>> {
+    let mut out: Vec<String> = Vec::new();
+    for a in s.split(',').map(str::trim).filter(|a| !a.is_empty()) {
+        if !a
+            .bytes()
+            .all(|b| b.is_ascii_lowercase() || b.is_ascii_digit() || b == b'-')
+        {
+            return Err(Error::InvalidArgument {
+                name: "algos",
+                reason: format!("`{a}` may only use a-z, 0-9 and -"),
+            });
+        }
+        if out.iter().any(|o| o == a) {
+            return Err(Error::InvalidArgument {
+                name: "algos",
+                reason: format!("`{a}` is listed twice"),
+            });
+        }
+        out.push(a.to_string());
+    }
+    if out.is_empty() {
+        return Err(Error::InvalidArgument {
+            name: "algos",
+            reason: "no algorithm given".into(),
+        });
+    }
+    Ok(out)
+}
+
+/// Parse seeds: a count `5` (seeds 0..5), a range `3..8` (3 to 7) or a list `0,4,9`.
+pub fn parse_seeds(s: &str) -> Result<Vec<u64>> {
+    let bad = |reason: String| Error::InvalidArgument {
+        name: "seeds",
+        reason,
+    };
+    let num = |t: &str| -> Result<u64> {
+        t.trim()
+            .parse()
+            .map_err(|_| bad(format!("`{}` is not a non-negative integer", t.trim())))
+    };
+    let s = s.trim();
+    let seeds: Vec<u64> = if let Some((a, b)) = s.split_once("..") {
+        let (a, b) = (num(a)?, num(b)?);
+        if b <= a {
+            return Err(bad(format!("range {a}..{b} is empty")));
+        }
+        (a..b).collect()
+    } else if s.contains(',') {
+        let v: Vec<u64> = s
+            .split(',')
+            .filter(|t| !t.trim().is_empty())
+            .map(num)
+            .collect::<Result<_>>()?;
+        let mut sorted = v.clone();
+        sorted.sort_unstable();
+        sorted.dedup();
+        if sorted.len() != v.len() {
+            return Err(bad(format!("`{s}` lists a seed twice")));
+        }
+        v
+    } else {
+        let n = num(s)?;
+        (0..n).collect()
+    };
+    if seeds.is_empty() {
+        return Err(bad("no seed given".into()));
+    }
+    Ok(seeds)
+}
+
+/// Threads per training when `jobs` run at once on `cores` cores (at least 1).
+pub fn threads_per_job(jobs: usize, cores: usize) -> usize {
+    (cores / jobs.max(1)).max(1)
+}
+
+/// One training of the experiment.
+#[derive(Clone, Debug, PartialEq)]
+pub struct RunSpec {
+    pub algo: String,
+    pub seed: u64,
+    /// The run folder, `<out>/<algo>-s<seed>`.
+    pub dir: PathBuf,
+    /// Training budget in episodes; `None` = the config's (or `steps`).
+    pub episodes: Option<u64>,
+    /// Training budget in env steps instead of episodes.
+    pub steps: Option<u64>,
+    /// Threads the training may use.
+    pub threads: usize,
+    /// Parallel worlds per training; `None` = the config's.
+    pub worlds: Option<usize>,
+    /// `train --task` (the environment); `None` = train's default, the study's task.
+    pub task: Option<String>,
+    /// Config file for a fresh run (a resumed run keeps its own).
+    pub config: Option<PathBuf>,
+    /// What the folder looked like when the experiment started.
+    pub state: RunState,
+}
+
+impl RunSpec {
+    /// Folder name, `<algo>-s<seed>`.
+    pub fn name(&self) -> String {
+        run_name(&self.algo, self.seed)
+    }
+}
+
+/// The `train` arguments for `spec` (without the program): a fresh run with
+/// `--algo --seed --out`, an unfinished one with `--resume` (which keeps the run's own
+/// algorithm, seed and config). `threads` is passed as text so job scripts can put a
+/// shell variable there.
+pub fn train_args(spec: &RunSpec, threads: &str) -> Vec<String> {
+    let dir = spec.dir.display().to_string();
+    let mut a: Vec<String> = vec!["train".into()];
+    match spec.state {
+        RunState::Unfinished => {
+            a.extend(["--resume".into(), dir]);
+        }
+        RunState::Absent | RunState::NoCheckpoint | RunState::Done => {
+            a.extend([
+                "--algo".into(),
+                spec.algo.clone(),
+                "--seed".into(),
+                spec.seed.to_string(),
+                "--out".into(),
+                dir,
+            ]);
+            if let Some(c) = &spec.config {
+                a.extend(["--config".into(), c.display().to_string()]);
+            }
+        }
+    }
+    if let Some(n) = spec.episodes {
+        a.extend(["--episodes".into(), n.to_string()]);
+    }
+    if let Some(n) = spec.steps {
+        a.extend(["--steps".into(), n.to_string()]);
+    }
+    if let Some(w) = spec.worlds {
+        a.extend(["--worlds".into(), w.to_string()]);
+    }
+    if let Some(t) = &spec.task {
+        a.extend(["--task".into(), t.clone()]);
+    }
+    a.extend(["--threads".into(), threads.to_string()]);
+    a
+}
+
+/// What an experiment is to run.
+#[derive(Clone, Debug, PartialEq)]
+pub struct ExperimentPlan {
+    /// The experiment folder.
+    pub out: PathBuf,
+    pub algos: Vec<String>,
+    pub seeds: Vec<u64>,
+    /// Training episodes per run; `None` = the config's.
+    pub episodes: Option<u64>,
+    /// Training env steps per run instead of episodes.
+    pub steps: Option<u64>,
+    /// Parallel worlds per training; `None` = the config's.
+    pub worlds: Option<usize>,
+    /// `train --task`; `None` = the study's task.
+    pub task: Option<String>,
+    /// Config file handed to every fresh run.
+    pub config: Option<PathBuf>,
+    /// Trainings at once.
+    pub jobs: usize,
+    /// Threads per training.
+    pub threads_per_job: usize,
+}
+
+impl ExperimentPlan {
+    /// One spec per (algorithm, seed), algorithm-major, with the state found on disk.
+    pub fn specs(&self) -> Vec<RunSpec> {
+        let mut v = Vec::new();
+        for algo in &self.algos {
+            for &seed in &self.seeds {
+                let dir = self.out.join(run_name(algo, seed));
+                v.push(RunSpec {
+                    algo: algo.clone(),
+                    seed,
+                    state: run_state(&dir),
+                    dir,
+                    episodes: self.episodes,
+                    steps: self.steps,
+                    threads: self.threads_per_job,
+                    worlds: self.worlds,
+                    task: self.task.clone(),
+                    config: self.config.clone(),
+                });
+            }
+        }
+        v
+    }
+
+    /// Check the plan before anything is launched.
+    pub fn validate(&self) -> Result<()> {
+        if self.algos.is_empty() || self.seeds.is_empty() {
+            return Err(Error::InvalidArgument {
+                name: "algos/seeds",
+                reason: "the experiment has no runs".into(),
+            });
+        }
+        if self.jobs == 0 {
+            return Err(Error::InvalidArgument {
+                name: "jobs",
+                reason: "must be at least 1".into(),
+            });
+        }
+        if self.threads_per_job == 0 {
+            return Err(Error::InvalidArgument {
+                name: "threads",
+                reason: "must be at least 1".into(),
+            });
+        }
+        if self.episodes == Some(0) || self.steps == Some(0) || self.worlds == Some(0) {
+            return Err(Error::InvalidArgument {
+                name: "episodes/steps/worlds",
+                reason: "must be at least 1".into(),
+            });
+        }
+        if self.episodes.is_some() && self.steps.is_some() {
+            return Err(Error::InvalidArgument {
+                name: "episodes/steps",
+                reason: "give the budget in episodes or in steps, not both".into(),
+            });
+        }
+        Ok(())
+    }
+
+    /// The config as TOML text: the file's own text, or the defaults.
+    pub fn config_toml(&self) -> Result<String> {
+        match &self.config {
+            Some(p) => {
+                // Parse it now so a bad file fails before any run starts.
+                crate::config::Config::load(p)?;
+                std::fs::read_to_string(p).map_err(|e| Error::io("read config", p, e))
+            }
+            None => crate::config::Config::default().to_toml(),
+        }
+    }
+
+    /// Log file of a run (outside the run folder, which belongs to `train`).
+    pub fn log_path(&self, spec: &RunSpec) -> PathBuf {
+        self.out.join("logs").join(format!("{}.log", spec.name()))
+    }
+}

@@ -1,0 +1,237 @@
+//! The run's training state on disk: the schedule counters and `checkpoint/meta.json`
+//! (format version, config, counters, the agent's meta block). The agent's tensors are
+//! written first and stamped with the update and step counters, so a pair from two
+//! different saves (a crash between the two renames) is detected on load instead of
+//! silently mixed.
+
+use crate::agent::checkpoint::{write_tensors, AgentMeta, AgentTensors};
+use crate::agent::{ActorPolicy, Normalizer, Sac};
+use crate::config::{Config, TrainConfig};
+use crate::error::{Error, Result};
+use crate::fsutil::write_atomic;
+use crate::policy::Policy;
+use crate::run_dir;
+use serde::{Deserialize, Serialize};
+use std::path::{Path, PathBuf};
+
+/// Version of the checkpoint layout; bumped on any incompatible change.
+pub const FORMAT_VERSION: u32 = 1;
+
+/// Progress counters and schedule of a run.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Counters {
+    /// Training episodes finished (all worlds).
+    pub episodes: u64,
+    /// Environment transitions collected (all worlds).
+    pub env_steps: u64,
+    /// Gradient updates done.
+    pub updates: u64,
+    /// Training wall time so far, seconds (summed over resumed sessions).
+    pub wall_time_s: f64,
+    /// Fractional update credit carried to the next step (updates per step < 1).
+    pub update_credit: f64,
+    /// Episode count at which the next periodic evaluation happens.
+    pub next_eval_episode: u64,
+    /// Episode count at which the next periodic checkpoint is written.
+    pub next_checkpoint_episode: u64,
+}
+
+impl Counters {
+    /// The counters of a new run under `t`.
+    pub fn start(t: &TrainConfig) -> Self {
+        Counters {
+            next_eval_episode: t.eval_every_episodes,
+            next_checkpoint_episode: t.checkpoint_every_episodes,
+            ..Counters::default()
+        }
+    }
+
+    /// Fraction of the episode and step budget of `t` done (the larger of the two),
+    /// 0..1; 0 when neither is set. It drives the learning-rate schedule, so it never
+    /// reads the clock.
+    pub fn schedule_progress(&self, t: &TrainConfig) -> f64 {
+        let mut f: f64 = 0.0;
+        if t.episodes > 0 {
+            f = f.max(self.episodes as f64 / t.episodes as f64);
+        }
+        if t.steps > 0 {
+            f = f.max(self.env_steps as f64 / t.steps as f64);
+        }
+        f.min(1.0)
+    }
+
+    /// Fraction of the whole budget done, the time budget included, 0..1 (for display).
+    pub fn progress(&self, t: &TrainConfig) -> f64 {
+        let mut f = self.schedule_progress(t);
+        if t.minutes > 0.0 {
+            f = f.max(self.wall_time_s / (t.minutes * 60.0));
+        }
+        f.min(1.0)
+    }
+
+    /// Whether the budget of `t` is used up.
+    pub fn finished(&self, t: &TrainConfig) -> bool {
+        (t.episodes > 0 && self.episodes >= t.episodes)
+            || (t.steps > 0 && self.env_steps >= t.steps)
+            || (t.minutes > 0.0 && self.wall_time_s >= t.minutes * 60.0)
+    }
+
+    /// The stamp the tensor file carries, to be matched with `meta.json` on load.
+    fn stamp(&self) -> Vec<(&'static str, String)> {
+        vec![
+            ("format_version", FORMAT_VERSION.to_string()),
+            ("updates", self.updates.to_string()),
+            ("env_steps", self.env_steps.to_string()),
+        ]
+    }
+}
+
+/// `checkpoint/meta.json`.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct Meta {
+    pub format_version: u32,
+    /// The run's resolved configuration.
+    pub config: Config,
+    pub counters: Counters,
+    #[serde(flatten)]
+    pub agent: AgentMeta,
+}
+
+/// A checkpoint read from disk.
+pub struct Checkpoint {
+    pub dir: PathBuf,
+    pub meta: Meta,
+    pub tensors: AgentTensors,
+}
+
+/// Write the checkpoint of `sac` + `norm` into `run_dir/checkpoint/`: tensors first,
+/// then the metadata.
+pub fn save(
+    run_dir: &Path,
+    sac: &Sac,
+    norm: &Normalizer,
+    config: &Config,
+    counters: Counters,
+) -> Result<()> {
+    let meta = Meta {
+        format_version: FORMAT_VERSION,
+        config: config.clone(),
+        counters,
+        agent: AgentMeta::of(sac),
+    };
+    write_tensors(
+        &run_dir::checkpoint_tensors(run_dir),
+        sac,
+        norm,
+        &counters.stamp(),
+    )?;
+    let path = run_dir::checkpoint_meta(run_dir);
+    let json = serde_json::to_vec_pretty(&meta).map_err(|e| Error::Json {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    })?;
+    write_atomic(&path, &json)
+}
+
+impl Checkpoint {
+    /// Read `run_dir/checkpoint/`, checking the format and that both files belong together.
+    pub fn load(run_dir: &Path) -> Result<Self> {
+        let dir = run_dir::checkpoint_dir(run_dir);
+        let err = |path: &Path, reason: String| Error::Checkpoint {
+            path: path.to_path_buf(),
+            reason,
+        };
+        let meta_path = run_dir::checkpoint_meta(run_dir);
+        let tensors_path = run_dir::checkpoint_tensors(run_dir);
+        for p in [&meta_path, &tensors_path] {
+            if !p.is_file() {
+                return Err(err(
+                    p,
+                    "missing (no checkpoint has been written to this run)".into(),
+                ));
+            }
+        }
+        let meta_text = std::fs::read(&meta_path).map_err(|e| Error::io("read", &meta_path, e))?;
+        let meta: Meta = serde_json::from_slice(&meta_text)
+            .map_err(|e| err(&meta_path, format!("not a valid checkpoint meta file: {e}")))?;
+        if meta.format_version != FORMAT_VERSION {
+            return Err(err(
+                &meta_path,
+                format!(
+                    "format version {} is not supported (this build reads {FORMAT_VERSION})",
+                    meta.format_version
+                ),
+            ));
+        }
+        meta.config
+            .validate()
+            .map_err(|e| err(&meta_path, format!("stored config is invalid: {e}")))?;
+        let tensors = AgentTensors::read(&tensors_path)?;
+        for (key, want) in meta.counters.stamp() {
+            let got = tensors.header.get(key);
+            if got != Some(&want) {
+                return Err(err(
+                    &dir,
+                    format!(
+                        "{} and {} come from different saves ({key}: {got:?} vs {:?}); the last write was interrupted",
+                        run_dir::CHECKPOINT_TENSORS,
+                        run_dir::CHECKPOINT_META,
+                        Some(&want)
+                    ),
+                ));
+            }
+        }
+        Ok(Checkpoint { dir, meta, tensors })
+    }
+
+    /// The normaliser stored with the model (clip from the stored config).
+    pub fn normalizer(&self) -> Result<Normalizer> {
+        self.tensors
+            .normalizer(self.meta.agent.obs_dim, &self.meta.config.agent)
+    }
+
+    /// A fresh agent (built from the stored config) with every tensor and optimiser state
+    /// and the RNG position restored.
+    pub fn agent(&self) -> Result<Sac> {
+        let m = &self.meta;
+        let mut sac = Sac::new(
+            &m.config.agent,
+            m.agent.obs_dim,
+            m.agent.act_dim,
+            m.config.seed,
+        )?;
+        self.restore_agent(&mut sac)?;
+        Ok(sac)
+    }
+
+    /// Restore `sac` (built with the same config and dimensions) from the checkpoint.
+    pub fn restore_agent(&self, sac: &mut Sac) -> Result<()> {
+        self.tensors
+            .restore_agent(sac, &self.meta.agent, self.meta.counters.updates)
+    }
+}
+
+impl ActorPolicy {
+    /// Load the actor and normaliser of the latest checkpoint of a run folder.
+    pub fn from_run(run_dir: &Path) -> Result<(Config, Self)> {
+        if !run_dir.is_dir() {
+            return Err(Error::Run {
+                path: run_dir.to_path_buf(),
+                reason: "no such run folder".into(),
+            });
+        }
+        let ck = Checkpoint::load(run_dir)?;
+        let cfg = ck.meta.config;
+        let dims = (ck.meta.agent.obs_dim, ck.meta.agent.act_dim);
+        let policy = ActorPolicy::from_tensors(&ck.tensors, &cfg.agent, dims, cfg.seed)?;
+        Ok((cfg, policy))
+    }
+}
+
+/// Load the trained policy of `run_dir` (its latest checkpoint) and the run's config.
+/// The policy takes raw observations and normalises them with the statistics saved
+/// with the model (frozen).
+pub fn load_policy(run_dir: &Path) -> Result<(Config, Box<dyn Policy>)> {
+    let (cfg, p) = ActorPolicy::from_run(run_dir)?;
+    Ok((cfg, Box::new(p)))
+}
