@@ -100,14 +100,6 @@ fn camera(args: &RenderArgs) -> Result<Camera> {
 }
 
 pub fn run(args: &RenderArgs) -> Result<()> {
-    // Mesa's device-select Vulkan layer probes for a Wayland display and prints
-    // "error: XDG_RUNTIME_DIR is invalid" on a headless machine; it only matters for
-    // choosing among several GPUs, which wgpu does itself. Still single-threaded here.
-    if std::env::var_os("NODEVICE_SELECT").is_none()
-        && std::env::var_os("XDG_RUNTIME_DIR").is_none()
-    {
-        std::env::set_var("NODEVICE_SELECT", "1");
-    }
     let opts = RenderOptions {
         width: args.width,
         height: args.height,

@@ -202,16 +202,29 @@ impl Renderer {
         };
         // Vulkan (or Metal) first; GL only when that finds nothing, because probing EGL
         // platforms prints warnings on a machine without a display. WGPU_BACKEND wins.
-        let mut found = instance(wgpu::Backends::VULKAN | wgpu::Backends::METAL)
-            .request_adapter(&options)
-            .await;
-        if found.is_err() {
-            found = instance(wgpu::Backends::GL).request_adapter(&options).await;
-        }
+        // The drivers' probes write to stderr ("error: XDG_RUNTIME_DIR is invalid ..."
+        // from the Wayland client on a headless machine): that text is kept back and
+        // shown only when no adapter is found.
+        let (found, probe_log) = quiet_stderr(|| {
+            pollster::block_on(async {
+                let mut found = instance(wgpu::Backends::VULKAN | wgpu::Backends::METAL)
+                    .request_adapter(&options)
+                    .await;
+                if found.is_err() {
+                    found = instance(wgpu::Backends::GL).request_adapter(&options).await;
+                }
+                found
+            })
+        });
         let adapter = found.map_err(|e| {
             Error::Render(format!(
                 "no graphics adapter ({e}); without a GPU install Mesa \
-                     (Debian: mesa-vulkan-drivers libvulkan1, or libegl1 libgl1-mesa-dri)"
+                     (Debian: mesa-vulkan-drivers libvulkan1, or libegl1 libgl1-mesa-dri){}",
+                if probe_log.trim().is_empty() {
+                    String::new()
+                } else {
+                    format!("; the drivers said: {}", probe_log.trim())
+                }
             ))
         })?;
         let info = adapter.get_info();
@@ -912,4 +925,48 @@ fn create_pipeline(device: &wgpu::Device, s: PipelineSpec<'_>) -> wgpu::RenderPi
         multiview_mask: None,
         cache: None,
     })
+}
+
+/// Run `f` with the process's stderr (fd 2) sent to a temporary file; return its result
+/// and what was written there. Only the drivers' adapter probe runs under it, briefly.
+#[cfg(unix)]
+fn quiet_stderr<T>(f: impl FnOnce() -> T) -> (T, String) {
+    use std::io::Read;
+    use std::os::fd::AsRawFd;
+    let path = std::env::temp_dir().join(format!("brickgrasp-probe-{}.log", std::process::id()));
+    let Ok(mut file) = std::fs::File::options()
+        .create(true)
+        .truncate(true)
+        .read(true)
+        .write(true)
+        .open(&path)
+    else {
+        return (f(), String::new());
+    };
+    let _ = std::fs::remove_file(&path);
+    // SAFETY: plain descriptor calls on fds this function owns (the duplicate of 2 and
+    // the open file); fd 2 is restored before returning.
+    let saved = unsafe { libc::dup(2) };
+    if saved < 0 || unsafe { libc::dup2(file.as_raw_fd(), 2) } < 0 {
+        if saved >= 0 {
+            unsafe { libc::close(saved) };
+        }
+        return (f(), String::new());
+    }
+    let out = f();
+    unsafe {
+        libc::dup2(saved, 2);
+        libc::close(saved);
+    }
+    let mut text = String::new();
+    use std::io::Seek;
+    if file.seek(std::io::SeekFrom::Start(0)).is_ok() {
+        let _ = file.read_to_string(&mut text);
+    }
+    (out, text)
+}
+
+#[cfg(not(unix))]
+fn quiet_stderr<T>(f: impl FnOnce() -> T) -> (T, String) {
+    (f(), String::new())
 }

@@ -393,26 +393,15 @@ fn draw_histogram(root: &Area<'_>, plot: &HistogramPlot, size: Size) -> DrawResu
             )?;
             continue;
         }
-        chart.draw_series(
-            share
-                .iter()
-                .enumerate()
-                .filter(|(_, &p)| p > 0.0)
-                .map(|(b, &p)| {
+        // Filled bars, then their outlines on top.
+        for style in [c.mix(0.55).filled(), c.stroke_width(1)] {
+            chart.draw_series(share.iter().enumerate().filter(|(_, &p)| p > 0.0).map(
+                |(b, &p)| {
                     let x = lo + b as f64 * w;
-                    Rectangle::new([(x, 0.0), (x + w, p)], c.mix(0.55).filled())
-                }),
-        )?;
-        chart.draw_series(
-            share
-                .iter()
-                .enumerate()
-                .filter(|(_, &p)| p > 0.0)
-                .map(|(b, &p)| {
-                    let x = lo + b as f64 * w;
-                    Rectangle::new([(x, 0.0), (x + w, p)], c.stroke_width(1))
-                }),
-        )?;
+                    Rectangle::new([(x, 0.0), (x + w, p)], style)
+                },
+            ))?;
+        }
         if let Some(m) = super::stats::median(values) {
             chart.draw_series(std::iter::once(PathElement::new(
                 vec![(m, 0.0), (m, ymax)],

@@ -139,6 +139,36 @@ fn csv_lines(text: &str) -> impl Iterator<Item = (usize, Vec<&str>)> {
         .map(|(i, l)| (i + 1, l.trim_end_matches('\r').split(',').collect()))
 }
 
+/// The positions of the `required` columns of CSV `text` and its rows, each checked to
+/// have as many fields as the header (line numbers for errors).
+type Table<'t> = (Vec<usize>, Vec<(usize, Vec<&'t str>)>);
+
+fn csv_table<'t>(path: &Path, text: &'t str, required: &[&str]) -> Result<Table<'t>> {
+    let mut lines = csv_lines(text);
+    let Some((_, header)) = lines.next() else {
+        return Err(bad(path, 1, "file is empty (no header)"));
+    };
+    let pos = column_positions(path, &header, required)?;
+    let rows = lines
+        .map(|(line, fields)| {
+            if fields.len() == header.len() {
+                Ok((line, fields))
+            } else {
+                Err(bad(
+                    path,
+                    line,
+                    format!(
+                        "expected {} fields, got {} (truncated or malformed row)",
+                        header.len(),
+                        fields.len()
+                    ),
+                ))
+            }
+        })
+        .collect::<Result<Vec<_>>>()?;
+    Ok((pos, rows))
+}
+
 /// Map required column names to their positions in `header`.
 fn column_positions(path: &Path, header: &[&str], required: &[&str]) -> Result<Vec<usize>> {
     required
@@ -182,24 +212,9 @@ fn parse_u64(path: &Path, line: usize, col: &str, s: &str) -> Result<u64> {
 /// name, so extra columns are allowed; every row must have as many fields as the header
 /// and episodes must increase.
 pub fn parse_metrics_csv(path: &Path, text: &str) -> Result<Vec<MetricsRow>> {
-    let mut lines = csv_lines(text);
-    let Some((_, header)) = lines.next() else {
-        return Err(bad(path, 1, "file is empty (no header)"));
-    };
-    let pos = column_positions(path, &header, &metrics_header())?;
+    let (pos, lines) = csv_table(path, text, &metrics_header())?;
     let mut rows: Vec<MetricsRow> = Vec::new();
     for (line, fields) in lines {
-        if fields.len() != header.len() {
-            return Err(bad(
-                path,
-                line,
-                format!(
-                    "expected {} fields, got {} (truncated or malformed row)",
-                    header.len(),
-                    fields.len()
-                ),
-            ));
-        }
         let episode = parse_u64(path, line, "episode", fields[pos[0]])?;
         let env_steps = parse_u64(path, line, "env_steps", fields[pos[1]])?;
         let wall_time_s = parse_opt_f64(path, line, "wall_time_s", fields[pos[2]])?
@@ -252,24 +267,9 @@ pub fn parse_outcomes_csv(path: &Path, text: &str) -> Result<Vec<EpisodeOutcome>
         "collided",
         "unstable",
     ];
-    let mut lines = csv_lines(text);
-    let Some((_, header)) = lines.next() else {
-        return Err(bad(path, 1, "file is empty (no header)"));
-    };
-    let pos = column_positions(path, &header, &COLS)?;
+    let (pos, lines) = csv_table(path, text, &COLS)?;
     let mut out = Vec::new();
     for (line, fields) in lines {
-        if fields.len() != header.len() {
-            return Err(bad(
-                path,
-                line,
-                format!(
-                    "expected {} fields, got {} (truncated or malformed row)",
-                    header.len(),
-                    fields.len()
-                ),
-            ));
-        }
         let num = |k: usize| -> Result<f32> {
             parse_opt_f64(path, line, COLS[k], fields[pos[k]])?
                 .map(|v| v as f32)

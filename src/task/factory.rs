@@ -16,6 +16,8 @@ pub const POINT_DIM: usize = 2;
 pub const POINT_MAX_STEPS: usize = 50;
 
 /// One world of any task.
+// A run holds one kind only, so the size of the small variant does not matter.
+#[allow(clippy::large_enum_variant)]
 pub enum TaskEnv {
     Reach(ReachEnv),
     Point(PointReach),
