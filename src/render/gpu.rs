@@ -970,3 +970,16 @@ fn quiet_stderr<T>(f: impl FnOnce() -> T) -> (T, String) {
 fn quiet_stderr<T>(f: impl FnOnce() -> T) -> (T, String) {
     (f(), String::new())
 }
+
+#[cfg(all(test, unix))]
+mod tests {
+    #[test]
+    fn probe_output_is_kept_back_and_returned() {
+        let msg = b"error: XDG_RUNTIME_DIR is invalid or not set in the environment.\n";
+        // SAFETY: writes a valid buffer to fd 2.
+        let (n, text) =
+            super::quiet_stderr(|| unsafe { libc::write(2, msg.as_ptr().cast(), msg.len()) });
+        assert_eq!(n, msg.len() as isize);
+        assert!(text.contains("XDG_RUNTIME_DIR"), "{text:?}");
+    }
+}
