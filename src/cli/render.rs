@@ -68,7 +68,7 @@ fn latest_run(root: &Path) -> Result<PathBuf> {
         .with_context(|| format!("no runs folder {} ({hint})", root.display()))?;
     let mut best: Option<(std::time::SystemTime, PathBuf)> = None;
     for entry in entries.flatten() {
-        let meta = entry.path().join("checkpoint").join("meta.json");
+        let meta = brickgrasp::run_dir::checkpoint_meta(&entry.path());
         let Ok(modified) = std::fs::metadata(&meta).and_then(|m| m.modified()) else {
             continue;
         };
@@ -100,14 +100,6 @@ fn camera(args: &RenderArgs) -> Result<Camera> {
 }
 
 pub fn run(args: &RenderArgs) -> Result<()> {
-    // Mesa's device-select Vulkan layer probes for a Wayland display and prints
-    // "error: XDG_RUNTIME_DIR is invalid" on a headless machine; it only matters for
-    // choosing among several GPUs, which wgpu does itself. Still single-threaded here.
-    if std::env::var_os("NODEVICE_SELECT").is_none()
-        && std::env::var_os("XDG_RUNTIME_DIR").is_none()
-    {
-        std::env::set_var("NODEVICE_SELECT", "1");
-    }
     let opts = RenderOptions {
         width: args.width,
         height: args.height,

@@ -202,16 +202,29 @@ impl Renderer {
         };
         // Vulkan (or Metal) first; GL only when that finds nothing, because probing EGL
         // platforms prints warnings on a machine without a display. WGPU_BACKEND wins.
-        let mut found = instance(wgpu::Backends::VULKAN | wgpu::Backends::METAL)
-            .request_adapter(&options)
-            .await;
-        if found.is_err() {
-            found = instance(wgpu::Backends::GL).request_adapter(&options).await;
-        }
+        // The drivers' probes write to stderr ("error: XDG_RUNTIME_DIR is invalid ..."
+        // from the Wayland client on a headless machine): that text is kept back and
+        // shown only when no adapter is found.
+        let (found, probe_log) = quiet_stderr(|| {
+            pollster::block_on(async {
+                let mut found = instance(wgpu::Backends::VULKAN | wgpu::Backends::METAL)
+                    .request_adapter(&options)
+                    .await;
+                if found.is_err() {
+                    found = instance(wgpu::Backends::GL).request_adapter(&options).await;
+                }
+                found
+            })
+        });
         let adapter = found.map_err(|e| {
             Error::Render(format!(
                 "no graphics adapter ({e}); without a GPU install Mesa \
-                     (Debian: mesa-vulkan-drivers libvulkan1, or libegl1 libgl1-mesa-dri)"
+                     (Debian: mesa-vulkan-drivers libvulkan1, or libegl1 libgl1-mesa-dri){}",
+                if probe_log.trim().is_empty() {
+                    String::new()
+                } else {
+                    format!("; the drivers said: {}", probe_log.trim())
+                }
             ))
         })?;
         let info = adapter.get_info();
@@ -517,108 +530,56 @@ impl Renderer {
             blend: Some(wgpu::BlendState::ALPHA_BLENDING),
             write_mask: wgpu::ColorWrites::ALL,
         })];
-        let scene_pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("scene"),
-            layout: Some(&scene_pl),
-            vertex: wgpu::VertexState {
-                module: &scene_mod,
-                entry_point: Some("vs_main"),
-                compilation_options: Default::default(),
-                buffers: &scene_vb,
-            },
+        let scene = PipelineSpec {
+            label: "scene",
+            layout: &scene_pl,
+            module: &scene_mod,
+            vertex_entry: "vs_main",
+            buffers: &scene_vb,
             // Every primitive is closed and wound outwards, and the ground faces up:
             // culling back faces halves the work and keeps faces lying on the ground
             // (the bottom of the base, of a brick) from showing through it.
             primitive: primitive(Some(wgpu::Face::Back)),
-            depth_stencil: Some(depth_state(
-                wgpu::CompareFunction::Less,
-                true,
-                wgpu::DepthBiasState::default(),
-            )),
+            depth: depth_state(wgpu::CompareFunction::Less, true, Default::default()),
             multisample: msaa_state,
-            fragment: Some(wgpu::FragmentState {
-                module: &scene_mod,
-                entry_point: Some("fs_main"),
-                compilation_options: Default::default(),
-                targets: &opaque,
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
-        let xray_pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("triads x-ray"),
-            layout: Some(&scene_pl),
-            vertex: wgpu::VertexState {
-                module: &scene_mod,
-                entry_point: Some("vs_main"),
-                compilation_options: Default::default(),
-                buffers: &scene_vb,
-            },
-            primitive: primitive(Some(wgpu::Face::Back)),
-            depth_stencil: Some(depth_state(
-                wgpu::CompareFunction::Greater,
-                false,
-                wgpu::DepthBiasState::default(),
-            )),
-            multisample: msaa_state,
-            fragment: Some(wgpu::FragmentState {
-                module: &scene_mod,
-                entry_point: Some("fs_xray"),
-                compilation_options: Default::default(),
-                targets: &blended,
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
-        let shadow_pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("shadow"),
-            layout: Some(&shadow_pl),
-            vertex: wgpu::VertexState {
-                module: &scene_mod,
-                entry_point: Some("vs_shadow"),
-                compilation_options: Default::default(),
-                buffers: &scene_vb,
-            },
+            fragment: Some(("fs_main", &opaque)),
+        };
+        let xray = PipelineSpec {
+            label: "triads x-ray",
+            depth: depth_state(wgpu::CompareFunction::Greater, false, Default::default()),
+            fragment: Some(("fs_xray", &blended)),
+            ..scene.clone()
+        };
+        let shadow_bias = wgpu::DepthBiasState {
+            constant: 2,
+            slope_scale: 2.0,
+            clamp: 0.0,
+        };
+        let shadow = PipelineSpec {
+            label: "shadow",
+            layout: &shadow_pl,
+            vertex_entry: "vs_shadow",
             primitive: primitive(None),
-            depth_stencil: Some(depth_state(
-                wgpu::CompareFunction::Less,
-                true,
-                wgpu::DepthBiasState {
-                    constant: 2,
-                    slope_scale: 2.0,
-                    clamp: 0.0,
-                },
-            )),
+            depth: depth_state(wgpu::CompareFunction::Less, true, shadow_bias),
             multisample: wgpu::MultisampleState::default(),
             fragment: None,
-            multiview_mask: None,
-            cache: None,
-        });
-        let text_pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("text"),
-            layout: Some(&text_pl),
-            vertex: wgpu::VertexState {
-                module: &text_mod,
-                entry_point: Some("vs_text"),
-                compilation_options: Default::default(),
-                buffers: &text_vb,
-            },
+            ..scene.clone()
+        };
+        let text = PipelineSpec {
+            label: "text",
+            layout: &text_pl,
+            module: &text_mod,
+            vertex_entry: "vs_text",
+            buffers: &text_vb,
             primitive: primitive(None),
-            depth_stencil: Some(depth_state(
-                wgpu::CompareFunction::Always,
-                false,
-                wgpu::DepthBiasState::default(),
-            )),
-            multisample: msaa_state,
-            fragment: Some(wgpu::FragmentState {
-                module: &text_mod,
-                entry_point: Some("fs_text"),
-                compilation_options: Default::default(),
-                targets: &blended,
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
+            depth: depth_state(wgpu::CompareFunction::Always, false, Default::default()),
+            fragment: Some(("fs_text", &blended)),
+            ..scene.clone()
+        };
+        let scene_pipeline = create_pipeline(&device, scene);
+        let xray_pipeline = create_pipeline(&device, xray);
+        let shadow_pipeline = create_pipeline(&device, shadow);
+        let text_pipeline = create_pipeline(&device, text);
 
         let padded_row = (width * 4).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT)
             * wgpu::COPY_BYTES_PER_ROW_ALIGNMENT;
@@ -924,5 +885,101 @@ impl Renderer {
             ],
             sky: [SKY[0], SKY[1], SKY[2], 1.0],
         }
+    }
+}
+
+/// What differs between the renderer's pipelines.
+#[derive(Clone)]
+struct PipelineSpec<'a> {
+    label: &'a str,
+    layout: &'a wgpu::PipelineLayout,
+    module: &'a wgpu::ShaderModule,
+    vertex_entry: &'a str,
+    buffers: &'a [Option<wgpu::VertexBufferLayout<'a>>],
+    primitive: wgpu::PrimitiveState,
+    depth: wgpu::DepthStencilState,
+    multisample: wgpu::MultisampleState,
+    /// Fragment entry point (in `module`) and colour targets; `None` renders depth only.
+    fragment: Option<(&'a str, &'a [Option<wgpu::ColorTargetState>])>,
+}
+
+fn create_pipeline(device: &wgpu::Device, s: PipelineSpec<'_>) -> wgpu::RenderPipeline {
+    device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
+        label: Some(s.label),
+        layout: Some(s.layout),
+        vertex: wgpu::VertexState {
+            module: s.module,
+            entry_point: Some(s.vertex_entry),
+            compilation_options: Default::default(),
+            buffers: s.buffers,
+        },
+        primitive: s.primitive,
+        depth_stencil: Some(s.depth),
+        multisample: s.multisample,
+        fragment: s.fragment.map(|(entry, targets)| wgpu::FragmentState {
+            module: s.module,
+            entry_point: Some(entry),
+            compilation_options: Default::default(),
+            targets,
+        }),
+        multiview_mask: None,
+        cache: None,
+    })
+}
+
+/// Run `f` with the process's stderr (fd 2) sent to a temporary file; return its result
+/// and what was written there. Only the drivers' adapter probe runs under it, briefly.
+#[cfg(unix)]
+fn quiet_stderr<T>(f: impl FnOnce() -> T) -> (T, String) {
+    use std::io::Read;
+    use std::os::fd::AsRawFd;
+    let path = std::env::temp_dir().join(format!("brickgrasp-probe-{}.log", std::process::id()));
+    let Ok(mut file) = std::fs::File::options()
+        .create(true)
+        .truncate(true)
+        .read(true)
+        .write(true)
+        .open(&path)
+    else {
+        return (f(), String::new());
+    };
+    let _ = std::fs::remove_file(&path);
+    // SAFETY: plain descriptor calls on fds this function owns (the duplicate of 2 and
+    // the open file); fd 2 is restored before returning.
+    let saved = unsafe { libc::dup(2) };
+    if saved < 0 || unsafe { libc::dup2(file.as_raw_fd(), 2) } < 0 {
+        if saved >= 0 {
+            unsafe { libc::close(saved) };
+        }
+        return (f(), String::new());
+    }
+    let out = f();
+    unsafe {
+        libc::dup2(saved, 2);
+        libc::close(saved);
+    }
+    let mut text = String::new();
+    use std::io::Seek;
+    if file.seek(std::io::SeekFrom::Start(0)).is_ok() {
+        let _ = file.read_to_string(&mut text);
+    }
+    (out, text)
+}
+
+#[cfg(not(unix))]
+fn quiet_stderr<T>(f: impl FnOnce() -> T) -> (T, String) {
+    (f(), String::new())
+}
+
+#[cfg(all(test, unix))]
+mod tests {
+    #[test]
+    fn probe_output_is_kept_back_and_returned() {
+        let msg = b"error: XDG_RUNTIME_DIR is invalid or not set in the environment.\n";
+        // SAFETY: writes a valid buffer to fd 2.
+        let (n, text) =
+            super::quiet_stderr(|| unsafe { libc::write(2, msg.as_ptr().cast(), msg.len()) });
+        assert_eq!(n, msg.len() as isize);
+        assert!(text.contains("XDG_RUNTIME_DIR"), "{text:?}");
     }
 }
