@@ -39,6 +39,15 @@ pub struct ReplayBuffer {
     hindsight: Option<Hindsight>,
 }
 
+/// One transition, borrowed.
+struct Transition<'a> {
+    obs: &'a [f32],
+    action: &'a [f32],
+    reward: f32,
+    next_obs: &'a [f32],
+    terminated: bool,
+}
+
 /// A transition's goals and flags, kept for relabelling.
 #[derive(Clone, Debug)]
 struct Staged {
@@ -170,17 +179,23 @@ impl ReplayBuffer {
                 reason: "a hindsight buffer stores whole episodes: use push_step".into(),
             });
         }
-        self.push_raw(obs, action, reward, next_obs, terminated)
+        self.insert(Transition {
+            obs,
+            action,
+            reward,
+            next_obs,
+            terminated,
+        })
     }
 
-    fn push_raw(
-        &mut self,
-        obs: &[f32],
-        action: &[f32],
-        reward: f32,
-        next_obs: &[f32],
-        terminated: bool,
-    ) -> Result<()> {
+    fn insert(&mut self, t: Transition<'_>) -> Result<()> {
+        let Transition {
+            obs,
+            action,
+            reward,
+            next_obs,
+            terminated,
+        } = t;
         for (what, got, expected) in [
             ("replay obs", obs.len(), self.obs_dim),
             ("replay next_obs", next_obs.len(), self.obs_dim),
@@ -294,7 +309,13 @@ impl ReplayBuffer {
     fn insert_episode(&mut self, episode: Vec<Staged>) -> Result<()> {
         let len = episode.len() as u64;
         for t in episode {
-            self.push_raw(&t.obs, &t.action, t.reward, &t.next_obs, t.terminated)?;
+            self.insert(Transition {
+                obs: &t.obs,
+                action: &t.action,
+                reward: t.reward,
+                next_obs: &t.next_obs,
+                terminated: t.terminated,
+            })?;
             if let Some(h) = self.hindsight.as_mut() {
                 // Only whole episodes enter a hindsight ring, so insertion w is in slot w % capacity.
                 let slot = (h.written % self.capacity as u64) as usize;
