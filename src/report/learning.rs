@@ -10,7 +10,6 @@ use super::plot::{self, BandSeries, LegendAt, LinePlot, Size};
 use super::stats;
 use crate::error::{Error, Result};
 use crate::fsutil::write_atomic;
-use crate::train::MetricsRow;
 use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 
@@ -57,24 +56,18 @@ pub fn band(runs: &[RunCurve], points: usize) -> Result<Vec<(f64, f64, f64, f64)
 
 /// The success curves of one run folder against wall minutes and against env steps.
 pub fn run_curves(run_dir: &Path) -> Result<(RunCurve, RunCurve)> {
-    let path = run_dir.join(crate::train::files::METRICS);
-    let text = std::fs::read_to_string(&path).map_err(|e| Error::io("read", &path, e))?;
-    let mut by_minutes = Vec::new();
-    let mut by_steps = Vec::new();
-    for (i, line) in text.lines().enumerate().skip(1) {
-        if line.trim().is_empty() {
-            continue;
-        }
-        let row = MetricsRow::from_csv(line).ok_or_else(|| Error::Run {
-            path: run_dir.to_path_buf(),
-            reason: format!("metrics.csv line {} is malformed", i + 1),
-        })?;
-        if let Some(s) = row.eval_success {
-            by_minutes.push((row.wall_time_s / 60.0, 100.0 * s));
-            by_steps.push((row.env_steps as f64, 100.0 * s));
-        }
-    }
-    Ok((by_minutes, by_steps))
+    let rows = super::runs::read_metrics_csv(&run_dir.join(crate::run_dir::METRICS))?;
+    Ok(rows
+        .iter()
+        .filter_map(|r| {
+            r.eval_success.map(|s| {
+                (
+                    (r.wall_time_s / 60.0, 100.0 * s),
+                    (r.env_steps as f64, 100.0 * s),
+                )
+            })
+        })
+        .unzip())
 }
 
 /// Draw `success_vs_minutes.png` and `success_vs_steps.png` (mean and 95 % band over the
@@ -93,13 +86,18 @@ pub fn draw(groups: &[(String, Vec<PathBuf>)], out_dir: &Path, size: Size) -> Re
             s.push(b);
         }
         let label_n = format!("{label} ({} runs)", dirs.len());
+        let label_csv = format!("\"{}\"", label.replace('"', "\"\""));
         for (axis, runs, series) in [
             ("minutes", &m, &mut minutes_series),
             ("env_steps", &s, &mut steps_series),
         ] {
             let points = band(runs, 200)?;
             for (x, mean, lo, hi) in &points {
-                let _ = writeln!(csv, "{label},{axis},{x},{mean},{lo},{hi},{}", dirs.len());
+                let _ = writeln!(
+                    csv,
+                    "{label_csv},{axis},{x},{mean},{lo},{hi},{}",
+                    dirs.len()
+                );
             }
             series.push(BandSeries {
                 label: label_n.clone(),
