@@ -235,8 +235,10 @@ impl<'a, E: Env + 'static> Trainer<'a, E> {
                 let done = run_dir::RunState::of(run_dir) == run_dir::RunState::Done;
                 if done && ck.meta.counters.finished(&cfg.train) {
                     return Err(run_err(format!(
-                        "already trained to its budget ({} episodes, {} steps); raise --episodes or --steps to continue",
-                        ck.meta.counters.episodes, ck.meta.counters.env_steps
+                        "already trained to its budget ({} episodes, {} steps, {:.1} min); raise --episodes or --steps (or --minutes) to continue",
+                        ck.meta.counters.episodes,
+                        ck.meta.counters.env_steps,
+                        ck.meta.counters.wall_time_s / 60.0
                     )));
                 }
                 Some(ck)
