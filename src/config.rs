@@ -123,8 +123,9 @@ pub enum ObservationMode {
     Study,
     /// 18 values: joint angles; target position minus TCP position (m) and the rotation
     /// vector from TCP to target orientation (rad), both in the base frame; and the same
-    /// six through `tanh(x / 50 mm)` and `tanh(x / 0.1 rad)`, which resolve the last
-    /// centimetres the success thresholds are about. The default.
+    /// six through `tanh(x / s)` (s = `task.observation_fine_mm`, 50 mm) and
+    /// `tanh(x / 0.1 rad)`, which resolve the last centimetres the success thresholds are
+    /// about. The default.
     #[default]
     Relative,
 }
@@ -274,6 +275,9 @@ pub struct TaskConfig {
     pub rotation_metric: RotationMetric,
     /// Observation layout: "relative" | "study". Default "relative".
     pub observation: ObservationMode,
+    /// Relative observation: length scale of the fine distance channels
+    /// `tanh(dp / s)`, mm. Default 50.
+    pub observation_fine_mm: f64,
     /// Response to contacts. Default "ignore".
     pub collision: CollisionResponse,
     /// Penalty used by `collision = "penalty" | "terminate"`. Default 1.
@@ -316,6 +320,7 @@ impl Default for TaskConfig {
             joint_limit_penalty: 1.0,
             rotation_metric: RotationMetric::Geodesic,
             observation: ObservationMode::Relative,
+            observation_fine_mm: 50.0,
             collision: CollisionResponse::Ignore,
             collision_penalty: 1.0,
         }
@@ -404,11 +409,7 @@ impl Config {
             "task.control_period_s",
             || format!("{} is shorter than sim.dt = {}", t.control_period_s, s.dt),
         )?;
-        check(
-            t.action_exponent.is_finite() && (1.0..=4.0).contains(&t.action_exponent),
-            "task.action_exponent",
-            || format!("{} must be in [1, 4]", t.action_exponent),
-        )?;
+        check_within("task.action_exponent", t.action_exponent, [1.0, 4.0])?;
         check(
             t.action_scale_near_deg.is_finite()
                 && t.action_scale_near_deg >= 0.0
@@ -438,6 +439,7 @@ impl Config {
                 false,
             ),
             ("task.cost_fine_distance_mm", t.cost_fine_distance_mm, false),
+            ("task.observation_fine_mm", t.observation_fine_mm, false),
             (
                 "task.cost_fine_rotation_deg",
                 t.cost_fine_rotation_deg,
@@ -729,11 +731,7 @@ impl AgentConfig {
                 )
             },
         )?;
-        check(
-            self.gamma.is_finite() && (0.0..=1.0).contains(&self.gamma),
-            "agent.gamma",
-            || format!("{} must be in [0, 1]", self.gamma),
-        )?;
+        check_within("agent.gamma", self.gamma, [0.0, 1.0])?;
         check(
             self.tau.is_finite() && self.tau > 0.0 && self.tau <= 1.0,
             "agent.tau",
@@ -929,6 +927,13 @@ fn check(ok: bool, key: &str, reason: impl FnOnce() -> String) -> Result<()> {
     } else {
         Err(Error::config(key, reason()))
     }
+}
+
+/// `v` is finite and in the closed interval `[lo, hi]`.
+fn check_within(key: &str, v: f64, [lo, hi]: [f64; 2]) -> Result<()> {
+    check(v.is_finite() && (lo..=hi).contains(&v), key, || {
+        format!("{v} must be in [{lo}, {hi}]")
+    })
 }
 
 fn check_range(key: &str, r: [f64; 2]) -> Result<()> {

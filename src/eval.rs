@@ -195,6 +195,24 @@ impl Distribution {
     }
 }
 
+impl Distribution {
+    /// `mean .. median .. p90 ..`, fixed width, for text reports.
+    pub fn mean_median_p90(&self) -> String {
+        format!(
+            "mean {:8.2}  median {:8.2}  p90 {:8.2}",
+            self.mean, self.median, self.p90
+        )
+    }
+
+    /// `median .. p90 .. max ..`, fixed width, for text reports.
+    pub fn median_p90_max(&self) -> String {
+        format!(
+            "median {:7.2}  p90 {:7.2}  max {:7.2}",
+            self.median, self.p90, self.max
+        )
+    }
+}
+
 fn percentile(sorted: &[f64], q: f64) -> f64 {
     let pos = q * (sorted.len() - 1) as f64;
     let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
@@ -273,12 +291,7 @@ impl EvalSummary {
 
     /// A few human-readable lines.
     pub fn to_text(&self) -> String {
-        let d = |x: &Distribution| {
-            format!(
-                "mean {:8.2}  median {:8.2}  p90 {:8.2}",
-                x.mean, x.median, x.p90
-            )
-        };
+        let d = Distribution::mean_median_p90;
         format!(
             "policy {}: {} episodes, success {:.1} %\n  final distance (mm): {}\n  final rotation (deg): {}\n  steps to success:    {}\n  mean return {:.2}, episodes with contact {}, unstable {}",
             self.policy,
@@ -300,17 +313,16 @@ pub fn write_outcomes_csv(path: &Path, outcomes: &[EpisodeOutcome]) -> Result<()
     let mut text =
         String::from("episode,success,steps,return,distance_mm,rotation_deg,collided,unstable\n");
     for o in outcomes {
-        text.push_str(&format!(
-            "{},{},{},{},{},{},{},{}\n",
-            o.episode,
-            u8::from(o.success),
-            o.steps,
-            o.episode_return,
-            o.distance_mm,
-            o.rotation_deg,
-            u8::from(o.collided),
-            u8::from(o.unstable)
-        ));
+        text.push_str(&crate::fsutil::csv_line(&[
+            &o.episode,
+            &u8::from(o.success),
+            &o.steps,
+            &o.episode_return,
+            &o.distance_mm,
+            &o.rotation_deg,
+            &u8::from(o.collided),
+            &u8::from(o.unstable),
+        ]));
     }
     crate::fsutil::write_atomic(path, text.as_bytes())
 }

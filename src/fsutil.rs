@@ -29,6 +29,13 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     })
 }
 
+/// One CSV line, newline included, of fields that are already CSV-safe (numbers, names
+/// without commas; quote a free text before passing it).
+pub fn csv_line(fields: &[&dyn std::fmt::Display]) -> String {
+    let texts: Vec<String> = fields.iter().map(ToString::to_string).collect();
+    texts.join(",") + "\n"
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

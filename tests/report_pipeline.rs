@@ -4,7 +4,8 @@
 
 use brickgrasp::eval::{write_outcomes_csv, EpisodeOutcome};
 use brickgrasp::experiment::{
-    emit_jobs, run_experiment, ExperimentPlan, JobsFormat, Launcher, Manifest, RunSpec, RunStatus,
+    emit_jobs, run_experiment, ExperimentPlan, JobsFormat, Launcher, Manifest, RunBudget, RunSpec,
+    RunStatus,
 };
 use brickgrasp::report::plot::{Size, PALETTE};
 use brickgrasp::report::runs::metrics_header;
@@ -334,7 +335,7 @@ impl Launcher for FakeLauncher {
                 reason: "training exited with exit status: 3".into(),
             });
         }
-        let periods = spec.episodes.unwrap_or(50) / 25;
+        let periods = spec.budget.episodes.unwrap_or(50) / 25;
         write_run(&spec.dir, spec.seed, periods, 1 + spec.seed as usize, 4);
         if self.no_done == Some(spec.name().as_str()) {
             std::fs::remove_file(spec.dir.join("done.json")).expect("rm");
@@ -352,10 +353,10 @@ fn plan(out: &Path) -> ExperimentPlan {
         out: out.to_path_buf(),
         algos: vec!["sac".into(), "sac-mean".into()],
         seeds: vec![0, 1],
-        episodes: Some(50),
-        steps: None,
-        worlds: None,
-        task: None,
+        budget: RunBudget {
+            episodes: Some(50),
+            ..RunBudget::default()
+        },
         config: None,
         jobs: 2,
         threads_per_job: 1,
@@ -397,7 +398,7 @@ fn experiment_runs_all_then_skips_done_and_resumes_unfinished() {
     let saved = Manifest::read(&out).expect("manifest");
     assert_eq!(saved.algorithms, vec!["sac", "sac-mean"]);
     assert_eq!(saved.seeds, vec![0, 1]);
-    assert_eq!(saved.episodes, Some(50));
+    assert_eq!(saved.budget.episodes, Some(50));
     assert!(saved.config_toml.contains("[task]"));
     assert!(!saved.code_version.is_empty() && saved.finished_at.is_some());
     assert!(saved

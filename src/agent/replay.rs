@@ -58,13 +58,34 @@ struct Transition<'a> {
     discount: f32,
 }
 
-/// One step of one world, waiting to become part of n-step transitions.
+/// One step of one world, waiting in an n-step queue or a hindsight episode.
+#[derive(Clone, Debug)]
 struct Pending {
     obs: Vec<f32>,
     action: Vec<f32>,
     reward: f32,
     next_obs: Vec<f32>,
     terminated: bool,
+}
+
+impl Pending {
+    /// World `i`'s transition of a vectorised step (`o`, `a`: observation and action
+    /// lengths), copied out.
+    fn of_world(
+        i: usize,
+        (o, a): (usize, usize),
+        obs: &[f32],
+        actions: &[f32],
+        step: &VecStep,
+    ) -> Self {
+        Pending {
+            obs: obs[i * o..(i + 1) * o].to_vec(),
+            action: actions[i * a..(i + 1) * a].to_vec(),
+            reward: step.rewards[i],
+            next_obs: step.next_obs[i * o..(i + 1) * o].to_vec(),
+            terminated: step.terminated[i],
+        }
+    }
 }
 
 /// The queues of an n-step buffer.
@@ -78,11 +99,7 @@ struct NStep {
 /// A transition's goals and flags, kept for relabelling.
 #[derive(Clone, Debug)]
 struct Staged {
-    obs: Vec<f32>,
-    action: Vec<f32>,
-    reward: f32,
-    next_obs: Vec<f32>,
-    terminated: bool,
+    step: Pending,
     achieved_before: Vec<f32>,
     achieved_after: Vec<f32>,
     desired: Vec<f32>,
@@ -329,13 +346,7 @@ impl ReplayBuffer {
         }
         let mut result = Ok(());
         for i in 0..worlds {
-            ns.queues[i].push_back(Pending {
-                obs: obs[i * o..(i + 1) * o].to_vec(),
-                action: actions[i * a..(i + 1) * a].to_vec(),
-                reward: step.rewards[i],
-                next_obs: step.next_obs[i * o..(i + 1) * o].to_vec(),
-                terminated: step.terminated[i],
-            });
+            ns.queues[i].push_back(Pending::of_world(i, (o, a), obs, actions, step));
             let ended = step.terminated[i] || step.truncated[i];
             while result.is_ok() && (ended || ns.queues[i].len() >= ns.n) {
                 let Some(first) = ns.queues[i].front() else {
@@ -389,11 +400,7 @@ impl ReplayBuffer {
             }
             for i in 0..n {
                 h.staging[i].push(Staged {
-                    obs: obs[i * o..(i + 1) * o].to_vec(),
-                    action: actions[i * a..(i + 1) * a].to_vec(),
-                    reward: step.rewards[i],
-                    next_obs: step.next_obs[i * o..(i + 1) * o].to_vec(),
-                    terminated: step.terminated[i],
+                    step: Pending::of_world(i, (o, a), obs, actions, step),
                     achieved_before: step.achieved_before[i * g..(i + 1) * g].to_vec(),
                     achieved_after: step.achieved_after[i * g..(i + 1) * g].to_vec(),
                     desired: step.desired[i * g..(i + 1) * g].to_vec(),
@@ -414,11 +421,11 @@ impl ReplayBuffer {
         let len = episode.len() as u64;
         for t in episode {
             self.insert(Transition {
-                obs: &t.obs,
-                action: &t.action,
-                reward: t.reward,
-                next_obs: &t.next_obs,
-                terminated: t.terminated,
+                obs: &t.step.obs,
+                action: &t.step.action,
+                reward: t.step.reward,
+                next_obs: &t.step.next_obs,
+                terminated: t.step.terminated,
                 discount: 1.0,
             })?;
             if let Some(h) = self.hindsight.as_mut() {

@@ -13,35 +13,45 @@ use std::sync::Arc;
 
 #[derive(clap::Args)]
 pub struct EvalArgs {
-    /// Scripted policy to evaluate (`ik`); use `--run` for a trained agent.
-    #[arg(long, value_parser = ["ik"], conflicts_with = "run")]
-    pub policy: Option<String>,
-    /// Run folder with a trained agent.
-    #[arg(long)]
-    pub run: Option<PathBuf>,
+    #[command(flatten)]
+    pub source: PolicyArgs,
     /// Number of held-out episodes (episode indices 0..N).
     #[arg(long, default_value_t = 100)]
     pub episodes: usize,
-    /// Root seed of the held-out target set.
-    #[arg(long, default_value_t = eval::DEFAULT_EVAL_SEED)]
-    pub seed: u64,
-    /// TOML config (for `--policy`; a run uses its saved config).
-    #[arg(long)]
-    pub config: Option<PathBuf>,
     /// Folder for eval.csv / eval.json (default: <run>/eval, or runs/eval-<policy>).
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Print one JSON object instead of text.
     #[arg(long)]
     pub json: bool,
-    /// Task to evaluate: `grasp` runs the whole pick (a `--run`'s reach policy, or the
-    /// IK, reaches the pre-grasp pose; the scripted grasp does the rest). Default: the
-    /// config's `task.kind`.
+}
+
+/// Which policy plays the held-out episodes, with which config, task and perception:
+/// the flags `eval` and `render` share.
+#[derive(clap::Args)]
+pub struct PolicyArgs {
+    /// Run folder with a trained agent (`render`'s default: the latest run under runs/).
+    #[arg(long)]
+    pub run: Option<PathBuf>,
+    /// Scripted policy instead of a trained agent (`ik`).
+    #[arg(long, value_parser = ["ik"], conflicts_with = "run")]
+    pub policy: Option<String>,
+    /// TOML config (for `--policy`; a run uses its saved config).
+    #[arg(long)]
+    pub config: Option<PathBuf>,
+    /// Root seed of the held-out target set.
+    #[arg(long, default_value_t = eval::DEFAULT_EVAL_SEED)]
+    pub seed: u64,
+    /// Task: `grasp` runs the whole pick (a `--run`'s reach policy, or the IK, reaches the
+    /// pre-grasp pose; the scripted grasp does the rest). Default: the config's
+    /// `task.kind`.
     #[arg(long, value_parser = ["reach", "grasp"])]
     pub task: Option<String>,
     /// Target the policy observes: `truth`, or `depth` (the pose fitted to the depth
-    /// camera's image; also writes perception.csv / perception.json). Overrides the
-    /// config's `perception.source`.
+    /// camera's image). Overrides the config's `perception.source`. With `depth`, `eval`
+    /// also writes perception.csv / perception.json, and `render` to a .png writes what
+    /// the camera saw at the start of the episode: colour beside depth, the fitted box
+    /// outlined.
     #[arg(long, value_parser = ["truth", "depth"])]
     pub perception: Option<String>,
 }
@@ -82,77 +92,101 @@ pub fn run(args: &EvalArgs) -> Result<()> {
         bail!("--episodes must be at least 1");
     }
     let (mut cfg, policy, name) = load_policy(
-        args.policy.as_deref(),
-        args.run.as_deref(),
-        args.config.as_deref(),
+        args.source.policy.as_deref(),
+        args.source.run.as_deref(),
+        args.source.config.as_deref(),
     )?;
-    set_perception(&mut cfg, args.perception.as_deref());
-    if crate::cli::grasp::wants_grasp(args.task.as_deref(), &mut cfg) {
+    set_perception(&mut cfg, args.source.perception.as_deref());
+    if crate::cli::grasp::wants_grasp(args.source.task.as_deref(), &mut cfg) {
         return crate::cli::grasp::eval(args, &cfg, policy, &name);
     }
     let mut policy = policy;
     let make = brickgrasp::task::env_factory(&cfg)?;
+    let outcomes = in_batches(args, "eval", |range| {
+        Ok(eval::run_episodes(
+            policy.as_mut(),
+            &make,
+            args.source.seed,
+            range,
+        )?)
+    })?;
+    let summary = EvalSummary::from_outcomes(&name, args.source.seed, &outcomes);
+    // Estimated poses write beside, not over, the true-pose evaluation.
+    let depth = cfg.perception.source == brickgrasp::config::PerceptionSource::Depth;
+    let out = out_dir(args, &name, if depth { "-depth" } else { "" });
+    eval::write_outcomes_csv(&out.join("eval.csv"), &outcomes)?;
+    let mut lines = vec![summary.to_text()];
+    if depth {
+        let seen = crate::cli::perception::measure(&cfg, args.source.seed, args.episodes, &out)?;
+        lines.push(seen.to_text());
+    }
+    report(args, &out, &summary, &lines, &summary.failed_episodes)
+}
+
+/// Run held-out episodes `0..args.episodes` through `run`, 50 at a time (memory stays
+/// flat and the progress bar, labelled `what`, moves).
+pub fn in_batches<T>(
+    args: &EvalArgs,
+    what: &str,
+    mut run: impl FnMut(std::ops::Range<usize>) -> Result<Vec<T>>,
+) -> Result<Vec<T>> {
     let bar = if args.json {
         ProgressBar::hidden()
     } else {
         ProgressBar::new(args.episodes as u64)
     };
     bar.set_style(
-        ProgressStyle::with_template("eval {bar:30} {pos}/{len} episodes  {per_sec}  eta {eta}")
-            .context("progress template")?,
+        ProgressStyle::with_template(&format!(
+            "{what} {{bar:30}} {{pos}}/{{len}} episodes  {{per_sec}}  eta {{eta}}"
+        ))
+        .context("progress template")?,
     );
-    // Batches keep memory flat and let the bar move.
-    let mut outcomes = Vec::with_capacity(args.episodes);
+    let mut done = Vec::with_capacity(args.episodes);
     let batch = 50;
     let mut start = 0;
     while start < args.episodes {
         let end = (start + batch).min(args.episodes);
-        outcomes.extend(eval::run_episodes(
-            policy.as_mut(),
-            &make,
-            args.seed,
-            start..end,
-        )?);
+        done.extend(run(start..end)?);
         bar.set_position(end as u64);
         start = end;
     }
     bar.finish_and_clear();
-    let summary = EvalSummary::from_outcomes(&name, args.seed, &outcomes);
-    // Estimated poses write beside, not over, the true-pose evaluation.
-    let depth = cfg.perception.source == brickgrasp::config::PerceptionSource::Depth;
-    let suffix = if depth { "-depth" } else { "" };
-    let out = args.out.clone().unwrap_or_else(|| match &args.run {
-        Some(r) => r.join(format!("eval{suffix}")),
-        None => PathBuf::from(format!("runs/eval-{name}{suffix}")),
-    });
-    eval::write_outcomes_csv(&out.join("eval.csv"), &outcomes)?;
-    let seen = if depth {
-        Some(crate::cli::perception::measure(
-            &cfg,
-            args.seed,
-            args.episodes,
-            &out,
-        )?)
-    } else {
-        None
-    };
-    let json = serde_json::to_string_pretty(&summary)?;
+    Ok(done)
+}
+
+/// The evaluation's folder: `--out`, else `<run>/eval<tag>`, else `runs/eval-<name><tag>`.
+pub fn out_dir(args: &EvalArgs, name: &str, tag: &str) -> PathBuf {
+    args.out.clone().unwrap_or_else(|| match &args.source.run {
+        Some(r) => r.join(format!("eval{tag}")),
+        None => PathBuf::from(format!("runs/eval-{name}{tag}")),
+    })
+}
+
+/// Write `summary` to `out/eval.json` and print it (`lines`, then the failed episodes
+/// and the files written), or one JSON line with `--json`.
+pub fn report(
+    args: &EvalArgs,
+    out: &std::path::Path,
+    summary: &impl serde::Serialize,
+    lines: &[String],
+    failed: &[usize],
+) -> Result<()> {
+    let json = serde_json::to_string_pretty(summary)?;
     write_atomic(&out.join("eval.json"), json.as_bytes())?;
     if args.json {
-        println!("{}", serde_json::to_string(&summary)?);
-    } else {
-        println!("{}", summary.to_text());
-        if let Some(p) = &seen {
-            println!("{}", p.to_text());
-        }
-        if !summary.failed_episodes.is_empty() {
-            println!("  failed episodes: {:?}", summary.failed_episodes);
-        }
-        println!(
-            "  wrote {} and {}",
-            out.join("eval.csv").display(),
-            out.join("eval.json").display()
-        );
+        println!("{}", serde_json::to_string(summary)?);
+        return Ok(());
     }
+    for line in lines {
+        println!("{line}");
+    }
+    if !failed.is_empty() {
+        println!("  failed episodes: {failed:?}");
+    }
+    println!(
+        "  wrote {} and {}",
+        out.join("eval.csv").display(),
+        out.join("eval.json").display()
+    );
     Ok(())
 }

@@ -5,7 +5,7 @@
 use anyhow::{bail, Context, Result};
 use brickgrasp::experiment::{
     self, emit_jobs, parse_algos, parse_seeds, run_experiment, Event, ExperimentPlan, JobsFormat,
-    ProcessLauncher, RunState, RunStatus, DEFAULT_ALGOS,
+    ProcessLauncher, RunBudget, RunState, RunStatus, DEFAULT_ALGOS,
 };
 use brickgrasp::report::runs::last_episode;
 use brickgrasp::report::ReportOptions;
@@ -31,18 +31,8 @@ pub struct ExperimentArgs {
     /// Seeds: a count (5 = seeds 0 to 4), a range (3..8) or a list (0,4,9).
     #[arg(long, default_value = "5")]
     pub seeds: String,
-    /// Training episodes per run (default: the config's).
-    #[arg(long, conflicts_with = "steps")]
-    pub episodes: Option<u64>,
-    /// Training budget in env steps per run, instead of episodes.
-    #[arg(long)]
-    pub steps: Option<u64>,
-    /// Parallel worlds per training (default: the config's).
-    #[arg(long)]
-    pub worlds: Option<usize>,
-    /// Environment handed to `train --task` (default: the study's reach task).
-    #[arg(long)]
-    pub task: Option<String>,
+    #[command(flatten)]
+    pub budget: RunBudget,
     /// Experiment folder: one run folder per (algorithm, seed), manifest, logs, report.
     #[arg(long, default_value = "runs/experiment")]
     pub out: PathBuf,
@@ -86,10 +76,7 @@ fn plan(args: &ExperimentArgs) -> Result<ExperimentPlan> {
         out: args.out.clone(),
         algos: parse_algos(&args.algos)?,
         seeds: parse_seeds(&args.seeds)?,
-        episodes: args.episodes,
-        steps: args.steps,
-        worlds: args.worlds,
-        task: args.task.clone(),
+        budget: args.budget.clone(),
         config: args.config.clone(),
         jobs: args.jobs,
         threads_per_job: args
@@ -162,7 +149,7 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
     }
 
     // Progress in episodes when the budget is known, else in trainings.
-    let per_run = plan.episodes;
+    let per_run = plan.budget.episodes;
     let bar = match per_run {
         Some(n) => ProgressBar::new(n * todo.len() as u64).with_style(
             ProgressStyle::with_template(

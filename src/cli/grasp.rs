@@ -1,15 +1,13 @@
 //! `eval --task grasp` and `render --task grasp`: the whole pick with the scripted
 //! grasp, after the IK's or a trained run's reach.
 
-use anyhow::{bail, Context, Result};
+use anyhow::{bail, Result};
 use brickgrasp::config::{Config, TaskKind};
 use brickgrasp::fsutil::write_atomic;
 use brickgrasp::policy::Policy;
 use brickgrasp::robot::Robot;
 use brickgrasp::task::grasp::{self, GraspPolicy, GraspSummary};
 use brickgrasp::trajectory::Trajectory;
-use indicatif::{ProgressBar, ProgressStyle};
-use std::path::PathBuf;
 use std::sync::Arc;
 
 /// Whether `--task` (or, without it, the config) asks for the grasp task; sets
@@ -39,65 +37,35 @@ pub fn eval(
     name: &str,
 ) -> Result<()> {
     let mut policy = grasp_policy(cfg, loaded, name)?;
-    let bar = if args.json {
-        ProgressBar::hidden()
-    } else {
-        ProgressBar::new(args.episodes as u64)
-    };
-    bar.set_style(
-        ProgressStyle::with_template(
-            "eval grasp {bar:30} {pos}/{len} episodes  {per_sec}  eta {eta}",
-        )
-        .context("progress template")?,
-    );
-    let mut episodes = Vec::with_capacity(args.episodes);
-    let batch = 50;
-    let mut start = 0;
-    while start < args.episodes {
-        let end = (start + batch).min(args.episodes);
-        episodes.extend(grasp::run_grasp_episodes(
+    let episodes = crate::cli::eval::in_batches(args, "eval grasp", |range| {
+        Ok(grasp::run_grasp_episodes(
             &mut policy,
             cfg,
-            args.seed,
-            start..end,
+            args.source.seed,
+            range,
             0,
-        )?);
-        bar.set_position(end as u64);
-        start = end;
-    }
-    bar.finish_and_clear();
+        )?)
+    })?;
     let depth = cfg.perception.source == brickgrasp::config::PerceptionSource::Depth;
     let seen = if depth { " (depth camera)" } else { "" };
-    let label = match &args.run {
+    let label = match &args.source.run {
         Some(_) => format!("{name} + scripted grasp{seen}"),
         None => format!("ik + scripted grasp{seen}"),
     };
-    let suffix = if depth { "-depth" } else { "" };
-    let summary = GraspSummary::from_episodes(&label, args.seed, &episodes);
-    let out = args.out.clone().unwrap_or_else(|| match &args.run {
-        Some(r) => r.join(format!("eval-grasp{suffix}")),
-        None => PathBuf::from(format!("runs/eval-{name}-grasp{suffix}")),
-    });
+    let summary = GraspSummary::from_episodes(&label, args.source.seed, &episodes);
+    let tag = if depth { "-grasp-depth" } else { "-grasp" };
+    let out = crate::cli::eval::out_dir(args, name, tag);
     write_atomic(
         &out.join("eval.csv"),
         grasp::outcomes_csv(&episodes).as_bytes(),
     )?;
-    let json = serde_json::to_string_pretty(&summary)?;
-    write_atomic(&out.join("eval.json"), json.as_bytes())?;
-    if args.json {
-        println!("{}", serde_json::to_string(&summary)?);
-    } else {
-        println!("{}", summary.to_text());
-        if !summary.failed_episodes.is_empty() {
-            println!("  failed episodes: {:?}", summary.failed_episodes);
-        }
-        println!(
-            "  wrote {} and {}",
-            out.join("eval.csv").display(),
-            out.join("eval.json").display()
-        );
-    }
-    Ok(())
+    crate::cli::eval::report(
+        args,
+        &out,
+        &summary,
+        &[summary.to_text()],
+        &summary.failed_episodes,
+    )
 }
 
 /// Record held-out episode `episode` of the grasp task.

@@ -18,18 +18,17 @@ pub fn measure(cfg: &Config, seed: u64, episodes: usize, out: &Path) -> Result<P
         "episode,found,grasp_mm,grasp_deg,centre_mm,axes_deg,estimate_ms,estimate_cpu_ms,reason\n",
     );
     for o in &outcomes {
-        csv.push_str(&format!(
-            "{},{},{},{},{},{},{},{},\"{}\"\n",
-            o.episode,
-            u8::from(o.found),
-            o.grasp_mm,
-            o.grasp_deg,
-            o.centre_mm,
-            o.axes_deg,
-            o.estimate_ms,
-            o.estimate_cpu_ms,
-            o.reason.replace('"', "'")
-        ));
+        csv.push_str(&brickgrasp::fsutil::csv_line(&[
+            &o.episode,
+            &u8::from(o.found),
+            &o.grasp_mm,
+            &o.grasp_deg,
+            &o.centre_mm,
+            &o.axes_deg,
+            &o.estimate_ms,
+            &o.estimate_cpu_ms,
+            &format_args!("\"{}\"", o.reason.replace('"', "'")),
+        ]));
     }
     write_atomic(&out.join("perception.csv"), csv.as_bytes())?;
     let json = serde_json::to_string_pretty(&summary)?;

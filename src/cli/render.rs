@@ -2,7 +2,6 @@
 //! as an MP4 clip or a PNG still.
 
 use anyhow::{bail, Context, Result};
-use brickgrasp::eval;
 use brickgrasp::render::{self, Camera, OutputKind, RenderOptions};
 use brickgrasp::task;
 use indicatif::{ProgressBar, ProgressStyle};
@@ -13,18 +12,8 @@ pub struct RenderArgs {
     /// Held-out evaluation episode to record (same target as `eval`'s episode N).
     #[arg(long, default_value_t = 0, allow_negative_numbers = true)]
     pub episode: usize,
-    /// Run folder with a trained agent (default: the latest run under runs/).
-    #[arg(long, conflicts_with = "policy")]
-    pub run: Option<PathBuf>,
-    /// Scripted policy instead of a trained agent (`ik`).
-    #[arg(long, value_parser = ["ik"])]
-    pub policy: Option<String>,
-    /// TOML config (for `--policy`; a run uses its saved config).
-    #[arg(long)]
-    pub config: Option<PathBuf>,
-    /// Root seed of the held-out target set.
-    #[arg(long, default_value_t = eval::DEFAULT_EVAL_SEED)]
-    pub seed: u64,
+    #[command(flatten)]
+    pub source: crate::cli::eval::PolicyArgs,
     /// Output file: .mp4 (clip) or .png (still). Default: videos/<policy>-ep<N>.mp4.
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -59,15 +48,6 @@ pub struct RenderArgs {
     /// Vertical field of view, degrees.
     #[arg(long)]
     pub fov: Option<f32>,
-    /// Task to record: `grasp` records the whole pick (the policy reaches, the scripted
-    /// grasp does the rest). Default: the config's `task.kind`.
-    #[arg(long, value_parser = ["reach", "grasp"])]
-    pub task: Option<String>,
-    /// Target the policy observes: `truth` or `depth` (overrides `perception.source`).
-    /// With `depth` and a `.png`, writes what the depth camera saw at the start of the
-    /// episode instead: colour beside depth, the fitted box outlined.
-    #[arg(long, value_parser = ["truth", "depth"])]
-    pub perception: Option<String>,
 }
 
 /// The most recently trained run folder under `runs/` (one with a checkpoint).
@@ -116,7 +96,7 @@ pub fn run(args: &RenderArgs) -> Result<()> {
         camera: camera(args, Camera::default())?,
     };
     opts.camera.validate()?;
-    if args.perception.as_deref() == Some("depth")
+    if args.source.perception.as_deref() == Some("depth")
         && args
             .out
             .as_deref()
@@ -124,32 +104,33 @@ pub fn run(args: &RenderArgs) -> Result<()> {
             == Some(OutputKind::Png)
     {
         // No policy acts in a start-of-episode still: a run only lends its config.
-        let run = args.run.clone().or_else(|| {
-            args.policy
+        let run = args.source.run.clone().or_else(|| {
+            args.source
+                .policy
                 .is_none()
                 .then(|| latest_run(Path::new("runs")).ok())
                 .flatten()
         });
         let mut cfg = match run {
             Some(r) => crate::cli::runs::load_trained(&r)?.0,
-            None => crate::cli::config::load(args.config.as_deref())?,
+            None => crate::cli::config::load(args.source.config.as_deref())?,
         };
         crate::cli::eval::set_perception(&mut cfg, Some("depth"));
         let out = args.out.clone().unwrap_or_default();
-        return crate::cli::perception::seen(&cfg, args.seed, args.episode, &out);
+        return crate::cli::perception::seen(&cfg, args.source.seed, args.episode, &out);
     }
     // Without --run or --policy: the latest trained run.
-    let run = match (&args.run, &args.policy) {
+    let run = match (&args.source.run, &args.source.policy) {
         (Some(r), _) => Some(r.clone()),
         (None, Some(_)) => None,
         (None, None) => Some(latest_run(Path::new("runs"))?),
     };
     let (mut cfg, mut policy, name) = crate::cli::eval::load_policy(
-        args.policy.as_deref(),
+        args.source.policy.as_deref(),
         run.as_deref(),
-        args.config.as_deref(),
+        args.source.config.as_deref(),
     )?;
-    crate::cli::eval::set_perception(&mut cfg, args.perception.as_deref());
+    crate::cli::eval::set_perception(&mut cfg, args.source.perception.as_deref());
     // Without --eye/--look-at the view fits the task's region (a smaller arm's work
     // cell is drawn as large as the KR 50's).
     let opts = RenderOptions {
@@ -177,10 +158,11 @@ pub fn run(args: &RenderArgs) -> Result<()> {
         bail!("--frame picks a still: use an --out ending in .png");
     }
 
-    let traj = if crate::cli::grasp::wants_grasp(args.task.as_deref(), &mut cfg) {
-        crate::cli::grasp::record(&cfg, policy, &name, args.seed, args.episode)
+    let traj = if crate::cli::grasp::wants_grasp(args.source.task.as_deref(), &mut cfg) {
+        crate::cli::grasp::record(&cfg, policy, &name, args.source.seed, args.episode)
     } else {
-        task::record_episode(&cfg, policy.as_mut(), args.seed, args.episode).map_err(Into::into)
+        task::record_episode(&cfg, policy.as_mut(), args.source.seed, args.episode)
+            .map_err(Into::into)
     }
     .with_context(|| format!("recording episode {} with {name}", args.episode))?;
     let bar = ProgressBar::new(0);

@@ -112,10 +112,7 @@ pub(super) fn new_manifest(
     Ok(Manifest {
         algorithms: plan.algos.clone(),
         seeds: plan.seeds.clone(),
-        episodes: plan.episodes,
-        steps: plan.steps,
-        worlds: plan.worlds,
-        task: plan.task.clone(),
+        budget: plan.budget.clone(),
         config_path: plan.config.as_ref().map(|p| p.display().to_string()),
         config_toml: plan.config_toml()?,
         code_version: code_version(),

@@ -53,17 +53,9 @@ pub struct RunRecord {
 pub struct Manifest {
     pub algorithms: Vec<String>,
     pub seeds: Vec<u64>,
-    /// Episodes per run; `None` = the config's.
-    pub episodes: Option<u64>,
-    /// Env steps per run, when the budget is in steps.
-    #[serde(default)]
-    pub steps: Option<u64>,
-    /// Worlds per training, when overridden.
-    #[serde(default)]
-    pub worlds: Option<usize>,
-    /// `train --task`, when given.
-    #[serde(default)]
-    pub task: Option<String>,
+    /// Episodes, steps, worlds and task handed to every run (`None` = train's own).
+    #[serde(flatten)]
+    pub budget: super::RunBudget,
     /// The config file given, if any.
     pub config_path: Option<String>,
     /// The config as TOML text (the file's text, or the defaults).

@@ -4,6 +4,7 @@
 use super::*;
 use crate::error::{Error, Result};
 use crate::run_dir::{run_name, RunState};
+use serde::{Deserialize, Serialize};
 use std::path::PathBuf;
 
 /// The study's comparison: the baseline and the two variants.
@@ -86,6 +87,28 @@ pub fn threads_per_job(jobs: usize, cores: usize) -> usize {
     (cores / jobs.max(1)).max(1)
 }
 
+/// What every training of an experiment is handed: its budget, worlds and task; `None`
+/// leaves `train`'s own (the config's, the study's reach task). Also the experiment's
+/// flags and, flattened, part of its manifest.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, clap::Args)]
+pub struct RunBudget {
+    /// Training episodes per run (default: the config's).
+    #[arg(long, conflicts_with = "steps")]
+    pub episodes: Option<u64>,
+    /// Training budget in env steps per run, instead of episodes.
+    #[arg(long)]
+    #[serde(default)]
+    pub steps: Option<u64>,
+    /// Parallel worlds per training (default: the config's).
+    #[arg(long)]
+    #[serde(default)]
+    pub worlds: Option<usize>,
+    /// Environment handed to `train --task` (default: the study's reach task).
+    #[arg(long)]
+    #[serde(default)]
+    pub task: Option<String>,
+}
+
 /// One training of the experiment.
 #[derive(Clone, Debug, PartialEq)]
 pub struct RunSpec {
@@ -93,16 +116,9 @@ pub struct RunSpec {
     pub seed: u64,
     /// The run folder, `<out>/<algo>-s<seed>`.
     pub dir: PathBuf,
-    /// Training budget in episodes; `None` = the config's (or `steps`).
-    pub episodes: Option<u64>,
-    /// Training budget in env steps instead of episodes.
-    pub steps: Option<u64>,
+    pub budget: RunBudget,
     /// Threads the training may use.
     pub threads: usize,
-    /// Parallel worlds per training; `None` = the config's.
-    pub worlds: Option<usize>,
-    /// `train --task` (the environment); `None` = train's default, the study's task.
-    pub task: Option<String>,
     /// Config file for a fresh run (a resumed run keeps its own).
     pub config: Option<PathBuf>,
     /// What the folder looked like when the experiment started.
@@ -141,16 +157,17 @@ pub fn train_args(spec: &RunSpec, threads: &str) -> Vec<String> {
             }
         }
     }
-    if let Some(n) = spec.episodes {
+    let b = &spec.budget;
+    if let Some(n) = b.episodes {
         a.extend(["--episodes".into(), n.to_string()]);
     }
-    if let Some(n) = spec.steps {
+    if let Some(n) = b.steps {
         a.extend(["--steps".into(), n.to_string()]);
     }
-    if let Some(w) = spec.worlds {
+    if let Some(w) = b.worlds {
         a.extend(["--worlds".into(), w.to_string()]);
     }
-    if let Some(t) = &spec.task {
+    if let Some(t) = &b.task {
         a.extend(["--task".into(), t.clone()]);
     }
     a.extend(["--threads".into(), threads.to_string()]);
@@ -164,14 +181,7 @@ pub struct ExperimentPlan {
     pub out: PathBuf,
     pub algos: Vec<String>,
     pub seeds: Vec<u64>,
-    /// Training episodes per run; `None` = the config's.
-    pub episodes: Option<u64>,
-    /// Training env steps per run instead of episodes.
-    pub steps: Option<u64>,
-    /// Parallel worlds per training; `None` = the config's.
-    pub worlds: Option<usize>,
-    /// `train --task`; `None` = the study's task.
-    pub task: Option<String>,
+    pub budget: RunBudget,
     /// Config file handed to every fresh run.
     pub config: Option<PathBuf>,
     /// Trainings at once.
@@ -192,11 +202,8 @@ impl ExperimentPlan {
                     seed,
                     state: run_state(&dir),
                     dir,
-                    episodes: self.episodes,
-                    steps: self.steps,
+                    budget: self.budget.clone(),
                     threads: self.threads_per_job,
-                    worlds: self.worlds,
-                    task: self.task.clone(),
                     config: self.config.clone(),
                 });
             }
@@ -224,13 +231,14 @@ impl ExperimentPlan {
                 reason: "must be at least 1".into(),
             });
         }
-        if self.episodes == Some(0) || self.steps == Some(0) || self.worlds == Some(0) {
+        let b = &self.budget;
+        if b.episodes == Some(0) || b.steps == Some(0) || b.worlds == Some(0) {
             return Err(Error::InvalidArgument {
                 name: "episodes/steps/worlds",
                 reason: "must be at least 1".into(),
             });
         }
-        if self.episodes.is_some() && self.steps.is_some() {
+        if b.episodes.is_some() && b.steps.is_some() {
             return Err(Error::InvalidArgument {
                 name: "episodes/steps",
                 reason: "give the budget in episodes or in steps, not both".into(),

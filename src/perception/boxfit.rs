@@ -268,13 +268,14 @@ fn residual(q: &Vector3<f64>, eye: &Vector3<f64>, half: &Vector3<f64>) -> (f64, 
     best.map_or((0.0, Vector3::z()), |(_, e, u)| (e, u))
 }
 
-/// The face (axis, sign) through which the ray `origin + t dir`, t > 0, enters the box
-/// `[-half, half]`, if it hits it.
-fn entry_face(
+/// The ray `origin + t dir` against the box `[-half, half]` by slabs: the parameters
+/// where the line enters and leaves it, and the axis of the entry face (`None` when the
+/// ray runs parallel to every face); `None` when it misses a slab it runs along.
+pub(super) fn ray_slabs(
     origin: &Vector3<f64>,
     dir: &Vector3<f64>,
     half: &Vector3<f64>,
-) -> Option<(usize, f64)> {
+) -> Option<(f64, f64, Option<usize>)> {
     let (mut t_near, mut t_far, mut axis) = (f64::NEG_INFINITY, f64::INFINITY, None);
     for k in 0..3 {
         if dir[k].abs() < 1e-15 {
@@ -292,6 +293,17 @@ fn entry_face(
         }
         t_far = t_far.min(hi);
     }
+    Some((t_near, t_far, axis))
+}
+
+/// The face (axis, sign) through which the ray `origin + t dir`, t > 0, enters the box
+/// `[-half, half]`, if it hits it.
+fn entry_face(
+    origin: &Vector3<f64>,
+    dir: &Vector3<f64>,
+    half: &Vector3<f64>,
+) -> Option<(usize, f64)> {
+    let (t_near, t_far, axis) = ray_slabs(origin, dir, half)?;
     let k = axis?;
     (t_near <= t_far && t_near > 0.0).then(|| (k, -dir[k].signum()))
 }

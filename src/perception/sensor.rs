@@ -203,6 +203,19 @@ impl DepthSensor {
         })
     }
 
+    /// [`DepthSensor::observe`] for a task: what was located with the wall and CPU times of
+    /// the estimate (s); a sensor that fails locates nothing, saying why.
+    pub fn locate(&self, bodies: &[BodyVisual], frame: &Frame) -> (Located, f64, f64) {
+        match self.observe(bodies, frame) {
+            Ok(o) => (o.located, o.estimate_s, o.estimate_cpu_s),
+            Err(e) => (
+                Located::NotFound(format!("the sensor failed: {e}")),
+                0.0,
+                0.0,
+            ),
+        }
+    }
+
     /// Segment and fit: the brick's mask and what was found. `local` is the brick
     /// shape's placement in the brick body's frame.
     pub fn estimate(
@@ -369,20 +382,10 @@ pub fn box_corners(centre: &Isometry3<f64>, half: &Vector3<f64>) -> Vec<Point3<f
 /// Depth parameter (ray scaled to unit optical-axis component) of the first hit of the
 /// ray `origin + t * dir` with the axis-aligned box `[-half, half]`, if any.
 fn ray_box(origin: &Vector3<f64>, dir: &Vector3<f64>, half: &Vector3<f64>) -> Option<f64> {
-    let (mut t0, mut t1) = (0.0f64, f64::INFINITY);
-    for k in 0..3 {
-        if dir[k].abs() < 1e-15 {
-            if origin[k].abs() > half[k] {
-                return None;
-            }
-            continue;
-        }
-        let a = (-half[k] - origin[k]) / dir[k];
-        let b = (half[k] - origin[k]) / dir[k];
-        t0 = t0.max(a.min(b));
-        t1 = t1.min(a.max(b));
-    }
-    (t0 <= t1).then_some(t0)
+    // A ray that starts inside hits at its origin.
+    let (t_near, t_far, _) = super::boxfit::ray_slabs(origin, dir, half)?;
+    let t0 = t_near.max(0.0);
+    (t0 <= t_far).then_some(t0)
 }
 
 /// The brick body: its index, half extents (m) and the shape's placement in the body.

@@ -106,7 +106,11 @@ pub(crate) fn world_seed(seed: u64, index: usize) -> u64 {
 
 /// A contiguous copy of a 1-D array, or a `ValueError` naming `what` if its length is
 /// not `len`.
-fn vector(a: &PyReadonlyArray1<'_, f32>, len: usize, what: &str) -> PyResult<Vec<f32>> {
+fn vector<T: numpy::Element + Copy>(
+    a: &PyReadonlyArray1<'_, T>,
+    len: usize,
+    what: &str,
+) -> PyResult<Vec<T>> {
     let v = a.as_array();
     if v.len() != len {
         return Err(PyValueError::new_err(format!(
@@ -207,16 +211,8 @@ pub(crate) fn goal_rewards(
 fn flags(a: &Option<PyReadonlyArray1<'_, bool>>, n: usize, what: &str) -> PyResult<Vec<bool>> {
     match a {
         None => Ok(vec![false; n]),
-        Some(a) => {
-            let v = a.as_array();
-            if v.len() != n {
-                return Err(PyValueError::new_err(format!(
-                    "{what} has {} values, expected {n} (one per goal pair)",
-                    v.len()
-                )));
-            }
-            Ok(v.iter().copied().collect())
-        }
+        // One flag per goal pair.
+        Some(a) => vector(a, n, what),
     }
 }
 

@@ -292,20 +292,7 @@ impl Renderer {
             usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        let uniform_entry = wgpu::BindGroupLayoutEntry {
-            binding: 0,
-            visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
-            ty: wgpu::BindingType::Buffer {
-                ty: wgpu::BufferBindingType::Uniform,
-                has_dynamic_offset: false,
-                min_binding_size: None,
-            },
-            count: None,
-        };
-        let shadow_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("shadow layout"),
-            entries: &[uniform_entry],
-        });
+        let uniform_entry = UNIFORM_ENTRY;
         let scene_layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
             label: Some("scene layout"),
             entries: &[
@@ -343,22 +330,8 @@ impl Renderer {
         });
 
         // Render targets.
-        let size = wgpu::Extent3d {
-            width,
-            height,
-            depth_or_array_layers: 1,
-        };
-        let target = |label: &'static str, format, samples, usage| {
-            device.create_texture(&wgpu::TextureDescriptor {
-                label: Some(label),
-                size,
-                mip_level_count: 1,
-                sample_count: samples,
-                dimension: wgpu::TextureDimension::D2,
-                format,
-                usage,
-                view_formats: &[],
-            })
+        let target = |label, format, samples, usage| {
+            image_texture(&device, label, (width, height), format, samples, usage)
         };
         // Single-sampled: draw straight into the texture that is read back.
         let msaa = (profile.samples > 1).then(|| {
@@ -381,20 +354,14 @@ impl Renderer {
             1,
             wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
         );
-        let shadow = device.create_texture(&wgpu::TextureDescriptor {
-            label: Some("shadow map"),
-            size: wgpu::Extent3d {
-                width: profile.shadow_size,
-                height: profile.shadow_size,
-                depth_or_array_layers: 1,
-            },
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D2,
-            format: DEPTH_FORMAT,
-            usage: wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING,
-            view_formats: &[],
-        });
+        let shadow = image_texture(
+            &device,
+            "shadow map",
+            (profile.shadow_size, profile.shadow_size),
+            DEPTH_FORMAT,
+            1,
+            wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::TEXTURE_BINDING,
+        );
         let view = |t: &wgpu::Texture| t.create_view(&wgpu::TextureViewDescriptor::default());
         let msaa_view = msaa.as_ref().map(view);
         let (depth_view, resolve_view, shadow_view) = (view(&depth), view(&resolve), view(&shadow));
@@ -411,20 +378,14 @@ impl Renderer {
         });
 
         // Font atlas.
-        let font_tex = device.create_texture(&wgpu::TextureDescriptor {
-            label: Some("font atlas"),
-            size: wgpu::Extent3d {
-                width: font.atlas_w,
-                height: font.atlas_h,
-                depth_or_array_layers: 1,
-            },
-            mip_level_count: 1,
-            sample_count: 1,
-            dimension: wgpu::TextureDimension::D2,
-            format: wgpu::TextureFormat::R8Unorm,
-            usage: wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
-            view_formats: &[],
-        });
+        let font_tex = image_texture(
+            &device,
+            "font atlas",
+            (font.atlas_w, font.atlas_h),
+            wgpu::TextureFormat::R8Unorm,
+            1,
+            wgpu::TextureUsages::TEXTURE_BINDING | wgpu::TextureUsages::COPY_DST,
+        );
         queue.write_texture(
             wgpu::TexelCopyTextureInfo {
                 texture: &font_tex,
@@ -464,14 +425,7 @@ impl Renderer {
                 },
             ],
         });
-        let shadow_bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("shadow bind"),
-            layout: &shadow_layout,
-            entries: &[wgpu::BindGroupEntry {
-                binding: 0,
-                resource: globals.as_entire_binding(),
-            }],
-        });
+        let (shadow_bind, shadow_pl) = uniform_only(&device, "shadow", &globals);
         let text_bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
             label: Some("text bind"),
             layout: &text_layout,
@@ -482,13 +436,7 @@ impl Renderer {
         });
 
         // Pipelines.
-        let scene_attrs =
-            wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Float32x3, 3 => Uint32];
-        let scene_vb = [Some(wgpu::VertexBufferLayout {
-            array_stride: std::mem::size_of::<SceneVertex>() as u64,
-            step_mode: wgpu::VertexStepMode::Vertex,
-            attributes: &scene_attrs,
-        })];
+        let scene_vb = [Some(scene_vertex_layout())];
         let text_attrs = wgpu::vertex_attr_array![0 => Float32x2, 1 => Float32x2, 2 => Float32x4];
         let text_vb = [Some(wgpu::VertexBufferLayout {
             array_stride: std::mem::size_of::<TextVertex>() as u64,
@@ -503,25 +451,11 @@ impl Renderer {
             })
         };
         let scene_pl = layout(&scene_layout);
-        let shadow_pl = layout(&shadow_layout);
         let text_pl = layout(&text_layout);
-        let depth_state = |compare, write, bias| wgpu::DepthStencilState {
-            format: DEPTH_FORMAT,
-            depth_write_enabled: Some(write),
-            depth_compare: Some(compare),
-            stencil: wgpu::StencilState::default(),
-            bias,
-        };
         let msaa_state = wgpu::MultisampleState {
             count: profile.samples,
             mask: !0,
             alpha_to_coverage_enabled: false,
-        };
-        let primitive = |cull| wgpu::PrimitiveState {
-            topology: wgpu::PrimitiveTopology::TriangleList,
-            front_face: wgpu::FrontFace::Ccw,
-            cull_mode: cull,
-            ..Default::default()
         };
         let opaque = [Some(wgpu::ColorTargetState {
             format: COLOR_FORMAT,
@@ -542,14 +476,14 @@ impl Renderer {
             // Every primitive is closed and wound outwards, and the ground faces up:
             // culling back faces halves the work and keeps faces lying on the ground
             // (the bottom of the base, of a brick) from showing through it.
-            primitive: primitive(Some(wgpu::Face::Back)),
-            depth: depth_state(wgpu::CompareFunction::Less, true, Default::default()),
+            primitive: triangles(Some(wgpu::Face::Back)),
+            depth: depth_test(wgpu::CompareFunction::Less, true, Default::default()),
             multisample: msaa_state,
             fragment: Some(("fs_main", &opaque)),
         };
         let xray = PipelineSpec {
             label: "triads x-ray",
-            depth: depth_state(wgpu::CompareFunction::Greater, false, Default::default()),
+            depth: depth_test(wgpu::CompareFunction::Greater, false, Default::default()),
             fragment: Some(("fs_xray", &blended)),
             ..scene.clone()
         };
@@ -562,8 +496,8 @@ impl Renderer {
             label: "shadow",
             layout: &shadow_pl,
             vertex_entry: "vs_shadow",
-            primitive: primitive(None),
-            depth: depth_state(wgpu::CompareFunction::Less, true, shadow_bias),
+            primitive: triangles(None),
+            depth: depth_test(wgpu::CompareFunction::Less, true, shadow_bias),
             multisample: wgpu::MultisampleState::default(),
             fragment: None,
             ..scene.clone()
@@ -574,8 +508,8 @@ impl Renderer {
             module: &text_mod,
             vertex_entry: "vs_text",
             buffers: &text_vb,
-            primitive: primitive(None),
-            depth: depth_state(wgpu::CompareFunction::Always, false, Default::default()),
+            primitive: triangles(None),
+            depth: depth_test(wgpu::CompareFunction::Always, false, Default::default()),
             fragment: Some(("fs_text", &blended)),
             ..scene.clone()
         };
@@ -667,34 +601,7 @@ impl Renderer {
         camera: &Camera,
     ) -> Result<image::RgbaImage> {
         camera.validate()?;
-        let fresh = !matches!(&self.cache, Some((b, _)) if b.as_slice() == bodies);
-        if fresh {
-            self.cache = Some((bodies.to_vec(), SceneMeshes::new(bodies)?));
-        }
-        let mut verts = std::mem::take(&mut self.scratch);
-        let ranges = match &self.cache {
-            Some((_, meshes)) => meshes.build_frame(frame, &mut verts),
-            None => Err(Error::Render("scene meshes missing".into())),
-        };
-        let result = ranges.and_then(|r| self.draw(&verts, &r, frame, camera));
-        self.scratch = verts;
-        result
-    }
-
-    fn draw(
-        &mut self,
-        verts: &[SceneVertex],
-        ranges: &FrameRanges,
-        frame: &Frame,
-        camera: &Camera,
-    ) -> Result<image::RgbaImage> {
-        let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let globals = self.globals_for(camera);
-        self.queue
-            .write_buffer(&self.globals, 0, bytemuck::bytes_of(&globals));
-        self.vertices
-            .write(&self.device, &self.queue, bytemuck::cast_slice(verts));
-
+        let ranges = self.upload(bodies, frame)?;
         let caption = frame.caption();
         let (main, tail) = match caption.find("SUCCESS") {
             Some(i) => caption.split_at(i),
@@ -719,39 +626,75 @@ impl Renderer {
         let text = layout_line(&self.font, &spans, self.width, self.height);
         self.text_vertices
             .write(&self.device, &self.queue, bytemuck::cast_slice(&text));
+        self.draw_colour(&ranges, camera, Some(text.len() as u32), "frame")?;
+        self.read_back()
+    }
 
+    /// World-space vertices of `frame` in the vertex buffer; the meshes are kept while
+    /// the bodies stay the same.
+    fn upload(&mut self, bodies: &[BodyVisual], frame: &Frame) -> Result<FrameRanges> {
+        let fresh = !matches!(&self.cache, Some((b, _)) if b.as_slice() == bodies);
+        if fresh {
+            self.cache = Some((bodies.to_vec(), SceneMeshes::new(bodies)?));
+        }
+        let mut verts = std::mem::take(&mut self.scratch);
+        let ranges = match &self.cache {
+            Some((_, meshes)) => meshes.build_frame(frame, &mut verts),
+            None => Err(Error::Render("scene meshes missing".into())),
+        };
+        if ranges.is_ok() {
+            self.vertices
+                .write(&self.device, &self.queue, bytemuck::cast_slice(&verts));
+        }
+        self.scratch = verts;
+        ranges
+    }
+
+    /// Encode with `encode`, submit, and turn a validation error into one naming `what`.
+    fn submit(&self, what: &str, encode: impl FnOnce(&mut wgpu::CommandEncoder)) -> Result<()> {
+        let scope = self.device.push_error_scope(wgpu::ErrorFilter::Validation);
         let mut enc = self
             .device
-            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
-                label: Some("frame"),
-            });
-        {
-            let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("shadow pass"),
-                color_attachments: &[],
-                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                    view: &self.shadow_view,
-                    depth_ops: Some(wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(1.0),
-                        store: wgpu::StoreOp::Store,
-                    }),
-                    stencil_ops: None,
-                }),
-                timestamp_writes: None,
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
-            pass.set_pipeline(&self.shadow_pipeline);
-            pass.set_bind_group(0, &self.shadow_bind, &[]);
-            pass.set_vertex_buffer(0, self.vertices.buf.slice(..));
-            // The ground and the triads cast no shadow.
-            pass.draw(ranges.bodies.clone(), 0..1);
+            .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(what) });
+        encode(&mut enc);
+        self.queue.submit([enc.finish()]);
+        match pollster::block_on(scope.pop()) {
+            Some(e) => Err(Error::Render(format!("{what} on {}: {e}", self.adapter))),
+            None => Ok(()),
         }
-        {
-            let [r, g, b] = SKY.map(f64::from);
-            let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("scene pass"),
-                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+    }
+
+    /// The shadow pass and the lit scene pass of the uploaded frame into `resolve`, then
+    /// its copy into the read-back buffer. `overlay` = the caption's vertex count: with
+    /// it the triads and the caption are drawn too (the clip), without it only the bodies
+    /// and the ground (what a camera sees).
+    fn draw_colour(
+        &self,
+        ranges: &FrameRanges,
+        camera: &Camera,
+        overlay: Option<u32>,
+        what: &str,
+    ) -> Result<()> {
+        let globals = self.globals_for(camera);
+        self.queue
+            .write_buffer(&self.globals, 0, bytemuck::bytes_of(&globals));
+        self.submit(what, |enc| {
+            {
+                let mut pass = begin_pass(
+                    enc,
+                    "shadow pass",
+                    None,
+                    cleared_depth(&self.shadow_view, true),
+                );
+                pass.set_pipeline(&self.shadow_pipeline);
+                pass.set_bind_group(0, &self.shadow_bind, &[]);
+                pass.set_vertex_buffer(0, self.vertices.buf.slice(..));
+                // The ground and the triads cast no shadow.
+                pass.draw(ranges.bodies.clone(), 0..1);
+            }
+            {
+                let [r, g, b] = SKY.map(f64::from);
+                let colour = wgpu::RenderPassColorAttachment {
                     view: self.msaa_view.as_ref().unwrap_or(&self.resolve_view),
                     depth_slice: None,
                     resolve_target: self.msaa_view.as_ref().map(|_| &self.resolve_view),
@@ -764,92 +707,52 @@ impl Renderer {
                             wgpu::StoreOp::Store
                         },
                     },
-                })],
-                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                    view: &self.depth_view,
-                    depth_ops: Some(wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(1.0),
-                        store: wgpu::StoreOp::Discard,
-                    }),
-                    stencil_ops: None,
-                }),
-                timestamp_writes: None,
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
-            pass.set_vertex_buffer(0, self.vertices.buf.slice(..));
-            pass.set_pipeline(&self.scene_pipeline);
-            pass.set_bind_group(0, &self.scene_bind, &[]);
-            // Bodies before the ground: the depth test then skips shading the ground
-            // behind them (shading dominates on a software rasteriser).
-            pass.draw(ranges.bodies.start..ranges.triads.end, 0..1);
-            pass.draw(ranges.ground.clone(), 0..1);
-            pass.set_pipeline(&self.xray_pipeline);
-            pass.draw(ranges.triads.clone(), 0..1);
-            if !text.is_empty() {
-                pass.set_pipeline(&self.text_pipeline);
-                pass.set_bind_group(0, &self.text_bind, &[]);
-                pass.set_vertex_buffer(0, self.text_vertices.buf.slice(..));
-                pass.draw(0..text.len() as u32, 0..1);
+                };
+                let depth = cleared_depth(&self.depth_view, false);
+                let mut pass = begin_pass(enc, "scene pass", Some(colour), depth);
+                pass.set_vertex_buffer(0, self.vertices.buf.slice(..));
+                pass.set_pipeline(&self.scene_pipeline);
+                pass.set_bind_group(0, &self.scene_bind, &[]);
+                // Bodies before the ground: the depth test then skips shading the ground
+                // behind them (shading dominates on a software rasteriser).
+                let solid_end = match overlay {
+                    Some(_) => ranges.triads.end,
+                    None => ranges.bodies.end,
+                };
+                pass.draw(ranges.bodies.start..solid_end, 0..1);
+                pass.draw(ranges.ground.clone(), 0..1);
+                if let Some(text_len) = overlay {
+                    pass.set_pipeline(&self.xray_pipeline);
+                    pass.draw(ranges.triads.clone(), 0..1);
+                    if text_len > 0 {
+                        pass.set_pipeline(&self.text_pipeline);
+                        pass.set_bind_group(0, &self.text_bind, &[]);
+                        pass.set_vertex_buffer(0, self.text_vertices.buf.slice(..));
+                        pass.draw(0..text_len, 0..1);
+                    }
+                }
             }
-        }
-        enc.copy_texture_to_buffer(
-            wgpu::TexelCopyTextureInfo {
-                texture: &self.resolve,
-                mip_level: 0,
-                origin: wgpu::Origin3d::ZERO,
-                aspect: wgpu::TextureAspect::All,
-            },
-            wgpu::TexelCopyBufferInfo {
-                buffer: &self.readback,
-                layout: wgpu::TexelCopyBufferLayout {
-                    offset: 0,
-                    bytes_per_row: Some(self.padded_row),
-                    rows_per_image: Some(self.height),
-                },
-            },
-            wgpu::Extent3d {
-                width: self.width,
-                height: self.height,
-                depth_or_array_layers: 1,
-            },
-        );
-        self.queue.submit([enc.finish()]);
-        if let Some(e) = pollster::block_on(scope.pop()) {
-            return Err(Error::Render(format!("drawing on {}: {e}", self.adapter)));
-        }
-        self.read_back()
+            copy_to_buffer(
+                enc,
+                &self.resolve,
+                &self.readback,
+                self.padded_row,
+                (self.width, self.height),
+            );
+        })
     }
 
     fn read_back(&self) -> Result<image::RgbaImage> {
-        let slice = self.readback.slice(..);
-        let (tx, rx) = std::sync::mpsc::channel();
-        slice.map_async(wgpu::MapMode::Read, move |r| {
-            // The receiver outlives the poll below; a send failure cannot happen.
-            let _ = tx.send(r);
-        });
-        self.device
-            .poll(wgpu::PollType::wait_indefinitely())
-            .map_err(|e| Error::Render(format!("waiting for the frame: {e}")))?;
-        rx.recv()
-            .map_err(|_| Error::Render("read-back callback never ran".into()))?
-            .map_err(|e| Error::Render(format!("mapping the read-back buffer: {e}")))?;
-        let row = (self.width * 4) as usize;
-        let mut pixels = Vec::with_capacity(row * self.height as usize);
-        {
-            let data = slice
-                .get_mapped_range()
-                .map_err(|e| Error::Render(format!("reading the mapped frame: {e}")))?;
-            for y in 0..self.height as usize {
-                let start = y * self.padded_row as usize;
-                pixels.extend_from_slice(&data[start..start + row]);
-            }
-        }
-        self.readback.unmap();
+        let pixels = map_rows(
+            &self.device,
+            &self.readback,
+            self.padded_row,
+            self.width * 4,
+            self.height,
+        )?;
         image::RgbaImage::from_raw(self.width, self.height, pixels)
             .ok_or_else(|| Error::Render("read-back size mismatch".into()))
     }
-
     fn globals_for(&self, camera: &Camera) -> Globals {
         let p = self.profile;
         let aspect = self.width as f32 / self.height as f32;
@@ -928,6 +831,210 @@ fn create_pipeline(device: &wgpu::Device, s: PipelineSpec<'_>) -> wgpu::RenderPi
         multiview_mask: None,
         cache: None,
     })
+}
+
+/// Binding 0 of every pass: the uniforms, seen by both shader stages.
+const UNIFORM_ENTRY: wgpu::BindGroupLayoutEntry = wgpu::BindGroupLayoutEntry {
+    binding: 0,
+    visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
+    ty: wgpu::BindingType::Buffer {
+        ty: wgpu::BufferBindingType::Uniform,
+        has_dynamic_offset: false,
+        min_binding_size: None,
+    },
+    count: None,
+};
+
+/// Position, normal, colour and flags of a [`SceneVertex`], as the WGSL reads them.
+const SCENE_ATTRS: [wgpu::VertexAttribute; 4] =
+    wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Float32x3, 3 => Uint32];
+
+fn scene_vertex_layout() -> wgpu::VertexBufferLayout<'static> {
+    wgpu::VertexBufferLayout {
+        array_stride: std::mem::size_of::<SceneVertex>() as u64,
+        step_mode: wgpu::VertexStepMode::Vertex,
+        attributes: &SCENE_ATTRS,
+    }
+}
+
+/// A 2-D, single-mip image of `size` (width, height) pixels.
+fn image_texture(
+    device: &wgpu::Device,
+    label: &str,
+    (width, height): (u32, u32),
+    format: wgpu::TextureFormat,
+    samples: u32,
+    usage: wgpu::TextureUsages,
+) -> wgpu::Texture {
+    device.create_texture(&wgpu::TextureDescriptor {
+        label: Some(label),
+        size: wgpu::Extent3d {
+            width,
+            height,
+            depth_or_array_layers: 1,
+        },
+        mip_level_count: 1,
+        sample_count: samples,
+        dimension: wgpu::TextureDimension::D2,
+        format,
+        usage,
+        view_formats: &[],
+    })
+}
+
+/// A uniform-only bind group (binding 0 = `globals`) and the pipeline layout over it.
+fn uniform_only(
+    device: &wgpu::Device,
+    label: &str,
+    globals: &wgpu::Buffer,
+) -> (wgpu::BindGroup, wgpu::PipelineLayout) {
+    let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+        label: Some(label),
+        entries: &[UNIFORM_ENTRY],
+    });
+    let bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
+        label: Some(label),
+        layout: &layout,
+        entries: &[wgpu::BindGroupEntry {
+            binding: 0,
+            resource: globals.as_entire_binding(),
+        }],
+    });
+    let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
+        label: Some(label),
+        bind_group_layouts: &[Some(&layout)],
+        immediate_size: 0,
+    });
+    (bind, pipeline_layout)
+}
+
+/// Triangle lists wound counter-clockwise, back faces culled or not.
+fn triangles(cull: Option<wgpu::Face>) -> wgpu::PrimitiveState {
+    wgpu::PrimitiveState {
+        topology: wgpu::PrimitiveTopology::TriangleList,
+        front_face: wgpu::FrontFace::Ccw,
+        cull_mode: cull,
+        ..Default::default()
+    }
+}
+
+fn depth_test(
+    compare: wgpu::CompareFunction,
+    write: bool,
+    bias: wgpu::DepthBiasState,
+) -> wgpu::DepthStencilState {
+    wgpu::DepthStencilState {
+        format: DEPTH_FORMAT,
+        depth_write_enabled: Some(write),
+        depth_compare: Some(compare),
+        stencil: wgpu::StencilState::default(),
+        bias,
+    }
+}
+
+/// Begin a render pass into `colour` (none for a depth-only pass) and `depth`.
+fn begin_pass<'e>(
+    enc: &'e mut wgpu::CommandEncoder,
+    label: &str,
+    colour: Option<wgpu::RenderPassColorAttachment<'_>>,
+    depth: wgpu::RenderPassDepthStencilAttachment<'_>,
+) -> wgpu::RenderPass<'e> {
+    let colours = [colour];
+    let n = usize::from(colours[0].is_some());
+    enc.begin_render_pass(&wgpu::RenderPassDescriptor {
+        label: Some(label),
+        color_attachments: &colours[..n],
+        depth_stencil_attachment: Some(depth),
+        timestamp_writes: None,
+        occlusion_query_set: None,
+        multiview_mask: None,
+    })
+}
+
+/// A depth attachment cleared to the far plane; `keep` stores it (the shadow map, read
+/// by the scene pass), otherwise it is discarded after the pass.
+fn cleared_depth(
+    view: &wgpu::TextureView,
+    keep: bool,
+) -> wgpu::RenderPassDepthStencilAttachment<'_> {
+    wgpu::RenderPassDepthStencilAttachment {
+        view,
+        depth_ops: Some(wgpu::Operations {
+            load: wgpu::LoadOp::Clear(1.0),
+            store: if keep {
+                wgpu::StoreOp::Store
+            } else {
+                wgpu::StoreOp::Discard
+            },
+        }),
+        stencil_ops: None,
+    }
+}
+
+/// Copy the whole of `texture` (`size` = width, height in pixels) into `buffer`, rows
+/// padded to `padded_row` bytes.
+fn copy_to_buffer(
+    enc: &mut wgpu::CommandEncoder,
+    texture: &wgpu::Texture,
+    buffer: &wgpu::Buffer,
+    padded_row: u32,
+    (width, height): (u32, u32),
+) {
+    enc.copy_texture_to_buffer(
+        wgpu::TexelCopyTextureInfo {
+            texture,
+            mip_level: 0,
+            origin: wgpu::Origin3d::ZERO,
+            aspect: wgpu::TextureAspect::All,
+        },
+        wgpu::TexelCopyBufferInfo {
+            buffer,
+            layout: wgpu::TexelCopyBufferLayout {
+                offset: 0,
+                bytes_per_row: Some(padded_row),
+                rows_per_image: Some(height),
+            },
+        },
+        wgpu::Extent3d {
+            width,
+            height,
+            depth_or_array_layers: 1,
+        },
+    );
+}
+
+/// Map `buffer` and copy out `height` rows of `row` bytes from rows padded to `padded`.
+fn map_rows(
+    device: &wgpu::Device,
+    buffer: &wgpu::Buffer,
+    padded: u32,
+    row: u32,
+    height: u32,
+) -> Result<Vec<u8>> {
+    let slice = buffer.slice(..);
+    let (tx, rx) = std::sync::mpsc::channel();
+    slice.map_async(wgpu::MapMode::Read, move |r| {
+        // The receiver outlives the poll below; a send failure cannot happen.
+        let _ = tx.send(r);
+    });
+    device
+        .poll(wgpu::PollType::wait_indefinitely())
+        .map_err(|e| Error::Render(format!("waiting for the image: {e}")))?;
+    rx.recv()
+        .map_err(|_| Error::Render("read-back callback never ran".into()))?
+        .map_err(|e| Error::Render(format!("mapping the read-back buffer: {e}")))?;
+    let mut out = Vec::with_capacity((row * height) as usize);
+    {
+        let data = slice
+            .get_mapped_range()
+            .map_err(|e| Error::Render(format!("reading the mapped image: {e}")))?;
+        for y in 0..height as usize {
+            let start = y * padded as usize;
+            out.extend_from_slice(&data[start..start + row as usize]);
+        }
+    }
+    buffer.unmap();
+    Ok(out)
 }
 
 /// Run `f` with the process's stderr (fd 2) sent to a temporary file; return its result

@@ -3,6 +3,7 @@
 
 use super::aggregate::{Aggregate, AlgoResult, CI_LEVEL};
 use super::stats::MeanCi;
+use crate::fsutil::csv_line;
 
 fn opt(v: Option<f64>, digits: usize) -> String {
     v.filter(|x| x.is_finite())
@@ -138,26 +139,25 @@ pub fn results_csv(agg: &Aggregate) -> String {
         let fs = r.final_success;
         let hw = |m: Option<MeanCi>| m.map(|m| m.half_width).filter(|h| h.is_finite());
         let (lo, hi) = interval(fs).unzip();
-        s.push_str(&format!(
-            "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}\n",
-            r.algo,
-            r.seeds.len(),
-            r.done_runs,
-            r.episodes,
-            r.final_runs,
-            opt(fs.map(|m| m.mean), 6),
-            opt(hw(fs), 6),
-            opt(lo, 6),
-            opt(hi, 6),
-            opt(r.last_eval_success.map(|m| m.mean), 6),
-            opt(hw(r.last_eval_success), 6),
-            r.success_distance_mm.len(),
-            r.test_rollouts,
-            opt(r.median_distance_mm(), 4),
-            opt(r.median_rotation_deg(), 4),
-            opt(r.env_steps.map(|m| m.mean), 1),
-            opt(r.wall_time_s.map(|m| m.mean), 3),
-        ));
+        s.push_str(&csv_line(&[
+            &r.algo,
+            &r.seeds.len(),
+            &r.done_runs,
+            &r.episodes,
+            &r.final_runs,
+            &opt(fs.map(|m| m.mean), 6),
+            &opt(hw(fs), 6),
+            &opt(lo, 6),
+            &opt(hi, 6),
+            &opt(r.last_eval_success.map(|m| m.mean), 6),
+            &opt(hw(r.last_eval_success), 6),
+            &r.success_distance_mm.len(),
+            &r.test_rollouts,
+            &opt(r.median_distance_mm(), 4),
+            &opt(r.median_rotation_deg(), 4),
+            &opt(r.env_steps.map(|m| m.mean), 1),
+            &opt(r.wall_time_s.map(|m| m.mean), 3),
+        ]));
     }
     s
 }
@@ -174,15 +174,16 @@ pub fn curves_csv(agg: &Aggregate) -> String {
             let (lo, hi) = interval(Some(st))
                 .map(|(lo, hi)| (lo.to_string(), hi.to_string()))
                 .unwrap_or_default();
-            s.push_str(&format!(
-                "{},{},{},{},{},{},{lo},{hi}\n",
-                c.algo,
-                c.metric.column(),
-                p.episode,
-                p.env_steps,
-                st.n,
-                st.mean
-            ));
+            s.push_str(&csv_line(&[
+                &c.algo,
+                &c.metric.column(),
+                &p.episode,
+                &p.env_steps,
+                &st.n,
+                &st.mean,
+                &lo,
+                &hi,
+            ]));
         }
     }
     s

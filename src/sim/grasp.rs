@@ -389,15 +389,10 @@ impl World {
         let Some(g) = self.grasp.as_ref() else {
             return Vec::new();
         };
+        // A prismatic finger along its x axis: coordinate 0.
         g.fingers
             .iter()
-            .map(|&j| {
-                self.physics
-                    .multibody_joints
-                    .get(self.joints[j])
-                    .and_then(|(mb, link)| mb.link(link))
-                    .map_or(f64::NAN, |l| f64::from(l.joint.coords()[0]))
-            })
+            .map(|&j| self.joint_coordinate(j, 0))
             .collect()
     }
 

@@ -345,16 +345,20 @@ impl World {
 
     /// Measured arm joint angles, rad.
     pub fn joint_angles(&self) -> Vec<f64> {
+        // A revolute joint's angle is its fourth generalised coordinate (after x, y, z).
         self.arm_joints
             .iter()
-            .map(|&j| {
-                self.physics
-                    .multibody_joints
-                    .get(self.joints[j])
-                    .and_then(|(mb, link)| mb.link(link))
-                    .map_or(f64::NAN, |l| f64::from(l.joint.coords()[3]))
-            })
+            .map(|&j| self.joint_coordinate(j, 3))
             .collect()
+    }
+
+    /// Generalised coordinate `axis` of joint `j` (robot joint order), NaN if absent.
+    fn joint_coordinate(&self, j: usize, axis: usize) -> f64 {
+        self.physics
+            .multibody_joints
+            .get(self.joints[j])
+            .and_then(|(mb, link)| mb.link(link))
+            .map_or(f64::NAN, |l| f64::from(l.joint.coords()[axis]))
     }
 
     /// Current motor targets of the arm joints, rad.

@@ -186,33 +186,26 @@ impl ReachEnv {
 }
 
 #[cfg(test)]
-mod tests {
+pub(crate) mod tests {
     use super::*;
     use crate::config::Config;
     use crate::env::Env;
     use rand::{Rng as _, SeedableRng};
 
-    /// Full random actions drive joints into their ranges and the tool into the ground:
-    /// every value must stay inside the declared bounds. Reports the largest joint
-    /// overshoot so the slack can be judged.
-    fn check_rollouts(cfg: &Config, steps: usize) {
-        let mut env = super::super::make_env(cfg, 7).expect("env");
-        let b = env.space_bounds();
-        assert_eq!(b.observation.low.len(), env.obs_dim());
-        let limits = env.robot().arm_limits();
-        let mut rng = crate::seed::Rng::seed_from_u64(3);
+    /// `steps` steps of full actions, +1 with probability 0.8 (long pushes in one
+    /// direction reach the joint stops), resetting at episode ends; `check` sees every
+    /// observation before it is acted on.
+    pub(crate) fn random_pushes<E: Env>(
+        env: &mut E,
+        steps: usize,
+        seed: u64,
+        mut check: impl FnMut(&E, &[f32]),
+    ) {
+        let mut rng = crate::seed::Rng::seed_from_u64(seed);
         let mut obs = env.reset();
-        let mut worst = 0.0f64;
         for _ in 0..steps {
-            assert!(b.observation.contains(&obs), "observation {obs:?} outside");
-            assert!(b.achieved_goal.contains(&env.achieved_goal()));
-            assert!(b.desired_goal.contains(&env.desired_goal()));
-            for (q, (lo, hi)) in obs.iter().zip(&limits) {
-                let q = f64::from(*q);
-                worst = worst.max(lo - q).max(q - hi);
-            }
-            // Long pushes in one direction reach the joint stops.
-            let action: Vec<f32> = (0..6)
+            check(env, &obs);
+            let action: Vec<f32> = (0..env.act_dim())
                 .map(|_| if rng.random_bool(0.8) { 1.0 } else { -1.0 })
                 .collect();
             let step = env.step(&action);
@@ -222,6 +215,26 @@ mod tests {
                 step.obs
             };
         }
+    }
+
+    /// Full random actions drive joints into their ranges and the tool into the ground:
+    /// every value must stay inside the declared bounds. Reports the largest joint
+    /// overshoot so the slack can be judged.
+    fn check_rollouts(cfg: &Config, steps: usize) {
+        let mut env = super::super::make_env(cfg, 7).expect("env");
+        let b = env.space_bounds();
+        assert_eq!(b.observation.low.len(), env.obs_dim());
+        let limits = env.robot().arm_limits();
+        let mut worst = 0.0f64;
+        random_pushes(&mut env, steps, 3, |env, obs| {
+            assert!(b.observation.contains(obs), "observation {obs:?} outside");
+            assert!(b.achieved_goal.contains(&env.achieved_goal()));
+            assert!(b.desired_goal.contains(&env.desired_goal()));
+            for (q, (lo, hi)) in obs.iter().zip(&limits) {
+                let q = f64::from(*q);
+                worst = worst.max(lo - q).max(q - hi);
+            }
+        });
         eprintln!("largest joint overshoot {:.4} deg", worst.to_degrees());
         assert!(worst < JOINT_RANGE_SLACK);
     }

@@ -58,8 +58,6 @@ pub fn grasp_rotation() -> UnitQuaternion<f64> {
     UnitQuaternion::from_axis_angle(&Vector3::y_axis(), PI)
 }
 
-/// Scale of the fine distance channels of the relative observation, m.
-pub const RELATIVE_FINE_DISTANCE: f64 = 0.05;
 /// Scale of the fine rotation channels of the relative observation, rad.
 pub const RELATIVE_FINE_ROTATION: f64 = 0.1;
 
@@ -416,14 +414,7 @@ impl ReachEnv {
             return;
         };
         let (located, seconds, cpu_seconds) =
-            match sensor.observe(&self.visual_bodies(), &self.frame(false)) {
-                Ok(o) => (o.located, o.estimate_s, o.estimate_cpu_s),
-                Err(e) => (
-                    Located::NotFound(format!("the sensor failed: {e}")),
-                    0.0,
-                    0.0,
-                ),
-            };
+            sensor.locate(&self.visual_bodies(), &self.frame(false));
         let offset = Vector3::from(self.cfg.task.grasp_offset_mm) / 1000.0;
         self.observed_grasp = Some(match &located {
             Located::Found(est) => {
@@ -434,14 +425,46 @@ impl ReachEnv {
         self.perceived = Some((located, seconds, cpu_seconds));
     }
 
+    /// The step that ends an episode whose physics blew up. Never hand a NaN to the
+    /// learner: it repeats the last good observation and errors, truncated, reward -1.
+    pub(crate) fn unstable_step(&self, collision: bool, joint_limit: bool) -> Step {
+        Step {
+            obs: self.last_obs.clone(),
+            reward: -1.0,
+            terminated: false,
+            truncated: true,
+            info: StepInfo {
+                unstable: true,
+                ..step_info(self.last_errors, false, collision, joint_limit)
+            },
+        }
+    }
+
     fn observe(&self) -> Vec<f32> {
         let q = self.world.joint_angles();
         let (grasp, angles) = match &self.observed_grasp {
             Some(g) if self.sensor.is_some() => (g, None),
             _ => (&self.target.grasp, Some(self.target.angles)),
         };
-        let tail = goal_observation(self.cfg.task.observation, &self.tcp_pose(), grasp, angles);
+        let tail = goal_observation(&self.cfg.task, &self.tcp_pose(), grasp, angles);
         q.iter().chain(tail.iter()).map(|v| *v as f32).collect()
+    }
+}
+
+/// A stable step's info from its errors `(d, theta)` (m, rad) and events.
+pub(crate) fn step_info(
+    (d, theta): (f64, f64),
+    success: bool,
+    collision: bool,
+    joint_limit: bool,
+) -> StepInfo {
+    StepInfo {
+        success,
+        distance_mm: (d * 1000.0) as f32,
+        rotation_deg: theta.to_degrees() as f32,
+        collision,
+        joint_limit,
+        unstable: false,
     }
 }
 
@@ -508,12 +531,12 @@ pub fn goal_to_pose(g: &[f32]) -> Option<Isometry3<f64>> {
 /// target position and its brick angles (`angles`, or recovered from the grasp pose),
 /// for the relative layout the pose error and its fine channels.
 fn goal_observation(
-    mode: ObservationMode,
+    task: &TaskConfig,
     tcp: &Isometry3<f64>,
     grasp: &Isometry3<f64>,
     angles: Option<[f64; 3]>,
 ) -> Vec<f64> {
-    match mode {
+    match task.observation {
         ObservationMode::Study => {
             let p = grasp.translation.vector;
             let a = angles.unwrap_or_else(|| {
@@ -525,7 +548,8 @@ fn goal_observation(
         ObservationMode::Relative => {
             let (dp, rv) = relative_error(tcp, grasp);
             let mut v = vec![dp.x, dp.y, dp.z, rv.x, rv.y, rv.z];
-            v.extend(dp.iter().map(|x| (x / RELATIVE_FINE_DISTANCE).tanh()));
+            let fine_m = task.observation_fine_mm / 1000.0;
+            v.extend(dp.iter().map(|x| (x / fine_m).tanh()));
             v.extend(rv.iter().map(|x| (x / RELATIVE_FINE_ROTATION).tanh()));
             v
         }
@@ -580,7 +604,7 @@ impl Env for ReachEnv {
         let (Some(tcp), Some(grasp)) = (goal_to_pose(achieved), goal_to_pose(desired)) else {
             return;
         };
-        let tail = goal_observation(self.cfg.task.observation, &tcp, &grasp, None);
+        let tail = goal_observation(&self.cfg.task, &tcp, &grasp, None);
         let start = obs.len().saturating_sub(tail.len());
         for (o, v) in obs[start..].iter_mut().zip(tail) {
             *o = v as f32;
@@ -616,22 +640,7 @@ impl Env for ReachEnv {
         let (d, theta) = self.errors();
         let unstable = report.unstable || !d.is_finite() || obs.iter().any(|v| !v.is_finite());
         if unstable {
-            // Never hand a NaN to the learner: end the episode on the last good state.
-            let (d, theta) = self.last_errors;
-            return Step {
-                obs: self.last_obs.clone(),
-                reward: -1.0,
-                terminated: false,
-                truncated: true,
-                info: StepInfo {
-                    unstable: true,
-                    collision,
-                    joint_limit,
-                    distance_mm: (d * 1000.0) as f32,
-                    rotation_deg: theta.to_degrees() as f32,
-                    success: false,
-                },
-            };
+            return self.unstable_step(collision, joint_limit);
         }
         let terms = reward(&self.cfg.task, d, theta, joint_limit, collision);
         let collision_ends = collision && self.cfg.task.collision == CollisionResponse::Terminate;
@@ -643,14 +652,7 @@ impl Env for ReachEnv {
             reward: terms.total as f32,
             terminated,
             truncated: !terminated && self.steps >= self.cfg.task.max_steps,
-            info: StepInfo {
-                success: terms.success,
-                distance_mm: (d * 1000.0) as f32,
-                rotation_deg: theta.to_degrees() as f32,
-                collision,
-                joint_limit,
-                unstable: false,
-            },
+            info: step_info((d, theta), terms.success, collision, joint_limit),
         }
     }
 }

@@ -119,12 +119,7 @@ impl PerceptionSummary {
 
     /// A few human-readable lines.
     pub fn to_text(&self) -> String {
-        let d = |x: &Distribution| {
-            format!(
-                "median {:7.2}  p90 {:7.2}  max {:7.2}",
-                x.median, x.p90, x.max
-            )
-        };
+        let d = Distribution::median_p90_max;
         format!(
             "perception (depth camera): {} episodes, brick not found in {}\n  target position error (mm): {}\n  target rotation error (deg): {}\n  box centre error (mm):      {}\n  box axes error, modulo symmetry (deg): {}\n  estimate time (ms, rendering excluded), wall: {}\n  estimate time (ms, rendering excluded), on the CPU: {}",
             self.episodes,

@@ -314,12 +314,10 @@ fn relative_observation_carries_the_pose_error_and_ik_still_reaches() {
     assert_eq!(obs.len(), 18);
     let (dp, rv) = relative_error(&env.tcp_pose(), &env.target().grasp);
     assert!((f64::from(obs[6]) - dp.x).abs() < 1e-5 && (f64::from(obs[11]) - rv.z).abs() < 1e-5);
-    assert!((f64::from(obs[12]) - (dp.x / RELATIVE_FINE_DISTANCE).tanh()).abs() < 1e-5);
-    let robot = Arc::new(Robot::load_default().expect("robot"));
-    let mut ik = IkPolicy::new(robot.clone(), &c.task);
-    let make = |seed: u64| ReachEnv::new(robot.clone(), &c, seed);
-    let outcomes = eval::run_episodes(&mut ik, &make, eval::DEFAULT_EVAL_SEED, 0..4).expect("eval");
-    assert!(outcomes.iter().all(|o| o.success), "{outcomes:?}");
+    assert!(
+        (f64::from(obs[12]) - (dp.x / (c.task.observation_fine_mm / 1000.0)).tanh()).abs() < 1e-5
+    );
+    ik_reaches_four_held_out_targets(&c);
 }
 
 #[test]
@@ -436,11 +434,7 @@ fn action_scale_shrinks_near_the_target_and_ik_still_reaches() {
     let moved = (env.world().joint_targets()[0] - before).to_degrees();
     let expected = action_scale(&c.task, far).to_degrees();
     assert!((moved - expected).abs() < 1e-9, "{moved} vs {expected}");
-    let robot = Arc::new(Robot::load_default().expect("robot"));
-    let mut ik = IkPolicy::new(robot.clone(), &c.task);
-    let make = |seed: u64| ReachEnv::new(robot.clone(), &c, seed);
-    let outcomes = eval::run_episodes(&mut ik, &make, eval::DEFAULT_EVAL_SEED, 0..4).expect("eval");
-    assert!(outcomes.iter().all(|o| o.success), "{outcomes:?}");
+    ik_reaches_four_held_out_targets(&c);
     // A near scale above the far one is refused by name.
     c.task.action_scale_near_deg = 3.0;
     let err = c.validate().expect_err("bad scale").to_string();
@@ -466,11 +460,17 @@ fn action_exponent_moves_finely_near_zero_and_ik_inverts_it() {
     env.step(&[0.0, 0.5, 0.0, 0.0, 0.0, 0.0]);
     let moved = (env.world().joint_targets()[1] - before).to_degrees();
     assert!((moved - 0.5).abs() < 1e-9, "{moved}");
-    let robot = Arc::new(Robot::load_default().expect("robot"));
-    let mut ik = IkPolicy::new(robot.clone(), &c.task);
-    let make = |seed: u64| ReachEnv::new(robot.clone(), &c, seed);
-    let outcomes = eval::run_episodes(&mut ik, &make, eval::DEFAULT_EVAL_SEED, 0..4).expect("eval");
-    assert!(outcomes.iter().all(|o| o.success), "{outcomes:?}");
+    ik_reaches_four_held_out_targets(&c);
     c.task.action_exponent = 0.5;
     assert!(c.validate().is_err());
+}
+
+/// The IK reference succeeds on held-out episodes 0..4 under `c` (it inverts the action
+/// map, so a change to the map that it cannot follow fails here).
+fn ik_reaches_four_held_out_targets(c: &Config) {
+    let robot = Arc::new(Robot::load_default().expect("robot"));
+    let mut ik = IkPolicy::new(robot.clone(), &c.task);
+    let make = |seed: u64| ReachEnv::new(robot.clone(), c, seed);
+    let outcomes = eval::run_episodes(&mut ik, &make, eval::DEFAULT_EVAL_SEED, 0..4).expect("eval");
+    assert!(outcomes.iter().all(|o| o.success), "{outcomes:?}");
 }

@@ -7,10 +7,12 @@
 //! `(u + 0.5, v + 0.5)`; [`camera_basis`] and the field of view give that ray, so a depth
 //! value back-projects to the exact surface point that was drawn there.
 
-use super::{Renderer, DEPTH_FORMAT, SKY};
+use super::{
+    begin_pass, cleared_depth, copy_to_buffer, create_pipeline, depth_test, image_texture,
+    map_rows, scene_vertex_layout, triangles, uniform_only, PipelineSpec, Renderer, DEPTH_FORMAT,
+};
 use crate::error::{Error, Result};
 use crate::render::camera::{perspective, Camera};
-use crate::render::mesh::{FrameRanges, SceneMeshes, SceneVertex};
 use crate::render::Quality;
 use crate::trajectory::{BodyVisual, Frame};
 use nalgebra::{Matrix4, Point3, Vector3};
@@ -59,7 +61,8 @@ pub fn camera_basis(camera: &Camera) -> (Vector3<f64>, Vector3<f64>, Vector3<f64
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
 struct DepthGlobals {
-    view_proj: [f32; 16],
+    /// Column-major, as WGSL's `mat4x4<f32>`.
+    view_proj: [[f32; 4]; 4],
     eye: [f32; 4],
     forward: [f32; 4],
 }
@@ -93,102 +96,42 @@ impl DepthRenderer {
             usage: wgpu::BufferUsages::UNIFORM | wgpu::BufferUsages::COPY_DST,
             mapped_at_creation: false,
         });
-        let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
-            label: Some("depth layout"),
-            entries: &[wgpu::BindGroupLayoutEntry {
-                binding: 0,
-                visibility: wgpu::ShaderStages::VERTEX_FRAGMENT,
-                ty: wgpu::BindingType::Buffer {
-                    ty: wgpu::BufferBindingType::Uniform,
-                    has_dynamic_offset: false,
-                    min_binding_size: None,
-                },
-                count: None,
-            }],
-        });
-        let bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
-            label: Some("depth bind"),
-            layout: &layout,
-            entries: &[wgpu::BindGroupEntry {
-                binding: 0,
-                resource: globals.as_entire_binding(),
-            }],
-        });
-        let pipeline_layout = device.create_pipeline_layout(&wgpu::PipelineLayoutDescriptor {
-            label: None,
-            bind_group_layouts: &[Some(&layout)],
-            immediate_size: 0,
-        });
-        let attrs =
-            wgpu::vertex_attr_array![0 => Float32x3, 1 => Float32x3, 2 => Float32x3, 3 => Uint32];
-        let buffers = [Some(wgpu::VertexBufferLayout {
-            array_stride: std::mem::size_of::<SceneVertex>() as u64,
-            step_mode: wgpu::VertexStepMode::Vertex,
-            attributes: &attrs,
-        })];
+        let (bind, pipeline_layout) = uniform_only(device, "depth camera", &globals);
         let targets = [Some(wgpu::ColorTargetState {
             format: DEPTH_TARGET_FORMAT,
             blend: None,
             write_mask: wgpu::ColorWrites::ALL,
         })];
-        let pipeline = device.create_render_pipeline(&wgpu::RenderPipelineDescriptor {
-            label: Some("depth camera"),
-            layout: Some(&pipeline_layout),
-            vertex: wgpu::VertexState {
+        let pipeline = create_pipeline(
+            device,
+            PipelineSpec {
+                label: "depth camera",
+                layout: &pipeline_layout,
                 module: &module,
-                entry_point: Some("vs_depth"),
-                compilation_options: Default::default(),
-                buffers: &buffers,
+                vertex_entry: "vs_depth",
+                buffers: &[Some(scene_vertex_layout())],
+                // Closed, outward-wound bodies and an upward ground, as in the scene pass.
+                primitive: triangles(Some(wgpu::Face::Back)),
+                depth: depth_test(wgpu::CompareFunction::Less, true, Default::default()),
+                multisample: wgpu::MultisampleState::default(),
+                fragment: Some(("fs_depth", &targets)),
             },
-            // Closed, outward-wound bodies and an upward ground, as in the scene pass.
-            primitive: wgpu::PrimitiveState {
-                topology: wgpu::PrimitiveTopology::TriangleList,
-                front_face: wgpu::FrontFace::Ccw,
-                cull_mode: Some(wgpu::Face::Back),
-                ..Default::default()
-            },
-            depth_stencil: Some(wgpu::DepthStencilState {
-                format: DEPTH_FORMAT,
-                depth_write_enabled: Some(true),
-                depth_compare: Some(wgpu::CompareFunction::Less),
-                stencil: wgpu::StencilState::default(),
-                bias: Default::default(),
-            }),
-            multisample: wgpu::MultisampleState::default(),
-            fragment: Some(wgpu::FragmentState {
-                module: &module,
-                entry_point: Some("fs_depth"),
-                compilation_options: Default::default(),
-                targets: &targets,
-            }),
-            multiview_mask: None,
-            cache: None,
-        });
-        let size = wgpu::Extent3d {
-            width,
-            height,
-            depth_or_array_layers: 1,
-        };
-        let texture = |label, format, usage| {
-            device.create_texture(&wgpu::TextureDescriptor {
-                label: Some(label),
-                size,
-                mip_level_count: 1,
-                sample_count: 1,
-                dimension: wgpu::TextureDimension::D2,
-                format,
-                usage,
-                view_formats: &[],
-            })
-        };
-        let target = texture(
+        );
+        let size = (width, height);
+        let target = image_texture(
+            device,
             "depth camera target",
+            size,
             DEPTH_TARGET_FORMAT,
+            1,
             wgpu::TextureUsages::RENDER_ATTACHMENT | wgpu::TextureUsages::COPY_SRC,
         );
-        let zbuf = texture(
+        let zbuf = image_texture(
+            device,
             "depth camera z-buffer",
+            size,
             DEPTH_FORMAT,
+            1,
             wgpu::TextureUsages::RENDER_ATTACHMENT,
         );
         let padded_row = (width * DEPTH_TEXEL).div_ceil(wgpu::COPY_BYTES_PER_ROW_ALIGNMENT)
@@ -230,26 +173,6 @@ impl DepthRenderer {
         self.renderer.size()
     }
 
-    /// World-space vertices of `frame` in the renderer's vertex buffer.
-    fn upload(&mut self, bodies: &[BodyVisual], frame: &Frame) -> Result<FrameRanges> {
-        let r = &mut self.renderer;
-        let fresh = !matches!(&r.cache, Some((b, _)) if b.as_slice() == bodies);
-        if fresh {
-            r.cache = Some((bodies.to_vec(), SceneMeshes::new(bodies)?));
-        }
-        let mut verts = std::mem::take(&mut r.scratch);
-        let ranges = match &r.cache {
-            Some((_, meshes)) => meshes.build_frame(frame, &mut verts),
-            None => Err(Error::Render("scene meshes missing".into())),
-        };
-        if ranges.is_ok() {
-            r.vertices
-                .write(&r.device, &r.queue, bytemuck::cast_slice(&verts));
-        }
-        r.scratch = verts;
-        ranges
-    }
-
     /// Metric depth of the ground and the bodies of `frame` (no triads) seen by `camera`,
     /// clipped to `near_m..far_m` (m, 0 < near < far).
     pub fn render_depth(
@@ -267,7 +190,7 @@ impl DepthRenderer {
                 reason: format!("near {near_m} m and far {far_m} m need 0 < near < far"),
             });
         }
-        let ranges = self.upload(bodies, frame)?;
+        let ranges = self.renderer.upload(bodies, frame)?;
         let (width, height) = self.size();
         let (forward, _, _) = camera_basis(camera);
         let eye = Point3::from(camera.eye);
@@ -283,27 +206,18 @@ impl DepthRenderer {
             near_m,
             far_m,
         );
-        let mut vp = [0.0f32; 16];
-        vp.copy_from_slice((proj * view).as_slice());
         let f = forward.map(|x| x as f32);
         let globals = DepthGlobals {
-            view_proj: vp,
+            view_proj: (proj * view).into(),
             eye: [camera.eye[0], camera.eye[1], camera.eye[2], 1.0],
             forward: [f.x, f.y, f.z, 0.0],
         };
         let r = &self.renderer;
-        let scope = r.device.push_error_scope(wgpu::ErrorFilter::Validation);
         r.queue
             .write_buffer(&self.globals, 0, bytemuck::bytes_of(&globals));
-        let mut enc = r
-            .device
-            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
-                label: Some("depth frame"),
-            });
-        {
-            let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("depth pass"),
-                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
+        r.submit("depth pass", |enc| {
+            {
+                let colour = wgpu::RenderPassColorAttachment {
                     view: &self.target_view,
                     depth_slice: None,
                     resolve_target: None,
@@ -311,49 +225,22 @@ impl DepthRenderer {
                         load: wgpu::LoadOp::Clear(wgpu::Color::TRANSPARENT),
                         store: wgpu::StoreOp::Store,
                     },
-                })],
-                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                    view: &self.depth_view,
-                    depth_ops: Some(wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(1.0),
-                        store: wgpu::StoreOp::Discard,
-                    }),
-                    stencil_ops: None,
-                }),
-                timestamp_writes: None,
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
-            pass.set_pipeline(&self.pipeline);
-            pass.set_bind_group(0, &self.bind, &[]);
-            pass.set_vertex_buffer(0, r.vertices.buf.slice(..));
-            pass.draw(ranges.ground.start..ranges.bodies.end, 0..1);
-        }
-        enc.copy_texture_to_buffer(
-            wgpu::TexelCopyTextureInfo {
-                texture: &self.target,
-                mip_level: 0,
-                origin: wgpu::Origin3d::ZERO,
-                aspect: wgpu::TextureAspect::All,
-            },
-            wgpu::TexelCopyBufferInfo {
-                buffer: &self.readback,
-                layout: wgpu::TexelCopyBufferLayout {
-                    offset: 0,
-                    bytes_per_row: Some(self.padded_row),
-                    rows_per_image: Some(height),
-                },
-            },
-            wgpu::Extent3d {
-                width,
-                height,
-                depth_or_array_layers: 1,
-            },
-        );
-        r.queue.submit([enc.finish()]);
-        if let Some(e) = pollster::block_on(scope.pop()) {
-            return Err(Error::Render(format!("depth pass on {}: {e}", r.adapter)));
-        }
+                };
+                let depth = cleared_depth(&self.depth_view, false);
+                let mut pass = begin_pass(enc, "depth pass", Some(colour), depth);
+                pass.set_pipeline(&self.pipeline);
+                pass.set_bind_group(0, &self.bind, &[]);
+                pass.set_vertex_buffer(0, r.vertices.buf.slice(..));
+                pass.draw(ranges.ground.start..ranges.bodies.end, 0..1);
+            }
+            copy_to_buffer(
+                enc,
+                &self.target,
+                &self.readback,
+                self.padded_row,
+                (width, height),
+            );
+        })?;
         let bytes = map_rows(
             &r.device,
             &self.readback,
@@ -391,135 +278,9 @@ impl DepthRenderer {
         camera: &Camera,
     ) -> Result<image::RgbaImage> {
         camera.validate()?;
-        let ranges = self.upload(bodies, frame)?;
-        let r = &self.renderer;
-        let scope = r.device.push_error_scope(wgpu::ErrorFilter::Validation);
-        let globals = r.globals_for(camera);
-        r.queue
-            .write_buffer(&r.globals, 0, bytemuck::bytes_of(&globals));
-        let mut enc = r
-            .device
-            .create_command_encoder(&wgpu::CommandEncoderDescriptor {
-                label: Some("camera colour"),
-            });
-        {
-            let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("camera shadow pass"),
-                color_attachments: &[],
-                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                    view: &r.shadow_view,
-                    depth_ops: Some(wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(1.0),
-                        store: wgpu::StoreOp::Store,
-                    }),
-                    stencil_ops: None,
-                }),
-                timestamp_writes: None,
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
-            pass.set_pipeline(&r.shadow_pipeline);
-            pass.set_bind_group(0, &r.shadow_bind, &[]);
-            pass.set_vertex_buffer(0, r.vertices.buf.slice(..));
-            pass.draw(ranges.bodies.clone(), 0..1);
-        }
-        {
-            let [red, green, blue] = SKY.map(f64::from);
-            let mut pass = enc.begin_render_pass(&wgpu::RenderPassDescriptor {
-                label: Some("camera scene pass"),
-                color_attachments: &[Some(wgpu::RenderPassColorAttachment {
-                    view: &r.resolve_view,
-                    depth_slice: None,
-                    resolve_target: None,
-                    ops: wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(wgpu::Color {
-                            r: red,
-                            g: green,
-                            b: blue,
-                            a: 1.0,
-                        }),
-                        store: wgpu::StoreOp::Store,
-                    },
-                })],
-                depth_stencil_attachment: Some(wgpu::RenderPassDepthStencilAttachment {
-                    view: &r.depth_view,
-                    depth_ops: Some(wgpu::Operations {
-                        load: wgpu::LoadOp::Clear(1.0),
-                        store: wgpu::StoreOp::Discard,
-                    }),
-                    stencil_ops: None,
-                }),
-                timestamp_writes: None,
-                occlusion_query_set: None,
-                multiview_mask: None,
-            });
-            pass.set_vertex_buffer(0, r.vertices.buf.slice(..));
-            pass.set_pipeline(&r.scene_pipeline);
-            pass.set_bind_group(0, &r.scene_bind, &[]);
-            pass.draw(ranges.bodies.clone(), 0..1);
-            pass.draw(ranges.ground.clone(), 0..1);
-        }
-        enc.copy_texture_to_buffer(
-            wgpu::TexelCopyTextureInfo {
-                texture: &r.resolve,
-                mip_level: 0,
-                origin: wgpu::Origin3d::ZERO,
-                aspect: wgpu::TextureAspect::All,
-            },
-            wgpu::TexelCopyBufferInfo {
-                buffer: &r.readback,
-                layout: wgpu::TexelCopyBufferLayout {
-                    offset: 0,
-                    bytes_per_row: Some(r.padded_row),
-                    rows_per_image: Some(r.height),
-                },
-            },
-            wgpu::Extent3d {
-                width: r.width,
-                height: r.height,
-                depth_or_array_layers: 1,
-            },
-        );
-        r.queue.submit([enc.finish()]);
-        if let Some(e) = pollster::block_on(scope.pop()) {
-            return Err(Error::Render(format!(
-                "camera colour on {}: {e}",
-                r.adapter
-            )));
-        }
-        r.read_back()
+        let ranges = self.renderer.upload(bodies, frame)?;
+        self.renderer
+            .draw_colour(&ranges, camera, None, "camera colour")?;
+        self.renderer.read_back()
     }
-}
-
-/// Map `buffer` and copy out `height` rows of `row` bytes from rows padded to `padded`.
-fn map_rows(
-    device: &wgpu::Device,
-    buffer: &wgpu::Buffer,
-    padded: u32,
-    row: u32,
-    height: u32,
-) -> Result<Vec<u8>> {
-    let slice = buffer.slice(..);
-    let (tx, rx) = std::sync::mpsc::channel();
-    slice.map_async(wgpu::MapMode::Read, move |r| {
-        let _ = tx.send(r);
-    });
-    device
-        .poll(wgpu::PollType::wait_indefinitely())
-        .map_err(|e| Error::Render(format!("waiting for the depth image: {e}")))?;
-    rx.recv()
-        .map_err(|_| Error::Render("depth read-back callback never ran".into()))?
-        .map_err(|e| Error::Render(format!("mapping the depth read-back: {e}")))?;
-    let mut out = Vec::with_capacity((row * height) as usize);
-    {
-        let data = slice
-            .get_mapped_range()
-            .map_err(|e| Error::Render(format!("reading the mapped depth image: {e}")))?;
-        for y in 0..height as usize {
-            let start = y * padded as usize;
-            out.extend_from_slice(&data[start..start + row as usize]);
-        }
-    }
-    buffer.unmap();
-    Ok(out)
 }

@@ -58,7 +58,6 @@ mod tests {
     use crate::policy::Policy;
     use crate::robot::Robot;
     use crate::task::grasp::GraspPolicy;
-    use rand::{Rng as _, SeedableRng};
     use std::sync::Arc;
 
     /// Whole picks by the scripted policy (every phase, the brick lifted) and random
@@ -94,20 +93,9 @@ mod tests {
                 }
             }
         }
-        let mut rng = crate::seed::Rng::seed_from_u64(9);
-        let mut obs = env.reset();
-        for _ in 0..random_steps {
-            assert!(b.observation.contains(&obs), "observation {obs:?} outside");
-            let action: Vec<f32> = (0..env.act_dim())
-                .map(|_| if rng.random_bool(0.8) { 1.0 } else { -1.0 })
-                .collect();
-            let step = env.step(&action);
-            obs = if step.terminated || step.truncated {
-                env.reset()
-            } else {
-                step.obs
-            };
-        }
+        crate::task::bounds::tests::random_pushes(&mut env, random_steps, 9, |_, obs| {
+            assert!(b.observation.contains(obs), "observation {obs:?} outside");
+        });
         phases
     }
 

@@ -124,12 +124,7 @@ impl GraspSummary {
 
     /// A few human-readable lines.
     pub fn to_text(&self) -> String {
-        let d = |x: &Distribution| {
-            format!(
-                "median {:7.2}  p90 {:7.2}  max {:7.2}",
-                x.median, x.p90, x.max
-            )
-        };
+        let d = Distribution::median_p90_max;
         let failures: Vec<String> = self
             .failures_by_phase
             .iter()
@@ -165,19 +160,19 @@ pub fn outcomes_csv(eps: &[(usize, GraspEpisode)]) -> String {
         "episode,success,phase,steps,rise_mm,hold_slip_mm,grip_slip_mm,max_penetration_mm,max_grip_n,collided,unstable\n",
     );
     for (k, e) in eps {
-        text.push_str(&format!(
-            "{k},{},{},{},{:.3},{:.3},{:.3},{:.4},{:.2},{},{}\n",
-            u8::from(e.success),
-            e.phase.name(),
-            e.steps,
-            e.rise_mm,
-            e.hold_slip_mm,
-            e.grip_slip_mm,
-            e.max_penetration_mm,
-            e.max_grip_n,
-            u8::from(e.collided),
-            u8::from(e.unstable)
-        ));
+        text.push_str(&crate::fsutil::csv_line(&[
+            k,
+            &u8::from(e.success),
+            &e.phase.name(),
+            &e.steps,
+            &format_args!("{:.3}", e.rise_mm),
+            &format_args!("{:.3}", e.hold_slip_mm),
+            &format_args!("{:.3}", e.grip_slip_mm),
+            &format_args!("{:.4}", e.max_penetration_mm),
+            &format_args!("{:.2}", e.max_grip_n),
+            &u8::from(e.collided),
+            &u8::from(e.unstable),
+        ]));
     }
     text
 }

@@ -41,7 +41,7 @@ pub use record::{record_grasp_episode, support_visual};
 
 use super::{goal_observation, reward, rotation_error, ReachEnv, Target, ACT_DIM};
 use crate::config::{Config, TaskKind};
-use crate::env::{Env, Step, StepInfo};
+use crate::env::{Env, Step};
 use crate::error::Result;
 use crate::perception::{DepthSensor, Located};
 use crate::robot::Robot;
@@ -232,14 +232,7 @@ impl GraspEnv {
             return self.reach.target.grasp;
         };
         let (located, seconds, cpu_seconds) =
-            match sensor.observe(&self.visual_bodies(), &self.frame(false)) {
-                Ok(o) => (o.located, o.estimate_s, o.estimate_cpu_s),
-                Err(e) => (
-                    Located::NotFound(format!("the sensor failed: {e}")),
-                    0.0,
-                    0.0,
-                ),
-            };
+            sensor.locate(&self.visual_bodies(), &self.frame(false));
         let pregrasp = match &located {
             Located::Found(est) => {
                 let g = Vector3::from(self.reach.cfg.task.grasp_offset_mm) / 1000.0;
@@ -341,7 +334,7 @@ impl GraspEnv {
         // The true brick angles only when the targets are the true ones.
         let angles = self.sensor.is_none().then_some(self.reach.target.angles);
         let tail = goal_observation(
-            cfg.task.observation,
+            &cfg.task,
             &self.reach.tcp_pose(),
             &self.phase_target(),
             angles,
@@ -440,20 +433,9 @@ impl Env for GraspEnv {
         if unstable {
             self.episode.unstable = true;
             self.finish();
-            let (d, theta) = self.reach.last_errors;
             return Step {
                 obs: self.last_obs.clone(),
-                reward: -1.0,
-                terminated: false,
-                truncated: true,
-                info: StepInfo {
-                    unstable: true,
-                    collision,
-                    joint_limit,
-                    distance_mm: (d * 1000.0) as f32,
-                    rotation_deg: theta.to_degrees() as f32,
-                    success: false,
-                },
+                ..self.reach.unstable_step(collision, joint_limit)
             };
         }
         self.reach.last_errors = (d, theta);
@@ -490,20 +472,17 @@ impl Env for GraspEnv {
         // The observation after the phase change, so the policy sees the new target.
         let obs = if advanced { self.observe() } else { obs };
         self.last_obs = obs.clone();
-        let (d, theta) = self.errors();
         Step {
             obs,
             reward: reward as f32,
             terminated,
             truncated,
-            info: StepInfo {
-                success: terminated && self.episode.success,
-                distance_mm: (d * 1000.0) as f32,
-                rotation_deg: theta.to_degrees() as f32,
+            info: super::step_info(
+                self.errors(),
+                terminated && self.episode.success,
                 collision,
                 joint_limit,
-                unstable: false,
-            },
+            ),
         }
     }
 }

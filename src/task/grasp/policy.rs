@@ -6,7 +6,7 @@
 //! block says where the phase's target is.
 
 use super::{Phase, GRASP_ACT_DIM};
-use crate::config::{Config, ObservationMode};
+use crate::config::{Config, ObservationMode, TaskConfig};
 use crate::error::{Error, Result};
 use crate::policy::Policy;
 use crate::robot::Robot;
@@ -20,7 +20,8 @@ pub struct GraspPolicy {
     robot: Arc<Robot>,
     ik: IkPolicy,
     reach: Option<Box<dyn Policy>>,
-    observation: ObservationMode,
+    /// The task whose observation layout the reach policy reads.
+    task: TaskConfig,
     /// Waypoint spacing along the approach and the lift, m per control step.
     approach_step: f64,
     lift_step: f64,
@@ -34,7 +35,7 @@ impl GraspPolicy {
             ik: IkPolicy::new(robot.clone(), &cfg.task),
             robot,
             reach,
-            observation: cfg.task.observation,
+            task: cfg.task.clone(),
             approach_step: cfg.grasp.approach_speed_mm_s / 1000.0 * period,
             lift_step: cfg.grasp.lift_speed_mm_s / 1000.0 * period,
         }
@@ -42,7 +43,7 @@ impl GraspPolicy {
 
     /// The phase target the observation's goal block describes, for arm angles `q`.
     fn target(&self, q: &[f64], goal: &[f64]) -> Isometry3<f64> {
-        match self.observation {
+        match self.task.observation {
             ObservationMode::Study => Target::grasp_from_observation(
                 [goal[0], goal[1], goal[2]],
                 [goal[3], goal[4], goal[5]],
@@ -63,7 +64,7 @@ impl GraspPolicy {
     /// The IK's joint actions towards `pose` from angles `q`.
     fn ik_towards(&mut self, q: &[f64], pose: &Isometry3<f64>) -> Result<Vec<f32>> {
         let tcp = self.robot.tcp_pose(q);
-        let block = goal_observation(self.observation, &tcp, pose, None);
+        let block = goal_observation(&self.task, &tcp, pose, None);
         let obs: Vec<f32> = q.iter().chain(block.iter()).map(|v| *v as f32).collect();
         self.ik.act(&obs, 1, true)
     }
@@ -87,7 +88,7 @@ impl GraspPolicy {
 
 impl Policy for GraspPolicy {
     fn act(&mut self, obs: &[f32], n: usize, deterministic: bool) -> Result<Vec<f32>> {
-        let reach_dim = self.observation.dim();
+        let reach_dim = self.task.observation.dim();
         let dim = reach_dim + super::GRASP_EXTRA_OBS;
         if obs.len() != n * dim {
             return Err(Error::Shape {

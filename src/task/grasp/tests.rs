@@ -1,5 +1,17 @@
 use super::*;
 
+/// The default config with the grasp task, and the bundled robot.
+fn grasp_setup() -> (Config, Arc<Robot>) {
+    let cfg = Config {
+        task: crate::config::TaskConfig {
+            kind: TaskKind::Grasp,
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    (cfg, Arc::new(Robot::load_default().expect("robot")))
+}
+
 #[test]
 fn phase_round_trips_through_the_one_hot_block() {
     for p in &Phase::ALL[..Phase::COUNT] {
@@ -13,14 +25,7 @@ fn phase_round_trips_through_the_one_hot_block() {
 
 #[test]
 fn grasp_frame_is_on_the_tool_axis_of_the_pregrasp_at_the_configured_depth() {
-    let cfg = Config {
-        task: crate::config::TaskConfig {
-            kind: TaskKind::Grasp,
-            ..Default::default()
-        },
-        ..Default::default()
-    };
-    let robot = Arc::new(Robot::load_default().expect("robot"));
+    let (cfg, robot) = grasp_setup();
     let env = GraspEnv::new(robot, &cfg, 7).expect("env");
     let brick = env.target().brick;
     // In the brick frame: the pre-grasp over the centre at 200 mm, the grasp frame at
@@ -51,14 +56,7 @@ fn grasp_frame_is_on_the_tool_axis_of_the_pregrasp_at_the_configured_depth() {
 
 #[test]
 fn the_reward_is_the_reach_tasks_cost_towards_the_phase_target() {
-    let cfg = Config {
-        task: crate::config::TaskConfig {
-            kind: TaskKind::Grasp,
-            ..Default::default()
-        },
-        ..Default::default()
-    };
-    let robot = Arc::new(Robot::load_default().expect("robot"));
+    let (cfg, robot) = grasp_setup();
     let mut env = GraspEnv::new(robot, &cfg, 11).expect("env");
     let step = env.step(&[0.0; GRASP_ACT_DIM]);
     assert_eq!(env.phase(), Phase::Reach);
