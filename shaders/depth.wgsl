@@ -13,26 +13,11 @@ struct DepthGlobals {
 
 @group(0) @binding(0) var<uniform> g: DepthGlobals;
 
-struct VsIn {
-    @location(0) pos: vec3<f32>,
-    @location(1) normal: vec3<f32>,
-    @location(2) color: vec3<f32>,
-    @location(3) kind: u32,
-};
-
-struct VsOut {
-    @builtin(position) clip: vec4<f32>,
-    @location(0) world: vec3<f32>,
-    @location(1) normal: vec3<f32>,
-};
+// VsIn, VsOut and scene_vertex come from vertex.wgsl, put in front of this file.
 
 @vertex
 fn vs_depth(v: VsIn) -> VsOut {
-    var o: VsOut;
-    o.clip = g.view_proj * vec4<f32>(v.pos, 1.0);
-    o.world = v.pos;
-    o.normal = v.normal;
-    return o;
+    return scene_vertex(v, g.view_proj);
 }
 
 @fragment

@@ -23,20 +23,7 @@ struct Globals {
 @group(0) @binding(1) var shadow_map: texture_depth_2d;
 @group(0) @binding(2) var shadow_sampler: sampler_comparison;
 
-struct VsIn {
-    @location(0) pos: vec3<f32>,
-    @location(1) normal: vec3<f32>,
-    @location(2) color: vec3<f32>,
-    @location(3) kind: u32,
-};
-
-struct VsOut {
-    @builtin(position) clip: vec4<f32>,
-    @location(0) world: vec3<f32>,
-    @location(1) normal: vec3<f32>,
-    @location(2) color: vec3<f32>,
-    @location(3) @interpolate(flat) kind: u32,
-};
+// VsIn, VsOut and scene_vertex come from vertex.wgsl, put in front of this file.
 
 @vertex
 fn vs_shadow(v: VsIn) -> @builtin(position) vec4<f32> {
@@ -45,13 +32,7 @@ fn vs_shadow(v: VsIn) -> @builtin(position) vec4<f32> {
 
 @vertex
 fn vs_main(v: VsIn) -> VsOut {
-    var o: VsOut;
-    o.clip = g.view_proj * vec4<f32>(v.pos, 1.0);
-    o.world = v.pos;
-    o.normal = v.normal;
-    o.color = v.color;
-    o.kind = v.kind;
-    return o;
+    return scene_vertex(v, g.view_proj);
 }
 
 // Fraction of the key light reaching `p` (1 = lit): a square of bilinear comparison

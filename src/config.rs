@@ -439,7 +439,6 @@ impl Config {
                 false,
             ),
             ("task.cost_fine_distance_mm", t.cost_fine_distance_mm, false),
-            ("task.observation_fine_mm", t.observation_fine_mm, false),
             (
                 "task.cost_fine_rotation_deg",
                 t.cost_fine_rotation_deg,
@@ -463,6 +462,7 @@ impl Config {
                 true,
             ),
             ("task.action_scale_near_mm", t.action_scale_near_mm, false),
+            ("task.observation_fine_mm", t.observation_fine_mm, false),
             ("task.cost_coarse_weight", t.cost_coarse_weight, true),
             ("task.cost_fine_weight", t.cost_fine_weight, true),
             ("task.near_bonus", t.near_bonus, true),

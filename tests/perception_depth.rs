@@ -166,6 +166,15 @@ fn slab(name: &str, half: [f32; 3]) -> BodyVisual {
     }
 }
 
+fn assert_not_found(sensor: &DepthSensor, bodies: &[BodyVisual], frame: &Frame) {
+    let obs = sensor.observe(bodies, frame).expect("observe");
+    assert!(
+        matches!(&obs.located, Located::NotFound(_)),
+        "{:?}",
+        obs.located
+    );
+}
+
 #[test]
 fn a_brick_out_of_view_or_hidden_is_not_found() {
     let cfg = exact_config();
@@ -176,12 +185,7 @@ fn a_brick_out_of_view_or_hidden_is_not_found() {
     let mut frame = env.frame(false);
     let brick = bodies.len() - 1;
     frame.body_poses[brick].translation = [5.0, 4.5, 3.0];
-    let obs = sensor.observe(&bodies, &frame).expect("observe");
-    assert!(
-        matches!(&obs.located, Located::NotFound(_)),
-        "{:?}",
-        obs.located
-    );
+    assert_not_found(&sensor, &bodies, &frame);
     // Fully hidden behind a wall of the static scene between the camera and the brick.
     let mut bodies = env.visual_bodies();
     let mut frame = env.frame(false);
@@ -196,12 +200,7 @@ fn a_brick_out_of_view_or_hidden_is_not_found() {
             mid.into(),
             face,
         )));
-    let obs = sensor.observe(&bodies, &frame).expect("observe");
-    assert!(
-        matches!(&obs.located, Located::NotFound(_)),
-        "{:?}",
-        obs.located
-    );
+    assert_not_found(&sensor, &bodies, &frame);
     // Half hidden by a post: either refused or right, never a wrong pose.
     let mut bodies = env.visual_bodies();
     let mut frame = env.frame(false);

@@ -275,7 +275,10 @@ impl Renderer {
         height: u32,
     ) -> Result<Renderer> {
         let font = BitmapFont::builtin()?;
-        let scene_src = include_str!("../../shaders/scene.wgsl");
+        let scene_src = concat!(
+            include_str!("../../shaders/vertex.wgsl"),
+            include_str!("../../shaders/scene.wgsl")
+        );
         let text_src = include_str!("../../shaders/text.wgsl");
         let scene_mod = device.create_shader_module(wgpu::ShaderModuleDescriptor {
             label: Some("scene.wgsl"),
