@@ -30,21 +30,11 @@ pub struct RenderArgs {
     #[arg(long)]
     pub fps: Option<f64>,
     /// Camera position x,y,z in m (default: a three-quarter view of the work cell).
-    #[arg(
-        long,
-        value_delimiter = ',',
-        value_name = "X,Y,Z",
-        allow_negative_numbers = true
-    )]
-    pub eye: Option<Vec<f32>>,
+    #[arg(long, value_name = "X,Y,Z", value_parser = xyz, allow_hyphen_values = true)]
+    pub eye: Option<[f32; 3]>,
     /// Point the camera looks at, x,y,z in m.
-    #[arg(
-        long,
-        value_delimiter = ',',
-        value_name = "X,Y,Z",
-        allow_negative_numbers = true
-    )]
-    pub look_at: Option<Vec<f32>>,
+    #[arg(long, value_name = "X,Y,Z", value_parser = xyz, allow_hyphen_values = true)]
+    pub look_at: Option<[f32; 3]>,
     /// Vertical field of view, degrees.
     #[arg(long)]
     pub fov: Option<f32>,
@@ -71,19 +61,22 @@ fn latest_run(root: &Path) -> Result<PathBuf> {
     }
 }
 
-fn point(flag: &str, v: Option<&[f32]>, default: [f32; 3]) -> Result<[f32; 3]> {
-    match v {
-        None => Ok(default),
-        Some(v) => <[f32; 3]>::try_from(v)
-            .map_err(|_| anyhow::anyhow!("{flag} takes three numbers x,y,z (m), got {}", v.len())),
-    }
+/// A point given as `x,y,z` (three numbers, m).
+fn xyz(text: &str) -> std::result::Result<[f32; 3], String> {
+    let parts: Vec<&str> = text.split(',').collect();
+    let values: Vec<f32> = parts
+        .iter()
+        .map(|p| p.trim().parse::<f32>().map_err(|e| format!("`{p}`: {e}")))
+        .collect::<std::result::Result<_, _>>()?;
+    <[f32; 3]>::try_from(values.as_slice())
+        .map_err(|_| format!("takes three numbers x,y,z (m), got {}", values.len()))
 }
 
 /// The camera the flags ask for; what they leave out comes from `d`.
 fn camera(args: &RenderArgs, d: Camera) -> Result<Camera> {
     Ok(Camera {
-        eye: point("--eye", args.eye.as_deref(), d.eye)?,
-        look_at: point("--look-at", args.look_at.as_deref(), d.look_at)?,
+        eye: args.eye.unwrap_or(d.eye),
+        look_at: args.look_at.unwrap_or(d.look_at),
         fov_y_deg: args.fov.unwrap_or(d.fov_y_deg),
     })
 }

@@ -183,13 +183,12 @@ mod tests {
     fn default_view_frames_base_top_of_arm_and_targets() {
         let cam = Camera::default();
         let m = cam.view_proj(4.0 / 3.0);
+        // The base, the top of the arm, and opposite corners of the target region.
+        #[rustfmt::skip]
         let corners = [
-            [0.0, 0.0, 0.0],
-            [0.0, 0.0, 2.2],
-            [0.8, 0.4, 0.2],
-            [2.0, 1.6, 0.9],
-            [2.0, 0.4, 0.2],
-            [0.8, 1.6, 0.9],
+            [0.0, 0.0, 0.0], [0.0, 0.0, 2.2],
+            [0.8, 0.4, 0.2], [2.0, 1.6, 0.9],
+            [2.0, 0.4, 0.2], [0.8, 1.6, 0.9],
         ];
         for p in corners {
             let c = project(&m, p);
