@@ -73,12 +73,12 @@ fn xyz(text: &str) -> std::result::Result<[f32; 3], String> {
 }
 
 /// The camera the flags ask for; what they leave out comes from `d`.
-fn camera(args: &RenderArgs, d: Camera) -> Result<Camera> {
-    Ok(Camera {
+fn camera(args: &RenderArgs, d: Camera) -> Camera {
+    Camera {
         eye: args.eye.unwrap_or(d.eye),
         look_at: args.look_at.unwrap_or(d.look_at),
         fov_y_deg: args.fov.unwrap_or(d.fov_y_deg),
-    })
+    }
 }
 
 pub fn run(args: &RenderArgs) -> Result<()> {
@@ -86,7 +86,7 @@ pub fn run(args: &RenderArgs) -> Result<()> {
         width: args.width,
         height: args.height,
         fps: args.fps,
-        camera: camera(args, Camera::default())?,
+        camera: camera(args, Camera::default()),
     };
     opts.camera.validate()?;
     if args.source.perception.as_deref() == Some("depth")
@@ -127,7 +127,7 @@ pub fn run(args: &RenderArgs) -> Result<()> {
     // Without --eye/--look-at the view fits the task's region (a smaller arm's work
     // cell is drawn as large as the KR 50's).
     let opts = RenderOptions {
-        camera: camera(args, Camera::framing(&cfg.task))?,
+        camera: camera(args, Camera::framing(&cfg.task)),
         ..opts
     };
     let label = Path::new(&name)
