@@ -19,8 +19,15 @@ fn physics_step(c: &mut Criterion) {
         .map(|d| d.to_radians())
         .collect();
     let brick = nalgebra::Isometry3::translation(1.5, 1.0, 0.3);
-    let mut world =
-        World::new(&robot, &cfg.sim, &q0, &brick, [0.1075, 0.05125, 0.0325]).expect("world");
+    let mut world = World::new(
+        &robot,
+        &cfg.sim,
+        &q0,
+        &brick,
+        [0.1075, 0.05125, 0.0325],
+        None,
+    )
+    .expect("world");
     let limits = robot.arm_limits();
     let mut target = q0.clone();
     let mut k = 0usize;

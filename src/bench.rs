@@ -124,7 +124,14 @@ pub fn physics(cfg: &Config, steps: usize, repeats: usize) -> Result<PhysicsFigu
     let mut times = Vec::with_capacity(repeats);
     let mut errors = Vec::new();
     for _ in 0..repeats.max(1) {
-        let mut world = World::new(&robot, &cfg.sim, &q0, &brick, [0.1075, 0.05125, 0.0325])?;
+        let mut world = World::new(
+            &robot,
+            &cfg.sim,
+            &q0,
+            &brick,
+            [0.1075, 0.05125, 0.0325],
+            None,
+        )?;
         let mut target = q0.clone();
         let start = Instant::now();
         for k in 0..steps {
@@ -279,14 +286,14 @@ pub fn grasp_physics(cfg: &Config, repeats: usize) -> Result<GraspPhysicsFigures
     };
     let (mut reach, mut grasp, mut gripping) = (Vec::new(), Vec::new(), Vec::new());
     for _ in 0..repeats.max(1) {
-        let mut world = World::new(&robot, &cfg.sim, &q0, &brick, half)?;
+        let mut world = World::new(&robot, &cfg.sim, &q0, &brick, half, None)?;
         let start = Instant::now();
         for (targets, _) in &script {
             world.step(targets, substeps);
         }
         reach.push(start.elapsed().as_secs_f64() * 1e6 / (script.len() * substeps) as f64);
 
-        let mut world = World::new_grasp(&robot, &cfg.sim, &cfg.grasp, &q0, &brick, half)?;
+        let mut world = World::new(&robot, &cfg.sim, &q0, &brick, half, Some(&cfg.grasp))?;
         let (mut closed_s, mut closed_n) = (0.0, 0usize);
         let start = Instant::now();
         for (targets, command) in &script {

@@ -140,7 +140,9 @@ pub const HEADER: &str = "episode,env_steps,wall_time_s,train/episodic_return,tr
 pub struct MetricsRow {
     /// Training episodes finished so far.
     pub episode: u64,
+    /// Environment steps so far, all worlds together.
     pub env_steps: u64,
+    /// Training wall time so far, s (a resumed run goes on from its checkpoint's count).
     pub wall_time_s: f64,
     /// Means over the training episodes that finished in the period.
     pub train_return: Option<f64>,
@@ -150,9 +152,11 @@ pub struct MetricsRow {
     pub eval_return: Option<f64>,
     pub eval_steps: Option<f64>,
     pub eval_success: Option<f64>,
-    /// Means over the period's updates.
+    /// Means over the period's updates: `losses/actor_loss`, the actor's loss.
     pub actor_loss: Option<f64>,
+    /// `losses/qf_loss`: half the squared TD error, summed over the critics.
     pub qf_loss: Option<f64>,
+    /// `losses/alpha`: the entropy temperature.
     pub alpha: Option<f64>,
     /// Environment steps per second over the period (always written by `train`).
     pub sps: Option<f64>,
@@ -284,7 +288,9 @@ pub const MILESTONES: [f64; 4] = [0.6, 0.9, 0.95, 0.99];
 /// The first periodic evaluation whose success rate reached `success_rate`.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Milestone {
+    /// The level reached (a fraction, one of [`MILESTONES`]).
     pub success_rate: f64,
+    /// Training episodes, environment steps and wall time (s) at that evaluation.
     pub episode: u64,
     pub env_steps: u64,
     pub wall_time_s: f64,

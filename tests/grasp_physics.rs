@@ -41,7 +41,7 @@ fn rig(grasp: &GraspConfig, brick: &Isometry3<f64>) -> Rig {
     let ik = IkPolicy::new(robot.clone(), &cfg.task);
     let g = grasp_frame(brick, grasp.grasp_depth_mm / 1000.0);
     let q = ik.solve(&g, &HOME).expect("grasp pose reachable");
-    let world = World::new_grasp(&robot, &cfg.sim, grasp, &q, brick, HALF).expect("grasp world");
+    let world = World::new(&robot, &cfg.sim, &q, brick, HALF, Some(grasp)).expect("grasp world");
     Rig {
         robot,
         ik,
@@ -73,7 +73,7 @@ fn brick_rests_in_its_support_at_the_extreme_poses() {
         (-45.0, 45.0),
     ] {
         let brick = brick_pose([1.4, 0.9, 0.2], az, alt);
-        let mut w = World::new_grasp(&robot, &cfg.sim, &grasp, &HOME, &brick, HALF).expect("world");
+        let mut w = World::new(&robot, &cfg.sim, &HOME, &brick, HALF, Some(&grasp)).expect("world");
         let start = w.brick_centre();
         let mut unstable = false;
         for _ in 0..100 {

@@ -81,9 +81,13 @@ pub trait Env: Send {
 /// Return and length of a finished episode.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct EpisodeStats {
+    /// Sum of the episode's rewards, undiscounted.
     pub episode_return: f32,
+    /// Control steps the episode lasted.
     pub length: usize,
+    /// Whether it ended inside the success threshold.
     pub success: bool,
+    /// The info of its last step (final distance and rotation, contact, ...).
     pub info: StepInfo,
 }
 
@@ -96,9 +100,15 @@ pub struct VecStep {
     /// For each world, the true next observation of this transition, `[num_envs * obs_dim]`
     /// (equal to `obs` except where an episode ended; store this in replay).
     pub next_obs: Vec<f32>,
+    /// Reward of each world's transition.
     pub rewards: Vec<f32>,
+    /// Each world's transition reached a terminal state (success, a contact that ends the
+    /// episode, an unstable world): its value does not bootstrap.
     pub terminated: Vec<bool>,
+    /// Each world's episode was cut by the time limit: not terminal, its value
+    /// bootstraps.
     pub truncated: Vec<bool>,
+    /// Each world's step info.
     pub infos: Vec<StepInfo>,
     /// `Some` for each world whose episode ended on this step.
     pub finished: Vec<Option<EpisodeStats>>,

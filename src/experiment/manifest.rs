@@ -32,14 +32,18 @@ pub enum RunStatus {
 /// One run as recorded in the manifest.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct RunRecord {
+    /// Algorithm name (`sac`, `sac-mean`, `sac-median`).
     pub algo: String,
+    /// The run's root seed.
     pub seed: u64,
     /// Folder name inside the experiment folder.
     pub dir: String,
     pub status: RunStatus,
     /// Launched with `--resume`.
     pub resumed: bool,
+    /// When this invocation started the run, UTC (RFC 3339).
     pub started_at: Option<String>,
+    /// When it ended (done, failed or interrupted), UTC (RFC 3339).
     pub finished_at: Option<String>,
     /// Wall time of this invocation's training, s.
     pub wall_s: Option<f64>,
@@ -51,7 +55,9 @@ pub struct RunRecord {
 /// change, so an interrupted experiment still says what happened.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Manifest {
+    /// Algorithms compared, baseline first.
     pub algorithms: Vec<String>,
+    /// Root seeds, one run per algorithm and seed.
     pub seeds: Vec<u64>,
     /// Episodes, steps, worlds and task handed to every run (`None` = train's own).
     #[serde(flatten)]
@@ -62,15 +68,21 @@ pub struct Manifest {
     pub config_toml: String,
     /// `git describe --always --dirty` of the source tree, or the crate version.
     pub code_version: String,
+    /// The crate's version (Cargo.toml).
     pub crate_version: String,
     /// "local", "slurm" or "parallel".
     pub launcher: String,
     /// The binary that trains.
     pub program: String,
+    /// Trainings run at once.
     pub jobs: usize,
+    /// Threads per training.
     pub threads_per_job: usize,
+    /// When the experiment started, UTC (RFC 3339).
     pub started_at: String,
+    /// When the experiment ended; `None` while it runs (or when its process was killed).
     pub finished_at: Option<String>,
+    /// Every run of the plan, in launch order.
     pub runs: Vec<RunRecord>,
 }
 

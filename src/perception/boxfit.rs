@@ -89,8 +89,18 @@ pub fn fit_box_candidates(
         (s[k] + s[s.len() - 1 - k]) * 0.5
     };
     let (m1, m2) = (mid(&a1), mid(&a2));
+    let scan = Scan {
+        points,
+        eye,
+        half,
+        tolerance,
+    };
     let stride = (points.len() / TRIAL_POINTS).max(1);
     let sample: Vec<Point3<f64>> = points.iter().step_by(stride).copied().collect();
+    let sampled = Scan {
+        points: &sample,
+        ..scan
+    };
     let mut trials: Vec<(f64, Isometry3<f64>)> = Vec::with_capacity(6);
     for k in 0..3 {
         for (i, j) in [((k + 1) % 3, (k + 2) % 3), ((k + 2) % 3, (k + 1) % 3)] {
@@ -108,7 +118,7 @@ pub fn fit_box_candidates(
                 Translation3::from(centre),
                 UnitQuaternion::from_rotation_matrix(&rot),
             );
-            let (pose, cost) = icp(&sample, eye, half, tolerance, start, ICP_TRIAL_ITERATIONS);
+            let (pose, cost) = sampled.icp(start, ICP_TRIAL_ITERATIONS);
             trials.push((cost, pose));
         }
     }
@@ -118,46 +128,119 @@ pub fn fit_box_candidates(
     let mut refined: Vec<(Isometry3<f64>, f64)> = trials
         .iter()
         .take(refine.max(1))
-        .map(|(_, start)| icp(points, eye, half, tolerance, *start, ICP_ITERATIONS))
+        .map(|(_, start)| scan.icp(*start, ICP_ITERATIONS))
         .collect();
     refined.sort_by(|a, b| a.1.total_cmp(&b.1));
     Some(
         refined
             .into_iter()
-            .map(|(centre, _)| summarise(points, eye, half, tolerance, centre))
+            .map(|(centre, _)| scan.summarise(centre))
             .collect(),
     )
 }
 
-/// How well the box at `centre` fits the points.
-fn summarise(
-    points: &[Point3<f64>],
-    eye: &Vector3<f64>,
-    half: &Vector3<f64>,
+/// The points of one view and what the fit knows about them: the camera position and
+/// the box's half extents (m), and the distance within which a point is on the surface.
+#[derive(Clone, Copy)]
+struct Scan<'a> {
+    points: &'a [Point3<f64>],
+    eye: &'a Vector3<f64>,
+    half: &'a Vector3<f64>,
     tolerance: f64,
-    centre: Isometry3<f64>,
-) -> BoxFit {
-    let inv = centre.inverse();
-    let eye_l = (inv * Point3::from(*eye)).coords;
-    let residuals: Vec<f64> = points
-        .iter()
-        .map(|p| residual(&(inv * p).coords, &eye_l, half).0.abs())
-        .collect();
-    let inl: Vec<f64> = residuals
-        .iter()
-        .copied()
-        .filter(|e| *e < tolerance)
-        .collect();
-    let rms_m = if inl.is_empty() {
-        f64::INFINITY
-    } else {
-        (inl.iter().map(|e| e * e).sum::<f64>() / inl.len() as f64).sqrt()
-    };
-    BoxFit {
-        centre,
-        rms_m,
-        inlier_fraction: inl.len() as f64 / points.len() as f64,
-        points: points.len(),
+}
+
+impl Scan<'_> {
+    /// How well the box at `centre` fits the points.
+    fn summarise(&self, centre: Isometry3<f64>) -> BoxFit {
+        let inv = centre.inverse();
+        let eye_l = (inv * Point3::from(*self.eye)).coords;
+        let residuals: Vec<f64> = self
+            .points
+            .iter()
+            .map(|p| residual(&(inv * p).coords, &eye_l, self.half).0.abs())
+            .collect();
+        let inl: Vec<f64> = residuals
+            .iter()
+            .copied()
+            .filter(|e| *e < self.tolerance)
+            .collect();
+        let rms_m = if inl.is_empty() {
+            f64::INFINITY
+        } else {
+            (inl.iter().map(|e| e * e).sum::<f64>() / inl.len() as f64).sqrt()
+        };
+        BoxFit {
+            centre,
+            rms_m,
+            inlier_fraction: inl.len() as f64 / self.points.len() as f64,
+            points: self.points.len(),
+        }
+    }
+
+    /// Gauss-Newton ICP from `start`: the refined centre pose and the robust cost (mean
+    /// Huber loss at scale `tolerance`).
+    fn icp(&self, start: Isometry3<f64>, iterations: usize) -> (Isometry3<f64>, f64) {
+        let mut pose = start;
+        let huber = |e: f64, s: f64| {
+            let a = e.abs();
+            if a <= s {
+                0.5 * e * e
+            } else {
+                s * (a - 0.5 * s)
+            }
+        };
+        // The lowest-cost pose seen: a step that makes things worse is never kept.
+        let mut best = (start, f64::INFINITY);
+        for _ in 0..iterations {
+            let inv = pose.inverse();
+            let eye_l = (inv * Point3::from(*self.eye)).coords;
+            let res: Vec<(Vector3<f64>, f64, Vector3<f64>)> = self
+                .points
+                .iter()
+                .map(|p| {
+                    let q = (inv * p).coords;
+                    let (e, u) = residual(&q, &eye_l, self.half);
+                    (q, e, u)
+                })
+                .collect();
+            // Scale of the weights: the tolerance, or wider while far from converged.
+            let mut abs: Vec<f64> = res.iter().map(|r| r.1.abs()).collect();
+            let mid = abs.len() / 2;
+            let (_, median, _) = abs.select_nth_unstable_by(mid, f64::total_cmp);
+            let scale = self.tolerance.max(1.5 * *median);
+            let cost =
+                res.iter().map(|r| huber(r.1, self.tolerance)).sum::<f64>() / res.len() as f64;
+            if cost < best.1 {
+                best = (pose, cost);
+            }
+            let mut a = Matrix6::zeros();
+            let mut b = Vector6::zeros();
+            for (q, e, u) in &res {
+                let w = if e.abs() <= scale {
+                    1.0
+                } else {
+                    scale / e.abs()
+                };
+                let qu = q.cross(u);
+                let j = Vector6::new(qu.x, qu.y, qu.z, u.x, u.y, u.z);
+                a += j * j.transpose() * w;
+                b += j * (w * e);
+            }
+            let damping = 1e-9 * a.trace().max(1e-12);
+            a += Matrix6::identity() * damping;
+            let Some(ch) = a.cholesky() else { break };
+            let delta = -ch.solve(&b);
+            let step = Isometry3::from_parts(
+                Translation3::new(delta[3], delta[4], delta[5]),
+                UnitQuaternion::from_scaled_axis(Vector3::new(delta[0], delta[1], delta[2])),
+            );
+            pose *= step.inverse();
+            // Converged: steps of a micrometre / microradian.
+            if delta.norm() < 1e-6 {
+                break;
+            }
+        }
+        best
     }
 }
 
@@ -306,77 +389,6 @@ fn entry_face(
     let (t_near, t_far, axis) = ray_slabs(origin, dir, half)?;
     let k = axis?;
     (t_near <= t_far && t_near > 0.0).then(|| (k, -dir[k].signum()))
-}
-
-/// Gauss-Newton ICP from `start`: the refined centre pose and the robust cost (mean
-/// Huber loss at scale `tolerance`).
-fn icp(
-    points: &[Point3<f64>],
-    eye: &Vector3<f64>,
-    half: &Vector3<f64>,
-    tolerance: f64,
-    start: Isometry3<f64>,
-    iterations: usize,
-) -> (Isometry3<f64>, f64) {
-    let mut pose = start;
-    let huber = |e: f64, s: f64| {
-        let a = e.abs();
-        if a <= s {
-            0.5 * e * e
-        } else {
-            s * (a - 0.5 * s)
-        }
-    };
-    // The lowest-cost pose seen: a step that makes things worse is never kept.
-    let mut best = (start, f64::INFINITY);
-    for _ in 0..iterations {
-        let inv = pose.inverse();
-        let eye_l = (inv * Point3::from(*eye)).coords;
-        let res: Vec<(Vector3<f64>, f64, Vector3<f64>)> = points
-            .iter()
-            .map(|p| {
-                let q = (inv * p).coords;
-                let (e, u) = residual(&q, &eye_l, half);
-                (q, e, u)
-            })
-            .collect();
-        // Scale of the weights: the tolerance, or wider while far from converged.
-        let mut abs: Vec<f64> = res.iter().map(|r| r.1.abs()).collect();
-        let mid = abs.len() / 2;
-        let (_, median, _) = abs.select_nth_unstable_by(mid, f64::total_cmp);
-        let scale = tolerance.max(1.5 * *median);
-        let cost = res.iter().map(|r| huber(r.1, tolerance)).sum::<f64>() / res.len() as f64;
-        if cost < best.1 {
-            best = (pose, cost);
-        }
-        let mut a = Matrix6::zeros();
-        let mut b = Vector6::zeros();
-        for (q, e, u) in &res {
-            let w = if e.abs() <= scale {
-                1.0
-            } else {
-                scale / e.abs()
-            };
-            let qu = q.cross(u);
-            let j = Vector6::new(qu.x, qu.y, qu.z, u.x, u.y, u.z);
-            a += j * j.transpose() * w;
-            b += j * (w * e);
-        }
-        let damping = 1e-9 * a.trace().max(1e-12);
-        a += Matrix6::identity() * damping;
-        let Some(ch) = a.cholesky() else { break };
-        let delta = -ch.solve(&b);
-        let step = Isometry3::from_parts(
-            Translation3::new(delta[3], delta[4], delta[5]),
-            UnitQuaternion::from_scaled_axis(Vector3::new(delta[0], delta[1], delta[2])),
-        );
-        pose *= step.inverse();
-        // Converged: steps of a micrometre / microradian.
-        if delta.norm() < 1e-6 {
-            break;
-        }
-    }
-    best
 }
 
 #[cfg(test)]

@@ -7,7 +7,7 @@ use super::segment::{segment, Segment};
 use super::{noise, symmetry};
 use crate::config::{DepthNoiseConfig, PerceptionConfig, TaskConfig};
 use crate::error::{Error, Result};
-use crate::render::{DepthImage, DepthRenderer};
+use crate::render::{DepthImage, DepthRenderer, Overlays};
 use crate::trajectory::{BodyKind, BodyVisual, Frame, Geometry, Pose};
 use nalgebra::{Isometry3, Point3, Vector3};
 use std::sync::Mutex;
@@ -125,8 +125,10 @@ impl DepthSensor {
 
     /// The aligned colour image of `frame` (no overlays).
     pub fn rgb(&self, bodies: &[BodyVisual], frame: &Frame) -> Result<image::RgbaImage> {
+        let view = &self.camera.view;
         self.renderer()?
-            .render_rgb(bodies, frame, &self.camera.view)
+            .colour()
+            .render(bodies, frame, view, Overlays::None)
     }
 
     /// Depth of the scene without the brick, from the cache when it is the same scene.

@@ -12,7 +12,7 @@ mod vec;
 use crate::config::{Config, TaskKind};
 use crate::env::{Env, StepInfo};
 use crate::error::Error;
-use crate::render::{Camera, Renderer};
+use crate::render::{Camera, Overlays, Renderer};
 use crate::task::bounds::Bounds;
 use crate::task::{env_factory, TaskEnv, GOAL_DIM};
 use numpy::ndarray::Array2;
@@ -223,6 +223,20 @@ pub struct ReachCore {
     make: WorldMaker,
     cfg: Config,
     env: TaskEnv,
+    /// Observation, action and goal lengths (fixed by the config: a reset's new world
+    /// has the same).
+    #[pyo3(get)]
+    obs_dim: usize,
+    #[pyo3(get)]
+    act_dim: usize,
+    #[pyo3(get)]
+    goal_dim: usize,
+    /// Episode length limit, control steps (the env truncates there itself).
+    #[pyo3(get)]
+    max_steps: usize,
+    /// Control period, seconds.
+    #[pyo3(get)]
+    control_period_s: f64,
     /// Contact in the last step, drawn by `render`.
     last_collision: bool,
     renderer: Option<Renderer>,
@@ -239,6 +253,11 @@ impl ReachCore {
         let env = make(world_seed(seed, 0)).map_err(py_err)?;
         Ok(ReachCore {
             make,
+            obs_dim: env.obs_dim(),
+            act_dim: env.act_dim(),
+            goal_dim: env.goal_dim(),
+            max_steps: episode_limit(&cfg),
+            control_period_s: cfg.task.control_period_s,
             cfg,
             env,
             last_collision: false,
@@ -246,28 +265,6 @@ impl ReachCore {
         })
     }
 
-    #[getter]
-    fn obs_dim(&self) -> usize {
-        self.env.obs_dim()
-    }
-    #[getter]
-    fn act_dim(&self) -> usize {
-        self.env.act_dim()
-    }
-    #[getter]
-    fn goal_dim(&self) -> usize {
-        self.env.goal_dim()
-    }
-    /// Episode length limit, control steps (the env truncates there itself).
-    #[getter]
-    fn max_steps(&self) -> usize {
-        episode_limit(&self.cfg)
-    }
-    /// Control period, seconds.
-    #[getter]
-    fn control_period_s(&self) -> f64 {
-        self.cfg.task.control_period_s
-    }
     /// The resolved configuration as TOML.
     fn config_toml(&self) -> PyResult<String> {
         self.cfg.to_toml().map_err(py_err)
@@ -410,7 +407,14 @@ impl ReachCore {
             .as_mut()
             .ok_or_else(|| PyRuntimeError::new_err("renderer missing"))?;
         let img = py
-            .detach(move || renderer.render(&bodies, &frame, &Camera::default()))
+            .detach(move || {
+                renderer.render(
+                    &bodies,
+                    &frame,
+                    &Camera::default(),
+                    Overlays::CaptionAndTriads,
+                )
+            })
             .map_err(py_err)?;
         let (w, h) = (img.width() as usize, img.height() as usize);
         let rgb: Vec<u8> = img

@@ -16,6 +16,13 @@ pub struct VecReachCore {
     make: WorldMaker,
     vec: VecEnv<TaskEnv>,
     threads: usize,
+    /// Worlds, and one world's observation and action lengths (fixed at construction).
+    #[pyo3(get)]
+    num_envs: usize,
+    #[pyo3(get)]
+    obs_dim: usize,
+    #[pyo3(get)]
+    act_dim: usize,
 }
 
 fn build(make: &WorldMaker, n: usize, seed: u64, threads: usize) -> PyResult<VecEnv<TaskEnv>> {
@@ -46,20 +53,14 @@ impl VecReachCore {
         }
         let (_, make) = world_maker(config_toml, origin, kind)?;
         let vec = build(&make, n, seed, threads)?;
-        Ok(VecReachCore { make, vec, threads })
-    }
-
-    #[getter]
-    fn num_envs(&self) -> usize {
-        self.vec.num_envs()
-    }
-    #[getter]
-    fn obs_dim(&self) -> usize {
-        self.vec.obs_dim()
-    }
-    #[getter]
-    fn act_dim(&self) -> usize {
-        self.vec.act_dim()
+        Ok(VecReachCore {
+            make,
+            num_envs: vec.num_envs(),
+            obs_dim: vec.obs_dim(),
+            act_dim: vec.act_dim(),
+            vec,
+            threads,
+        })
     }
 
     /// The bounds of one world's observation and goals (see `ReachCore.bounds`).

@@ -139,6 +139,16 @@ impl GrowBuffer {
     }
 }
 
+/// What [`Renderer::render`] draws over the lit scene.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Overlays {
+    /// The frame's caption (step, distance, rotation, SUCCESS, CONTACT) and the tool and
+    /// target triads: the clips and stills.
+    CaptionAndTriads,
+    /// Nothing: the bodies and the ground alone (a camera's colour image).
+    None,
+}
+
 /// A headless renderer at a fixed image size.
 pub struct Renderer {
     device: wgpu::Device,
@@ -576,7 +586,7 @@ impl Renderer {
         (self.width, self.height)
     }
 
-    /// Draw frame `frame_index` of `traj` seen by `camera`.
+    /// Draw frame `frame_index` of `traj` seen by `camera`, with its caption and triads.
     pub fn render_frame(
         &mut self,
         traj: &Trajectory,
@@ -593,18 +603,23 @@ impl Renderer {
                     traj.frames.len()
                 ),
             })?;
-        self.render(&traj.bodies, frame, camera)
+        self.render(&traj.bodies, frame, camera, Overlays::CaptionAndTriads)
     }
 
-    /// Draw one frame whose body poses follow `bodies`.
+    /// Draw one frame whose body poses follow `bodies`, with `overlays` over it.
     pub fn render(
         &mut self,
         bodies: &[BodyVisual],
         frame: &Frame,
         camera: &Camera,
+        overlays: Overlays,
     ) -> Result<image::RgbaImage> {
         camera.validate()?;
         let ranges = self.upload(bodies, frame)?;
+        if overlays == Overlays::None {
+            self.draw_colour(&ranges, camera, None, "colour image")?;
+            return self.read_back();
+        }
         let caption = frame.caption();
         let (main, tail) = match caption.find("SUCCESS") {
             Some(i) => caption.split_at(i),

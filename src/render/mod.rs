@@ -35,7 +35,9 @@ mod mesh;
 pub use bench::{bench, RenderBench};
 pub use camera::Camera;
 pub use encode::{write_png, EncodeSummary, Mp4Encoder};
-pub use gpu::{camera_basis, AdapterSummary, DepthImage, DepthRenderer, Quality, Renderer};
+pub use gpu::{
+    camera_basis, AdapterSummary, DepthImage, DepthRenderer, Overlays, Quality, Renderer,
+};
 
 use crate::error::{Error, Result};
 use crate::trajectory::Trajectory;

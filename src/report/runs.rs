@@ -107,7 +107,9 @@ impl RunData {
 /// A run folder left out of the report, and why (a one-line message with the path).
 #[derive(Clone, Debug, PartialEq)]
 pub struct Skipped {
+    /// The run folder.
     pub path: PathBuf,
+    /// Why it was left out.
     pub reason: String,
 }
 

@@ -21,8 +21,7 @@
 //! asks for it); pairs without the brick keep the reach world's coefficients.
 
 use super::{to_glam_pose, World, TAG_BRICK, TAG_GROUND, TAG_ROBOT};
-use crate::config::{GraspConfig, SimConfig};
-use crate::error::Result;
+use crate::config::GraspConfig;
 use crate::robot::{JointKind, Robot};
 use nalgebra::{Isometry3, Vector3};
 use rapier3d::prelude::*;
@@ -183,18 +182,16 @@ pub fn support_boxes(cfg: &GraspConfig, half: Vector3<f64>) -> Vec<SupportBox> {
 }
 
 impl World {
-    /// The grasp task's world: the arm at `q0`, the ground, the support fixed at
-    /// `brick_pose` and the dynamic brick (half extents `brick_half_extents`, m) resting
-    /// in it with its base corner at `brick_pose`; the fingers open.
-    pub fn new_grasp(
+    /// The grasp task's parts: the support fixed at `brick_pose`, the dynamic brick (half
+    /// extents `brick_half_extents`, m) resting in it with its base corner at `brick_pose`,
+    /// stiffer contacts, the materials and the finger motors; the fingers open.
+    pub(super) fn insert_grasp_parts(
+        &mut self,
         robot: &Robot,
-        sim: &SimConfig,
         grasp: &GraspConfig,
-        q0: &[f64],
         brick_pose: &Isometry3<f64>,
         brick_half_extents: [f32; 3],
-    ) -> Result<Self> {
-        let mut world = Self::arm(robot, sim, q0)?;
+    ) {
         let fingers: Vec<usize> = robot
             .joints
             .iter()
@@ -205,7 +202,7 @@ impl World {
             .map(|(j, _)| j)
             .collect();
         let finger_bodies = fingers.iter().map(|&j| robot.joints[j].child).collect();
-        let physics = &mut world.physics;
+        let physics = &mut self.physics;
         // Stiffer contacts than Rapier's default (30 Hz) keep a 100 N grip from sinking
         // millimetres into the brick.
         let freq = grasp.contact_frequency_hz as f32;
@@ -220,11 +217,6 @@ impl World {
         // Friction in the position-correction pass too: without it a brick squeezed
         // between two pads creeps along them at about 1 mm/s (measured).
         physics.integration_parameters.friction_in_bias_pass = true;
-        let ground = ColliderBuilder::halfspace(nalgebra::Unit::new_unchecked(Vector::Z))
-            .friction(0.8)
-            .user_data(TAG_GROUND)
-            .build();
-        physics.insert_collider(ground, None);
 
         let half = Vector3::new(
             f64::from(brick_half_extents[0]),
@@ -267,9 +259,9 @@ impl World {
             .user_data(TAG_BRICK)
             .build();
         let brick_collider = physics.insert_collider(brick_collider, Some(brick));
-        world.brick = brick;
+        self.brick = brick;
         let pair = |f: f64, e: f64| (f as f32, e as f32);
-        world.grasp = Some(GraspParts {
+        self.grasp = Some(GraspParts {
             materials: Materials {
                 finger_bodies,
                 pad: pair(grasp.pad_brick_friction, grasp.pad_brick_restitution),
@@ -292,8 +284,7 @@ impl World {
             brick_collider,
             brick_half_extents: half,
         });
-        world.apply_gripper_command();
-        Ok(world)
+        self.apply_gripper_command();
     }
 
     /// Whether this is a grasp world (dynamic brick, gripping fingers).

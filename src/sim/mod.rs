@@ -176,37 +176,44 @@ pub struct World {
 }
 
 impl World {
-    /// Build the world with the arm at `q0` (rad, held there) and the brick (a box of
-    /// `brick_half_extents`, m) with its base corner frame at `brick_pose`.
+    /// Build the world: the arm at `q0` (rad, held there), the ground, and the brick (a
+    /// box of `brick_half_extents`, m) with its base corner frame at `brick_pose`. Without
+    /// `grasp` the brick is fixed (the reach task); with it the brick is dynamic, resting
+    /// in a support fixed at `brick_pose`, and the fingers grip (see [`grasp`]).
     pub fn new(
         robot: &Robot,
         sim: &SimConfig,
         q0: &[f64],
         brick_pose: &Isometry3<f64>,
         brick_half_extents: [f32; 3],
+        grasp: Option<&crate::config::GraspConfig>,
     ) -> Result<Self> {
         let mut world = Self::arm(robot, sim, q0)?;
-        let physics = &mut world.physics;
         let ground = ColliderBuilder::halfspace(nalgebra::Unit::new_unchecked(Vector::Z))
             .friction(0.8)
             .user_data(TAG_GROUND)
             .build();
-        physics.insert_collider(ground, None);
-        let [hx, hy, hz] = brick_half_extents;
+        world.physics.insert_collider(ground, None);
+        match grasp {
+            Some(grasp) => world.insert_grasp_parts(robot, grasp, brick_pose, brick_half_extents),
+            None => world.insert_fixed_brick(brick_pose, brick_half_extents),
+        }
+        Ok(world)
+    }
+
+    /// The reach task's brick: fixed, its base corner frame at `pose`.
+    fn insert_fixed_brick(&mut self, pose: &Isometry3<f64>, [hx, hy, hz]: [f32; 3]) {
         // The brick frame is its base corner; the box centre sits half a size away.
-        let brick = physics.insert_body(
-            RigidBodyBuilder::fixed()
-                .pose(to_glam_pose(brick_pose))
-                .build(),
-        );
+        let brick = self
+            .physics
+            .insert_body(RigidBodyBuilder::fixed().pose(to_glam_pose(pose)).build());
         let brick_collider = ColliderBuilder::cuboid(hx, hy, hz)
             .translation(Vector::new(hx, hy, hz))
             .friction(0.8)
             .user_data(TAG_BRICK)
             .build();
-        physics.insert_collider(brick_collider, Some(brick));
-        world.brick = brick;
-        Ok(world)
+        self.physics.insert_collider(brick_collider, Some(brick));
+        self.brick = brick;
     }
 
     /// The arm alone at `q0` (no ground, no brick yet: `brick` is a placeholder handle

@@ -13,6 +13,7 @@ fn world(q0: &[f64]) -> (Robot, World) {
         q0,
         &far_brick(),
         [0.1075, 0.05125, 0.0325],
+        None,
     )
     .expect("world");
     (robot, w)

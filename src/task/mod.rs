@@ -300,11 +300,9 @@ impl ReachEnv {
             (s[1] / 2000.0) as f32,
             (s[2] / 2000.0) as f32,
         ];
-        if cfg.task.kind == crate::config::TaskKind::Grasp {
-            // The whole pick: a dynamic brick in its support (task::grasp).
-            return World::new_grasp(robot, &cfg.sim, &cfg.grasp, q0, &target.brick, half);
-        }
-        World::new(robot, &cfg.sim, q0, &target.brick, half)
+        // The whole pick has a dynamic brick in its support (task::grasp).
+        let grasp = (cfg.task.kind == crate::config::TaskKind::Grasp).then_some(&cfg.grasp);
+        World::new(robot, &cfg.sim, q0, &target.brick, half, grasp)
     }
 
     /// Start an episode at a given target instead of a sampled one.

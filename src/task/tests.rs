@@ -6,6 +6,16 @@ fn cfg() -> Config {
     Config::default()
 }
 
+/// The default config observing in `mode`, an env of it at `seed`, and its first
+/// observation.
+fn first_observation(mode: ObservationMode, seed: u64) -> (Config, ReachEnv, Vec<f32>) {
+    let mut c = cfg();
+    c.task.observation = mode;
+    let mut env = make_env(&c, seed).expect("env");
+    let obs = env.reset();
+    (c, env, obs)
+}
+
 #[test]
 fn target_at_zero_angles_matches_the_initial_tool_orientation() {
     let c = cfg();
@@ -140,10 +150,7 @@ fn study_objective_pays_hovering_more_than_success_and_cost_does_not() {
 
 #[test]
 fn observation_holds_angles_target_position_and_rotation() {
-    let mut c = cfg();
-    c.task.observation = crate::config::ObservationMode::Study;
-    let mut env = make_env(&c, 5).expect("env");
-    let obs = env.reset();
+    let (c, env, obs) = first_observation(ObservationMode::Study, 5);
     assert_eq!(obs.len(), OBS_DIM);
     for (o, d) in obs[..6].iter().zip(c.task.initial_joints_deg) {
         assert!((f64::from(*o) - d.to_radians()).abs() < 1e-4);
@@ -307,10 +314,7 @@ fn vec_env_is_deterministic_and_equals_single_envs() {
 
 #[test]
 fn relative_observation_carries_the_pose_error_and_ik_still_reaches() {
-    let mut c = cfg();
-    c.task.observation = crate::config::ObservationMode::Relative;
-    let mut env = make_env(&c, 3).expect("env");
-    let obs = env.reset();
+    let (c, env, obs) = first_observation(ObservationMode::Relative, 3);
     assert_eq!(obs.len(), 18);
     let (dp, rv) = relative_error(&env.tcp_pose(), &env.target().grasp);
     assert!((f64::from(obs[6]) - dp.x).abs() < 1e-5 && (f64::from(obs[11]) - rv.z).abs() < 1e-5);

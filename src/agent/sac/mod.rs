@@ -165,20 +165,30 @@ pub struct ValueNets {
 /// A Soft Actor-Critic agent with `n` critics.
 pub struct Sac {
     pub cfg: AgentConfig,
+    /// Observation length (network input).
     pub obs_dim: usize,
+    /// Action length (the arm's joints).
     pub act_dim: usize,
     /// Every network variable, by name.
     pub vars: VarMap,
     pub actor: Actor,
+    /// The online critics (`critic.0`, `critic.1`, ...).
     pub critics: Critics,
     /// Target critics; absent when the agent bootstraps from a target V instead.
     pub critics_target: Option<Critics>,
+    /// State-value network and its target (`agent.value_network`).
     pub value: Option<ValueNets>,
+    /// Adam state of the actor's variables.
     pub actor_opt: Adam,
+    /// Adam state of the critics' (and V's) variables.
     pub critic_opt: Adam,
+    /// Log of the entropy temperature (learned, so it stays positive).
     pub log_alpha: f64,
+    /// Adam state of `log_alpha`.
     pub alpha_opt: ScalarAdam,
+    /// Adam's betas and epsilon, shared by the three optimisers.
     pub hp: AdamParams,
+    /// The entropy the temperature steers the policy towards, nats.
     pub target_entropy: f64,
     target_reducer: Reducer,
     actor_reducer: Reducer,

@@ -276,17 +276,10 @@ impl DepthRenderer {
         })
     }
 
-    /// The colour image of the same view: lit bodies and ground, no triads, no caption.
-    pub fn render_rgb(
-        &mut self,
-        bodies: &[BodyVisual],
-        frame: &Frame,
-        camera: &Camera,
-    ) -> Result<image::RgbaImage> {
-        camera.validate()?;
-        let ranges = self.renderer.upload(bodies, frame)?;
-        self.renderer
-            .draw_colour(&ranges, camera, None, "camera colour")?;
-        self.renderer.read_back()
+    /// The colour renderer of the same size: [`Renderer::render`] with
+    /// [`Overlays::None`](super::Overlays::None) gives the colour image aligned with the
+    /// depth.
+    pub fn colour(&mut self) -> &mut Renderer {
+        &mut self.renderer
     }
 }
