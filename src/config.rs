@@ -632,6 +632,11 @@ pub struct AgentConfig {
     /// and bootstraps `n_step` steps later; 1 = one-step TD (SAC's). Not with `her_k`.
     /// Default 1.
     pub n_step: usize,
+    /// Polyak rate of an averaged copy of the actor, the policy every evaluation runs
+    /// (periodic, final, `eval`, `render`): after each update `average <- (1 - rate)
+    /// average + rate actor`. The actor itself still acts in training. 0 = off (the
+    /// evaluations run the actor). Default 0.
+    pub actor_average_rate: f64,
 }
 
 impl Default for AgentConfig {
@@ -661,6 +666,7 @@ impl Default for AgentConfig {
             obs_clip: 10.0,
             her_k: 0,
             n_step: 1,
+            actor_average_rate: 0.0,
         }
     }
 }
@@ -732,6 +738,11 @@ impl AgentConfig {
             },
         )?;
         check_within("agent.gamma", self.gamma, [0.0, 1.0])?;
+        check_within(
+            "agent.actor_average_rate",
+            self.actor_average_rate,
+            [0.0, 1.0],
+        )?;
         check(
             self.tau.is_finite() && self.tau > 0.0 && self.tau <= 1.0,
             "agent.tau",

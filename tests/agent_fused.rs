@@ -72,6 +72,13 @@ fn configs() -> Vec<(String, AgentConfig)> {
         },
     ));
     v.push((
+        "averaged actor".into(),
+        AgentConfig {
+            actor_average_rate: 0.2,
+            ..small(Algo::Sac)
+        },
+    ));
+    v.push((
         "value network, 3 hidden layers".into(),
         AgentConfig {
             value_network: true,
@@ -140,4 +147,50 @@ fn fused_update_is_bitwise_the_same_on_one_and_three_threads() {
         assert_eq!(s1, s3, "{name}");
         assert_eq!(p1, p3, "{name}");
     }
+}
+
+/// The tensors of `p` under `prefix`, by the rest of their name.
+fn under(p: &Params, prefix: &str) -> Vec<(String, Vec<f32>)> {
+    p.iter()
+        .filter_map(|(n, v)| {
+            n.strip_prefix(prefix)
+                .map(|rest| (rest.to_string(), v.clone()))
+        })
+        .collect()
+}
+
+#[test]
+fn the_averaged_actor_follows_the_actor_at_its_rate_and_never_feeds_back() {
+    let rate = 0.25;
+    let cfg = AgentConfig {
+        actor_average_rate: rate,
+        ..small(Algo::Sac)
+    };
+    let (_, start) = run(&cfg, 0, true, 1);
+    let (_, after) = run(&cfg, 1, true, 1);
+    let (actor0, average0) = (under(&start, "actor."), under(&start, "actor_average."));
+    let (actor1, average1) = (under(&after, "actor."), under(&after, "actor_average."));
+    assert!(!average0.is_empty());
+    assert_eq!(actor0, average0, "the average starts as the actor");
+    let mut moved = 0;
+    for (((name, v0), (_, v1)), (_, m1)) in actor0.iter().zip(&actor1).zip(&average1) {
+        for ((x0, x1), m) in v0.iter().zip(v1).zip(m1) {
+            let expected = x0 + rate as f32 * (x1 - x0);
+            assert!((m - expected).abs() <= 1e-6, "{name}: {m} vs {expected}");
+            moved += usize::from(x1 != x0);
+        }
+    }
+    assert!(moved > 100, "only {moved} actor weights moved");
+    // Training itself does not see the average: the actor and critics after three
+    // updates are those of an agent without one.
+    let (stats_avg, with) = run(&cfg, 3, true, 1);
+    let (stats_plain, without) = run(&small(Algo::Sac), 3, true, 1);
+    assert_eq!(stats_avg, stats_plain);
+    let trained = |p: &Params| -> Params {
+        p.iter()
+            .filter(|(n, _)| !n.starts_with("actor_average."))
+            .cloned()
+            .collect()
+    };
+    assert_eq!(trained(&with), trained(&without));
 }

@@ -1,11 +1,12 @@
 //! The training loop on the PointReach toy task: learning, determinism, divergence,
 //! interruption and resume.
 
-use brickgrasp::agent::UpdateStats;
+use brickgrasp::agent::{ActorPolicy, UpdateStats};
 use brickgrasp::config::Config;
 use brickgrasp::config::TrainConfig;
 use brickgrasp::env::point::PointReach;
 use brickgrasp::env::{Env, Step};
+use brickgrasp::policy::Policy;
 use brickgrasp::train::Checkpoint;
 use brickgrasp::train::{self, files, Observer, Progress, Silent, Start};
 use brickgrasp::Error;
@@ -428,4 +429,48 @@ fn an_interrupted_run_resumes_with_the_same_metrics_and_counters() {
     let err =
         train::run(&cfg3, &point, dir.path(), Start::Resume, &mut Silent).expect_err("changed");
     assert!(err.to_string().contains("[agent]"), "{err}");
+}
+
+#[test]
+fn a_run_with_an_averaged_actor_is_evaluated_and_reloaded_with_that_actor() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let mut cfg = config(4, 60);
+    cfg.agent.actor_average_rate = 0.05;
+    cfg.train.final_eval_episodes = 20;
+    // The run's config names the task, so its checkpoint loads as a point-task policy.
+    cfg.task.kind = brickgrasp::config::TaskKind::Point;
+    let out = train::run(&cfg, &point, dir.path(), Start::New, &mut Silent).expect("train");
+    let trained = out.final_eval.expect("final eval");
+    // `eval --run` loads the run's policy from its checkpoint: the averaged actor, so it
+    // repeats the final evaluation episode for episode.
+    let (saved, mut policy) = train::load_policy(dir.path()).expect("load");
+    assert_eq!(saved.agent.actor_average_rate, 0.05);
+    let again = brickgrasp::eval::run_episodes(policy.as_mut(), &point, cfg.train.eval_seed, 0..20)
+        .expect("eval");
+    let csv = std::fs::read_to_string(dir.path().join(files::FINAL_EVAL_CSV)).expect("csv");
+    let steps: Vec<usize> = csv
+        .lines()
+        .skip(1)
+        .map(|l| l.split(',').nth(2).expect("steps").parse().expect("n"))
+        .collect();
+    assert_eq!(steps, again.iter().map(|o| o.steps).collect::<Vec<_>>());
+    assert_eq!(trained.episodes, 20);
+    // The actor and its average have parted: the same checkpoint read as a run without
+    // an average (the raw actor) acts differently.
+    let ck = Checkpoint::load(dir.path()).expect("checkpoint");
+    let mut raw_cfg = saved.agent.clone();
+    raw_cfg.actor_average_rate = 0.0;
+    let dims = (ck.meta.agent.obs_dim, ck.meta.agent.act_dim);
+    let mut raw = ActorPolicy::from_tensors(&ck.tensors, &raw_cfg, dims, 0).expect("raw");
+    let mut averaged =
+        ActorPolicy::from_tensors(&ck.tensors, &saved.agent, dims, 0).expect("averaged");
+    let obs: Vec<f32> = (0..8 * dims.0).map(|i| (i as f32 * 0.37).sin()).collect();
+    let a = raw.act(&obs, 8, true).expect("act");
+    let m = averaged.act(&obs, 8, true).expect("act");
+    let gap = a
+        .iter()
+        .zip(&m)
+        .map(|(x, y)| (x - y).abs())
+        .fold(0.0f32, f32::max);
+    assert!(gap > 1e-4, "largest action difference {gap}");
 }

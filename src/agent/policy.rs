@@ -43,16 +43,22 @@ impl ActorPolicy {
         noise_seed: u64,
     ) -> Result<Self> {
         let vars = VarMap::new();
+        // The policy of a run is its averaged actor where it kept one.
+        let prefix = if cfg.actor_average_rate > 0.0 {
+            names::ACTOR_AVERAGE
+        } else {
+            names::ACTOR
+        };
         let actor = Actor::new(
             &vars,
-            &builder(&vars).pp(names::ACTOR),
+            &builder(&vars).pp(prefix),
             obs_dim,
             act_dim,
             &cfg.hidden,
             (cfg.log_std_min, cfg.log_std_max),
             0,
         )?;
-        tensors.restore_vars(&vars, &format!("{}.", names::ACTOR))?;
+        tensors.restore_vars(&vars, &format!("{prefix}."))?;
         let norm = tensors.normalizer(obs_dim, cfg)?;
         Ok(ActorPolicy::new(actor, norm, noise_seed))
     }

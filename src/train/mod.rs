@@ -589,7 +589,8 @@ impl<'a, E: Env + 'static> Trainer<'a, E> {
     }
 
     fn policy(&self) -> ActorPolicy {
-        ActorPolicy::new(self.sac.actor.clone(), self.norm.clone(), self.cfg.seed)
+        let actor = self.sac.evaluation_actor().clone();
+        ActorPolicy::new(actor, self.norm.clone(), self.cfg.seed)
     }
 
     /// Close the evaluation period: start the periodic evaluation of a snapshot of the
@@ -640,7 +641,7 @@ impl<'a, E: Env + 'static> Trainer<'a, E> {
             .map(|i| (self.make_env)(eval::episode_seed(seed, i)))
             .collect::<Result<Vec<_>>>()?;
         let mut pol = ActorPolicy::new(
-            self.sac.actor.deep_copy()?,
+            self.sac.evaluation_actor().deep_copy()?,
             self.norm.clone(),
             self.cfg.seed,
         );

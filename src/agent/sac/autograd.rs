@@ -98,6 +98,7 @@ impl Sac {
         if let Some(v) = &self.value {
             polyak(&v.online_vars, &v.target_vars, tau)?;
         }
+        self.average_actor(None)?;
         self.updates += 1;
         Ok(UpdateStats::of(
             al, qf, vf_loss, alpha, alpha_loss, logp_mean,

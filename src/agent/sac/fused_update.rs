@@ -231,6 +231,7 @@ impl Sac {
         if let Some(v) = &self.value {
             polyak_on(pool, &v.online_vars, &v.target_vars, tau)?;
         }
+        self.average_actor(pool)?;
         self.updates += 1;
         Ok(UpdateStats::of(
             al, qf, vf_loss, alpha, alpha_loss, logp_mean,

@@ -109,6 +109,7 @@ fn gather_q(q: &mut Vec<f32>, critics: &[ScalarWork], rows: usize) {
 /// Variable-name prefixes, which are also the safetensors key prefixes.
 pub mod names {
     pub const ACTOR: &str = "actor";
+    pub const ACTOR_AVERAGE: &str = "actor_average";
     pub const CRITIC: &str = "critic";
     pub const CRITIC_TARGET: &str = "critic_target";
     pub const VALUE: &str = "value";
@@ -172,6 +173,8 @@ pub struct Sac {
     /// Every network variable, by name.
     pub vars: VarMap,
     pub actor: Actor,
+    /// The Polyak-averaged actor the evaluations run (`agent.actor_average_rate` > 0).
+    pub actor_average: Option<Actor>,
     /// The online critics (`critic.0`, `critic.1`, ...).
     pub critics: Critics,
     /// Target critics; absent when the agent bootstraps from a target V instead.
@@ -194,6 +197,10 @@ pub struct Sac {
     actor_reducer: Reducer,
     critic_vars: Vec<(String, Var)>,
     critic_target_vars: Vec<(String, Var)>,
+    /// The actor's variables and the averaged actor's, in the same order (empty without
+    /// an average).
+    actor_vars: Vec<(String, Var)>,
+    actor_average_vars: Vec<(String, Var)>,
     /// Policy noise, replay sampling and warm-up actions.
     pub rng: Rng,
     /// Gradient updates done.
@@ -280,7 +287,24 @@ impl Sac {
         } else {
             Vec::new()
         };
-        let actor_opt = Adam::new(vars_under(&vars, names::ACTOR)?, hp);
+        let actor_vars = vars_under(&vars, names::ACTOR)?;
+        // Built last, so an agent without it draws the same initial weights.
+        let (actor_average, actor_average_vars) = if cfg.actor_average_rate > 0.0 {
+            let average = Actor::new(
+                &vars,
+                &vb.pp(names::ACTOR_AVERAGE),
+                obs_dim,
+                act_dim,
+                &cfg.hidden,
+                (cfg.log_std_min, cfg.log_std_max),
+                init,
+            )?;
+            copy_vars(&vars, names::ACTOR, names::ACTOR_AVERAGE)?;
+            (Some(average), vars_under(&vars, names::ACTOR_AVERAGE)?)
+        } else {
+            (None, Vec::new())
+        };
+        let actor_opt = Adam::new(actor_vars.clone(), hp);
         let critic_opt = Adam::new(critic_vars.clone(), hp);
         let actor_slots = actor_opt.slots_of(actor.layers())?;
         let critic_slots = critics
@@ -296,6 +320,7 @@ impl Sac {
             critic_opt,
             vars,
             actor,
+            actor_average,
             critics,
             critics_target,
             value,
@@ -307,6 +332,8 @@ impl Sac {
             actor_reducer: cfg.actor_loss_reducer(),
             critic_vars,
             critic_target_vars,
+            actor_vars,
+            actor_average_vars,
             rng: seed::rng(root_seed, seed::stream::AGENT, 0),
             updates: 0,
             pool: make_pool(threads)?,
@@ -333,6 +360,20 @@ impl Sac {
         if threads != self.threads {
             self.pool = make_pool(threads)?;
             self.threads = threads;
+        }
+        Ok(())
+    }
+
+    /// The actor the evaluations run: the averaged one where there is one.
+    pub fn evaluation_actor(&self) -> &Actor {
+        self.actor_average.as_ref().unwrap_or(&self.actor)
+    }
+
+    /// Move the averaged actor towards the actor (phase 8, after the targets).
+    fn average_actor(&self, pool: Option<&rayon::ThreadPool>) -> Result<()> {
+        if self.actor_average.is_some() {
+            let rate = self.cfg.actor_average_rate;
+            super::adam::polyak_on(pool, &self.actor_vars, &self.actor_average_vars, rate)?;
         }
         Ok(())
     }
