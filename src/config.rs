@@ -626,7 +626,8 @@ pub struct AgentConfig {
     pub obs_clip: f64,
     /// Hindsight relabelling (HER, `future` strategy): relabel `her_k` of every
     /// `her_k + 1` drawn transitions with a goal achieved later in their episode;
-    /// 0 = off. Needs a goal-conditioned env. Default 0.
+    /// 0 = off. Needs a goal-conditioned env (reach and point are). Default 4 (README,
+    /// recipe L: 94 % held-out success after 8 minutes against 79 % without it).
     pub her_k: usize,
     /// n-step returns: each stored transition sums up to `n_step` discounted rewards
     /// and bootstraps `n_step` steps later; 1 = one-step TD (SAC's). Not with `her_k`.
@@ -664,7 +665,7 @@ impl Default for AgentConfig {
             adam_eps: 1e-8,
             normalize_obs: true,
             obs_clip: 10.0,
-            her_k: 0,
+            her_k: 4,
             n_step: 1,
             actor_average_rate: 0.0,
         }

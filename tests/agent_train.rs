@@ -166,6 +166,8 @@ fn the_curriculum_tightens_the_training_threshold_to_the_task_s_as_success_rises
     cfg.task.success_rotation_deg = 2.0;
     cfg.train.curriculum.levels = 2;
     cfg.train.curriculum.promote_at = 0.5;
+    // The wrapped task has no goals to relabel with.
+    cfg.agent.her_k = 0;
     let log = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
     let make = |seed: u64| wrapped(seed, Thresholds(log.clone()));
     let out = train::run(&cfg, &make, dir.path(), Start::New, &mut Silent).expect("train");
@@ -322,7 +324,9 @@ impl Hooks for Poisoned {
 #[test]
 fn a_nan_loss_stops_training_after_saving_the_last_good_state() {
     let dir = tempfile::tempdir().expect("tmp");
-    let cfg = config(5, 1000);
+    let mut cfg = config(5, 1000);
+    // The wrapped task has no goals to relabel with.
+    cfg.agent.her_k = 0;
     let make = |seed: u64| {
         wrapped(
             seed,

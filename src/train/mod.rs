@@ -264,7 +264,7 @@ impl<'a, E: Env + 'static> Trainer<'a, E> {
                 (0, _) => ReplayBuffer::new(a.buffer_size, obs_dim, act_dim),
                 (_, 0) => return Err(Error::config(
                     "agent.her_k",
-                    "hindsight relabelling needs a goal-conditioned task; this one has no goals",
+                    "hindsight relabelling (on by default) needs a goal-conditioned task; this one has no goals: set agent.her_k = 0",
                 )),
                 (k, g) => ReplayBuffer::with_hindsight(a.buffer_size, obs_dim, act_dim, g, k),
             }
