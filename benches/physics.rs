@@ -4,7 +4,6 @@
 use brickgrasp::config::Config;
 use brickgrasp::env::{Env, VecEnv};
 use brickgrasp::robot::Robot;
-use brickgrasp::sim::World;
 use brickgrasp::task::ReachEnv;
 use criterion::{criterion_group, criterion_main, Criterion};
 use std::sync::Arc;
@@ -12,31 +11,13 @@ use std::sync::Arc;
 fn physics_step(c: &mut Criterion) {
     let cfg = Config::default();
     let robot = Robot::load_default().expect("robot");
-    let q0: Vec<f64> = cfg
-        .task
-        .initial_joints_deg
-        .iter()
-        .map(|d| d.to_radians())
-        .collect();
-    let brick = nalgebra::Isometry3::translation(1.5, 1.0, 0.3);
-    let mut world = World::new(
-        &robot,
-        &cfg.sim,
-        &q0,
-        &brick,
-        [0.1075, 0.05125, 0.0325],
-        None,
-    )
-    .expect("world");
+    let mut world = brickgrasp::bench::sweep_world(&robot, &cfg).expect("world");
     let limits = robot.arm_limits();
-    let mut target = q0.clone();
+    let mut target = cfg.task.initial_joints_rad();
     let mut k = 0usize;
     c.bench_function("physics_step_one_world", |b| {
         b.iter(|| {
-            let dir = if (k / 240) % 2 == 0 { 1.0 } else { -1.0 };
-            for (t, (lo, hi)) in target.iter_mut().zip(&limits) {
-                *t = (*t + dir * (1.0f64 / 12.0).to_radians()).clamp(*lo, *hi);
-            }
+            brickgrasp::bench::sweep_targets(&mut target, &limits, k);
             k += 1;
             world.step(&target, 1)
         })

@@ -114,32 +114,43 @@ pub struct PhysicsFigures {
     pub median_tracking_error_deg: f64,
 }
 
+/// The world the physics figures time (also `cargo bench --bench physics`): the arm at the
+/// task's initial angles and the study's brick out of its way at (1.5, 1.0, 0.3) m.
+pub fn sweep_world(robot: &Robot, cfg: &Config) -> Result<World> {
+    let brick = nalgebra::Isometry3::translation(1.5, 1.0, 0.3);
+    let half = [0.1075, 0.05125, 0.0325];
+    World::new(
+        robot,
+        &cfg.sim,
+        &cfg.task.initial_joints_rad(),
+        &brick,
+        half,
+        None,
+    )
+}
+
+/// The motor targets of physics step `k` of the sweep, from those of step `k - 1`: every
+/// joint at 20 deg/s (at 240 Hz), reversing each second, a +-20 deg sweep clear of contacts.
+pub fn sweep_targets(target: &mut [f64], limits: &[(f64, f64)], k: usize) {
+    let dir = if (k / 240) % 2 == 0 { 1.0 } else { -1.0 };
+    for (t, (lo, hi)) in target.iter_mut().zip(limits) {
+        *t = (*t + dir * (1.0f64 / 12.0).to_radians()).clamp(*lo, *hi);
+    }
+}
+
 /// Time physics steps of one world while the arm sweeps through a motion; also measure
 /// how far the measured angles lag the motor targets.
 pub fn physics(cfg: &Config, steps: usize, repeats: usize) -> Result<PhysicsFigures> {
     let robot = Robot::from_config(&cfg.robot)?;
-    let q0: Vec<f64> = cfg.task.initial_joints_rad();
-    let brick = nalgebra::Isometry3::translation(1.5, 1.0, 0.3);
     let limits = robot.arm_limits();
     let mut times = Vec::with_capacity(repeats);
     let mut errors = Vec::new();
     for _ in 0..repeats.max(1) {
-        let mut world = World::new(
-            &robot,
-            &cfg.sim,
-            &q0,
-            &brick,
-            [0.1075, 0.05125, 0.0325],
-            None,
-        )?;
-        let mut target = q0.clone();
+        let mut world = sweep_world(&robot, cfg)?;
+        let mut target = cfg.task.initial_joints_rad();
         let start = Instant::now();
         for k in 0..steps {
-            // Every joint at 20 deg/s, reversing each second: a +-20 deg sweep clear of contacts.
-            let dir = if (k / 240) % 2 == 0 { 1.0 } else { -1.0 };
-            for (t, (lo, hi)) in target.iter_mut().zip(&limits) {
-                *t = (*t + dir * (1.0f64 / 12.0).to_radians()).clamp(*lo, *hi);
-            }
+            sweep_targets(&mut target, &limits, k);
             world.step(&target, 1);
             if k % 12 == 11 {
                 let q = world.joint_angles();

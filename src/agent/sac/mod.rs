@@ -228,15 +228,18 @@ impl Sac {
         let init = seed::derive(root_seed, seed::stream::NETS, 0);
         let vars = VarMap::new();
         let vb = builder(&vars);
-        let actor = Actor::new(
-            &vars,
-            &vb.pp(names::ACTOR),
-            obs_dim,
-            act_dim,
-            &cfg.hidden,
-            (cfg.log_std_min, cfg.log_std_max),
-            init,
-        )?;
+        let new_actor = |prefix: &str| {
+            Actor::new(
+                &vars,
+                &vb.pp(prefix),
+                obs_dim,
+                act_dim,
+                &cfg.hidden,
+                (cfg.log_std_min, cfg.log_std_max),
+                init,
+            )
+        };
+        let actor = new_actor(names::ACTOR)?;
         let n = cfg.n_critics();
         let sa = obs_dim + act_dim;
         let critics = Critics::new(&vars, &vb.pp(names::CRITIC), n, sa, &cfg.hidden, init)?;
@@ -290,15 +293,7 @@ impl Sac {
         let actor_vars = vars_under(&vars, names::ACTOR)?;
         // Built last, so an agent without it draws the same initial weights.
         let (actor_average, actor_average_vars) = if cfg.actor_average_rate > 0.0 {
-            let average = Actor::new(
-                &vars,
-                &vb.pp(names::ACTOR_AVERAGE),
-                obs_dim,
-                act_dim,
-                &cfg.hidden,
-                (cfg.log_std_min, cfg.log_std_max),
-                init,
-            )?;
+            let average = new_actor(names::ACTOR_AVERAGE)?;
             copy_vars(&vars, names::ACTOR, names::ACTOR_AVERAGE)?;
             (Some(average), vars_under(&vars, names::ACTOR_AVERAGE)?)
         } else {
