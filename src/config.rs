@@ -373,6 +373,16 @@ impl Config {
         Self::from_toml_str(&text, &path.display().to_string())
     }
 
+    /// A run's saved configuration (`text`, TOML or JSON) as it ran: a key its build did
+    /// not have yet takes the value that build behaved with, not today's default. Today:
+    /// `agent.actor_average_rate` (0 before the averaged actor existed).
+    pub fn as_saved_by_an_older_build(mut self, text: &str) -> Self {
+        if !text.contains("actor_average_rate") {
+            self.agent.actor_average_rate = 0.0;
+        }
+        self
+    }
+
     /// The configuration as TOML (what a run folder saves).
     pub fn to_toml(&self) -> Result<String> {
         toml::to_string_pretty(self).map_err(|e| Error::ConfigParse {
@@ -636,7 +646,8 @@ pub struct AgentConfig {
     /// Polyak rate of an averaged copy of the actor, the policy every evaluation runs
     /// (periodic, final, `eval`, `render`): after each update `average <- (1 - rate)
     /// average + rate actor`. The actor itself still acts in training. 0 = off (the
-    /// evaluations run the actor). Default 0.
+    /// evaluations run the actor). Default 0.001 (README, recipe M: 99-100 % held-out
+    /// success after 10 minutes where the actor itself of the same training gave 83-99 %).
     pub actor_average_rate: f64,
 }
 
@@ -667,7 +678,7 @@ impl Default for AgentConfig {
             obs_clip: 10.0,
             her_k: 4,
             n_step: 1,
-            actor_average_rate: 0.0,
+            actor_average_rate: 0.001,
         }
     }
 }

@@ -184,7 +184,11 @@ fn the_averaged_actor_follows_the_actor_at_its_rate_and_never_feeds_back() {
     // Training itself does not see the average: the actor and critics after three
     // updates are those of an agent without one.
     let (stats_avg, with) = run(&cfg, 3, true, 1);
-    let (stats_plain, without) = run(&small(Algo::Sac), 3, true, 1);
+    let plain = AgentConfig {
+        actor_average_rate: 0.0,
+        ..small(Algo::Sac)
+    };
+    let (stats_plain, without) = run(&plain, 3, true, 1);
     assert_eq!(stats_avg, stats_plain);
     let trained = |p: &Params| -> Params {
         p.iter()

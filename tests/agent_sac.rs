@@ -316,7 +316,12 @@ fn col64(t: &Tensor) -> Vec<f64> {
 
 #[test]
 fn loaded_policy_acts_like_the_agent_on_raw_observations() {
-    let cfg = small(Algo::Sac);
+    // The actor itself (no average: with one, the run's policy is the average, checked in
+    // agent_train's reload test).
+    let cfg = AgentConfig {
+        actor_average_rate: 0.0,
+        ..small(Algo::Sac)
+    };
     let dir = tempfile::tempdir().expect("tmp");
     let (mut sac, norm) = trained(&cfg, 2);
     save(dir.path(), &cfg, &sac, &norm);

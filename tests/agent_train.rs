@@ -32,6 +32,9 @@ fn config(seed: u64, episodes: u64) -> Config {
     cfg.agent.buffer_size = 50_000;
     cfg.agent.lr_start = 3e-3;
     cfg.agent.lr_end = 1e-3;
+    // The toy task learns in a few thousand updates: an average over the last hundred or
+    // so (the reach task's default averages over a thousand of its tens of thousands).
+    cfg.agent.actor_average_rate = 0.01;
     cfg.train = TrainConfig {
         episodes,
         steps: 0,
@@ -477,4 +480,39 @@ fn a_run_with_an_averaged_actor_is_evaluated_and_reloaded_with_that_actor() {
         .map(|(x, y)| (x - y).abs())
         .fold(0.0f32, f32::max);
     assert!(gap > 1e-4, "largest action difference {gap}");
+}
+
+#[test]
+fn a_run_saved_before_the_averaged_actor_still_loads_and_resumes_without_one() {
+    // Regression: its config has no `actor_average_rate`, whose default is now on; the run
+    // must load as it ran (no averaged actor in its checkpoint), not ask for one.
+    let dir = tempfile::tempdir().expect("tmp");
+    let mut cfg = config(6, 30);
+    cfg.agent.actor_average_rate = 0.0;
+    cfg.task.kind = brickgrasp::config::TaskKind::Point;
+    train::run(&cfg, &point, dir.path(), Start::New, &mut Silent).expect("train");
+    let strip = |path: std::path::PathBuf| {
+        let text = std::fs::read_to_string(&path).expect("read");
+        let kept: Vec<&str> = text
+            .lines()
+            .filter(|l| !l.contains("actor_average_rate"))
+            .collect();
+        std::fs::write(&path, kept.join("\n")).expect("write");
+    };
+    strip(dir.path().join(files::CONFIG));
+    let meta_path = dir.path().join("checkpoint").join("meta.json");
+    let mut meta: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&meta_path).expect("meta")).expect("json");
+    let removed = meta["config"]["agent"]
+        .as_object_mut()
+        .and_then(|agent| agent.remove("actor_average_rate"));
+    assert!(removed.is_some(), "{meta}");
+    std::fs::write(&meta_path, meta.to_string()).expect("write meta");
+    let (saved, _) = train::load_policy(dir.path()).expect("loads without an average");
+    assert_eq!(saved.agent.actor_average_rate, 0.0);
+    let mut cfg2 = train::load_run_config(dir.path()).expect("config");
+    assert_eq!(cfg2.agent.actor_average_rate, 0.0);
+    cfg2.train.episodes = 40;
+    let out = train::run(&cfg2, &point, dir.path(), Start::Resume, &mut Silent).expect("resume");
+    assert!(out.completed && out.counters.episodes >= 40);
 }

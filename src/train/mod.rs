@@ -128,7 +128,8 @@ pub fn load_run_config(run_dir: &Path) -> Result<Config> {
             reason: format!("no {} (not a training run folder?)", files::CONFIG),
         });
     }
-    Config::load(&p)
+    let text = std::fs::read_to_string(&p).map_err(|e| Error::io("read config", &p, e))?;
+    Ok(Config::from_toml_str(&text, &p.display().to_string())?.as_saved_by_an_older_build(&text))
 }
 
 /// Means over one evaluation period.

@@ -160,8 +160,11 @@ impl Checkpoint {
             }
         }
         let meta_text = std::fs::read(&meta_path).map_err(|e| Error::io("read", &meta_path, e))?;
-        let meta: Meta = serde_json::from_slice(&meta_text)
+        let mut meta: Meta = serde_json::from_slice(&meta_text)
             .map_err(|e| err(&meta_path, format!("not a valid checkpoint meta file: {e}")))?;
+        meta.config = meta
+            .config
+            .as_saved_by_an_older_build(&String::from_utf8_lossy(&meta_text));
         if meta.format_version != FORMAT_VERSION {
             return Err(err(
                 &meta_path,
