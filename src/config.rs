@@ -707,6 +707,11 @@ impl AgentConfig {
         self.actor_reducer.unwrap_or_else(|| self.target_reducer())
     }
 
+    /// Whether the agent keeps an averaged actor (and its evaluations run it).
+    pub fn averages_actor(&self) -> bool {
+        self.actor_average_rate > 0.0
+    }
+
     /// Target entropy in effect for an action space of `act_dim` dimensions.
     pub fn target_entropy_for(&self, act_dim: usize) -> f64 {
         self.target_entropy

@@ -44,7 +44,7 @@ impl ActorPolicy {
     ) -> Result<Self> {
         let vars = VarMap::new();
         // The policy of a run is its averaged actor where it kept one.
-        let prefix = if cfg.actor_average_rate > 0.0 {
+        let prefix = if cfg.averages_actor() {
             names::ACTOR_AVERAGE
         } else {
             names::ACTOR

@@ -292,7 +292,7 @@ impl Sac {
         };
         let actor_vars = vars_under(&vars, names::ACTOR)?;
         // Built last, so an agent without it draws the same initial weights.
-        let (actor_average, actor_average_vars) = if cfg.actor_average_rate > 0.0 {
+        let (actor_average, actor_average_vars) = if cfg.averages_actor() {
             let average = new_actor(names::ACTOR_AVERAGE)?;
             copy_vars(&vars, names::ACTOR, names::ACTOR_AVERAGE)?;
             (Some(average), vars_under(&vars, names::ACTOR_AVERAGE)?)
