@@ -115,10 +115,10 @@ pub struct PhysicsFigures {
 }
 
 /// The world the physics figures time (also `cargo bench --bench physics`): the arm at the
-/// task's initial angles and the study's brick out of its way at (1.5, 1.0, 0.3) m.
+/// task's initial angles and the task's brick out of its way at (1.5, 1.0, 0.3) m.
 pub fn sweep_world(robot: &Robot, cfg: &Config) -> Result<World> {
     let brick = nalgebra::Isometry3::translation(1.5, 1.0, 0.3);
-    let half = [0.1075, 0.05125, 0.0325];
+    let half = cfg.task.brick_half_extents_m().map(|h| h as f32);
     World::new(
         robot,
         &cfg.sim,
@@ -252,11 +252,7 @@ pub fn grasp_physics(cfg: &Config, repeats: usize) -> Result<GraspPhysicsFigures
     use crate::sim::GripperCommand;
     use crate::task::grasp::{GraspEnv, GraspPolicy, Phase};
     let robot = Arc::new(Robot::from_config(&cfg.robot)?);
-    let half = [
-        (cfg.task.brick_size_mm[0] / 2000.0) as f32,
-        (cfg.task.brick_size_mm[1] / 2000.0) as f32,
-        (cfg.task.brick_size_mm[2] / 2000.0) as f32,
-    ];
+    let half = cfg.task.brick_half_extents_m().map(|h| h as f32);
     let substeps = cfg.substeps();
     // The motion: each control step's motor targets and gripper command.
     let mut script = Vec::new();

@@ -335,6 +335,12 @@ impl TaskConfig {
             .map(|d| d.to_radians())
             .collect()
     }
+
+    /// Half the brick's size (x, y, z), m: the extents of its collider and of its box in
+    /// every picture and estimate.
+    pub fn brick_half_extents_m(&self) -> [f64; 3] {
+        self.brick_size_mm.map(|s| s / 2000.0)
+    }
 }
 
 /// Vectorised environment settings.

@@ -48,8 +48,7 @@ pub fn seen(cfg: &Config, seed: u64, episode: usize, out: &Path) -> Result<()> {
     let (bodies, frame) = (env.visual_bodies(), env.frame(false));
     let obs = sensor.observe(&bodies, &frame)?;
     let rgb = sensor.rgb(&bodies, &frame)?;
-    let s = cfg.task.brick_size_mm;
-    let half = nalgebra::Vector3::new(s[0], s[1], s[2]) / 2000.0;
+    let half = nalgebra::Vector3::from(cfg.task.brick_half_extents_m());
     let img = visual::seen_image(&rgb, &obs.depth, sensor.camera(), &obs.located, &half);
     brickgrasp::render::write_png(out, &img)
         .with_context(|| format!("writing {}", out.display()))?;

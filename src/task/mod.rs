@@ -294,12 +294,7 @@ impl ReachEnv {
     }
 
     fn build_world(robot: &Robot, cfg: &Config, q0: &[f64], target: &Target) -> Result<World> {
-        let s = cfg.task.brick_size_mm;
-        let half = [
-            (s[0] / 2000.0) as f32,
-            (s[1] / 2000.0) as f32,
-            (s[2] / 2000.0) as f32,
-        ];
+        let half = cfg.task.brick_half_extents_m().map(|h| h as f32);
         // The whole pick has a dynamic brick in its support (task::grasp).
         let grasp = (cfg.task.kind == crate::config::TaskKind::Grasp).then_some(&cfg.grasp);
         World::new(robot, &cfg.sim, q0, &target.brick, half, grasp)

@@ -49,8 +49,7 @@ impl PerceptionOutcome {
             },
             Located::Found(est) => {
                 let grasp = env.observed_grasp.unwrap_or(truth.grasp);
-                let s = env.config().task.brick_size_mm;
-                let half = nalgebra::Vector3::new(s[0], s[1], s[2]) / 2000.0;
+                let half = nalgebra::Vector3::from(env.config().task.brick_half_extents_m());
                 let true_centre = truth.brick * nalgebra::Point3::from(half);
                 PerceptionOutcome {
                     episode,

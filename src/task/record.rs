@@ -29,13 +29,12 @@ impl ReachEnv {
     /// Geometry of every body this env draws: the robot's, then the brick.
     pub fn visual_bodies(&self) -> Vec<BodyVisual> {
         let mut bodies = self.robot.visual_bodies();
-        let s = self.cfg.task.brick_size_mm;
         // The brick frame is its base corner: the box sits half its size away.
         let local = Pose {
-            translation: s.map(|v| (v / 2000.0) as f32),
+            translation: self.cfg.task.brick_half_extents_m().map(|v| v as f32),
             rotation: [0.0, 0.0, 0.0, 1.0],
         };
-        bodies.push(brick_visual(s, local));
+        bodies.push(brick_visual(self.cfg.task.brick_size_mm, local));
         bodies
     }
 

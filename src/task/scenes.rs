@@ -20,8 +20,8 @@ use std::sync::Arc;
 /// Half extents of the task's default brick (215 x 102.5 x 65 mm), m.
 pub fn brick_half_extents() -> [f32; 3] {
     TaskConfig::default()
-        .brick_size_mm
-        .map(|s| (s / 2000.0) as f32)
+        .brick_half_extents_m()
+        .map(|h| h as f32)
 }
 
 /// Names accepted by [`golden_scene`].
