@@ -655,6 +655,10 @@ pub struct AgentConfig {
     /// evaluations run the actor). Default 0.001 (README, recipe M: 99-100 % held-out
     /// success after 10 minutes where the actor itself of the same training gave 83-99 %).
     pub actor_average_rate: f64,
+    /// Layer normalisation (no gain or bias) before every hidden ReLU of the critics and
+    /// of V, as in DroQ and CrossQ: it bounds the features the Q values are read from.
+    /// Default false.
+    pub critic_layer_norm: bool,
 }
 
 impl Default for AgentConfig {
@@ -685,6 +689,7 @@ impl Default for AgentConfig {
             her_k: 4,
             n_step: 1,
             actor_average_rate: 0.001,
+            critic_layer_norm: false,
         }
     }
 }

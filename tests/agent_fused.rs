@@ -79,6 +79,22 @@ fn configs() -> Vec<(String, AgentConfig)> {
         },
     ));
     v.push((
+        "critic layer norm".into(),
+        AgentConfig {
+            critic_layer_norm: true,
+            ..small(Algo::Sac)
+        },
+    ));
+    v.push((
+        "critic layer norm, value network, 5 critics".into(),
+        AgentConfig {
+            critic_layer_norm: true,
+            value_network: true,
+            hidden: vec![16, 20, 12],
+            ..small(Algo::SacMedian)
+        },
+    ));
+    v.push((
         "value network, 3 hidden layers".into(),
         AgentConfig {
             value_network: true,

@@ -88,11 +88,17 @@ impl Linear {
     }
 }
 
-/// A ReLU multilayer perceptron; `relu_last` adds a ReLU after the last layer too.
+/// Added to the variance inside layer normalisation's square root.
+pub const LAYER_NORM_EPS: f64 = 1e-5;
+
+/// A ReLU multilayer perceptron; `relu_last` adds a ReLU after the last layer too. With
+/// `layer_norm`, every layer that a ReLU follows is normalised first, per row and
+/// without gain or bias: `relu((z - mean z) / sqrt(var z + eps))`.
 #[derive(Clone, Debug)]
 pub struct Mlp {
     pub layers: Vec<Linear>,
     relu_last: bool,
+    layer_norm: bool,
 }
 
 impl Mlp {
@@ -109,7 +115,24 @@ impl Mlp {
             .enumerate()
             .map(|(i, w)| Linear::new(vm, &vb.pp(format!("l{i}")), w[0], w[1], init_seed))
             .collect::<Result<Vec<_>>>()?;
-        Ok(Mlp { layers, relu_last })
+        Ok(Mlp {
+            layers,
+            relu_last,
+            layer_norm: false,
+        })
+    }
+
+    /// The same network with layer normalisation before each ReLU (`on`) or without.
+    pub fn with_layer_norm(self, on: bool) -> Self {
+        Mlp {
+            layer_norm: on,
+            ..self
+        }
+    }
+
+    /// Whether each ReLU layer is normalised first.
+    pub fn layer_norm(&self) -> bool {
+        self.layer_norm
     }
 
     pub fn forward(&self, x: &Tensor, grad: Grad) -> Result<Tensor> {
@@ -118,11 +141,22 @@ impl Mlp {
         for (i, layer) in self.layers.iter().enumerate() {
             h = layer.forward(&h, grad)?;
             if i < last || self.relu_last {
+                if self.layer_norm {
+                    h = layer_norm(&h)?;
+                }
                 h = h.relu()?;
             }
         }
         Ok(h)
     }
+}
+
+/// Each row of `h` (`[batch, n]`) at zero mean and unit variance (population variance,
+/// [`LAYER_NORM_EPS`] added).
+fn layer_norm(h: &Tensor) -> Result<Tensor> {
+    let centred = h.broadcast_sub(&h.mean_keepdim(1)?)?;
+    let var = centred.sqr()?.mean_keepdim(1)?;
+    Ok(centred.broadcast_div(&var.affine(1.0, LAYER_NORM_EPS)?.sqrt()?)?)
 }
 
 /// ln(sqrt(2 pi)).
@@ -250,13 +284,17 @@ impl Critics {
         n: usize,
         in_dim: usize,
         hidden: &[usize],
+        layer_norm: bool,
         init_seed: u64,
     ) -> Result<Self> {
         let mut dims = vec![in_dim];
         dims.extend_from_slice(hidden);
         dims.push(1);
         let nets = (0..n)
-            .map(|i| Mlp::new(vm, &vb.pp(i.to_string()), &dims, false, init_seed))
+            .map(|i| {
+                Mlp::new(vm, &vb.pp(i.to_string()), &dims, false, init_seed)
+                    .map(|m| m.with_layer_norm(layer_norm))
+            })
             .collect::<Result<Vec<_>>>()?;
         Ok(Critics { nets })
     }
@@ -340,6 +378,7 @@ impl Mlp {
                 .map(Linear::deep_copy)
                 .collect::<Result<Vec<_>>>()?,
             relu_last: self.relu_last,
+            layer_norm: self.layer_norm,
         })
     }
 }
@@ -353,5 +392,70 @@ impl Actor {
             log_std_min: self.log_std_min,
             log_std_max: self.log_std_max,
         })
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use candle_core::Device;
+
+    fn mlp(layer_norm: bool) -> (VarMap, Mlp) {
+        let vm = VarMap::new();
+        let net = Mlp::new(&vm, &builder(&vm).pp("q"), &[5, 16, 12, 1], false, 7)
+            .expect("mlp")
+            .with_layer_norm(layer_norm);
+        (vm, net)
+    }
+
+    fn input() -> Tensor {
+        let x: Vec<f32> = (0..20)
+            .map(|i| ((i * 37 % 11) as f32 - 5.0) / 3.0)
+            .collect();
+        Tensor::from_vec(x, (4, 5), &Device::Cpu).expect("x")
+    }
+
+    fn out(net: &Mlp) -> Vec<f32> {
+        let y = net.forward(&input(), Grad::Frozen).expect("forward");
+        y.flatten_all().expect("flat").to_vec1().expect("vec")
+    }
+
+    /// Multiply the first layer's weight and bias by `c`.
+    fn scale_first_layer(net: &Mlp, c: f64) {
+        let l = &net.layers[0];
+        for v in [&l.weight, &l.bias] {
+            v.set(&v.as_tensor().affine(c, 0.0).expect("scale"))
+                .expect("set");
+        }
+    }
+
+    #[test]
+    fn a_layer_normalised_network_ignores_the_scale_of_a_layer_below() {
+        // Normalisation divides out a positive scale of the pre-activation; without it
+        // the ReLU network is positively homogeneous only layer by layer, so its output
+        // moves with the scale (the bias of the next layer does not scale).
+        let (_vm, normed) = mlp(true);
+        let before = out(&normed);
+        scale_first_layer(&normed, 7.5);
+        let after = out(&normed);
+        for (a, b) in before.iter().zip(&after) {
+            assert!((a - b).abs() < 1e-3 * (1.0 + b.abs()), "{a} vs {b}");
+        }
+        let (_vm, plain) = mlp(false);
+        let before = out(&plain);
+        scale_first_layer(&plain, 7.5);
+        let moved = before
+            .iter()
+            .zip(out(&plain))
+            .any(|(a, b)| (a - b).abs() > 1e-2);
+        assert!(moved, "the plain network should change with the scale");
+    }
+
+    #[test]
+    fn layer_norm_survives_a_deep_copy() {
+        let (_vm, net) = mlp(true);
+        let copy = net.deep_copy().expect("copy");
+        assert!(copy.layer_norm());
+        assert_eq!(out(&net), out(&copy));
     }
 }

@@ -10,7 +10,7 @@ use super::fused::kernels::{
 };
 use super::fused::pool::join;
 use super::fused::storage::View;
-use super::nets::{Actor, GaussianHead, Linear, Mlp, LOG_SQRT_2PI, SQUASH_EPS};
+use super::nets::{Actor, GaussianHead, Linear, Mlp, LAYER_NORM_EPS, LOG_SQRT_2PI, SQUASH_EPS};
 use crate::error::{Error, Result};
 
 type Pool<'p> = Option<&'p rayon::ThreadPool>;
@@ -34,6 +34,10 @@ pub struct LayerCache {
     /// Weight and bias gradients.
     gw: Vec<f32>,
     gb: Vec<f32>,
+    /// With layer normalisation: the normalised pre-activation, `rows x n_out`, and each
+    /// row's `1 / sqrt(var + eps)`.
+    norm: Vec<f32>,
+    inv_std: Vec<f32>,
 }
 
 /// `v` resized to exactly `n` elements (contents unspecified; every user overwrites).
@@ -48,10 +52,54 @@ impl LayerCache {
         (&self.gw, &self.gb)
     }
 
-    /// Backward through the ReLU, `rows x n`: `dz *= relu'(out)`, `gb = colsum(dz)`.
-    fn relu_backward(&mut self, rows: usize, n: usize) {
+    /// Backward through the ReLU (and the normalisation before it, with `layer_norm`),
+    /// `rows x n`: `dz *= relu'(out)`, then through the normalisation, `gb = colsum(dz)`.
+    fn relu_backward(&mut self, rows: usize, n: usize, layer_norm: bool) {
         let gb = exact(&mut self.gb, n);
-        relu_mask_colsum(&mut self.dz[..rows * n], &self.out[..rows * n], gb);
+        let dz = &mut self.dz[..rows * n];
+        relu_mask_colsum(dz, &self.out[..rows * n], gb);
+        if layer_norm {
+            layer_norm_backward(dz, &self.norm, &self.inv_std, n, 0..rows);
+            colsum(dz, gb);
+        }
+    }
+
+    /// `out = relu(layer_norm(z))` for the pre-activation `z` (`rows x n`) in `norm`.
+    fn layer_norm_relu(&mut self, rows: usize, n: usize) {
+        ensure_len(&mut self.inv_std, rows);
+        ensure_len(&mut self.out, rows * n);
+        let norm = self.norm[..rows * n].chunks_exact_mut(n);
+        let out = self.out[..rows * n].chunks_exact_mut(n);
+        for ((z, out), inv_std) in norm.zip(out).zip(&mut self.inv_std) {
+            let mean = z.iter().sum::<f32>() / n as f32;
+            let var = z.iter().map(|v| (v - mean) * (v - mean)).sum::<f32>() / n as f32;
+            *inv_std = 1.0 / (var + LAYER_NORM_EPS as f32).sqrt();
+            for (y, o) in z.iter_mut().zip(out) {
+                *y = (*y - mean) * *inv_std;
+                *o = y.max(0.0);
+            }
+        }
+    }
+}
+
+/// Backward of the normalisation `y = (z - mean z) / sqrt(var z + eps)` on gradient rows
+/// `d` (`n` columns each, the gradient at `y` in, at `z` out), whose forward values are
+/// rows `cache_rows` of `norm` (`y`) and `inv_std`:
+/// `dz = inv_std (dy - mean(dy) - y mean(dy y))`.
+fn layer_norm_backward(
+    d: &mut [f32],
+    norm: &[f32],
+    inv_std: &[f32],
+    n: usize,
+    cache_rows: impl Iterator<Item = usize>,
+) {
+    for (dy, r) in d.chunks_exact_mut(n).zip(cache_rows) {
+        let y = &norm[r * n..(r + 1) * n];
+        let mean_dy = dy.iter().sum::<f32>() / n as f32;
+        let mean_dy_y = dy.iter().zip(y).map(|(a, b)| a * b).sum::<f32>() / n as f32;
+        for (g, y) in dy.iter_mut().zip(y) {
+            *g = inv_std[r] * (*g - mean_dy - y * mean_dy_y);
+        }
     }
 }
 
@@ -111,10 +159,12 @@ fn top(caches: &mut [LayerCache]) -> Result<&mut LayerCache> {
 /// The ReLU layers under a head, shared by every network.
 pub struct Trunk<'a> {
     layers: Vec<Dense<'a>>,
+    /// Each layer normalised before its ReLU ([`Mlp::layer_norm`]).
+    layer_norm: bool,
 }
 
 impl<'a> Trunk<'a> {
-    fn of(layers: &'a [Linear]) -> Result<Self> {
+    fn of(layers: &'a [Linear], layer_norm: bool) -> Result<Self> {
         if layers.is_empty() {
             return Err(Error::InvalidArgument {
                 name: "network",
@@ -122,7 +172,7 @@ impl<'a> Trunk<'a> {
             });
         }
         let layers = layers.iter().map(Dense::of).collect::<Result<Vec<_>>>()?;
-        Ok(Trunk { layers })
+        Ok(Trunk { layers, layer_norm })
     }
 
     fn n_in(&self) -> usize {
@@ -147,7 +197,13 @@ impl<'a> Trunk<'a> {
         for (l, layer) in self.layers.iter().enumerate() {
             let (below, here) = caches.split_at_mut(l);
             let input = below.last().map_or(x, |c| &c.out[..]);
-            layer.forward(input, rows, true, &mut here[0].out)?;
+            let cache = &mut here[0];
+            if self.layer_norm {
+                layer.forward(input, rows, false, &mut cache.norm)?;
+                cache.layer_norm_relu(rows, layer.n_out);
+            } else {
+                layer.forward(input, rows, true, &mut cache.out)?;
+            }
         }
         Ok(())
     }
@@ -166,7 +222,7 @@ impl<'a> Trunk<'a> {
         for (l, layer) in self.layers.iter().enumerate().rev() {
             let (below, here) = caches.split_at_mut(l);
             let here = &mut here[0];
-            here.relu_backward(rows, layer.n_out);
+            here.relu_backward(rows, layer.n_out, self.layer_norm);
             let (dz, gw) = (&here.dz[..rows * layer.n_out], &mut here.gw);
             match below.last_mut() {
                 None => layer.weight_grad(x, dz, rows, gw)?,
@@ -201,6 +257,10 @@ impl<'a> Trunk<'a> {
             let n = layer.n_out;
             let dz = &mut here.dz[..r * n];
             relu_mask_rows(dz, &here.out, sel, n);
+            if self.layer_norm {
+                let rows = sel.iter().map(|&s| s as usize);
+                layer_norm_backward(dz, &here.norm, &here.inv_std, n, rows);
+            }
             match below.last_mut() {
                 Some(below) => layer.input_grad(dz, r, &mut below.dz, false)?,
                 None => {
@@ -251,7 +311,7 @@ impl<'a> ScalarNet<'a> {
     pub fn of(mlp: &'a Mlp) -> Result<Self> {
         match mlp.layers.split_last() {
             Some((head, trunk)) if head.out_dim() == 1 && !trunk.is_empty() => Ok(ScalarNet {
-                trunk: Trunk::of(trunk)?,
+                trunk: Trunk::of(trunk, mlp.layer_norm())?,
                 head: Dense::of(head)?,
             }),
             _ => Err(Error::InvalidArgument {
@@ -360,7 +420,7 @@ fn split(c: &mut LayerCache, n: usize) -> (&[f32], &mut Vec<f32>, &mut Vec<f32>)
 impl<'a> ActorNet<'a> {
     pub fn of(actor: &'a Actor) -> Result<Self> {
         Ok(ActorNet {
-            trunk: Trunk::of(&actor.trunk.layers)?,
+            trunk: Trunk::of(&actor.trunk.layers, actor.trunk.layer_norm())?,
             head: actor.head.try_map(Dense::of)?,
             log_std_range: (actor.log_std_min as f32, actor.log_std_max as f32),
         })

@@ -242,18 +242,14 @@ impl Sac {
         let actor = new_actor(names::ACTOR)?;
         let n = cfg.n_critics();
         let sa = obs_dim + act_dim;
-        let critics = Critics::new(&vars, &vb.pp(names::CRITIC), n, sa, &cfg.hidden, init)?;
+        let ln = cfg.critic_layer_norm;
+        let new_critics =
+            |prefix: &str| Critics::new(&vars, &vb.pp(prefix), n, sa, &cfg.hidden, ln, init);
+        let critics = new_critics(names::CRITIC)?;
         let critics_target = if cfg.value_network {
             None
         } else {
-            let t = Critics::new(
-                &vars,
-                &vb.pp(names::CRITIC_TARGET),
-                n,
-                sa,
-                &cfg.hidden,
-                init,
-            )?;
+            let t = new_critics(names::CRITIC_TARGET)?;
             copy_vars(&vars, names::CRITIC, names::CRITIC_TARGET)?;
             Some(t)
         };
@@ -266,8 +262,11 @@ impl Sac {
             let mut dims = vec![obs_dim];
             dims.extend_from_slice(&cfg.hidden);
             dims.push(1);
-            let online = Mlp::new(&vars, &vb.pp(names::VALUE), &dims, false, init)?;
-            let target = Mlp::new(&vars, &vb.pp(names::VALUE_TARGET), &dims, false, init)?;
+            let new_value = |prefix: &str| {
+                Mlp::new(&vars, &vb.pp(prefix), &dims, false, init).map(|m| m.with_layer_norm(ln))
+            };
+            let online = new_value(names::VALUE)?;
+            let target = new_value(names::VALUE_TARGET)?;
             copy_vars(&vars, names::VALUE, names::VALUE_TARGET)?;
             let online_vars = vars_under(&vars, names::VALUE)?;
             let target_vars = vars_under(&vars, names::VALUE_TARGET)?;
