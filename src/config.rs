@@ -657,7 +657,8 @@ pub struct AgentConfig {
     pub actor_average_rate: f64,
     /// Layer normalisation (no gain or bias) before every hidden ReLU of the critics and
     /// of V, as in DroQ and CrossQ: it bounds the features the Q values are read from.
-    /// Default false.
+    /// Default false (README, recipe N: 99 % against the default's 100 % in 10 minutes on
+    /// one seed, each update about a quarter slower).
     pub critic_layer_norm: bool,
 }
 
