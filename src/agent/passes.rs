@@ -56,11 +56,18 @@ impl LayerCache {
     /// `rows x n`: `dz *= relu'(out)`, then through the normalisation, `gb = colsum(dz)`.
     fn relu_backward(&mut self, rows: usize, n: usize, layer_norm: bool) {
         let gb = exact(&mut self.gb, n);
-        let dz = &mut self.dz[..rows * n];
-        relu_mask_colsum(dz, &self.out[..rows * n], gb);
+        let (dz, out) = (&mut self.dz[..rows * n], &self.out[..rows * n]);
         if layer_norm {
+            // The bias gradient is taken below the normalisation, so mask only here.
+            for (d, &o) in dz.iter_mut().zip(out) {
+                if o <= 0.0 {
+                    *d = 0.0;
+                }
+            }
             layer_norm_backward(dz, &self.norm, &self.inv_std, n, 0..rows);
             colsum(dz, gb);
+        } else {
+            relu_mask_colsum(dz, out, gb);
         }
     }
 
