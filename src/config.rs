@@ -657,8 +657,8 @@ pub struct AgentConfig {
     pub actor_average_rate: f64,
     /// Layer normalisation (no gain or bias) before every hidden ReLU of the critics and
     /// of V, as in DroQ and CrossQ: it bounds the features the Q values are read from.
-    /// Default false (README, recipe N: 99 % against the default's 100 % in 10 minutes on
-    /// one seed, each update about a quarter slower).
+    /// Default false (README, recipe N: 99 / 95 / 95 % against the default's 100 / 99 / 99
+    /// % in 10 minutes on 3 seeds, each update about a quarter slower).
     pub critic_layer_norm: bool,
 }
 
@@ -821,7 +821,8 @@ pub struct TrainConfig {
     /// steps. Default 10000.
     pub learning_starts: u64,
     /// Gradient updates per environment transition (UTD ratio); fractions accumulate.
-    /// Default 0.25.
+    /// Default 0.25 (README: 0.5 and 1 learn from fewer env steps but lose on the clock
+    /// of the 2-core machine, recipes I and O).
     pub updates_per_step: f64,
     /// Evaluation period, training episodes. Default 25 (the study's).
     pub eval_every_episodes: u64,
@@ -831,6 +832,12 @@ pub struct TrainConfig {
     pub final_eval_episodes: usize,
     /// Checkpoint period, training episodes. Default 100.
     pub checkpoint_every_episodes: u64,
+    /// Also write the replay buffer's stored transitions with each checkpoint
+    /// (`checkpoint/replay.safetensors`), so that `--resume` goes on learning from them
+    /// instead of re-warming an empty buffer. Costs disk: 292 bytes per
+    /// transition with the default task, up to `agent.buffer_size` transitions.
+    /// Default true.
+    pub checkpoint_replay: bool,
     /// Root seed of the held-out evaluation set. Default 20240601.
     pub eval_seed: u64,
     /// Threads of the tensor kernels in the update (`RAYON_NUM_THREADS` /
@@ -924,6 +931,7 @@ impl Default for TrainConfig {
             eval_episodes: 20,
             final_eval_episodes: 100,
             checkpoint_every_episodes: 100,
+            checkpoint_replay: true,
             eval_seed: DEFAULT_EVAL_SEED,
             update_threads: 1,
             overlap: true,

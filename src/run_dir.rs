@@ -5,6 +5,7 @@
 //! config.toml                 the resolved configuration
 //! metrics.csv                 one row per evaluation period (HEADER)
 //! checkpoint/agent.safetensors, checkpoint/meta.json
+//! checkpoint/replay.safetensors   the replay buffer's stored transitions (optional)
 //! final_eval.csv, final_eval.json   the held-out evaluation after training
 //! done.json                   written last: the run finished its budget
 //! ```
@@ -23,6 +24,7 @@ pub const DONE: &str = "done.json";
 pub const CHECKPOINT_DIR: &str = "checkpoint";
 pub const CHECKPOINT_TENSORS: &str = "agent.safetensors";
 pub const CHECKPOINT_META: &str = "meta.json";
+pub const CHECKPOINT_REPLAY: &str = "replay.safetensors";
 
 pub fn checkpoint_dir(run: &Path) -> PathBuf {
     run.join(CHECKPOINT_DIR)
@@ -34,6 +36,10 @@ pub fn checkpoint_tensors(run: &Path) -> PathBuf {
 
 pub fn checkpoint_meta(run: &Path) -> PathBuf {
     checkpoint_dir(run).join(CHECKPOINT_META)
+}
+
+pub fn checkpoint_replay(run: &Path) -> PathBuf {
+    checkpoint_dir(run).join(CHECKPOINT_REPLAY)
 }
 
 /// Split a run folder name `<algo>-s<seed>` into its parts.

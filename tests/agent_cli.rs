@@ -1,5 +1,7 @@
 //! `brickgrasp train` end to end on the point task: files, resume, refusals.
 
+mod common;
+
 use std::path::Path;
 use std::process::{Command, Output};
 
@@ -48,8 +50,7 @@ fn train_resume_and_refusals() {
         "--threads",
         "1",
     ]);
-    assert!(o.status.success(), "{}", stderr(&o));
-    let stdout = String::from_utf8_lossy(&o.stdout);
+    let stdout = common::success_stdout(&o);
     assert!(stdout.contains("run folder"), "{stdout}");
     for f in [
         "config.toml",
@@ -91,13 +92,13 @@ fn train_resume_and_refusals() {
         "--episodes",
         "60",
     ]);
-    assert!(o.status.success(), "{}", stderr(&o));
+    common::success_stdout(&o);
     assert_eq!(metric_rows(&run), 2);
     let done = std::fs::read_to_string(run.join("done.json")).expect("done");
     assert!(done.contains("\"episodes\": 6"), "{done}");
     // The task is saved with the run: eval builds the point task without being told.
     let o = bin(&["eval", "--run", &run_s, "--episodes", "3", "--json"]);
-    assert!(o.status.success(), "{}", stderr(&o));
+    common::success_stdout(&o);
     // ... and a different task on resume is refused by name.
     let o = bin(&["train", "--task", "reach", "--resume", &run_s]);
     assert_eq!(o.status.code(), Some(1));

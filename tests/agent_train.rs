@@ -45,6 +45,7 @@ fn config(seed: u64, episodes: u64) -> Config {
         eval_episodes: 10,
         final_eval_episodes: 100,
         checkpoint_every_episodes: 50,
+        checkpoint_replay: true,
         eval_seed: 99,
         update_threads: 1,
         overlap: true,
@@ -436,6 +437,101 @@ fn an_interrupted_run_resumes_with_the_same_metrics_and_counters() {
     let err =
         train::run(&cfg3, &point, dir.path(), Start::Resume, &mut Silent).expect_err("changed");
     assert!(err.to_string().contains("[agent]"), "{err}");
+}
+
+/// Keeps every message of the run.
+#[derive(Default)]
+struct Messages(Vec<String>);
+impl Observer for Messages {
+    fn on_message(&mut self, msg: &str) {
+        self.0.push(msg.to_string());
+    }
+}
+
+#[test]
+fn a_resumed_run_goes_on_from_its_saved_replay_buffer() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let mut cfg = config(8, 80);
+    cfg.train.final_eval_episodes = 2;
+    let mut stop = StopAt {
+        at: 60,
+        episodes: 0,
+    };
+    let stopped = train::run(&cfg, &point, dir.path(), Start::New, &mut stop)
+        .expect("first session")
+        .counters;
+    let replay = dir.path().join("checkpoint/replay.safetensors");
+    let saved = std::fs::read(&replay).expect("the checkpoint holds the replay buffer");
+
+    // A damaged file stops the resume with one line naming it and the way out.
+    std::fs::write(&replay, &saved[..saved.len() / 2]).expect("truncate");
+    let err = train::run(&cfg, &point, dir.path(), Start::Resume, &mut Silent)
+        .expect_err("damaged replay file")
+        .to_string();
+    assert!(
+        err.contains("replay.safetensors") && err.contains("remove the file"),
+        "{err}"
+    );
+    assert!(!err.contains('\n'), "{err}");
+
+    // The intact file: the buffer comes back whole (every finished episode's steps; the
+    // 4 running episodes' steps were not stored) and updates go on at once, without
+    // re-warming `learning_starts` transitions first.
+    std::fs::write(&replay, &saved).expect("restore");
+    let mut said = Messages::default();
+    let resumed = train::run(&cfg, &point, dir.path(), Start::Resume, &mut said)
+        .expect("resume")
+        .counters;
+    let restored: usize = said
+        .0
+        .iter()
+        .find_map(|m| m.strip_prefix("replay buffer restored: "))
+        .and_then(|m| m.strip_suffix(" transitions"))
+        .unwrap_or_else(|| panic!("{:?}", said.0))
+        .parse()
+        .expect("a count");
+    let steps = stopped.env_steps as usize;
+    assert!(
+        restored <= steps && restored + 4 * 50 >= steps,
+        "{restored} of {steps}"
+    );
+    let gained_steps = (resumed.env_steps - stopped.env_steps) as f64;
+    let gained_updates = (resumed.updates - stopped.updates) as f64;
+    assert!(
+        (gained_updates - cfg.train.updates_per_step * gained_steps).abs() <= 1.0,
+        "{gained_updates} updates in {gained_steps} steps"
+    );
+
+    // Without the file (or with the option off) a resume re-warms, and says so.
+    std::fs::remove_file(dir.path().join(files::DONE)).expect("remove done");
+    std::fs::remove_file(&replay).expect("remove replay");
+    let mut more = cfg.clone();
+    more.train.episodes = 100;
+    let mut said = Messages::default();
+    let again = train::run(&more, &point, dir.path(), Start::Resume, &mut said)
+        .expect("resume without the file")
+        .counters;
+    assert!(
+        said.0
+            .iter()
+            .any(|m| m.starts_with("no saved replay buffer")),
+        "{:?}",
+        said.0
+    );
+    let rewarm = (more.train.learning_starts as f64 * more.train.updates_per_step) as u64;
+    assert!(
+        again.updates - resumed.updates + rewarm / 2
+            < ((again.env_steps - resumed.env_steps) as f64 * more.train.updates_per_step) as u64,
+        "{again:?}"
+    );
+    assert!(replay.is_file(), "the next checkpoint writes it again");
+    let off = tempfile::tempdir().expect("tmp");
+    let mut cfg_off = config(8, 5);
+    cfg_off.train.checkpoint_replay = false;
+    cfg_off.train.final_eval_episodes = 1;
+    train::run(&cfg_off, &point, off.path(), Start::New, &mut Silent).expect("train");
+    assert!(off.path().join("checkpoint/meta.json").is_file());
+    assert!(!off.path().join("checkpoint/replay.safetensors").exists());
 }
 
 #[test]

@@ -1,5 +1,7 @@
 //! `brickgrasp bench --train`: the documented JSON, one object per named algorithm.
 
+mod common;
+
 use std::process::Command;
 
 #[test]
@@ -24,9 +26,7 @@ fn bench_train_json_has_every_algorithm_with_its_figures() {
         ])
         .output()
         .expect("run brickgrasp");
-    let stderr = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "{stderr}");
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
+    let v = common::json_stdout(&out);
     let obj = v.as_object().expect("object");
     assert_eq!(obj.len(), 3, "{v}");
     for (algo, critics) in [("sac", 2), ("sac-mean", 5), ("sac-median", 5)] {

@@ -1,6 +1,8 @@
 //! The binary end to end: bad input gets one clear line and a non-zero exit; eval prints
 //! the documented JSON.
 
+mod common;
+
 use std::process::Command;
 
 fn brickgrasp() -> Command {
@@ -67,12 +69,7 @@ fn ik_eval_json_has_the_documented_fields() {
         .arg(dir.path())
         .output()
         .expect("run");
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
+    let v = common::json_stdout(&out);
     assert_eq!(v["episodes"], 3);
     assert!(v["success_rate"]
         .as_f64()

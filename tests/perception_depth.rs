@@ -107,18 +107,24 @@ fn depth_of_the_ground_plane_is_metric() {
     assert!(d.depth_m.iter().all(|z| *z == 0.0));
 }
 
+/// Brick poses both sensor tests look at, as (corner mm, rotation about z deg, about x
+/// deg): near the base and tilted 60 deg, far and nearly flat, turned a quarter about x.
+const HARD_POSES: [([f64; 3], f64, f64); 3] = [
+    ([900.0, 500.0, 250.0], -80.0, 60.0),
+    ([1800.0, 1300.0, 550.0], -5.0, 5.0),
+    ([1500.0, 1000.0, 300.0], -45.0, 90.0),
+];
+
 #[test]
 fn noiseless_renders_give_the_pose_within_a_millimetre_and_half_a_degree() {
     let cfg = exact_config();
     let Some(sensor) = sensor(&cfg) else { return };
-    let poses = [
-        ([1200.0, 800.0, 400.0], -30.0, 20.0),
-        ([900.0, 500.0, 250.0], -80.0, 60.0),
-        ([1800.0, 1300.0, 550.0], -5.0, 5.0),
-        ([1500.0, 1000.0, 300.0], -45.0, 90.0),
-        ([1000.0, 1200.0, 500.0], 0.0, 90.0),
-        ([1900.0, 450.0, 200.0], -90.0, 0.0),
-    ];
+    let poses = std::iter::once(([1200.0, 800.0, 400.0], -30.0, 20.0))
+        .chain(HARD_POSES)
+        .chain([
+            ([1000.0, 1200.0, 500.0], 0.0, 90.0),
+            ([1900.0, 450.0, 200.0], -90.0, 0.0),
+        ]);
     for (corner, az, alt) in poses {
         let env = env_at(&cfg, corner, az, alt);
         let obs = sensor
@@ -230,14 +236,9 @@ fn noisy_sensor_keeps_the_pose_within_a_few_millimetres() {
     let cfg = Config::default();
     assert!(cfg.perception.noise.enabled);
     let Some(sensor) = sensor(&cfg) else { return };
-    let poses = [
-        ([1300.0, 900.0, 350.0], -40.0, 35.0),
-        ([900.0, 500.0, 250.0], -80.0, 60.0),
-        ([1800.0, 1300.0, 550.0], -5.0, 5.0),
-        ([1500.0, 1000.0, 300.0], -45.0, 90.0),
-    ];
+    let poses = std::iter::once(([1300.0, 900.0, 350.0], -40.0, 35.0)).chain(HARD_POSES);
     let mut worst: (f64, f64) = (0.0, 0.0);
-    for (i, (corner, az, alt)) in poses.into_iter().enumerate() {
+    for (i, (corner, az, alt)) in poses.enumerate() {
         let env = env_at(&cfg, corner, az, alt);
         let obs = sensor
             .observe(&env.visual_bodies(), &env.frame(false))

@@ -7,6 +7,8 @@
 //! Without any graphics adapter the rendering tests print a notice and pass, except
 //! under `CI=true`, where they fail.
 
+mod common;
+
 use brickgrasp::render::{self, Camera, Mp4Encoder, Quality, RenderOptions, Renderer};
 use brickgrasp::task::scenes;
 use std::path::{Path, PathBuf};
@@ -447,12 +449,7 @@ fn cli_renders_an_ik_episode_still_and_rejects_bad_input_in_one_line() {
         ],
         dir.path(),
     );
-    let stdout = String::from_utf8_lossy(&out.stdout);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let stdout = common::success_stdout(&out);
     assert!(stdout.contains("step   2"), "{stdout}");
     let img = image::open(dir.path().join("s/still.png")).expect("still");
     assert_eq!((img.width(), img.height()), (160, 120));

@@ -2,6 +2,8 @@
 //! folders reported by name, the experiment runner with a fake launcher (skip done,
 //! resume unfinished), the emitted Slurm / GNU parallel job files, and the two commands.
 
+mod common;
+
 use brickgrasp::eval::{write_outcomes_csv, EpisodeOutcome};
 use brickgrasp::experiment::{
     emit_jobs, run_experiment, ExperimentPlan, JobsFormat, Launcher, Manifest, RunBudget, RunSpec,
@@ -130,20 +132,22 @@ fn csv_field(csv: &str, algo: &str, column: &str) -> String {
     row.split(',').nth(k).expect("field").to_string()
 }
 
+/// Report options with plots of `width` x `height` pixels, the rest default.
+fn options(width: u32, height: u32) -> ReportOptions {
+    ReportOptions {
+        size: Size { width, height },
+        ..ReportOptions::default()
+    }
+}
+
 #[test]
 fn report_builds_tables_and_readable_pngs() {
     let tmp = tempfile::tempdir().expect("tempdir");
     let root = tmp.path().join("exp");
     synthetic_experiment(&root);
-    let size = Size {
-        width: 640,
-        height: 400,
-    };
     let out = root.join("report");
-    let opts = ReportOptions {
-        size,
-        ..ReportOptions::default()
-    };
+    let opts = options(640, 400);
+    let size = opts.size;
     let rep = build_report(&root, &out, &opts).expect("report");
     assert_eq!(rep.aggregate.algos, vec!["sac", "sac-mean"]);
     assert!(rep.aggregate.skipped.is_empty());
@@ -204,13 +208,7 @@ fn runs_with_a_final_evaluation_but_no_periodic_one_are_in_the_table() {
         write_run(&root.join(format!("sac-s{seed}")), seed, 0, 3, 10);
     }
     let out = root.join("report");
-    let opts = ReportOptions {
-        size: Size {
-            width: 320,
-            height: 200,
-        },
-        ..ReportOptions::default()
-    };
+    let opts = options(320, 200);
     let rep = build_report(&root, &out, &opts).expect("report");
     assert!(
         rep.aggregate.skipped.is_empty(),
@@ -250,13 +248,7 @@ fn bad_run_folders_are_reported_by_name_and_the_rest_still_reports() {
     .expect("garble");
 
     let out = root.join("report");
-    let opts = ReportOptions {
-        size: Size {
-            width: 400,
-            height: 300,
-        },
-        ..ReportOptions::default()
-    };
+    let opts = options(400, 300);
     let rep = build_report(&root, &out, &opts).expect("report despite bad runs");
     let skipped: Vec<&str> = rep
         .aggregate
@@ -407,13 +399,7 @@ fn experiment_runs_all_then_skips_done_and_resumes_unfinished() {
         .all(|r| r.status == RunStatus::Done && !r.resumed));
 
     let rep_dir = out.join("report");
-    let opts = ReportOptions {
-        size: Size {
-            width: 400,
-            height: 300,
-        },
-        ..ReportOptions::default()
-    };
+    let opts = options(400, 300);
     let rep = build_report(&out, &rep_dir, &opts).expect("report");
     assert_eq!(rep.aggregate.results.len(), 2);
     for f in [
@@ -658,7 +644,7 @@ fn experiment_and_plot_commands_work_with_a_stand_in_trainer() {
     };
     let out_s = out.display().to_string();
     let fake_s = fake.display().to_string();
-    let common = [
+    let shared_args = [
         "experiment",
         "--seeds",
         "2",
@@ -671,15 +657,10 @@ fn experiment_and_plot_commands_work_with_a_stand_in_trainer() {
         "--train-bin",
         &fake_s,
     ];
-    let mut args = common.to_vec();
+    let mut args = shared_args.to_vec();
     args.extend(["--algos", "sac,sac-mean"]);
     let o = run(&args);
-    let stdout = String::from_utf8_lossy(&o.stdout);
-    assert!(
-        o.status.success(),
-        "{stdout}\n{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    let stdout = common::success_stdout(&o);
     assert!(
         stdout.contains("| sac (baseline) | 2 (2) | 50.0 ± 0.0 |"),
         "{stdout}"
@@ -711,14 +692,14 @@ fn experiment_and_plot_commands_work_with_a_stand_in_trainer() {
         "--height",
         "300",
     ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    common::success_stdout(&o);
     let img = image::open(plots.join("eval_return.png")).expect("png");
     assert_eq!((img.width(), img.height()), (500, 300));
     let md = std::fs::read_to_string(plots.join("results.md")).expect("md");
     assert!(md.contains("trailing mean over 2 evaluation points"));
 
     // A failing trainer: the others still finish, the command says so and exits 1.
-    let mut args = common.to_vec();
+    let mut args = shared_args.to_vec();
     args.extend(["--algos", "sac,fail"]);
     let o = run(&args);
     let stderr = String::from_utf8_lossy(&o.stderr);
@@ -782,12 +763,7 @@ fn experiment_with_the_real_trainer_on_the_point_task() {
         .args(args)
         .output()
         .expect("run");
-    let stdout = String::from_utf8_lossy(&o.stdout);
-    assert!(
-        o.status.success(),
-        "{stdout}\n{}",
-        String::from_utf8_lossy(&o.stderr)
-    );
+    let stdout = common::success_stdout(&o);
     eprintln!(
         "4 point-task trainings of 50 episodes + report: {:.1} s",
         t0.elapsed().as_secs_f64()

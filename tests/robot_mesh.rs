@@ -3,6 +3,8 @@
 //! concave fork) through loading, collision pieces, the reach task, the IK reference and
 //! the checkpoint's arm check.
 
+mod common;
+
 use brickgrasp::agent::{Normalizer, Sac};
 use brickgrasp::config::{Config, MeshCollision, RobotConfig};
 use brickgrasp::env::Env;
@@ -27,6 +29,24 @@ fn toy_robot_config() -> RobotConfig {
 
 fn toy() -> Robot {
     Robot::from_config(&toy_robot_config()).expect("toy arm loads")
+}
+
+/// The folder of the toy arm's URDF, against which its relative mesh paths resolve.
+fn toy_urdf_dir() -> &'static Path {
+    Path::new(TOY_URDF)
+        .parent()
+        .expect("the fixture path has a folder")
+}
+
+/// A toy arm from an edited copy of its URDF text, relative mesh paths resolved against
+/// `urdf_dir`, convex-hull collision.
+fn toy_from_text(text: &str, urdf_dir: &Path) -> brickgrasp::Result<Robot> {
+    Robot::from_urdf_str_with(
+        text,
+        "tcp",
+        MeshPaths::new(Some(urdf_dir.to_path_buf()), &[PACKAGE_ROOT.into()]),
+        MeshCollision::ConvexHull,
+    )
 }
 
 /// The reach task scaled to the toy arm (~0.95 m from the shoulder).
@@ -128,15 +148,9 @@ fn package_urls_need_a_package_root() {
 fn missing_mesh_is_one_line_naming_link_and_path() {
     let text = std::fs::read_to_string(TOY_URDF).expect("fixture");
     let broken = text.replacen("../meshes/base.obj", "../meshes/gone.obj", 1);
-    let urdf_dir = Path::new(TOY_URDF).parent().map(Path::to_path_buf);
-    let e = Robot::from_urdf_str_with(
-        &broken,
-        "tcp",
-        MeshPaths::new(urdf_dir, &[PACKAGE_ROOT.into()]),
-        MeshCollision::ConvexHull,
-    )
-    .expect_err("missing mesh")
-    .to_string();
+    let e = toy_from_text(&broken, toy_urdf_dir())
+        .expect_err("missing mesh")
+        .to_string();
     assert!(e.contains("link `base`"), "{e}");
     assert!(e.contains("gone.obj"), "{e}");
     assert!(!e.contains('\n'), "one line: {e}");
@@ -144,14 +158,9 @@ fn missing_mesh_is_one_line_naming_link_and_path() {
     let dir = tempfile::tempdir().expect("tmp");
     std::fs::write(dir.path().join("junk.stl"), b"not a mesh at all").expect("write");
     let junk = text.replace("../meshes/base.obj", "junk.stl");
-    let e = Robot::from_urdf_str_with(
-        &junk,
-        "tcp",
-        MeshPaths::new(Some(dir.path().to_path_buf()), &[PACKAGE_ROOT.into()]),
-        MeshCollision::ConvexHull,
-    )
-    .expect_err("unreadable mesh")
-    .to_string();
+    let e = toy_from_text(&junk, dir.path())
+        .expect_err("unreadable mesh")
+        .to_string();
     assert!(e.contains("link `base`") && e.contains("junk.stl"), "{e}");
     assert!(!e.contains('\n'), "one line: {e}");
 }
@@ -300,14 +309,7 @@ fn visuals_are_drawn_and_a_link_without_one_falls_back_to_its_collision_meshes()
     let at = text.find("<link name=\"link3\">").expect("link3");
     let cut = at + text[at..].find(visual).expect("link3 visual");
     let without = format!("{}{}", &text[..cut], &text[cut + visual.len()..]);
-    let urdf_dir = Path::new(TOY_URDF).parent().map(Path::to_path_buf);
-    let r = Robot::from_urdf_str_with(
-        &without,
-        "tcp",
-        MeshPaths::new(urdf_dir, &[PACKAGE_ROOT.into()]),
-        MeshCollision::ConvexHull,
-    )
-    .expect("loads");
+    let r = toy_from_text(&without, toy_urdf_dir()).expect("loads");
     let drawn = r.visual_bodies();
     let i = r
         .bodies
@@ -388,12 +390,7 @@ initial_joints_deg = [0.0, 30.0, 0.0, 90.0, 0.0, 60.0, 0.0]
     assert_eq!(line.lines().count(), 1, "{line}");
     let fixtures = root.join(PACKAGE_ROOT);
     let ok = run(Some(format!("/nonexistent/ws/src:{}", fixtures.display())));
-    assert!(
-        ok.status.success(),
-        "{}",
-        String::from_utf8_lossy(&ok.stderr)
-    );
-    let v: serde_json::Value = serde_json::from_slice(&ok.stdout).expect("json");
+    let v = common::json_stdout(&ok);
     assert_eq!(v["episodes"], 1);
 }
 

@@ -12,10 +12,13 @@
 //! use too.
 //!
 //! Resume: the checkpoint holds networks, targets, optimisers, temperature, normaliser,
-//! counters and the agent's RNG, but not the replay buffer: a resumed run re-warms it
-//! with `learning_starts` transitions collected by the current (stochastic) policy before
-//! updates continue. A resumed run is therefore not bitwise identical to an
-//! uninterrupted one.
+//! counters and the agent's RNG, and (`train.checkpoint_replay`, on by default) the
+//! replay buffer's stored transitions, so updates go on at once from the same data.
+//! Without that file (or with one from another save) a resumed run re-warms an empty
+//! buffer with `learning_starts` transitions collected by the current (stochastic)
+//! policy before updates continue. Either way the worlds start new episodes (the steps
+//! of the episodes that were running are not stored), so a resumed run is not bitwise
+//! identical to an uninterrupted one.
 //!
 //! Threads: worlds step on `env.threads` workers. Candle's CPU matmul (gemm) and
 //! element-wise kernels read `RAYON_NUM_THREADS` / `CANDLE_NUM_THREADS` (the element-wise
@@ -30,6 +33,7 @@ pub use crate::run_dir::{milestones, Done, MetricsRow, Milestone, MILESTONES};
 pub use metrics::MetricsLog;
 pub use state::{load_policy, Checkpoint, Counters, Meta};
 
+use crate::agent::replay::Restored;
 use crate::agent::{ActorPolicy, Normalizer, ReplayBuffer, Sac, UpdateStats};
 use crate::config::Config;
 use crate::env::{Env, VecEnv};
@@ -178,6 +182,8 @@ struct Trainer<'a, E: Env> {
     obs_buf: Vec<f32>,
     /// A periodic evaluation running on its own thread (`train.background_eval`).
     pending_eval: Option<PendingEval>,
+    /// What a resume did with the saved replay buffer, told once training starts.
+    replay_note: Option<String>,
 }
 
 /// A periodic evaluation of a snapshot of the policy, running while training goes on,
@@ -200,6 +206,34 @@ pub fn run<E: Env + 'static>(
     cfg.validate()?;
     let mut t = Trainer::open(cfg, make_env, run_dir, start)?;
     t.train(observer)
+}
+
+/// Load the replay buffer saved with the checkpoint of `counters` into `replay`, and say
+/// what happened. A missing file or one from another save leaves the buffer empty (the
+/// run re-warms it); a damaged one is an error naming it.
+fn restore_replay(replay: &mut ReplayBuffer, run_dir: &Path, counters: Counters) -> Result<String> {
+    let path = run_dir::checkpoint_replay(run_dir);
+    if !path.is_file() {
+        return Ok(format!(
+            "no saved replay buffer ({}): re-warming an empty one",
+            path.display()
+        ));
+    }
+    let restored = replay
+        .restore(&path, &counters.stamp())
+        .map_err(|e| match e {
+            Error::Checkpoint { path, reason } => Error::Checkpoint {
+                path,
+                reason: format!("{reason}; remove the file to resume with an empty buffer"),
+            },
+            other => other,
+        })?;
+    Ok(match restored {
+        Restored::Loaded(n) => format!("replay buffer restored: {n} transitions"),
+        Restored::OtherSave(why) => format!(
+            "the saved replay buffer belongs to another checkpoint ({why}): re-warming an empty one"
+        ),
+    })
 }
 
 impl<'a, E: Env + 'static> Trainer<'a, E> {
@@ -270,6 +304,14 @@ impl<'a, E: Env + 'static> Trainer<'a, E> {
                 (k, g) => ReplayBuffer::with_hindsight(a.buffer_size, obs_dim, act_dim, g, k),
             }
             .with_n_step(a.n_step, a.gamma)?;
+        let mut replay = replay;
+        let replay_note = match &ck {
+            // A run that only has its final evaluation left needs no data.
+            Some(ck) if cfg.train.checkpoint_replay && !ck.meta.counters.finished(&cfg.train) => {
+                Some(restore_replay(&mut replay, run_dir, ck.meta.counters)?)
+            }
+            _ => None,
+        };
         let (sac, norm, counters) = match &ck {
             None => (
                 Sac::new(a, obs_dim, act_dim, cfg.seed)?,
@@ -322,6 +364,7 @@ impl<'a, E: Env + 'static> Trainer<'a, E> {
             timing: Timing::default(),
             obs_buf: Vec::new(),
             pending_eval: None,
+            replay_note,
             cfg,
         };
         if t.cfg.train.curriculum.levels > 0 {
@@ -385,7 +428,16 @@ impl<'a, E: Env + 'static> Trainer<'a, E> {
             &self.norm,
             &self.cfg,
             self.counters,
-        )
+        )?;
+        // Written last: if it is cut off, the agent's checkpoint stands and a resume
+        // sees the older replay file's stamp and re-warms instead.
+        if self.cfg.train.checkpoint_replay {
+            self.replay.save(
+                &run_dir::checkpoint_replay(&self.run_dir),
+                &self.counters.stamp(),
+            )?;
+        }
+        Ok(())
     }
 
     fn outcome(&self, completed: bool, final_eval: Option<EvalSummary>) -> Outcome {
@@ -400,6 +452,9 @@ impl<'a, E: Env + 'static> Trainer<'a, E> {
     }
 
     fn train(&mut self, observer: &mut dyn Observer) -> Result<Outcome> {
+        if let Some(note) = self.replay_note.take() {
+            observer.on_message(&note);
+        }
         // A resumed run already at its budget only has its final evaluation left: the
         // worlds are not reset, so the normaliser stays as it was saved.
         if !self.counters.finished(&self.cfg.train) {

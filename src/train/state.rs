@@ -80,7 +80,7 @@ impl Counters {
     }
 
     /// The stamp the tensor file carries, to be matched with `meta.json` on load.
-    fn stamp(&self) -> Vec<(&'static str, String)> {
+    pub(crate) fn stamp(&self) -> Vec<(&'static str, String)> {
         vec![
             ("format_version", FORMAT_VERSION.to_string()),
             ("updates", self.updates.to_string()),

@@ -16,6 +16,10 @@
 //! update's `gamma` completes to `gamma^k`. An episode's end (terminated or truncated)
 //! flushes the queue with shorter horizons, so no return crosses an episode boundary.
 
+mod file;
+
+pub use file::{Restored, REPLAY_FORMAT};
+
 use super::normalizer::Normalizer;
 use crate::env::{Env, StepInfo, VecStep};
 use crate::error::{Error, Result};
