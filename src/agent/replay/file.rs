@@ -11,16 +11,17 @@
 //! Tensors (n = stored transitions, o / a / g = observation / action / goal length):
 //!
 //! ```text
-//! obs, next_obs [n, o] F32   actions [n, a] F32   rewards, terminated, discount [n] F32
+//! obs, next_obs [n, o] F32   actions [n, a] F32   rewards, terminated, discount [n, 1] F32
 //! hindsight only: achieved_before, achieved_after, desired [n, g] F32,
 //!   info_flags [n, 4] U8 (success, collision, joint_limit, unstable),
-//!   info_errors [n, 2] F32 (distance_mm, rotation_deg), inserted, episode_end [n] U64
+//!   info_errors [n, 2] F32 (distance_mm, rotation_deg), inserted, episode_end [n, 1] U64
 //! ```
 
 use super::{Hindsight, ReplayBuffer};
 use crate::env::StepInfo;
 use crate::error::{Error, Result};
 use crate::fsutil::write_atomic;
+use bytemuck::cast_slice;
 use safetensors::tensor::TensorView;
 use safetensors::{Dtype, SafeTensors};
 use std::collections::HashMap;
@@ -64,6 +65,30 @@ fn u64s(bytes: &[u8]) -> Vec<u64> {
         .collect()
 }
 
+/// One column of the file as it is written: every column is `[transitions, width]`.
+struct Column<'a> {
+    name: &'static str,
+    dtype: Dtype,
+    shape: [usize; 2],
+    bytes: &'a [u8],
+}
+
+impl<'a> Column<'a> {
+    fn bytes(name: &'static str, dtype: Dtype, shape: [usize; 2], bytes: &'a [u8]) -> Self {
+        Column {
+            name,
+            dtype,
+            shape,
+            bytes,
+        }
+    }
+
+    /// `n` rows of `width` f32 values.
+    fn f32(name: &'static str, n: usize, width: usize, values: &'a [f32]) -> Self {
+        Column::bytes(name, Dtype::F32, [n, width], cast_slice(values))
+    }
+}
+
 /// What [`ReplayBuffer::restore`] did.
 #[derive(Clone, Debug, PartialEq, Eq)]
 pub enum Restored {
@@ -98,43 +123,13 @@ impl ReplayBuffer {
         };
         let flags: Vec<u8>;
         let errors: Vec<f32>;
-        let mut columns: Vec<(&str, Dtype, Vec<usize>, &[u8])> = vec![
-            (
-                "obs",
-                Dtype::F32,
-                vec![n, o],
-                bytemuck::cast_slice(&self.obs),
-            ),
-            (
-                "next_obs",
-                Dtype::F32,
-                vec![n, o],
-                bytemuck::cast_slice(&self.next_obs),
-            ),
-            (
-                "actions",
-                Dtype::F32,
-                vec![n, a],
-                bytemuck::cast_slice(&self.actions),
-            ),
-            (
-                "rewards",
-                Dtype::F32,
-                vec![n],
-                bytemuck::cast_slice(&self.rewards),
-            ),
-            (
-                "terminated",
-                Dtype::F32,
-                vec![n],
-                bytemuck::cast_slice(&self.terminated),
-            ),
-            (
-                "discount",
-                Dtype::F32,
-                vec![n],
-                bytemuck::cast_slice(&self.discount),
-            ),
+        let mut columns = vec![
+            Column::f32("obs", n, o, &self.obs),
+            Column::f32("next_obs", n, o, &self.next_obs),
+            Column::f32("actions", n, a, &self.actions),
+            Column::f32("rewards", n, 1, &self.rewards),
+            Column::f32("terminated", n, 1, &self.terminated),
+            Column::f32("discount", n, 1, &self.discount),
         ];
         if let Some(h) = &self.hindsight {
             header.insert("written".into(), h.written.to_string());
@@ -146,51 +141,26 @@ impl ReplayBuffer {
                 .collect();
             let g = h.goal_dim;
             columns.extend([
-                (
-                    "achieved_before",
-                    Dtype::F32,
-                    vec![n, g],
-                    bytemuck::cast_slice(&h.achieved_before),
-                ),
-                (
-                    "achieved_after",
-                    Dtype::F32,
-                    vec![n, g],
-                    bytemuck::cast_slice(&h.achieved_after),
-                ),
-                (
-                    "desired",
-                    Dtype::F32,
-                    vec![n, g],
-                    bytemuck::cast_slice(&h.desired),
-                ),
-                ("info_flags", Dtype::U8, vec![n, 4], flags.as_slice()),
-                (
-                    "info_errors",
-                    Dtype::F32,
-                    vec![n, 2],
-                    bytemuck::cast_slice(&errors),
-                ),
-                (
-                    "inserted",
-                    Dtype::U64,
-                    vec![n],
-                    bytemuck::cast_slice(&h.inserted),
-                ),
-                (
+                Column::f32("achieved_before", n, g, &h.achieved_before),
+                Column::f32("achieved_after", n, g, &h.achieved_after),
+                Column::f32("desired", n, g, &h.desired),
+                Column::bytes("info_flags", Dtype::U8, [n, 4], &flags),
+                Column::f32("info_errors", n, 2, &errors),
+                Column::bytes("inserted", Dtype::U64, [n, 1], cast_slice(&h.inserted)),
+                Column::bytes(
                     "episode_end",
                     Dtype::U64,
-                    vec![n],
-                    bytemuck::cast_slice(&h.episode_end),
+                    [n, 1],
+                    cast_slice(&h.episode_end),
                 ),
             ]);
         }
         let views = columns
             .into_iter()
-            .map(|(name, dtype, shape, data)| {
-                TensorView::new(dtype, shape, data)
-                    .map(|v| (name, v))
-                    .map_err(|e| err(format!("replay column `{name}`: {e}")))
+            .map(|c| {
+                TensorView::new(c.dtype, c.shape.to_vec(), c.bytes)
+                    .map(|v| (c.name, v))
+                    .map_err(|e| err(format!("replay column `{}`: {e}", c.name)))
             })
             .collect::<Result<Vec<_>>>()?;
         let bytes = safetensors::serialize(views, Some(header))
@@ -275,16 +245,16 @@ impl ReplayBuffer {
         let obs = f32s(column("obs", Dtype::F32, &[n, o])?);
         let next_obs = f32s(column("next_obs", Dtype::F32, &[n, o])?);
         let actions = f32s(column("actions", Dtype::F32, &[n, a])?);
-        let rewards = f32s(column("rewards", Dtype::F32, &[n])?);
-        let terminated = f32s(column("terminated", Dtype::F32, &[n])?);
-        let discount = f32s(column("discount", Dtype::F32, &[n])?);
+        let rewards = f32s(column("rewards", Dtype::F32, &[n, 1])?);
+        let terminated = f32s(column("terminated", Dtype::F32, &[n, 1])?);
+        let discount = f32s(column("discount", Dtype::F32, &[n, 1])?);
         let hindsight = match &self.hindsight {
             None => None,
             Some(h) => {
                 let g = h.goal_dim;
                 let written = number("written")?;
-                let inserted = u64s(column("inserted", Dtype::U64, &[n])?);
-                let episode_end = u64s(column("episode_end", Dtype::U64, &[n])?);
+                let inserted = u64s(column("inserted", Dtype::U64, &[n, 1])?);
+                let episode_end = u64s(column("episode_end", Dtype::U64, &[n, 1])?);
                 // Relabelling draws from `inserted..episode_end`: a bad pair would index
                 // past the episode, so check every slot.
                 let cap = self.capacity as u64;
