@@ -347,7 +347,8 @@ impl TaskConfig {
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct EnvConfig {
-    /// Number of parallel worlds. Default 8.
+    /// Number of parallel worlds. Default 8 (README, recipe W: 16 reached 90 % a little
+    /// sooner but ended no higher on the 2-core machine).
     pub worlds: usize,
     /// Threads stepping the worlds (0 = all cores). Default 0.
     pub threads: usize,

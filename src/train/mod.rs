@@ -294,7 +294,7 @@ impl<'a, E: Env + 'static> Trainer<'a, E> {
         let worlds = VecEnv::new(envs, cfg.env.threads)?;
         let (obs_dim, act_dim) = (worlds.obs_dim(), worlds.act_dim());
         let a = &cfg.agent;
-        let replay =
+        let mut replay =
             match (a.her_k, worlds.goal_dim()) {
                 (0, _) => ReplayBuffer::new(a.buffer_size, obs_dim, act_dim),
                 (_, 0) => return Err(Error::config(
@@ -304,7 +304,6 @@ impl<'a, E: Env + 'static> Trainer<'a, E> {
                 (k, g) => ReplayBuffer::with_hindsight(a.buffer_size, obs_dim, act_dim, g, k),
             }
             .with_n_step(a.n_step, a.gamma)?;
-        let mut replay = replay;
         let replay_note = match &ck {
             // A run that only has its final evaluation left needs no data.
             Some(ck) if cfg.train.checkpoint_replay && !ck.meta.counters.finished(&cfg.train) => {
