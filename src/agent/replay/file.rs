@@ -50,7 +50,7 @@ fn step_info(flags: &[u8], errors: &[f32]) -> StepInfo {
     }
 }
 
-/// The values of a little-endian F32 or U64 tensor.
+/// The values of a little-endian F32 tensor's bytes.
 fn f32s(bytes: &[u8]) -> Vec<f32> {
     bytes
         .chunks_exact(4)
@@ -58,6 +58,7 @@ fn f32s(bytes: &[u8]) -> Vec<f32> {
         .collect()
 }
 
+/// The values of a little-endian U64 tensor's bytes.
 fn u64s(bytes: &[u8]) -> Vec<u64> {
     bytes
         .chunks_exact(8)
