@@ -144,6 +144,35 @@ pub fn state_tensors(sac: &Sac, norm: &Normalizer) -> Result<Vec<(String, Tensor
     Ok(out)
 }
 
+/// The header of a brickgrasp safetensors file: its `format` name and the writer's
+/// `stamp` (counters that tie it to the checkpoint it was written with).
+pub(crate) fn stamped_header(format: &str, stamp: &[(&str, String)]) -> HashMap<String, String> {
+    let mut header = HashMap::from([("format".to_string(), format.to_string())]);
+    header.extend(stamp.iter().map(|(k, v)| (k.to_string(), v.clone())));
+    header
+}
+
+/// The header of the safetensors `bytes` read from `path`, if its `format` is `format`;
+/// otherwise an [`Error::Checkpoint`] saying it is not a `format` `what`.
+pub(crate) fn read_stamped_header(
+    bytes: &[u8],
+    path: &Path,
+    format: &str,
+    what: &str,
+) -> Result<HashMap<String, String>> {
+    let err = |reason: String| Error::Checkpoint {
+        path: path.to_path_buf(),
+        reason,
+    };
+    let (_, meta) = safetensors::SafeTensors::read_metadata(bytes)
+        .map_err(|e| err(format!("not a valid safetensors file: {e}")))?;
+    let header = meta.metadata().clone().unwrap_or_default();
+    if header.get("format").map(String::as_str) != Some(format) {
+        return Err(err(format!("not a {format} {what}")));
+    }
+    Ok(header)
+}
+
 /// Write the tensors of `sac` + `norm` to `path` atomically. `stamp` goes into the
 /// safetensors header beside the format name (the caller's counters, so that a tensor
 /// file can be matched with the metadata written after it).
@@ -154,8 +183,7 @@ pub fn write_tensors(
     stamp: &[(&str, String)],
 ) -> Result<()> {
     let tensors = state_tensors(sac, norm)?;
-    let mut header = HashMap::from([("format".to_string(), FORMAT_NAME.to_string())]);
-    header.extend(stamp.iter().map(|(k, v)| (k.to_string(), v.clone())));
+    let header = stamped_header(FORMAT_NAME, stamp);
     let bytes = safetensors::serialize(tensors.iter().map(|(k, t)| (k.as_str(), t)), Some(header))
         .map_err(|e| Error::Checkpoint {
             path: path.to_path_buf(),
@@ -180,12 +208,7 @@ impl AgentTensors {
             reason,
         };
         let bytes = std::fs::read(path).map_err(|e| Error::io("read", path, e))?;
-        let (_, st_meta) = safetensors::SafeTensors::read_metadata(&bytes)
-            .map_err(|e| err(format!("not a valid safetensors file: {e}")))?;
-        let header = st_meta.metadata().clone().unwrap_or_default();
-        if header.get("format").map(String::as_str) != Some(FORMAT_NAME) {
-            return Err(err(format!("not a {FORMAT_NAME} checkpoint")));
-        }
+        let header = read_stamped_header(&bytes, path, FORMAT_NAME, "checkpoint")?;
         let tensors = candle_core::safetensors::load_buffer(&bytes, &super::device())
             .map_err(|e| err(format!("cannot read tensors: {e}")))?;
         Ok(AgentTensors {

@@ -18,13 +18,13 @@
 //! ```
 
 use super::{Hindsight, ReplayBuffer};
+use crate::agent::checkpoint::{read_stamped_header, stamped_header};
 use crate::env::StepInfo;
 use crate::error::{Error, Result};
 use crate::fsutil::write_atomic;
 use bytemuck::cast_slice;
 use safetensors::tensor::TensorView;
 use safetensors::{Dtype, SafeTensors};
-use std::collections::HashMap;
 use std::path::Path;
 
 /// Value of the `format` entry in the file's header.
@@ -109,15 +109,14 @@ impl ReplayBuffer {
         let n = self.len();
         let (o, a) = (self.obs_dim, self.act_dim);
         let goal_dim = self.hindsight.as_ref().map_or(0, |h| h.goal_dim);
-        let mut header = HashMap::from([
-            ("format".to_string(), REPLAY_FORMAT.to_string()),
+        let mut header = stamped_header(REPLAY_FORMAT, stamp);
+        header.extend([
             ("capacity".to_string(), self.capacity.to_string()),
             ("obs_dim".to_string(), o.to_string()),
             ("act_dim".to_string(), a.to_string()),
             ("goal_dim".to_string(), goal_dim.to_string()),
             ("pos".to_string(), self.pos.to_string()),
         ]);
-        header.extend(stamp.iter().map(|(k, v)| (k.to_string(), v.clone())));
         let err = |reason: String| Error::Checkpoint {
             path: path.to_path_buf(),
             reason,
@@ -181,12 +180,7 @@ impl ReplayBuffer {
             reason,
         };
         let bytes = std::fs::read(path).map_err(|e| Error::io("read", path, e))?;
-        let (_, meta) = SafeTensors::read_metadata(&bytes)
-            .map_err(|e| err(format!("not a valid safetensors file: {e}")))?;
-        let header = meta.metadata().clone().unwrap_or_default();
-        if header.get("format").map(String::as_str) != Some(REPLAY_FORMAT) {
-            return Err(err(format!("not a {REPLAY_FORMAT} file")));
-        }
+        let header = read_stamped_header(&bytes, path, REPLAY_FORMAT, "file")?;
         if let Some((key, want)) = stamp.iter().find(|(k, v)| header.get(*k) != Some(v)) {
             return Ok(Restored::OtherSave(format!(
                 "{key} {} here, {want} in the checkpoint",
