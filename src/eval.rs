@@ -307,11 +307,10 @@ impl EvalSummary {
     }
 }
 
-/// Write per-episode outcomes as CSV
-/// (`episode,success,steps,return,distance_mm,rotation_deg,collided,unstable`).
+/// Write per-episode outcomes as CSV, in the columns of
+/// [`FINAL_EVAL_COLUMNS`](crate::run_dir::FINAL_EVAL_COLUMNS).
 pub fn write_outcomes_csv(path: &Path, outcomes: &[EpisodeOutcome]) -> Result<()> {
-    let mut text =
-        String::from("episode,success,steps,return,distance_mm,rotation_deg,collided,unstable\n");
+    let mut text = crate::run_dir::FINAL_EVAL_COLUMNS.join(",") + "\n";
     for o in outcomes {
         text.push_str(&crate::fsutil::csv_line(&[
             &o.episode,

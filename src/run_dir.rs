@@ -3,7 +3,7 @@
 //!
 //! ```text
 //! config.toml                 the resolved configuration
-//! metrics.csv                 one row per evaluation period (HEADER)
+//! metrics.csv                 one row per evaluation period (the columns: `Metric`)
 //! checkpoint/agent.safetensors, checkpoint/meta.json
 //! checkpoint/replay.safetensors   the replay buffer's stored transitions (optional)
 //! final_eval.csv, final_eval.json   the held-out evaluation after training
@@ -18,6 +18,17 @@ use std::path::{Path, PathBuf};
 pub const CONFIG: &str = "config.toml";
 pub const METRICS: &str = "metrics.csv";
 pub const FINAL_EVAL_CSV: &str = "final_eval.csv";
+/// The columns of `final_eval.csv`, one row per held-out episode (flags as 0 / 1).
+pub const FINAL_EVAL_COLUMNS: [&str; 8] = [
+    "episode",
+    "success",
+    "steps",
+    "return",
+    "distance_mm",
+    "rotation_deg",
+    "collided",
+    "unstable",
+];
 pub const FINAL_EVAL_JSON: &str = "final_eval.json";
 pub const DONE: &str = "done.json";
 /// Folder of a run that holds the latest checkpoint.
@@ -87,24 +98,39 @@ impl RunState {
     }
 }
 
-/// The optional per-period columns of `metrics.csv` (empty field = not available).
+/// The optional per-period columns of `metrics.csv`, in the order `train` writes them
+/// (an empty field = not available). This enum is the schema: the header, the writer,
+/// the reader and the report all go through it.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub enum Metric {
+    /// Mean return of the training episodes that finished in the period.
     TrainReturn,
+    /// Their mean length, control steps.
     TrainLength,
+    /// Their success rate (fraction).
     TrainSuccess,
+    /// The period's deterministic evaluation: mean return,
     EvalReturn,
+    /// mean episode length, control steps,
     EvalSteps,
+    /// and success rate (fraction).
     EvalSuccess,
+    /// Mean over the period's updates of the actor's loss.
     ActorLoss,
+    /// Half the squared TD error, summed over the critics (mean over the updates).
     QfLoss,
+    /// The entropy temperature (mean over the updates).
     Alpha,
+    /// Environment steps per second over the period (always written by `train`).
     Sps,
 }
 
 impl Metric {
+    /// How many metrics a row holds.
+    pub const COUNT: usize = 10;
+
     /// All metrics, in column order.
-    pub const ALL: [Metric; 10] = [
+    pub const ALL: [Metric; Metric::COUNT] = [
         Metric::TrainReturn,
         Metric::TrainLength,
         Metric::TrainSuccess,
@@ -136,12 +162,17 @@ impl Metric {
     fn index(self) -> usize {
         self as usize
     }
+
+    /// The field as `train` writes it: steps per second to 0.1, the rest in full.
+    fn format(self, value: f64) -> String {
+        match self {
+            Metric::Sps => format!("{value:.1}"),
+            _ => format!("{value}"),
+        }
+    }
 }
 
-/// The header of `metrics.csv`.
-pub const HEADER: &str = "episode,env_steps,wall_time_s,train/episodic_return,train/episodic_length,train/success_rate,eval/mean_return,eval/mean_steps,eval/success_rate,losses/actor_loss,losses/qf_loss,losses/alpha,charts/SPS";
-
-/// One evaluation period. `None` = not available (written as an empty field).
+/// One evaluation period: where training stood, and each [`Metric`] the period had.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct MetricsRow {
     /// Training episodes finished so far.
@@ -150,123 +181,73 @@ pub struct MetricsRow {
     pub env_steps: u64,
     /// Training wall time so far, s (a resumed run goes on from its checkpoint's count).
     pub wall_time_s: f64,
-    /// Means over the training episodes that finished in the period.
-    pub train_return: Option<f64>,
-    pub train_length: Option<f64>,
-    pub train_success: Option<f64>,
-    /// The period's deterministic evaluation.
-    pub eval_return: Option<f64>,
-    pub eval_steps: Option<f64>,
-    pub eval_success: Option<f64>,
-    /// Means over the period's updates: `losses/actor_loss`, the actor's loss.
-    pub actor_loss: Option<f64>,
-    /// `losses/qf_loss`: half the squared TD error, summed over the critics.
-    pub qf_loss: Option<f64>,
-    /// `losses/alpha`: the entropy temperature.
-    pub alpha: Option<f64>,
-    /// Environment steps per second over the period (always written by `train`).
-    pub sps: Option<f64>,
-}
-
-fn field(v: Option<f64>) -> String {
-    v.map(|x| format!("{x}")).unwrap_or_default()
+    /// In [`Metric::ALL`] order; `None` = not available (written as an empty field).
+    values: [Option<f64>; Metric::COUNT],
 }
 
 impl MetricsRow {
-    pub fn to_csv(&self) -> String {
-        format!(
-            "{},{},{:.3},{},{},{},{},{},{},{},{},{},{}",
-            self.episode,
-            self.env_steps,
-            self.wall_time_s,
-            field(self.train_return),
-            field(self.train_length),
-            field(self.train_success),
-            field(self.eval_return),
-            field(self.eval_steps),
-            field(self.eval_success),
-            field(self.actor_loss),
-            field(self.qf_loss),
-            field(self.alpha),
-            self.sps.map(|x| format!("{x:.1}")).unwrap_or_default()
-        )
-    }
-}
-
-impl MetricsRow {
-    /// Parse one line written by [`MetricsRow::to_csv`].
-    pub fn from_csv(line: &str) -> Option<Self> {
-        let f: Vec<&str> = line.split(',').collect();
-        if f.len() != HEADER.split(',').count() {
-            return None;
-        }
-        let opt = |i: usize| -> Option<Option<f64>> {
-            let v = f[i].trim();
-            if v.is_empty() {
-                Some(None)
-            } else {
-                v.parse().ok().map(Some)
-            }
-        };
-        Some(MetricsRow {
-            episode: f[0].trim().parse().ok()?,
-            env_steps: f[1].trim().parse().ok()?,
-            wall_time_s: f[2].trim().parse().ok()?,
-            train_return: opt(3)?,
-            train_length: opt(4)?,
-            train_success: opt(5)?,
-            eval_return: opt(6)?,
-            eval_steps: opt(7)?,
-            eval_success: opt(8)?,
-            actor_loss: opt(9)?,
-            qf_loss: opt(10)?,
-            alpha: opt(11)?,
-            sps: opt(12)?,
-        })
-    }
-}
-
-impl MetricsRow {
-    /// A row from its parts (`values` in [`Metric::ALL`] order).
-    pub fn new(episode: u64, env_steps: u64, wall_time_s: f64, values: [Option<f64>; 10]) -> Self {
-        let [train_return, train_length, train_success, eval_return, eval_steps, eval_success, actor_loss, qf_loss, alpha, sps] =
-            values;
+    /// A row with no metric yet.
+    pub fn new(episode: u64, env_steps: u64, wall_time_s: f64) -> Self {
         MetricsRow {
             episode,
             env_steps,
             wall_time_s,
-            train_return,
-            train_length,
-            train_success,
-            eval_return,
-            eval_steps,
-            eval_success,
-            actor_loss,
-            qf_loss,
-            alpha,
-            sps,
+            values: [None; Metric::COUNT],
         }
-    }
-
-    /// The values in [`Metric::ALL`] order.
-    pub fn values(&self) -> [Option<f64>; 10] {
-        [
-            self.train_return,
-            self.train_length,
-            self.train_success,
-            self.eval_return,
-            self.eval_steps,
-            self.eval_success,
-            self.actor_loss,
-            self.qf_loss,
-            self.alpha,
-            self.sps,
-        ]
     }
 
     /// The value of `metric`, if the period had one.
     pub fn get(&self, metric: Metric) -> Option<f64> {
-        self.values()[metric.index()]
+        self.values[metric.index()]
+    }
+
+    /// Set (or clear, with `None`) the value of `metric`.
+    pub fn set(&mut self, metric: Metric, value: Option<f64>) {
+        self.values[metric.index()] = value;
+    }
+
+    /// This row with `metric` set: `MetricsRow::new(..).with(Metric::EvalSuccess, s)`.
+    pub fn with(mut self, metric: Metric, value: Option<f64>) -> Self {
+        self.set(metric, value);
+        self
+    }
+
+    /// The line `train` writes (no newline), in [`metrics_header`] order.
+    pub fn to_csv(&self) -> String {
+        let mut line = format!(
+            "{},{},{:.3}",
+            self.episode, self.env_steps, self.wall_time_s
+        );
+        for m in Metric::ALL {
+            line.push(',');
+            if let Some(v) = self.get(m) {
+                line.push_str(&m.format(v));
+            }
+        }
+        line
+    }
+
+    /// Parse one line written by [`MetricsRow::to_csv`]; `None` if it has the wrong number
+    /// of fields or a field that is not a number.
+    pub fn from_csv(line: &str) -> Option<Self> {
+        let fields: Vec<&str> = line.split(',').map(str::trim).collect();
+        let [episode, env_steps, wall_time_s, metrics @ ..] = fields.as_slice() else {
+            return None;
+        };
+        if metrics.len() != Metric::COUNT {
+            return None;
+        }
+        let mut row = MetricsRow::new(
+            episode.parse().ok()?,
+            env_steps.parse().ok()?,
+            wall_time_s.parse().ok()?,
+        );
+        for (m, text) in Metric::ALL.into_iter().zip(metrics) {
+            if !text.is_empty() {
+                row.set(m, Some(text.parse().ok()?));
+            }
+        }
+        Some(row)
     }
 }
 
@@ -275,6 +256,11 @@ pub fn metrics_header() -> Vec<&'static str> {
     let mut h = vec!["episode", "env_steps", "wall_time_s"];
     h.extend(Metric::ALL.iter().map(|m| m.column()));
     h
+}
+
+/// The first line of `metrics.csv`: [`metrics_header`] joined by commas.
+pub fn metrics_header_line() -> String {
+    metrics_header().join(",")
 }
 
 /// `done.json`.
@@ -306,7 +292,9 @@ pub struct Milestone {
 pub fn milestones<'r>(rows: impl IntoIterator<Item = &'r MetricsRow>) -> Vec<Milestone> {
     let mut out: Vec<Milestone> = Vec::new();
     for row in rows {
-        let Some(s) = row.eval_success else { continue };
+        let Some(s) = row.get(Metric::EvalSuccess) else {
+            continue;
+        };
         for m in MILESTONES {
             // A small tolerance: 19/20 must count as 95 %.
             if s + 1e-9 >= m && !out.iter().any(|x| x.success_rate == m) {
@@ -360,19 +348,31 @@ mod tests {
 
     #[test]
     fn header_lists_the_metric_columns_in_order() {
-        assert_eq!(HEADER, metrics_header().join(","));
+        // The file format is a contract with every reader of old runs: pin it.
+        assert_eq!(
+            metrics_header_line(),
+            "episode,env_steps,wall_time_s,train/episodic_return,train/episodic_length,\
+             train/success_rate,eval/mean_return,eval/mean_steps,eval/success_rate,\
+             losses/actor_loss,losses/qf_loss,losses/alpha,charts/SPS"
+        );
     }
 
     #[test]
     fn a_row_round_trips_through_csv() {
-        let row = MetricsRow {
-            episode: 25,
-            env_steps: 9600,
-            wall_time_s: 12.5,
-            eval_success: Some(0.95),
-            sps: Some(800.0),
-            ..MetricsRow::default()
-        };
+        let row = MetricsRow::new(25, 9600, 12.5)
+            .with(Metric::EvalSuccess, Some(0.95))
+            .with(Metric::QfLoss, Some(-1.25e-3))
+            .with(Metric::Sps, Some(800.0));
         assert_eq!(MetricsRow::from_csv(&row.to_csv()), Some(row));
+        assert_eq!(row.to_csv(), "25,9600,12.500,,,,,,0.95,,-0.00125,,800.0");
+    }
+
+    #[test]
+    fn a_line_with_a_missing_or_bad_field_is_not_a_row() {
+        let good = MetricsRow::new(25, 9600, 12.5).to_csv();
+        assert!(MetricsRow::from_csv(&good).is_some());
+        assert_eq!(MetricsRow::from_csv(&good[..good.len() - 1]), None);
+        assert_eq!(MetricsRow::from_csv(&good.replace(",,,", ",x,,")), None);
+        assert_eq!(MetricsRow::from_csv(&format!("{good},")), None);
     }
 }

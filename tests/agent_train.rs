@@ -219,13 +219,9 @@ fn a_time_budget_stops_with_a_checkpoint_and_the_final_evaluation() {
 
 #[test]
 fn milestones_are_the_first_evaluations_at_each_success_rate() {
-    use train::MetricsRow;
-    let row = |episode: u64, s: Option<f64>| MetricsRow {
-        episode,
-        env_steps: episode * 10,
-        wall_time_s: episode as f64,
-        eval_success: s,
-        ..MetricsRow::default()
+    use train::{Metric, MetricsRow};
+    let row = |episode: u64, s: Option<f64>| {
+        MetricsRow::new(episode, episode * 10, episode as f64).with(Metric::EvalSuccess, s)
     };
     let rows = [
         row(25, Some(0.5)),

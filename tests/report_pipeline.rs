@@ -12,7 +12,7 @@ use brickgrasp::experiment::{
 use brickgrasp::report::plot::{Size, PALETTE};
 use brickgrasp::report::runs::metrics_header;
 use brickgrasp::report::{build_report, ReportOptions};
-use brickgrasp::run_dir::{self, Done, MetricsRow};
+use brickgrasp::run_dir::{self, Done, Metric, MetricsRow};
 use brickgrasp::train::MetricsLog;
 use brickgrasp::{Error, Result};
 use std::path::{Path, PathBuf};
@@ -30,22 +30,18 @@ fn write_run(dir: &Path, seed: u64, periods: u64, successes: usize, n_eval: usiz
         let frac = (k as f64 + 1.0) / periods as f64;
         // No update in the first period: the loss columns are empty there.
         let loss = |v: f64| (k > 0).then_some(v);
-        log.push(&MetricsRow {
-            episode: ep,
-            env_steps: ep * 300,
-            wall_time_s: 2.0 * (k as f64 + 1.0),
-            train_return: Some(-100.0 + 60.0 * frac + s),
-            train_length: Some(384.0 - 100.0 * frac),
-            train_success: Some(0.6 * frac),
-            eval_return: Some(-90.0 + 55.0 * frac + 2.0 * s),
-            eval_steps: Some(380.0 - 120.0 * frac),
-            eval_success: Some((0.7 * frac + 0.05 * s).min(1.0)),
-            actor_loss: loss(-2.0 * frac + 0.1 * s),
-            qf_loss: loss(5.0 - 3.0 * frac),
-            alpha: loss(0.2),
-            sps: Some(900.0),
-        })
-        .expect("row");
+        let row = MetricsRow::new(ep, ep * 300, 2.0 * (k as f64 + 1.0))
+            .with(Metric::TrainReturn, Some(-100.0 + 60.0 * frac + s))
+            .with(Metric::TrainLength, Some(384.0 - 100.0 * frac))
+            .with(Metric::TrainSuccess, Some(0.6 * frac))
+            .with(Metric::EvalReturn, Some(-90.0 + 55.0 * frac + 2.0 * s))
+            .with(Metric::EvalSteps, Some(380.0 - 120.0 * frac))
+            .with(Metric::EvalSuccess, Some((0.7 * frac + 0.05 * s).min(1.0)))
+            .with(Metric::ActorLoss, loss(-2.0 * frac + 0.1 * s))
+            .with(Metric::QfLoss, loss(5.0 - 3.0 * frac))
+            .with(Metric::Alpha, loss(0.2))
+            .with(Metric::Sps, Some(900.0));
+        log.push(&row).expect("row");
     }
     let outcomes: Vec<EpisodeOutcome> = (0..n_eval)
         .map(|i| EpisodeOutcome {

@@ -85,14 +85,11 @@ fn run_at(seed: u64, success: &[f64], overshoot: u64) -> RunData {
         .iter()
         .enumerate()
         .map(|(i, &s)| {
-            let mut values = [None; 10];
-            values[5] = Some(s); // eval/success_rate
-            MetricsRow::new(
+            let (episode, env_steps) = (
                 25 * (i as u64 + 1) + overshoot,
                 1000 * (i as u64 + 1) + seed,
-                1.0,
-                values,
-            )
+            );
+            MetricsRow::new(episode, env_steps, 1.0).with(Metric::EvalSuccess, Some(s))
         })
         .collect();
     RunData {

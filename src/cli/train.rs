@@ -5,7 +5,7 @@ use anyhow::{bail, Context, Result};
 use brickgrasp::agent::Algo;
 use brickgrasp::config::{Config, TaskKind};
 use brickgrasp::env::Env;
-use brickgrasp::train::{self, MetricsRow, Observer, Progress, Start};
+use brickgrasp::train::{self, Metric, MetricsRow, Observer, Progress, Start};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
@@ -206,20 +206,20 @@ impl Observer for Bar {
     }
 
     fn on_eval(&mut self, r: &MetricsRow) {
-        let f = |x: Option<f64>| x.map_or("-".to_string(), |v| format!("{v:.3}"));
+        let f = |m: Metric| r.get(m).map_or("-".to_string(), |v| format!("{v:.3}"));
         let line = format!(
             "ep {:>6} steps {:>9} | train return {} success {} | eval return {} steps {} success {} | qf {} actor {} alpha {} | {:.0} SPS",
             r.episode,
             r.env_steps,
-            f(r.train_return),
-            f(r.train_success),
-            f(r.eval_return),
-            f(r.eval_steps),
-            f(r.eval_success),
-            f(r.qf_loss),
-            f(r.actor_loss),
-            f(r.alpha),
-            r.sps.unwrap_or(0.0)
+            f(Metric::TrainReturn),
+            f(Metric::TrainSuccess),
+            f(Metric::EvalReturn),
+            f(Metric::EvalSteps),
+            f(Metric::EvalSuccess),
+            f(Metric::QfLoss),
+            f(Metric::ActorLoss),
+            f(Metric::Alpha),
+            r.get(Metric::Sps).unwrap_or(0.0)
         );
         // suspend prints even when the bar is hidden (output not a terminal).
         self.pb.suspend(|| println!("{line}"));

@@ -1055,12 +1055,35 @@ fn map_rows(
     Ok(out)
 }
 
+/// Held while fd 2 is swapped for a probe.
+#[cfg(unix)]
+static PROBE: std::sync::Mutex<()> = std::sync::Mutex::new(());
+
 /// Run `f` with the process's stderr (fd 2) sent to a temporary file; return its result
 /// and what was written there. Only the drivers' adapter probe runs under it, briefly.
+/// Calls are serialised: fd 2 is one per process, and two renderers set up on two
+/// threads at once used to interleave the swaps, which showed one probe's text and left
+/// stderr pointing at the other's deleted file.
 #[cfg(unix)]
 fn quiet_stderr<T>(f: impl FnOnce() -> T) -> (T, String) {
     use std::io::Read;
     use std::os::fd::AsRawFd;
+    /// Puts the saved descriptor back as fd 2 when dropped, also when `f` panics.
+    struct Restore(libc::c_int);
+    impl Drop for Restore {
+        fn drop(&mut self) {
+            // SAFETY: `self.0` is the duplicate of fd 2 this function made and owns.
+            unsafe {
+                libc::dup2(self.0, 2);
+                libc::close(self.0);
+            }
+        }
+    }
+    // A probe that panicked has had fd 2 restored by its `Restore`: the lock's data is
+    // sound, go on.
+    let _probe = PROBE
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
     let path = std::env::temp_dir().join(format!("brickgrasp-probe-{}.log", std::process::id()));
     let Ok(mut file) = std::fs::File::options()
         .create(true)
@@ -1073,19 +1096,18 @@ fn quiet_stderr<T>(f: impl FnOnce() -> T) -> (T, String) {
     };
     let _ = std::fs::remove_file(&path);
     // SAFETY: plain descriptor calls on fds this function owns (the duplicate of 2 and
-    // the open file); fd 2 is restored before returning.
+    // the open file).
     let saved = unsafe { libc::dup(2) };
-    if saved < 0 || unsafe { libc::dup2(file.as_raw_fd(), 2) } < 0 {
-        if saved >= 0 {
-            unsafe { libc::close(saved) };
-        }
+    if saved < 0 {
+        return (f(), String::new());
+    }
+    let restore = Restore(saved);
+    if unsafe { libc::dup2(file.as_raw_fd(), 2) } < 0 {
+        drop(restore);
         return (f(), String::new());
     }
     let out = f();
-    unsafe {
-        libc::dup2(saved, 2);
-        libc::close(saved);
-    }
+    drop(restore);
     let mut text = String::new();
     use std::io::Seek;
     if file.seek(std::io::SeekFrom::Start(0)).is_ok() {
@@ -1109,5 +1131,56 @@ mod tests {
             super::quiet_stderr(|| unsafe { libc::write(2, msg.as_ptr().cast(), msg.len()) });
         assert_eq!(n, msg.len() as isize);
         assert!(text.contains("XDG_RUNTIME_DIR"), "{text:?}");
+    }
+
+    /// The identity of the file behind fd 2 (outside any probe).
+    fn stderr_file() -> (u64, u64) {
+        let _probe = super::PROBE
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner);
+        // SAFETY: fstat fills the zeroed struct it is given.
+        let mut st: libc::stat = unsafe { std::mem::zeroed() };
+        assert_eq!(unsafe { libc::fstat(2, &mut st) }, 0);
+        (st.st_dev as u64, st.st_ino as u64)
+    }
+
+    #[test]
+    fn probes_on_several_threads_keep_their_own_text_and_restore_stderr() {
+        let before = stderr_file();
+        let texts: Vec<(String, String)> = std::thread::scope(|scope| {
+            let probes: Vec<_> = (0..4)
+                .map(|k| {
+                    scope.spawn(move || {
+                        let msg = format!("probe {k} says hello\n");
+                        let ((), text) = super::quiet_stderr(|| {
+                            // SAFETY: writes a valid buffer to fd 2.
+                            unsafe { libc::write(2, msg.as_ptr().cast(), msg.len()) };
+                            // Long enough that unserialised probes would overlap.
+                            std::thread::sleep(std::time::Duration::from_millis(30));
+                        });
+                        (msg, text)
+                    })
+                })
+                .collect();
+            probes
+                .into_iter()
+                .map(|p| p.join().expect("probe"))
+                .collect()
+        });
+        for (msg, text) in &texts {
+            assert_eq!(text, msg);
+        }
+        assert_eq!(stderr_file(), before, "fd 2 no longer points where it did");
+    }
+
+    #[test]
+    fn a_probe_that_panics_still_restores_stderr() {
+        let before = stderr_file();
+        let caught = std::panic::catch_unwind(|| super::quiet_stderr(|| panic!("driver")));
+        assert!(caught.is_err());
+        assert_eq!(stderr_file(), before, "fd 2 no longer points where it did");
+        // The lock is usable again.
+        let ((), text) = super::quiet_stderr(|| ());
+        assert_eq!(text, "");
     }
 }

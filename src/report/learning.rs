@@ -60,7 +60,7 @@ pub fn run_curves(run_dir: &Path) -> Result<(RunCurve, RunCurve)> {
     Ok(rows
         .iter()
         .filter_map(|r| {
-            r.eval_success.map(|s| {
+            r.get(crate::run_dir::Metric::EvalSuccess).map(|s| {
                 (
                     (r.wall_time_s / 60.0, 100.0 * s),
                     (r.env_steps as f64, 100.0 * s),

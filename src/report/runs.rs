@@ -221,9 +221,12 @@ pub fn parse_metrics_csv(path: &Path, text: &str) -> Result<Vec<MetricsRow>> {
         let env_steps = parse_u64(path, line, "env_steps", fields[pos[1]])?;
         let wall_time_s = parse_opt_f64(path, line, "wall_time_s", fields[pos[2]])?
             .ok_or_else(|| bad(path, line, "`wall_time_s` is empty"))?;
-        let mut values = [None; 10];
-        for (k, m) in Metric::ALL.iter().enumerate() {
-            values[k] = parse_opt_f64(path, line, m.column(), fields[pos[3 + k]])?;
+        let mut row = MetricsRow::new(episode, env_steps, wall_time_s);
+        for (k, m) in Metric::ALL.into_iter().enumerate() {
+            row.set(
+                m,
+                parse_opt_f64(path, line, m.column(), fields[pos[3 + k]])?,
+            );
         }
         if let Some(prev) = rows.last() {
             if episode <= prev.episode {
@@ -234,7 +237,7 @@ pub fn parse_metrics_csv(path: &Path, text: &str) -> Result<Vec<MetricsRow>> {
                 ));
             }
         }
-        rows.push(MetricsRow::new(episode, env_steps, wall_time_s, values));
+        rows.push(row);
     }
     Ok(rows)
 }
@@ -257,18 +260,10 @@ fn parse_flag(path: &Path, line: usize, col: &str, s: &str) -> Result<bool> {
     }
 }
 
-/// Parse the text of a `final_eval.csv` (the format of `eval::write_outcomes_csv`).
+/// Parse the text of a `final_eval.csv` (columns found by name, as in
+/// `parse_metrics_csv`; the format of `eval::write_outcomes_csv`).
 pub fn parse_outcomes_csv(path: &Path, text: &str) -> Result<Vec<EpisodeOutcome>> {
-    const COLS: [&str; 8] = [
-        "episode",
-        "success",
-        "steps",
-        "return",
-        "distance_mm",
-        "rotation_deg",
-        "collided",
-        "unstable",
-    ];
+    const COLS: [&str; 8] = crate::run_dir::FINAL_EVAL_COLUMNS;
     let (pos, lines) = csv_table(path, text, &COLS)?;
     let mut out = Vec::new();
     for (line, fields) in lines {
@@ -278,14 +273,14 @@ pub fn parse_outcomes_csv(path: &Path, text: &str) -> Result<Vec<EpisodeOutcome>
                 .ok_or_else(|| bad(path, line, format!("`{}` is empty", COLS[k])))
         };
         out.push(EpisodeOutcome {
-            episode: parse_u64(path, line, "episode", fields[pos[0]])? as usize,
-            success: parse_flag(path, line, "success", fields[pos[1]])?,
-            steps: parse_u64(path, line, "steps", fields[pos[2]])? as usize,
+            episode: parse_u64(path, line, COLS[0], fields[pos[0]])? as usize,
+            success: parse_flag(path, line, COLS[1], fields[pos[1]])?,
+            steps: parse_u64(path, line, COLS[2], fields[pos[2]])? as usize,
             episode_return: num(3)?,
             distance_mm: num(4)?,
             rotation_deg: num(5)?,
-            collided: parse_flag(path, line, "collided", fields[pos[6]])?,
-            unstable: parse_flag(path, line, "unstable", fields[pos[7]])?,
+            collided: parse_flag(path, line, COLS[6], fields[pos[6]])?,
+            unstable: parse_flag(path, line, COLS[7], fields[pos[7]])?,
         });
     }
     Ok(out)

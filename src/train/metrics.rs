@@ -2,7 +2,7 @@
 
 use crate::error::{Error, Result};
 use crate::fsutil::write_atomic;
-use crate::run_dir::{MetricsRow, HEADER};
+use crate::run_dir::{metrics_header_line, MetricsRow};
 use std::path::{Path, PathBuf};
 
 /// The rows of a run's `metrics.csv`, rewritten atomically after each new row.
@@ -33,7 +33,7 @@ impl MetricsLog {
             let text = std::fs::read_to_string(path).map_err(|e| Error::io("read", path, e))?;
             let mut it = text.lines();
             if let Some(h) = it.next() {
-                if h.trim() != HEADER {
+                if h.trim() != metrics_header_line() {
                     return Err(Error::Run {
                         path: path.to_path_buf(),
                         reason: "metrics.csv has an unexpected header".into(),
@@ -88,8 +88,9 @@ impl MetricsLog {
     }
 
     fn write(&self) -> Result<()> {
-        let mut text = String::with_capacity(HEADER.len() + 1 + self.lines.len() * 96);
-        text.push_str(HEADER);
+        let header = metrics_header_line();
+        let mut text = String::with_capacity(header.len() + 1 + self.lines.len() * 96);
+        text.push_str(&header);
         text.push('\n');
         for l in &self.lines {
             text.push_str(l);
@@ -102,6 +103,7 @@ impl MetricsLog {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::run_dir::Metric;
 
     #[test]
     fn resume_drops_rows_after_the_checkpoint() {
@@ -109,28 +111,25 @@ mod tests {
         let p = dir.path().join("metrics.csv");
         let mut log = MetricsLog::create(&p).expect("create");
         for ep in [25, 50, 75] {
-            log.push(&MetricsRow {
-                episode: ep,
-                qf_loss: Some(1.5),
-                sps: Some(0.0),
-                ..MetricsRow::default()
-            })
-            .expect("push");
+            let row = MetricsRow::new(ep, 0, 0.0)
+                .with(Metric::QfLoss, Some(1.5))
+                .with(Metric::Sps, Some(0.0));
+            log.push(&row).expect("push");
         }
         let log = MetricsLog::resume(&p, 50).expect("resume");
         assert_eq!(log.rows(), 2);
         let text = std::fs::read_to_string(&p).expect("read");
         let lines: Vec<&str> = text.lines().collect();
-        assert_eq!(lines[0], HEADER);
+        assert_eq!(lines[0], metrics_header_line());
         assert_eq!(lines.len(), 3);
         assert!(
             lines[2].starts_with("50,0,0.000,,,,,,,,1.5,,0.0"),
             "{}",
             lines[2]
         );
-        assert_eq!(lines[2].split(',').count(), HEADER.split(',').count());
+        assert_eq!(lines[2].split(',').count(), lines[0].split(',').count());
         assert_eq!(log.history().len(), 2);
-        assert_eq!(log.history()[1].qf_loss, Some(1.5));
-        assert_eq!(log.history()[1].eval_success, None);
+        assert_eq!(log.history()[1].get(Metric::QfLoss), Some(1.5));
+        assert_eq!(log.history()[1].get(Metric::EvalSuccess), None);
     }
 }

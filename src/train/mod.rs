@@ -29,7 +29,7 @@
 pub mod metrics;
 pub mod state;
 
-pub use crate::run_dir::{milestones, Done, MetricsRow, Milestone, MILESTONES};
+pub use crate::run_dir::{milestones, Done, Metric, MetricsRow, Milestone, MILESTONES};
 pub use metrics::MetricsLog;
 pub use state::{load_policy, Checkpoint, Counters, Meta};
 
@@ -663,25 +663,19 @@ impl<'a, E: Env + 'static> Trainer<'a, E> {
         let wall = self.wall();
         let p = &self.period;
         let dt = wall - p.start_wall;
-        let row = MetricsRow {
-            episode: self.counters.episodes,
-            env_steps: self.counters.env_steps,
-            wall_time_s: wall,
-            train_return: mean(p.return_sum, p.episodes),
-            train_length: mean(p.length_sum, p.episodes),
-            train_success: mean(p.successes as f64, p.episodes),
-            eval_return: None,
-            eval_steps: None,
-            eval_success: None,
-            actor_loss: mean(p.actor_loss_sum, p.updates),
-            qf_loss: mean(p.qf_loss_sum, p.updates),
-            alpha: mean(p.alpha_sum, p.updates),
-            sps: Some(if dt > 0.0 {
-                (self.counters.env_steps - p.start_steps) as f64 / dt
-            } else {
-                0.0
-            }),
+        let sps = if dt > 0.0 {
+            (self.counters.env_steps - p.start_steps) as f64 / dt
+        } else {
+            0.0
         };
+        let row = MetricsRow::new(self.counters.episodes, self.counters.env_steps, wall)
+            .with(Metric::TrainReturn, mean(p.return_sum, p.episodes))
+            .with(Metric::TrainLength, mean(p.length_sum, p.episodes))
+            .with(Metric::TrainSuccess, mean(p.successes as f64, p.episodes))
+            .with(Metric::ActorLoss, mean(p.actor_loss_sum, p.updates))
+            .with(Metric::QfLoss, mean(p.qf_loss_sum, p.updates))
+            .with(Metric::Alpha, mean(p.alpha_sum, p.updates))
+            .with(Metric::Sps, Some(sps));
         self.period = Period {
             start_wall: wall,
             start_steps: self.counters.env_steps,
@@ -746,10 +740,14 @@ impl<'a, E: Env + 'static> Trainer<'a, E> {
             let m = outcomes.len() as f64;
             let sum =
                 |f: &dyn Fn(&eval::EpisodeOutcome) -> f64| outcomes.iter().map(f).sum::<f64>();
-            row.eval_return = Some(sum(&|o| f64::from(o.episode_return)) / m);
-            row.eval_steps = Some(sum(&|o| o.steps as f64) / m);
-            row.eval_success = Some(sum(&|o| f64::from(u8::from(o.success))) / m);
-            self.eval_success = row.eval_success;
+            let success = sum(&|o| f64::from(u8::from(o.success))) / m;
+            row.set(
+                Metric::EvalReturn,
+                Some(sum(&|o| f64::from(o.episode_return)) / m),
+            );
+            row.set(Metric::EvalSteps, Some(sum(&|o| o.steps as f64) / m));
+            row.set(Metric::EvalSuccess, Some(success));
+            self.eval_success = Some(success);
         }
         self.metrics.push(&row)?;
         observer.on_eval(&row);
