@@ -499,7 +499,19 @@ impl Config {
         self.perception.validate()?;
         self.agent.validate()?;
         self.grasp.validate()?;
-        self.train.validate()
+        self.train.validate()?;
+        // Updates start once the buffer holds learning_starts transitions: a smaller
+        // buffer never gets there and the run would train without a single update.
+        check(
+            self.agent.buffer_size as u64 >= self.train.learning_starts,
+            "agent.buffer_size",
+            || {
+                format!(
+                    "{} is smaller than train.learning_starts = {}: no update would ever run",
+                    self.agent.buffer_size, self.train.learning_starts
+                )
+            },
+        )
     }
 
     /// Physics steps per control step.
@@ -1055,6 +1067,20 @@ mod tests {
         let text = cfg.to_toml().expect("serialise");
         let back = Config::from_toml_str(&text, "test").expect("parse");
         assert_eq!(cfg, back);
+    }
+
+    #[test]
+    fn a_buffer_smaller_than_learning_starts_is_refused() {
+        // It used to train for its whole budget without one gradient update.
+        let text = "[agent]\nbuffer_size = 5000\n[train]\nlearning_starts = 10000\n";
+        let err = Config::from_toml_str(text, "t.toml").expect_err("never updates");
+        let msg = err.to_string();
+        assert!(
+            msg.contains("agent.buffer_size") && msg.contains("learning_starts"),
+            "{msg}"
+        );
+        let ok = "[agent]\nbuffer_size = 10000\n[train]\nlearning_starts = 10000\n";
+        Config::from_toml_str(ok, "t.toml").expect("as large as learning_starts");
     }
 
     #[test]

@@ -5,6 +5,7 @@
 //! config.toml                 the resolved configuration
 //! metrics.csv                 one row per evaluation period (the columns: `Metric`)
 //! checkpoint/agent.safetensors, checkpoint/meta.json
+//! checkpoint/agent.previous.safetensors   only while a save is under way (or was cut)
 //! checkpoint/replay.safetensors   the replay buffer's stored transitions (optional)
 //! final_eval.csv, final_eval.json   the held-out evaluation after training
 //! done.json                   written last: the run finished its budget
@@ -34,6 +35,8 @@ pub const DONE: &str = "done.json";
 /// Folder of a run that holds the latest checkpoint.
 pub const CHECKPOINT_DIR: &str = "checkpoint";
 pub const CHECKPOINT_TENSORS: &str = "agent.safetensors";
+/// The last complete save's tensors, kept while a new save is replacing them.
+pub const CHECKPOINT_PREVIOUS_TENSORS: &str = "agent.previous.safetensors";
 pub const CHECKPOINT_META: &str = "meta.json";
 pub const CHECKPOINT_REPLAY: &str = "replay.safetensors";
 
@@ -45,6 +48,10 @@ pub fn checkpoint_tensors(run: &Path) -> PathBuf {
     checkpoint_dir(run).join(CHECKPOINT_TENSORS)
 }
 
+pub fn checkpoint_previous_tensors(run: &Path) -> PathBuf {
+    checkpoint_dir(run).join(CHECKPOINT_PREVIOUS_TENSORS)
+}
+
 pub fn checkpoint_meta(run: &Path) -> PathBuf {
     checkpoint_dir(run).join(CHECKPOINT_META)
 }
@@ -53,10 +60,14 @@ pub fn checkpoint_replay(run: &Path) -> PathBuf {
     checkpoint_dir(run).join(CHECKPOINT_REPLAY)
 }
 
-/// Split a run folder name `<algo>-s<seed>` into its parts.
+/// Split a run folder name `<algo>-s<seed>` into its parts (the seed written as
+/// [`run_name`] writes it: `s03` is not seed 3, so two folders cannot name one run).
 pub fn parse_run_name(name: &str) -> Option<(String, u64)> {
     let (algo, seed) = name.rsplit_once("-s")?;
-    if algo.is_empty() || seed.is_empty() || !seed.bytes().all(|b| b.is_ascii_digit()) {
+    let canonical = !seed.is_empty()
+        && seed.bytes().all(|b| b.is_ascii_digit())
+        && (seed == "0" || !seed.starts_with('0'));
+    if algo.is_empty() || !canonical {
         return None;
     }
     Some((algo.to_string(), seed.parse().ok()?))

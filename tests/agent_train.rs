@@ -416,8 +416,18 @@ fn an_interrupted_run_resumes_with_the_same_metrics_and_counters() {
     let summary = std::fs::read_to_string(dir.path().join(files::FINAL_EVAL_JSON)).expect("json");
     std::fs::remove_file(dir.path().join(files::DONE)).expect("remove done");
     std::fs::remove_file(dir.path().join(files::FINAL_EVAL_JSON)).expect("remove eval");
+    let checkpoint_files = ["agent.safetensors", "meta.json", "replay.safetensors"];
+    let read_checkpoint =
+        || checkpoint_files.map(|f| std::fs::read(dir.path().join("checkpoint").join(f)).expect(f));
+    let checkpoint = read_checkpoint();
     let again = train::run(&cfg2, &point, dir.path(), Start::Resume, &mut Silent).expect("finish");
     assert!(again.completed && again.final_eval.is_some());
+    // That resume restores no replay buffer, and it used to save its empty one over the
+    // stored transitions: the checkpoint must stay as it was.
+    assert!(
+        read_checkpoint() == checkpoint,
+        "the checkpoint was rewritten"
+    );
     assert_eq!(again.counters.episodes, out.counters.episodes);
     assert!(dir.path().join(files::DONE).is_file());
     assert_eq!(
@@ -433,6 +443,118 @@ fn an_interrupted_run_resumes_with_the_same_metrics_and_counters() {
     let err =
         train::run(&cfg3, &point, dir.path(), Start::Resume, &mut Silent).expect_err("changed");
     assert!(err.to_string().contains("[agent]"), "{err}");
+}
+
+#[test]
+fn a_save_cut_between_its_renames_falls_back_to_the_previous_pair() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let mut cfg = config(7, 60);
+    cfg.train.final_eval_episodes = 1;
+    let mut stop = StopAt {
+        at: 30,
+        episodes: 0,
+    };
+    train::run(&cfg, &point, dir.path(), Start::New, &mut stop).expect("first save");
+    let ck = dir.path().join("checkpoint");
+    let read = |f: &str| std::fs::read(ck.join(f)).expect(f);
+    let (old_tensors, old_meta) = (read("agent.safetensors"), read("meta.json"));
+    train::run(&cfg, &point, dir.path(), Start::Resume, &mut Silent).expect("second save");
+    assert!(
+        !ck.join("agent.previous.safetensors").exists(),
+        "a complete save leaves one pair"
+    );
+    let old_updates = {
+        std::fs::write(ck.join("meta.json"), &old_meta).expect("old meta");
+        std::fs::write(ck.join("agent.previous.safetensors"), &old_tensors).expect("set aside");
+        // Cut after the new tensors: new agent.safetensors, old meta.json.
+        let loaded = Checkpoint::load(dir.path()).expect("falls back to the set-aside tensors");
+        assert_eq!(loaded.tensors.path, ck.join("agent.previous.safetensors"));
+        loaded.meta.counters.updates
+    };
+    // Cut before them: no agent.safetensors at all.
+    std::fs::remove_file(ck.join("agent.safetensors")).expect("rm");
+    let loaded = Checkpoint::load(dir.path()).expect("the set-aside pair");
+    assert_eq!(loaded.meta.counters.updates, old_updates);
+    // The run resumes from it.
+    std::fs::remove_file(dir.path().join(files::DONE)).expect("rm done");
+    let out = train::run(&cfg, &point, dir.path(), Start::Resume, &mut Silent).expect("resume");
+    assert!(out.completed && out.counters.updates > old_updates);
+    // Without a matching set-aside file the mismatch is one line naming both files.
+    let new_tensors = read("agent.safetensors");
+    std::fs::write(ck.join("meta.json"), &old_meta).expect("old meta");
+    std::fs::write(ck.join("agent.previous.safetensors"), &new_tensors).expect("no match");
+    let err = Checkpoint::load(dir.path())
+        .err()
+        .expect("mismatch")
+        .to_string();
+    assert!(
+        err.contains("agent.safetensors and meta.json come from different saves")
+            && !err.contains('\n'),
+        "{err}"
+    );
+}
+
+/// Panics, standing in for a kill, at the first progress report after the periodic
+/// checkpoint at `checkpoint` episodes was written.
+struct KillAfterCheckpoint {
+    checkpoint: u64,
+    reports: u32,
+}
+impl Observer for KillAfterCheckpoint {
+    fn on_progress(&mut self, p: &Progress) {
+        // The report of the step that crosses the mark comes before its checkpoint.
+        if p.counters.episodes >= self.checkpoint {
+            self.reports += 1;
+            assert!(self.reports < 2, "killed after the checkpoint");
+        }
+    }
+}
+
+#[test]
+fn a_kill_after_a_checkpoint_does_not_lose_the_background_evaluation_s_row() {
+    let mut cfg = config(9, 60);
+    cfg.agent.hidden = vec![32, 32];
+    cfg.train.final_eval_episodes = 5;
+    assert!(cfg.train.background_eval);
+    let whole = tempfile::tempdir().expect("tmp");
+    train::run(&cfg, &point, whole.path(), Start::New, &mut Silent).expect("train");
+    let killed = tempfile::tempdir().expect("tmp");
+    let mut kill = KillAfterCheckpoint {
+        checkpoint: cfg.train.checkpoint_every_episodes,
+        reports: 0,
+    };
+    let run = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        train::run(&cfg, &point, killed.path(), Start::New, &mut kill)
+    }));
+    assert!(run.is_err(), "the stand-in kill");
+    let at = Checkpoint::load(killed.path())
+        .expect("checkpoint")
+        .meta
+        .counters
+        .episodes;
+    let rows = |dir: &std::path::Path| -> Vec<String> {
+        metrics_without_timing(dir)
+            .into_iter()
+            .skip(1)
+            .filter(|l| l.split(',').next().and_then(|e| e.parse::<u64>().ok()) <= Some(at))
+            .collect()
+    };
+    // The period that ended at the checkpoint was still being evaluated: its row is not
+    // in the file. It used to be lost for good.
+    let before = rows(killed.path());
+    let expected = rows(whole.path());
+    assert_eq!(before.len() + 1, expected.len(), "{before:?} {expected:?}");
+    let mut said = Messages::default();
+    train::run(&cfg, &point, killed.path(), Start::Resume, &mut said).expect("resume");
+    assert!(
+        said.0
+            .iter()
+            .any(|m| m.contains(&format!("evaluation at episode {at}"))),
+        "{:?}",
+        said.0
+    );
+    // Evaluated again from the checkpoint: the same row the whole run wrote.
+    assert_eq!(rows(killed.path()), expected);
 }
 
 /// Keeps every message of the run.

@@ -219,6 +219,45 @@ fn runs_with_a_final_evaluation_but_no_periodic_one_are_in_the_table() {
 }
 
 #[test]
+fn runs_in_train_s_default_folders_are_named_by_their_config() {
+    // `train` names a run `<algo>-s<seed>-<UTC time>`; the report used to skip those.
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let root = tmp.path().join("runs");
+    let mut cfg = brickgrasp::config::Config::default();
+    for (folder, algo, seed, k) in [
+        ("sac-s4-20261217-015141", "sac", 4, 6),
+        ("my-run", "sac-median", 9, 7),
+        ("sac-s4-20261217-020000", "sac", 4, 3),
+    ] {
+        let dir = root.join(folder);
+        write_run(&dir, seed, 3, k, 10);
+        cfg.seed = seed;
+        cfg.agent.algo = brickgrasp::agent::Algo::parse(algo).expect("algo");
+        std::fs::write(dir.join("config.toml"), cfg.to_toml().expect("toml")).expect("config");
+    }
+    let set = brickgrasp::report::runs::load_runs(&root).expect("runs");
+    let runs: Vec<(&str, u64)> = set.runs.iter().map(|r| (r.algo.as_str(), r.seed)).collect();
+    assert_eq!(runs, [("sac", 4), ("sac-median", 9)], "{:?}", set.skipped);
+    // The second run of sac seed 4 is left out by name, not counted as another seed.
+    assert_eq!(set.skipped.len(), 1, "{:?}", set.skipped);
+    let why = &set.skipped[0].reason;
+    assert!(
+        why.contains("sac-s4-20261217-020000") && why.contains("seed 4 again"),
+        "{why}"
+    );
+    // Without a config, such a folder says what it lacks.
+    std::fs::remove_file(root.join("my-run/config.toml")).expect("rm");
+    let set = brickgrasp::report::runs::load_runs(&root).expect("runs");
+    assert!(
+        set.skipped
+            .iter()
+            .any(|s| s.reason.contains("my-run") && s.reason.contains("config.toml")),
+        "{:?}",
+        set.skipped
+    );
+}
+
+#[test]
 fn bad_run_folders_are_reported_by_name_and_the_rest_still_reports() {
     let tmp = tempfile::tempdir().expect("tempdir");
     let root = tmp.path().join("exp");

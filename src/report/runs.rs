@@ -297,29 +297,56 @@ pub fn read_done(dir: &Path) -> Result<Option<DoneInfo>> {
     DoneInfo::read(dir)
 }
 
-/// `train.eval_every_episodes` from a run's config.toml, read loosely (only that key) so
-/// the report does not depend on the config's other sections.
-pub fn read_eval_every(dir: &Path) -> Result<Option<u64>> {
+/// The keys the report reads of a run's `config.toml`, read loosely (only these) so the
+/// report does not depend on the config's other sections.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct RunConfigKeys {
+    /// `train.eval_every_episodes`.
+    pub eval_every: Option<u64>,
+    /// `agent.algo`.
+    pub algo: Option<String>,
+    /// `seed`, the run's root seed.
+    pub seed: Option<u64>,
+}
+
+/// [`RunConfigKeys`] of the run in `dir`; all `None` without a `config.toml`.
+pub fn read_run_config_keys(dir: &Path) -> Result<RunConfigKeys> {
     let path = dir.join(run_dir::CONFIG);
     if !path.is_file() {
-        return Ok(None);
+        return Ok(RunConfigKeys::default());
     }
     let text = std::fs::read_to_string(&path).map_err(|e| Error::io("read", &path, e))?;
     let table: toml::Table = toml::from_str(&text).map_err(|e| Error::ConfigParse {
         path: path.display().to_string(),
         message: e.message().to_string(),
     })?;
-    match table
+    let eval_every = match table
         .get("train")
         .and_then(|t| t.get("eval_every_episodes"))
     {
-        None => Ok(None),
-        Some(toml::Value::Integer(n)) if *n > 0 => Ok(Some(*n as u64)),
-        Some(v) => Err(Error::Run {
-            path,
-            reason: format!("train.eval_every_episodes = {v} is not a positive integer"),
-        }),
-    }
+        None => None,
+        Some(toml::Value::Integer(n)) if *n > 0 => Some(*n as u64),
+        Some(v) => {
+            return Err(Error::Run {
+                path,
+                reason: format!("train.eval_every_episodes = {v} is not a positive integer"),
+            })
+        }
+    };
+    let algo = table
+        .get("agent")
+        .and_then(|t| t.get("algo"))
+        .and_then(toml::Value::as_str)
+        .map(str::to_string);
+    let seed = match table.get("seed") {
+        Some(toml::Value::Integer(n)) => u64::try_from(*n).ok(),
+        _ => None,
+    };
+    Ok(RunConfigKeys {
+        eval_every,
+        algo,
+        seed,
+    })
 }
 
 /// Read one run folder. Returns the run and warnings about optional parts (final eval,
@@ -329,10 +356,6 @@ pub fn load_run(dir: &Path) -> Result<(RunData, Vec<String>)> {
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
-    let (algo, seed) = parse_run_name(&name).ok_or_else(|| Error::Run {
-        path: dir.to_path_buf(),
-        reason: "folder name is not <algorithm>-s<seed>".into(),
-    })?;
     let metrics_path = dir.join(run_dir::METRICS);
     if !metrics_path.is_file() {
         return Err(Error::Run {
@@ -342,13 +365,21 @@ pub fn load_run(dir: &Path) -> Result<(RunData, Vec<String>)> {
     }
     let metrics = read_metrics_csv(&metrics_path)?;
     let mut warnings = Vec::new();
-    let eval_every = match read_eval_every(dir) {
-        Ok(v) => v.unwrap_or(DEFAULT_EVAL_EVERY),
-        Err(e) => {
-            warnings.push(format!("{e} (assuming {DEFAULT_EVAL_EVERY} episodes)"));
-            DEFAULT_EVAL_EVERY
-        }
-    };
+    let keys = read_run_config_keys(dir).unwrap_or_else(|e| {
+        warnings.push(format!("{e} (assuming {DEFAULT_EVAL_EVERY} episodes)"));
+        RunConfigKeys::default()
+    });
+    let eval_every = keys.eval_every.unwrap_or(DEFAULT_EVAL_EVERY);
+    // An experiment names its folders `<algo>-s<seed>`; any other folder (train's
+    // default `<algo>-s<seed>-<UTC time>`, or an `--out` of the user's) is named by the
+    // config it saved.
+    let (algo, seed) = parse_run_name(&name)
+        .or_else(|| keys.algo.zip(keys.seed))
+        .ok_or_else(|| Error::Run {
+            path: dir.to_path_buf(),
+            reason: "folder name is not <algorithm>-s<seed> and it has no config.toml naming them"
+                .into(),
+        })?;
     let done = match read_done(dir) {
         Ok(d) => d,
         Err(e) => {
@@ -411,6 +442,29 @@ pub fn load_runs(dir: &Path) -> Result<RunSet> {
     let mut set = RunSet::default();
     for path in paths {
         match load_run(&path) {
+            Ok((run, _))
+                if set
+                    .runs
+                    .iter()
+                    .any(|r| (&r.algo, r.seed) == (&run.algo, run.seed)) =>
+            {
+                let first = set
+                    .runs
+                    .iter()
+                    .find(|r| (&r.algo, r.seed) == (&run.algo, run.seed));
+                set.skipped.push(Skipped {
+                    reason: format!(
+                        "run {}: {} seed {} again (the report counts one run per seed; kept {})",
+                        path.display(),
+                        run.algo,
+                        run.seed,
+                        first
+                            .map(|r| r.dir.display().to_string())
+                            .unwrap_or_default()
+                    ),
+                    path: path.clone(),
+                });
+            }
             Ok((run, warnings)) => {
                 set.runs.push(run);
                 set.warnings.extend(warnings);
@@ -448,6 +502,10 @@ mod tests {
         assert_eq!(parse_run_name("report"), None);
         assert_eq!(parse_run_name("sac-s"), None);
         assert_eq!(parse_run_name("-s3"), None);
+        // Two spellings of one seed would be two runs of it.
+        assert_eq!(parse_run_name("sac-s03"), None);
+        // `train`'s default folder: named by its config instead (`load_run`).
+        assert_eq!(parse_run_name("sac-s0-20261217-015141"), None);
     }
 
     #[test]

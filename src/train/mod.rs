@@ -184,6 +184,9 @@ struct Trainer<'a, E: Env> {
     pending_eval: Option<PendingEval>,
     /// What a resume did with the saved replay buffer, told once training starts.
     replay_note: Option<String>,
+    /// A resume's checkpoint recorded a periodic evaluation whose row never reached
+    /// `metrics.csv`: run it before training goes on.
+    lost_eval_row: Option<MetricsRow>,
 }
 
 /// A periodic evaluation of a snapshot of the policy, running while training goes on,
@@ -191,6 +194,8 @@ struct Trainer<'a, E: Env> {
 struct PendingEval {
     handle: std::thread::JoinHandle<Result<Vec<eval::EpisodeOutcome>>>,
     row: MetricsRow,
+    /// Environment steps when the snapshot was taken.
+    env_steps: u64,
 }
 
 /// Train (or continue training) in `run_dir`. See the module docs for seeds, resume
@@ -335,6 +340,17 @@ impl<'a, E: Env + 'static> Trainer<'a, E> {
             None => MetricsLog::create(&metrics_path)?,
             Some(_) => MetricsLog::resume(&metrics_path, counters.episodes)?,
         };
+        let lost_eval_row = match ck.as_ref().and_then(|c| c.meta.pending_eval_row.as_deref()) {
+            None => None,
+            Some(line) => {
+                let row = MetricsRow::from_csv(line).ok_or_else(|| Error::Checkpoint {
+                    path: run_dir::checkpoint_meta(run_dir),
+                    reason: format!("pending_eval_row `{line}` is not a metrics.csv row"),
+                })?;
+                let written = metrics.history().iter().any(|r| r.episode == row.episode);
+                (!written).then_some(row)
+            }
+        };
         let goal_env = match cfg.agent.her_k {
             0 => None,
             _ => Some(make_env(seed::derive(cfg.seed, "relabel", 0))?),
@@ -364,6 +380,7 @@ impl<'a, E: Env + 'static> Trainer<'a, E> {
             obs_buf: Vec::new(),
             pending_eval: None,
             replay_note,
+            lost_eval_row,
             cfg,
         };
         if t.cfg.train.curriculum.levels > 0 {
@@ -419,7 +436,18 @@ impl<'a, E: Env + 'static> Trainer<'a, E> {
         self.wall_base + self.session_start.elapsed().as_secs_f64()
     }
 
-    fn save(&mut self) -> Result<()> {
+    fn save(&mut self, observer: &mut dyn Observer) -> Result<()> {
+        // A periodic evaluation still running: one started at this very step evaluates
+        // the agent being saved, so the checkpoint records its row and a resume after a
+        // kill runs it again. One started earlier evaluated an older agent: wait for it.
+        if self
+            .pending_eval
+            .as_ref()
+            .is_some_and(|p| p.env_steps != self.counters.env_steps)
+        {
+            self.finish_pending_eval(observer)?;
+        }
+        let pending_eval_row = self.pending_eval.as_ref().map(|p| p.row.to_csv());
         self.counters.wall_time_s = self.wall();
         state::save(
             &self.run_dir,
@@ -427,6 +455,7 @@ impl<'a, E: Env + 'static> Trainer<'a, E> {
             &self.norm,
             &self.cfg,
             self.counters,
+            pending_eval_row,
         )?;
         // Written last: if it is cut off, the agent's checkpoint stands and a resume
         // sees the older replay file's stamp and re-warms instead.
@@ -454,9 +483,18 @@ impl<'a, E: Env + 'static> Trainer<'a, E> {
         if let Some(note) = self.replay_note.take() {
             observer.on_message(&note);
         }
+        if let Some(row) = self.lost_eval_row.take() {
+            observer.on_message(&format!(
+                "the periodic evaluation at episode {} was cut off with the last session: running it again",
+                row.episode
+            ));
+            self.evaluate_row(row, false, observer)?;
+        }
         // A resumed run already at its budget only has its final evaluation left: the
-        // worlds are not reset, so the normaliser stays as it was saved.
-        if !self.counters.finished(&self.cfg.train) {
+        // worlds are not reset, so the normaliser stays as it was saved, and the
+        // checkpoint is not written again (its replay buffer was not restored).
+        let trains = !self.counters.finished(&self.cfg.train);
+        if trains {
             let obs = self.worlds.reset().to_vec();
             self.norm.update(&obs)?;
         }
@@ -469,7 +507,7 @@ impl<'a, E: Env + 'static> Trainer<'a, E> {
         while !self.counters.finished(&self.cfg.train) {
             if observer.stop_requested() {
                 self.finish_pending_eval(observer)?;
-                self.save()?;
+                self.save(observer)?;
                 observer.on_message("interrupted: checkpoint written");
                 return Ok(self.outcome(false, None));
             }
@@ -492,11 +530,13 @@ impl<'a, E: Env + 'static> Trainer<'a, E> {
                 while self.counters.next_checkpoint_episode <= self.counters.episodes {
                     self.counters.next_checkpoint_episode += every;
                 }
-                self.save()?;
+                self.save(observer)?;
             }
         }
         self.finish_pending_eval(observer)?;
-        self.save()?;
+        if trains {
+            self.save(observer)?;
+        }
         let summary = self.final_eval(observer)?;
         let done = Done {
             episodes: self.counters.episodes,
@@ -598,7 +638,7 @@ impl<'a, E: Env + 'static> Trainer<'a, E> {
             observer.on_update(s);
         }
         if let Some(e) = failure {
-            return Err(self.diverged(e)?);
+            return Err(self.diverged(e, observer)?);
         }
         self.replay.push_step(&obs, &actions, &step)?;
         self.norm.update(&step.obs)?;
@@ -624,14 +664,14 @@ impl<'a, E: Env + 'static> Trainer<'a, E> {
     }
 
     /// A failed update: on divergence save the state if it is still finite, and say so.
-    fn diverged(&mut self, e: Error) -> Result<Error> {
+    fn diverged(&mut self, e: Error, observer: &mut dyn Observer) -> Result<Error> {
         let Error::Diverged { update, what } = e else {
             return Ok(e);
         };
         let kept = if self.sac.all_finite()? {
-            self.save()?;
+            self.save(observer)?;
             format!(
-                "the state before this update was saved to {}",
+                "the parameters, all still finite, were saved to {}",
                 run_dir::checkpoint_dir(&self.run_dir).display()
             )
         } else {
@@ -659,7 +699,6 @@ impl<'a, E: Env + 'static> Trainer<'a, E> {
             self.counters.next_eval_episode += every;
         }
         self.finish_pending_eval(observer)?;
-        let t0 = Instant::now();
         let wall = self.wall();
         let p = &self.period;
         let dt = wall - p.start_wall;
@@ -681,6 +720,18 @@ impl<'a, E: Env + 'static> Trainer<'a, E> {
             start_steps: self.counters.env_steps,
             ..Period::default()
         };
+        self.evaluate_row(row, self.cfg.train.background_eval, observer)
+    }
+
+    /// Evaluate the current policy into `row` and write it, now or (`background`) on its
+    /// own thread, the row then written when the next period starts.
+    fn evaluate_row(
+        &mut self,
+        row: MetricsRow,
+        background: bool,
+        observer: &mut dyn Observer,
+    ) -> Result<()> {
+        let t0 = Instant::now();
         let k = self.cfg.train.eval_episodes;
         if k == 0 {
             return self.complete_row(row, Vec::new(), observer);
@@ -694,7 +745,7 @@ impl<'a, E: Env + 'static> Trainer<'a, E> {
             self.norm.clone(),
             self.cfg.seed,
         );
-        if self.cfg.train.background_eval {
+        if background {
             // One thread: the core the update leaves over; the worlds step in bursts.
             let handle = std::thread::Builder::new()
                 .name("brickgrasp-periodic-eval".into())
@@ -703,7 +754,11 @@ impl<'a, E: Env + 'static> Trainer<'a, E> {
                     name: "periodic evaluation thread",
                     reason: e.to_string(),
                 })?;
-            self.pending_eval = Some(PendingEval { handle, row });
+            self.pending_eval = Some(PendingEval {
+                handle,
+                row,
+                env_steps: self.counters.env_steps,
+            });
             self.timing.eval_s += t0.elapsed().as_secs_f64();
             Ok(())
         } else {

@@ -2,7 +2,8 @@
 //! (format version, config, counters, the agent's meta block). The agent's tensors are
 //! written first and stamped with the update and step counters, so a pair from two
 //! different saves (a crash between the two renames) is detected on load instead of
-//! silently mixed.
+//! silently mixed; the previous save's tensors are kept until the new `meta.json` is in
+//! place, so such a cut falls back to the last complete save instead of losing the run.
 
 use crate::agent::checkpoint::{write_tensors, AgentMeta, AgentTensors};
 use crate::agent::{ActorPolicy, Normalizer, Sac};
@@ -100,6 +101,13 @@ pub struct Meta {
     /// `None` for tasks without an arm and for checkpoints written before it was kept.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub arm_dof: Option<usize>,
+    /// The `metrics.csv` row (as its line, evaluation fields still empty) of a periodic
+    /// evaluation that was running on its own thread when this checkpoint was written,
+    /// of the agent saved here. A resume whose `metrics.csv` lacks that row (the process
+    /// was killed before writing it) runs the evaluation again: same weights, same
+    /// episodes, the same row.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub pending_eval_row: Option<String>,
     #[serde(flatten)]
     pub agent: AgentMeta,
 }
@@ -119,26 +127,36 @@ pub fn save(
     norm: &Normalizer,
     config: &Config,
     counters: Counters,
+    pending_eval_row: Option<String>,
 ) -> Result<()> {
     let meta = Meta {
         format_version: FORMAT_VERSION,
         config: config.clone(),
         counters,
         arm_dof: (config.task.kind == crate::config::TaskKind::Reach).then_some(sac.act_dim),
+        pending_eval_row,
         agent: AgentMeta::of(sac),
     };
-    write_tensors(
-        &run_dir::checkpoint_tensors(run_dir),
-        sac,
-        norm,
-        &counters.stamp(),
-    )?;
+    let tensors = run_dir::checkpoint_tensors(run_dir);
+    let previous = run_dir::checkpoint_previous_tensors(run_dir);
+    // Set the last save's tensors aside (they still match the old meta.json) rather
+    // than overwrite them: until the new meta.json is in place, a cut leaves that pair.
+    if tensors.is_file() {
+        std::fs::rename(&tensors, &previous).map_err(|e| Error::io("rename", &tensors, e))?;
+    }
+    write_tensors(&tensors, sac, norm, &counters.stamp())?;
     let path = run_dir::checkpoint_meta(run_dir);
     let json = serde_json::to_vec_pretty(&meta).map_err(|e| Error::Json {
         path: path.display().to_string(),
         message: e.to_string(),
     })?;
-    write_atomic(&path, &json)
+    write_atomic(&path, &json)?;
+    match std::fs::remove_file(&previous) {
+        Err(e) if e.kind() != std::io::ErrorKind::NotFound => {
+            Err(Error::io("remove", &previous, e))
+        }
+        _ => Ok(()),
+    }
 }
 
 impl Checkpoint {
@@ -151,8 +169,9 @@ impl Checkpoint {
         };
         let meta_path = run_dir::checkpoint_meta(run_dir);
         let tensors_path = run_dir::checkpoint_tensors(run_dir);
+        let previous_path = run_dir::checkpoint_previous_tensors(run_dir);
         for p in [&meta_path, &tensors_path] {
-            if !p.is_file() {
+            if !p.is_file() && !(p == &tensors_path && previous_path.is_file()) {
                 return Err(err(
                     p,
                     "missing (no checkpoint has been written to this run)".into(),
@@ -177,22 +196,49 @@ impl Checkpoint {
         meta.config
             .validate()
             .map_err(|e| err(&meta_path, format!("stored config is invalid: {e}")))?;
-        let tensors = AgentTensors::read(&tensors_path)?;
-        for (key, want) in meta.counters.stamp() {
-            let got = tensors.header.get(key);
-            if got != Some(&want) {
-                return Err(err(
-                    &dir,
-                    format!(
-                        "{} and {} come from different saves ({key}: {got:?} vs {:?}); the last write was interrupted",
-                        run_dir::CHECKPOINT_TENSORS,
-                        run_dir::CHECKPOINT_META,
-                        Some(&want)
-                    ),
-                ));
+        let stamp = meta.counters.stamp();
+        // The first stamp key that differs, with both values.
+        let mismatch = |t: &AgentTensors| {
+            stamp.iter().find_map(|(key, want)| {
+                let got = t.header.get(*key);
+                (got != Some(want)).then(|| format!("{key}: {got:?} vs {:?}", Some(want)))
+            })
+        };
+        let current = if tensors_path.is_file() {
+            let t = AgentTensors::read(&tensors_path)?;
+            match mismatch(&t) {
+                None => {
+                    return Ok(Checkpoint {
+                        dir,
+                        meta,
+                        tensors: t,
+                    })
+                }
+                Some(why) => Some(why),
+            }
+        } else {
+            None
+        };
+        // A save cut between its two renames: the tensors set aside still match.
+        if previous_path.is_file() {
+            let t = AgentTensors::read(&previous_path)?;
+            if mismatch(&t).is_none() {
+                return Ok(Checkpoint {
+                    dir,
+                    meta,
+                    tensors: t,
+                });
             }
         }
-        Ok(Checkpoint { dir, meta, tensors })
+        Err(err(
+            &dir,
+            format!(
+                "{} and {} come from different saves ({}); the last write was interrupted and no earlier pair is left",
+                run_dir::CHECKPOINT_TENSORS,
+                run_dir::CHECKPOINT_META,
+                current.unwrap_or_else(|| "no tensors".into()),
+            ),
+        ))
     }
 
     /// Refuse an arm with another joint count than the one the agent was trained on.

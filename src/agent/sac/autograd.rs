@@ -68,7 +68,11 @@ impl Sac {
             (Some(v), Some(vt)) => {
                 let pred = v.online.forward(&batch.obs, Grad::Track)?;
                 let loss = (pred.sub(&vt)?.sqr()?.mean_all()? * 0.5)?;
-                let l = finite(self.updates + 1, "vf_loss", loss.to_scalar::<f32>()?)?;
+                let l = finite_after_critic_step(
+                    self.updates + 1,
+                    "vf_loss",
+                    loss.to_scalar::<f32>()?,
+                )?;
                 v.opt.step(&loss.backward()?, lr)?;
                 Some(l)
             }
@@ -81,7 +85,11 @@ impl Sac {
             .actor_reducer
             .reduce(&self.critics.forward(&sa_pi, Grad::Frozen)?)?;
         let actor_loss = ((logp_pi * alpha)? - q_pi)?.mean_all()?;
-        let al = self.finite("actor_loss", actor_loss.to_scalar::<f32>()?)?;
+        let al = finite_after_critic_step(
+            self.updates + 1,
+            "actor_loss",
+            actor_loss.to_scalar::<f32>()?,
+        )?;
         let grads = actor_loss.backward()?;
         self.actor_opt.step(&grads, lr)?;
 

@@ -7,7 +7,9 @@ use crate::agent::adam::polyak_on;
 impl Sac {
     /// One gradient update on `batch` with learning rate `lr`, in the order of SB3 / cleanrl:
     /// temperature loss, critic (and V) step, actor step on the updated critics,
-    /// temperature step, polyak. A non-finite loss stops before its step is applied.
+    /// temperature step, polyak. A non-finite loss stops the update where it is found:
+    /// the temperature's or the critics' before any step, V's or the actor's after the
+    /// critics' step (the error then says so).
     pub fn update(&mut self, batch: &Batch, lr: f64) -> Result<UpdateStats> {
         let b = batch.obs.dim(0)?;
         let (od, ad) = (self.obs_dim, self.act_dim);
@@ -149,7 +151,11 @@ impl Sac {
                     ensure_len(&mut vw.dout, b);
                     let sse =
                         squared_error(&vw.out[..b], &w.v_target[..b], &mut vw.dout[..b], inv_b);
-                    let l = finite("vf_loss", (0.5 * sse / b as f64) as f32)?;
+                    let l = finite_after_critic_step(
+                        update_no,
+                        "vf_loss",
+                        (0.5 * sse / b as f64) as f32,
+                    )?;
                     net.backward(obs, b, vw, pool)?;
                     vw.sse = f64::from(l);
                 }
@@ -179,7 +185,7 @@ impl Sac {
         for r in 0..b {
             loss += f64::from(w.actor_now.logp[r] * alpha32 - w.red[r]);
         }
-        let al = finite("actor_loss", (loss / b as f64) as f32)?;
+        let al = finite_after_critic_step(update_no, "actor_loss", (loss / b as f64) as f32)?;
         {
             let weights = &w.weights[..b * n_critics];
             for_each(pool, &mut w.critics, |i, cw| {

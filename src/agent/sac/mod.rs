@@ -68,6 +68,18 @@ fn finite(update: u64, what: &str, v: f32) -> Result<f32> {
     }
 }
 
+/// [`finite`] for a loss computed after update `update` applied the critics' step (and
+/// V's): a failure leaves that step in the agent, and the error says so.
+fn finite_after_critic_step(update: u64, what: &str, v: f32) -> Result<f32> {
+    finite(update, what, v).map_err(|e| match e {
+        Error::Diverged { update, what } => Error::Diverged {
+            update,
+            what: format!("{what}, after this update's critic step was applied"),
+        },
+        e => e,
+    })
+}
+
 fn mean_f64(v: &[f32]) -> f64 {
     v.iter().map(|&x| f64::from(x)).sum::<f64>() / v.len().max(1) as f64
 }
