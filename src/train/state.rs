@@ -170,8 +170,10 @@ impl Checkpoint {
         let meta_path = run_dir::checkpoint_meta(run_dir);
         let tensors_path = run_dir::checkpoint_tensors(run_dir);
         let previous_path = run_dir::checkpoint_previous_tensors(run_dir);
+        // Without agent.safetensors a set-aside previous file may still complete the pair.
+        let present = |p: &PathBuf| p.is_file() || (p == &tensors_path && previous_path.is_file());
         for p in [&meta_path, &tensors_path] {
-            if !p.is_file() && !(p == &tensors_path && previous_path.is_file()) {
+            if !present(p) {
                 return Err(err(
                     p,
                     "missing (no checkpoint has been written to this run)".into(),
