@@ -85,3 +85,53 @@ fn ik_eval_json_has_the_documented_fields() {
     let csv = std::fs::read_to_string(dir.path().join("eval.csv")).expect("eval.csv");
     assert_eq!(csv.lines().count(), 4);
 }
+
+/// SIGTERM is what Slurm's time limit, `timeout`, `docker stop` and systemd send: the
+/// training must treat it like Ctrl-C (checkpoint, then stop), not die with its progress.
+#[cfg(unix)]
+#[test]
+fn a_terminated_training_writes_its_checkpoint_and_resumes() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let run = dir.path().join("run");
+    let run_s = run.to_str().expect("utf-8 path");
+    let mut child = brickgrasp()
+        .args([
+            "train",
+            "--task",
+            "point",
+            "--steps",
+            "100000000",
+            "--worlds",
+            "2",
+        ])
+        .args(["--threads", "1", "--out", run_s])
+        .stdout(std::process::Stdio::null())
+        .stderr(std::process::Stdio::piped())
+        .spawn()
+        .expect("start train");
+    // Wait until training runs (the run folder holds its metrics file).
+    let t0 = std::time::Instant::now();
+    while !run.join("metrics.csv").is_file() {
+        assert!(t0.elapsed().as_secs() < 60, "training never started");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    let pid = i32::try_from(child.id()).expect("pid");
+    // SAFETY: sends a signal to the child this test started.
+    assert_eq!(unsafe { libc::kill(pid, libc::SIGTERM) }, 0);
+    let out = child.wait_with_output().expect("wait");
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{:?}: {err}", out.status);
+    assert!(run.join("checkpoint/meta.json").is_file(), "{err}");
+    assert!(!run.join("done.json").exists());
+    let resumed = brickgrasp()
+        .args(["train", "--resume", run_s, "--steps", "1", "--threads", "1"])
+        .output()
+        .expect("resume");
+    assert!(
+        resumed.status.success(),
+        "{}",
+        String::from_utf8_lossy(&resumed.stderr)
+    );
+    assert!(run.join("done.json").is_file());
+}

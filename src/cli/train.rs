@@ -248,9 +248,11 @@ fn train_on<E: Env + 'static>(
                 eprintln!("second interrupt: exiting without a checkpoint");
                 std::process::exit(130);
             }
+            // Ctrl-C, or SIGTERM / SIGHUP (a scheduler's time limit, `timeout`, a
+            // container stop): checkpoint at the next step and stop.
             eprintln!("interrupt: writing a checkpoint (Ctrl-C again to exit at once)");
         })
-        .context("install the Ctrl-C handler")?;
+        .context("install the interrupt handler")?;
     }
     let t = &cfg.train;
     let (unit, total, label) = if t.episodes > 0 {

@@ -23,7 +23,7 @@ pub enum RunStatus {
     AlreadyDone,
     /// The training exited with an error.
     Failed,
-    /// The training was stopped by Ctrl-C; resumable.
+    /// The training was stopped by Ctrl-C or SIGTERM; resumable.
     Interrupted,
     /// Written into a job script for an external scheduler.
     Emitted,
