@@ -104,3 +104,55 @@ fn train_resume_and_refusals() {
     assert_eq!(o.status.code(), Some(1));
     assert!(stderr(&o).contains("--task"), "{}", stderr(&o));
 }
+
+#[test]
+fn a_run_folder_named_ik_is_evaluated_as_the_trained_run_it_holds() {
+    // The grasp task used to take a run called `ik` for the scripted IK reach.
+    let tmp = tempfile::tempdir().expect("tmp");
+    let cfg = tmp.path().join("tiny.toml");
+    std::fs::write(
+        &cfg,
+        "[agent]\nhidden = [32, 32]\nbatch_size = 32\n\
+         [train]\nlearning_starts = 200\neval_episodes = 1\nfinal_eval_episodes = 1\n",
+    )
+    .expect("config");
+    let ik = tmp.path().join("ik");
+    let (ik_s, cfg_s) = (ik.display().to_string(), cfg.display().to_string());
+    let o = bin(&[
+        "train",
+        "--config",
+        &cfg_s,
+        "--steps",
+        "400",
+        "--minutes",
+        "0",
+        "--worlds",
+        "2",
+        "--out",
+        &ik_s,
+    ]);
+    assert!(o.status.success(), "{}", stderr(&o));
+    let other = tmp.path().join("trained");
+    std::fs::create_dir_all(other.join("checkpoint")).expect("mkdir");
+    for f in [
+        "config.toml",
+        "checkpoint/agent.safetensors",
+        "checkpoint/meta.json",
+    ] {
+        std::fs::copy(ik.join(f), other.join(f)).expect(f);
+    }
+    let outcomes = |run: &Path| {
+        let o = bin(&[
+            "eval",
+            "--run",
+            &run.display().to_string(),
+            "--task",
+            "grasp",
+            "--episodes",
+            "2",
+        ]);
+        assert!(o.status.success(), "{}", stderr(&o));
+        std::fs::read_to_string(run.join("eval-grasp/eval.csv")).expect("eval.csv")
+    };
+    assert_eq!(outcomes(&ik), outcomes(&other));
+}

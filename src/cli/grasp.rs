@@ -21,12 +21,12 @@ pub fn wants_grasp(task: Option<&str>, cfg: &mut Config) -> bool {
     cfg.task.kind == TaskKind::Grasp
 }
 
-/// The scripted grasp, with `loaded` as its reach when it is a trained run's policy.
-fn grasp_policy(cfg: &Config, loaded: Box<dyn Policy>, name: &str) -> Result<GraspPolicy> {
+/// The scripted grasp, with `loaded` as its reach when it is a trained run's policy
+/// (`trained`; else the grasp policy builds its own IK reach). Decided by where the
+/// policy came from, not by its name: a run folder may be called `ik`.
+fn grasp_policy(cfg: &Config, loaded: Box<dyn Policy>, trained: bool) -> Result<GraspPolicy> {
     let robot = Arc::new(Robot::from_config(&cfg.robot)?);
-    // `ik` is the scripted reach built in again by the grasp policy; anything else is a
-    // trained reach policy.
-    let reach = (name != "ik").then_some(loaded);
+    let reach = trained.then_some(loaded);
     Ok(GraspPolicy::new(robot, cfg, reach))
 }
 
@@ -36,7 +36,7 @@ pub fn eval(
     loaded: Box<dyn Policy>,
     name: &str,
 ) -> Result<()> {
-    let mut policy = grasp_policy(cfg, loaded, name)?;
+    let mut policy = grasp_policy(cfg, loaded, args.source.run.is_some())?;
     let episodes = crate::cli::eval::in_batches(args, "eval grasp", |range| {
         Ok(grasp::run_grasp_episodes(
             &mut policy,
@@ -68,18 +68,19 @@ pub fn eval(
     )
 }
 
-/// Record held-out episode `episode` of the grasp task.
+/// Record held-out episode `episode` of the grasp task (`trained`: `loaded` is a run's
+/// reach policy, not the IK).
 pub fn record(
     cfg: &Config,
     loaded: Box<dyn Policy>,
-    name: &str,
+    trained: bool,
     seed: u64,
     episode: usize,
 ) -> Result<Trajectory> {
     if cfg.task.kind != TaskKind::Grasp {
         bail!("internal: record called for task.kind {:?}", cfg.task.kind);
     }
-    let mut policy = grasp_policy(cfg, loaded, name)?;
+    let mut policy = grasp_policy(cfg, loaded, trained)?;
     Ok(grasp::record_grasp_episode(
         cfg,
         &mut policy,

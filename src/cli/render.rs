@@ -152,7 +152,7 @@ pub fn run(args: &RenderArgs) -> Result<()> {
     }
 
     let traj = if crate::cli::grasp::wants_grasp(args.source.task.as_deref(), &mut cfg) {
-        crate::cli::grasp::record(&cfg, policy, &name, args.source.seed, args.episode)
+        crate::cli::grasp::record(&cfg, policy, run.is_some(), args.source.seed, args.episode)
     } else {
         task::record_episode(&cfg, policy.as_mut(), args.source.seed, args.episode)
             .map_err(Into::into)
