@@ -403,6 +403,11 @@ impl Config {
         let s = &self.sim;
         check_positive("sim.dt", f64::from(s.dt))?;
         check_at_least("sim.solver_iterations", s.solver_iterations, 1)?;
+        check_at_most(
+            "sim.solver_iterations",
+            s.solver_iterations,
+            limits::SOLVER_ITERATIONS,
+        )?;
         check_positive("sim.motor_stiffness", f64::from(s.motor_stiffness))?;
         check_non_negative("sim.motor_damping", f64::from(s.motor_damping))?;
         check_finite("sim.gravity", f64::from(s.gravity))?;
@@ -496,6 +501,8 @@ impl Config {
             check_finite(&format!("task.initial_joints_deg[{i}]"), *v)?;
         }
         check_at_least("env.worlds", self.env.worlds, 1)?;
+        check_at_most("env.worlds", self.env.worlds, limits::WORLDS)?;
+        check_at_most("env.threads", self.env.threads, limits::THREADS)?;
         self.perception.validate()?;
         self.agent.validate()?;
         self.grasp.validate()?;
@@ -757,14 +764,19 @@ impl AgentConfig {
     /// Reject values out of range, naming the key.
     pub fn validate(&self) -> Result<()> {
         check_at_least("agent.critics", self.n_critics(), 1)?;
+        check_at_most("agent.critics", self.n_critics(), limits::CRITICS)?;
         check(
             !self.hidden.is_empty() && !self.hidden.contains(&0),
             "agent.hidden",
             || format!("{:?} must list at least one positive width", self.hidden),
         )?;
+        for (i, &w) in self.hidden.iter().enumerate() {
+            check_at_most(&format!("agent.hidden[{i}]"), w, limits::HIDDEN_WIDTH)?;
+        }
         check_positive("agent.lr_start", self.lr_start)?;
         check_positive("agent.lr_end", self.lr_end)?;
         check_at_least("agent.batch_size", self.batch_size, 1)?;
+        check_at_most("agent.batch_size", self.batch_size, limits::BATCH_SIZE)?;
         check_at_least("agent.n_step", self.n_step, 1)?;
         check(self.n_step == 1 || self.her_k == 0, "agent.n_step", || {
             "n-step returns and hindsight relabelling (agent.her_k) do not combine".into()
@@ -965,6 +977,9 @@ impl TrainConfig {
         )?;
         check_non_negative("train.updates_per_step", self.updates_per_step)?;
         check_at_least("train.eval_every_episodes", self.eval_every_episodes, 1)?;
+        // A run's result is its final evaluation: none would report 0 % of nothing.
+        check_at_least("train.final_eval_episodes", self.final_eval_episodes, 1)?;
+        check_at_most("train.update_threads", self.update_threads, limits::THREADS)?;
         check_at_least(
             "train.checkpoint_every_episodes",
             self.checkpoint_every_episodes,
@@ -1024,6 +1039,31 @@ fn check_non_negative(key: &str, v: f64) -> Result<()> {
 fn check_at_least<T: PartialOrd + std::fmt::Display>(key: &str, v: T, min: T) -> Result<()> {
     let ok = v >= min;
     check(ok, key, || format!("{v} must be at least {min}"))
+}
+
+/// Counts that size memory or threads get a ceiling, so a typo is an error naming the
+/// key instead of an allocation abort, the out-of-memory killer or a hang.
+fn check_at_most<T: PartialOrd + std::fmt::Display>(key: &str, v: T, max: T) -> Result<()> {
+    let ok = v <= max;
+    check(ok, key, || {
+        format!("{v} is more than the {max} this build allows")
+    })
+}
+
+/// The ceilings of [`check_at_most`].
+pub mod limits {
+    /// `sim.solver_iterations`.
+    pub const SOLVER_ITERATIONS: usize = 1000;
+    /// `env.worlds`.
+    pub const WORLDS: usize = 4096;
+    /// `env.threads`, `train.update_threads`.
+    pub const THREADS: usize = 1024;
+    /// Each width of `agent.hidden`.
+    pub const HIDDEN_WIDTH: usize = 16_384;
+    /// `agent.critics`.
+    pub const CRITICS: usize = 64;
+    /// `agent.batch_size`.
+    pub const BATCH_SIZE: usize = 65_536;
 }
 
 #[cfg(test)]
@@ -1102,6 +1142,20 @@ mod tests {
             ),
             ("[env]\nworlds = 0\n", "env.worlds"),
             ("[sim]\ndt = 0.0\n", "sim.dt"),
+            // Sizes that used to abort on allocation or hang.
+            ("[env]\nworlds = 100000000\n", "env.worlds"),
+            ("[env]\nthreads = 100000\n", "env.threads"),
+            ("[agent]\nhidden = [4000000000, 8]\n", "agent.hidden[0]"),
+            (
+                "[sim]\nsolver_iterations = 4000000000\n",
+                "sim.solver_iterations",
+            ),
+            ("[train]\nupdate_threads = 100000\n", "train.update_threads"),
+            // It reported a made-up 0 % of no episodes.
+            (
+                "[train]\nfinal_eval_episodes = 0\n",
+                "train.final_eval_episodes",
+            ),
             (
                 "[train.curriculum]\nlevels = 3\npromote_at = 0.0\n",
                 "train.curriculum.promote_at",

@@ -433,6 +433,24 @@ fn experiment_runs_all_then_skips_done_and_resumes_unfinished() {
         .iter()
         .all(|r| r.status == RunStatus::Done && !r.resumed));
 
+    // Another budget over the same folder used to skip the finished runs and record the
+    // new budget for them; now it is refused, and nothing is launched or rewritten.
+    let mut longer = plan.clone();
+    longer.budget.episodes = Some(500);
+    let none = FakeLauncher::new(None);
+    let err = run_experiment(&longer, &none, &stop, &no_events)
+        .expect_err("another budget")
+        .to_string();
+    assert!(
+        err.contains("--episodes 50")
+            && err.contains("--episodes 500")
+            && err.contains("another --out"),
+        "{err}"
+    );
+    assert!(none.calls().is_empty());
+    assert_eq!(Manifest::read(&out).expect("manifest"), saved);
+    // More seeds under the same budget are fine (checked by the run below).
+
     let rep_dir = out.join("report");
     let opts = options(400, 300);
     let rep = build_report(&out, &rep_dir, &opts).expect("report");

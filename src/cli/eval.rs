@@ -141,7 +141,8 @@ pub fn in_batches<T>(
         ))
         .context("progress template")?,
     );
-    let mut done = Vec::with_capacity(args.episodes);
+    // Not sized up front: the count is the user's, and may be more than fits.
+    let mut done = Vec::new();
     let batch = 50;
     let mut start = 0;
     while start < args.episodes {

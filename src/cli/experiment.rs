@@ -72,9 +72,17 @@ fn plan(args: &ExperimentArgs) -> Result<ExperimentPlan> {
             args.jobs
         );
     }
+    let algos = parse_algos(&args.algos)?;
+    // The real trainer knows only the named algorithms: refuse others now rather than
+    // in every training (or every array task) later.
+    if args.train_bin.is_none() {
+        for a in &algos {
+            brickgrasp::agent::Algo::parse(a)?;
+        }
+    }
     Ok(ExperimentPlan {
         out: args.out.clone(),
-        algos: parse_algos(&args.algos)?,
+        algos,
         seeds: parse_seeds(&args.seeds)?,
         budget: args.budget.clone(),
         config: args.config.clone(),

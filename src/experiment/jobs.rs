@@ -160,13 +160,14 @@ pub fn emit_jobs(plan: &ExperimentPlan, format: JobsFormat, program: &Path) -> R
             (path, s, how, "parallel")
         }
     };
+    // Checked (config, an earlier manifest) before anything is written.
+    let mut m = new_manifest(&abs_plan, &specs, launcher, program)?;
     write_atomic(&path, text.as_bytes())?;
     #[cfg(unix)]
     if format == JobsFormat::Slurm {
         use std::os::unix::fs::PermissionsExt;
         let _ = std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o755));
     }
-    let mut m = new_manifest(&abs_plan, &specs, launcher, program)?;
     for r in m.runs.iter_mut().filter(|r| r.status == RunStatus::Pending) {
         r.status = RunStatus::Emitted;
     }

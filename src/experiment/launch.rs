@@ -103,18 +103,52 @@ pub enum Event<'a> {
     Finished(&'a RunSpec, &'a RunRecord),
 }
 
+/// The manifest of a new invocation of `plan`. The folder's runs were trained with the
+/// budget and config of the manifest already there, if one is: an invocation with others
+/// is refused, since it would skip those runs as if trained so and record its settings
+/// for them. More algorithms or seeds, other jobs or threads are fine.
 pub(super) fn new_manifest(
     plan: &ExperimentPlan,
     specs: &[RunSpec],
     launcher: &str,
     program: String,
 ) -> Result<Manifest> {
+    let config_toml = plan.config_toml()?;
+    if plan.out.join(super::MANIFEST).is_file() {
+        let before = Manifest::read(&plan.out)?;
+        let differs = if before.budget != plan.budget {
+            Some(format!(
+                "{} (now {})",
+                before.budget.describe(),
+                plan.budget.describe()
+            ))
+        } else if before.config_toml != config_toml {
+            Some(format!(
+                "another config ({}; now {})",
+                before.config_path.as_deref().unwrap_or("the defaults"),
+                plan.config
+                    .as_ref()
+                    .map_or("the defaults".into(), |p| p.display().to_string())
+            ))
+        } else {
+            None
+        };
+        if let Some(what) = differs {
+            return Err(Error::InvalidArgument {
+                name: "experiment",
+                reason: format!(
+                    "{} was run with {what}: use another --out, or the same budget and config to go on",
+                    plan.out.display()
+                ),
+            });
+        }
+    }
     Ok(Manifest {
         algorithms: plan.algos.clone(),
         seeds: plan.seeds.clone(),
         budget: plan.budget.clone(),
         config_path: plan.config.as_ref().map(|p| p.display().to_string()),
-        config_toml: plan.config_toml()?,
+        config_toml,
         code_version: code_version(),
         crate_version: env!("CARGO_PKG_VERSION").to_string(),
         launcher: launcher.to_string(),

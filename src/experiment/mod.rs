@@ -29,7 +29,16 @@ mod tests {
         assert_eq!(parse_seeds("3").expect("count"), vec![0, 1, 2]);
         assert_eq!(parse_seeds("2..5").expect("range"), vec![2, 3, 4]);
         assert_eq!(parse_seeds("7,1").expect("list"), vec![7, 1]);
-        for bad in ["0", "5..5", "1,1", "x", "-1"] {
+        // The last two used to abort on allocating every seed.
+        for bad in [
+            "0",
+            "5..5",
+            "1,1",
+            "x",
+            "-1",
+            "18446744073709551615",
+            "0..100000000000",
+        ] {
             assert!(parse_seeds(bad).is_err(), "{bad}");
         }
     }

@@ -41,6 +41,9 @@ pub fn parse_algos(s: &str) -> Result<Vec<String>> {
     Ok(out)
 }
 
+/// The most seeds one experiment takes (one training per algorithm and seed).
+pub const MAX_SEEDS: u64 = 10_000;
+
 /// Parse seeds: a count `5` (seeds 0..5), a range `3..8` (3 to 7) or a list `0,4,9`.
 pub fn parse_seeds(s: &str) -> Result<Vec<u64>> {
     let bad = |reason: String| Error::InvalidArgument {
@@ -58,6 +61,12 @@ pub fn parse_seeds(s: &str) -> Result<Vec<u64>> {
         if b <= a {
             return Err(bad(format!("range {a}..{b} is empty")));
         }
+        if b - a > MAX_SEEDS {
+            return Err(bad(format!(
+                "range {a}..{b} holds {} seeds, more than {MAX_SEEDS}",
+                b - a
+            )));
+        }
         (a..b).collect()
     } else if s.contains(',') {
         let v: Vec<u64> = s
@@ -74,6 +83,9 @@ pub fn parse_seeds(s: &str) -> Result<Vec<u64>> {
         v
     } else {
         let n = num(s)?;
+        if n > MAX_SEEDS {
+            return Err(bad(format!("{n} seeds is more than {MAX_SEEDS}")));
+        }
         (0..n).collect()
     };
     if seeds.is_empty() {
@@ -104,7 +116,7 @@ pub struct RunBudget {
     #[serde(default)]
     pub worlds: Option<usize>,
     /// Environment handed to `train --task` (default: the study's reach task).
-    #[arg(long)]
+    #[arg(long, value_parser = ["reach", "point"])]
     #[serde(default)]
     pub task: Option<String>,
 }
@@ -157,21 +169,37 @@ pub fn train_args(spec: &RunSpec, threads: &str) -> Vec<String> {
             }
         }
     }
-    let b = &spec.budget;
-    if let Some(n) = b.episodes {
-        a.extend(["--episodes".into(), n.to_string()]);
-    }
-    if let Some(n) = b.steps {
-        a.extend(["--steps".into(), n.to_string()]);
-    }
-    if let Some(w) = b.worlds {
-        a.extend(["--worlds".into(), w.to_string()]);
-    }
-    if let Some(t) = &b.task {
-        a.extend(["--task".into(), t.clone()]);
-    }
+    a.extend(spec.budget.train_flags());
     a.extend(["--threads".into(), threads.to_string()]);
     a
+}
+
+impl RunBudget {
+    /// The `train` flags that hand this budget on (none for `train`'s own).
+    pub fn train_flags(&self) -> Vec<String> {
+        let mut a: Vec<String> = Vec::new();
+        if let Some(n) = self.episodes {
+            a.extend(["--episodes".into(), n.to_string()]);
+        }
+        if let Some(n) = self.steps {
+            a.extend(["--steps".into(), n.to_string()]);
+        }
+        if let Some(w) = self.worlds {
+            a.extend(["--worlds".into(), w.to_string()]);
+        }
+        if let Some(t) = &self.task {
+            a.extend(["--task".into(), t.clone()]);
+        }
+        a
+    }
+
+    /// The flags as one phrase for messages.
+    pub(super) fn describe(&self) -> String {
+        match self.train_flags() {
+            f if f.is_empty() => "train's own budget".into(),
+            f => f.join(" "),
+        }
+    }
 }
 
 /// What an experiment is to run.
