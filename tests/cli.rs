@@ -94,7 +94,7 @@ fn a_terminated_training_writes_its_checkpoint_and_resumes() {
     let dir = tempfile::tempdir().expect("tempdir");
     let run = dir.path().join("run");
     let run_s = run.to_str().expect("utf-8 path");
-    let mut child = brickgrasp()
+    let child = brickgrasp()
         .args([
             "train",
             "--task",
