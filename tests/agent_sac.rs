@@ -365,6 +365,28 @@ fn missing_or_corrupt_checkpoints_give_clear_errors() {
     std::fs::write(ck.join(run_dir::CHECKPOINT_TENSORS), b"garbage").expect("write");
     let e = msg(load_policy(dir.path()));
     assert!(e.contains("not a valid safetensors file"), "{e}");
+    // A NaN written into an actor weight: it used to evaluate and render as a policy
+    // that merely failed.
+    let n = u64::from_le_bytes(tensors[..8].try_into().expect("8 bytes")) as usize;
+    let header: serde_json::Value = serde_json::from_slice(&tensors[8..8 + n]).expect("header");
+    let (name, at) = header
+        .as_object()
+        .expect("header object")
+        .iter()
+        .find_map(|(k, v)| {
+            (k.starts_with("actor.") && v["dtype"] == "F32").then(|| {
+                (
+                    k.clone(),
+                    v["data_offsets"][0].as_u64().expect("offset") as usize,
+                )
+            })
+        })
+        .expect("an actor weight");
+    let mut damaged = tensors.clone();
+    damaged[8 + n + at..8 + n + at + 4].copy_from_slice(&f32::NAN.to_le_bytes());
+    std::fs::write(ck.join(run_dir::CHECKPOINT_TENSORS), &damaged).expect("write");
+    let e = msg(load_policy(dir.path()));
+    assert!(e.contains(&format!("tensor `{name}` holds NaN")), "{e}");
     std::fs::write(ck.join(run_dir::CHECKPOINT_TENSORS), &tensors).expect("write");
 
     let updates = format!("\"updates\": {}", sac.updates);

@@ -365,6 +365,28 @@ fn encoded_mp4_has_every_frame_without_a_gpu() {
         .expect("odd width")
         .to_string();
     assert!(err.contains("95x64") && err.contains("even"), "{err}");
+    // The encoder's own bounds: these used to pass the check and fail at the first
+    // frame with a library message (after the whole episode had been rendered).
+    for (w, h) in [(16, 16), (3840, 2160), (2160, 3840)] {
+        let mut enc = Mp4Encoder::new(&out, w, h, 20.0).expect("within the bounds");
+        enc.push(&image::RgbaImage::from_pixel(
+            w,
+            h,
+            image::Rgba([90, 120, 150, 255]),
+        ))
+        .unwrap_or_else(|e| panic!("{w}x{h}: {e}"));
+        assert_eq!(enc.finish().expect("finish").frames, 1);
+    }
+    for (w, h) in [(14, 16), (3840, 2162), (3842, 64)] {
+        let err = Mp4Encoder::new(&out, w, h, 20.0)
+            .err()
+            .unwrap_or_else(|| panic!("{w}x{h} is out of bounds"))
+            .to_string();
+        assert!(
+            err.contains(&format!("{w}x{h}")) && err.contains("16 to 3840"),
+            "{err}"
+        );
+    }
 }
 
 #[test]

@@ -124,6 +124,14 @@ impl Adam {
     }
 
     /// Steps taken so far.
+    /// Whether every first and second moment is finite.
+    pub fn moments_finite(&self) -> bool {
+        self.m
+            .iter()
+            .chain(&self.v)
+            .all(|x| x.iter().all(|v| v.is_finite()))
+    }
+
     pub fn steps(&self) -> u64 {
         self.step
     }

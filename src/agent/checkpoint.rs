@@ -211,6 +211,22 @@ impl AgentTensors {
         let header = read_stamped_header(&bytes, path, FORMAT_NAME, "checkpoint")?;
         let tensors = candle_core::safetensors::load_buffer(&bytes, &super::device())
             .map_err(|e| err(format!("cannot read tensors: {e}")))?;
+        // Training saves only finite states: a NaN or inf here is damage, and would
+        // otherwise evaluate and render as a policy that merely fails.
+        let mut names: Vec<&String> = tensors.keys().collect();
+        names.sort();
+        for name in names {
+            let values = tensors[name]
+                .flatten_all()
+                .and_then(|t| t.to_dtype(candle_core::DType::F64))
+                .and_then(|t| t.to_vec1::<f64>())
+                .map_err(|e| err(format!("cannot read tensor `{name}`: {e}")))?;
+            if let Some(v) = values.iter().find(|v| !v.is_finite()) {
+                return Err(err(format!(
+                    "tensor `{name}` holds {v}: the file is damaged (training never saves a non-finite state)"
+                )));
+            }
+        }
         Ok(AgentTensors {
             path: path.to_path_buf(),
             header,

@@ -50,6 +50,11 @@ pub struct Mp4Encoder {
     frames: usize,
 }
 
+/// The smallest side of a clip, pixels.
+pub const MIN_SIDE: u32 = 16;
+/// The largest clip, pixels (long side, short side): either orientation.
+pub const MAX_SIZE: (u32, u32) = (3840, 2160);
+
 impl Mp4Encoder {
     /// Prepare a `width` x `height` clip at `fps` frames per second, to be written to `path`.
     /// H.264 needs even sizes: odd ones are an error.
@@ -60,10 +65,16 @@ impl Mp4Encoder {
                 reason: format!("{width}x{height}: H.264 needs an even, non-zero width and height"),
             });
         }
-        if width > 4096 || height > 4096 {
+        // OpenH264's own bounds, checked before any frame is rendered (it would refuse
+        // only at the first frame, with a library message).
+        let (long, short) = (width.max(height), width.min(height));
+        if short < MIN_SIDE || long > MAX_SIZE.0 || short > MAX_SIZE.1 {
             return Err(Error::InvalidArgument {
                 name: "size",
-                reason: format!("{width}x{height}: the encoder takes at most 4096 pixels a side"),
+                reason: format!(
+                    "{width}x{height}: the H.264 encoder takes {MIN_SIDE} to {} pixels a side, at most {}x{} (or {}x{})",
+                    MAX_SIZE.0, MAX_SIZE.0, MAX_SIZE.1, MAX_SIZE.1, MAX_SIZE.0
+                ),
             });
         }
         if !(fps.is_finite() && fps > 0.0 && fps <= 240.0) {

@@ -429,9 +429,18 @@ impl Sac {
 }
 
 impl Sac {
-    /// Whether every network parameter and the temperature are finite.
+    /// Whether every network parameter, optimiser moment and the temperature are finite.
     pub fn all_finite(&self) -> Result<bool> {
-        if !self.log_alpha.is_finite() {
+        // Everything a checkpoint holds: its loader refuses a non-finite value.
+        let optimisers = [Some(&self.actor_opt), Some(&self.critic_opt)]
+            .into_iter()
+            .chain([self.value.as_ref().map(|v| &v.opt)])
+            .flatten()
+            .all(Adam::moments_finite);
+        let temperature = [self.log_alpha, self.alpha_opt.m, self.alpha_opt.v]
+            .iter()
+            .all(|x| x.is_finite());
+        if !(optimisers && temperature) {
             return Ok(false);
         }
         let data =
