@@ -380,6 +380,40 @@ impl Config {
         Self::from_toml_str(&text, &path.display().to_string())
     }
 
+    /// The first key of the sections that define the problem a run learns (`[task]`,
+    /// `[sim]`, `[grasp]`, `[perception]`) whose value differs between `self` and
+    /// `other`: `(key, self's value, other's)`; `None` when they agree. A resumed run must keep them
+    /// (its budget, worlds, threads and robot files may change).
+    pub fn problem_difference(&self, other: &Config) -> Option<(String, String, String)> {
+        let sections = [
+            (
+                "task",
+                toml::Value::try_from(&self.task),
+                toml::Value::try_from(&other.task),
+            ),
+            (
+                "sim",
+                toml::Value::try_from(&self.sim),
+                toml::Value::try_from(&other.sim),
+            ),
+            (
+                "grasp",
+                toml::Value::try_from(&self.grasp),
+                toml::Value::try_from(&other.grasp),
+            ),
+            (
+                "perception",
+                toml::Value::try_from(&self.perception),
+                toml::Value::try_from(&other.perception),
+            ),
+        ];
+        sections.into_iter().find_map(|(name, a, b)| match (a, b) {
+            (Ok(a), Ok(b)) => first_difference(name, &a, &b),
+            // Not expected (plain data); compare as a whole then.
+            _ => None,
+        })
+    }
+
     /// A run's saved configuration (`text`, TOML or JSON) as it ran: a key its build did
     /// not have yet takes the value that build behaved with, not today's default. Today:
     /// `agent.actor_average_rate` (0 before the averaged actor existed).
@@ -992,6 +1026,34 @@ impl TrainConfig {
     pub fn validation_seed(&self) -> u64 {
         crate::seed::derive(self.eval_seed, "validation", 0)
     }
+}
+
+/// The first key under `path` whose values differ, with both values.
+fn first_difference(
+    path: &str,
+    a: &toml::Value,
+    b: &toml::Value,
+) -> Option<(String, String, String)> {
+    match (a, b) {
+        (toml::Value::Table(ta), toml::Value::Table(tb)) => {
+            let mut keys: Vec<&String> = ta.keys().chain(tb.keys()).collect();
+            keys.sort();
+            keys.dedup();
+            keys.into_iter().find_map(|k| {
+                let sub = format!("{path}.{k}");
+                match (ta.get(k), tb.get(k)) {
+                    (Some(x), Some(y)) => first_difference(&sub, x, y),
+                    (x, y) => Some((sub, shown(x), shown(y))),
+                }
+            })
+        }
+        _ if a == b => None,
+        _ => Some((path.to_string(), a.to_string(), b.to_string())),
+    }
+}
+
+fn shown(v: Option<&toml::Value>) -> String {
+    v.map_or("unset".into(), ToString::to_string)
 }
 
 // The check helpers every section's `validate` uses, so that a bad value is always

@@ -443,6 +443,21 @@ fn an_interrupted_run_resumes_with_the_same_metrics_and_counters() {
     let err =
         train::run(&cfg3, &point, dir.path(), Start::Resume, &mut Silent).expect_err("changed");
     assert!(err.to_string().contains("[agent]"), "{err}");
+    // So is an edited task (it used to train on, half the run on each task).
+    let mut cfg4 = cfg2.clone();
+    cfg4.train.episodes = 200;
+    cfg4.task.max_steps += 10;
+    let err = train::run(&cfg4, &point, dir.path(), Start::Resume, &mut Silent)
+        .expect_err("another task")
+        .to_string();
+    assert!(
+        err.contains("`task.max_steps`") && err.contains("in the checkpoint"),
+        "{err}"
+    );
+    // A larger budget alone goes on.
+    let mut cfg5 = cfg2.clone();
+    cfg5.train.episodes = 120;
+    train::run(&cfg5, &point, dir.path(), Start::Resume, &mut Silent).expect("longer");
 }
 
 #[test]

@@ -272,6 +272,12 @@ impl<'a, E: Env + 'static> Trainer<'a, E> {
                         "the seed or [agent] section differs from the checkpoint's; a resumed run keeps them".into(),
                     ));
                 }
+                // An edited config.toml would change the task halfway through the run.
+                if let Some((key, now, saved)) = cfg.problem_difference(stored) {
+                    return Err(run_err(format!(
+                        "`{key}` is {now} here but {saved} in the checkpoint: a resumed run keeps its task, physics and perception (change [train], the worlds or threads instead)"
+                    )));
+                }
                 // A run stopped after its budget but before `done.json` (killed during
                 // the final evaluation) resumes straight into that evaluation.
                 let done = run_dir::RunState::of(run_dir) == run_dir::RunState::Done;
