@@ -393,8 +393,8 @@ impl Config {
             ),
             (
                 "sim",
-                toml::Value::try_from(&self.sim),
-                toml::Value::try_from(&other.sim),
+                toml::Value::try_from(self.sim),
+                toml::Value::try_from(other.sim),
             ),
             (
                 "grasp",
