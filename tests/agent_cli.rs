@@ -24,15 +24,21 @@ fn metric_rows(dir: &Path) -> usize {
         - 1
 }
 
-#[test]
-fn train_resume_and_refusals() {
-    let tmp = tempfile::tempdir().expect("tmp");
-    let cfg = tmp.path().join("small.toml");
+/// A small agent and short evaluations, written to `dir/small.toml`.
+fn small_config(dir: &Path) -> std::path::PathBuf {
+    let cfg = dir.join("small.toml");
     std::fs::write(
         &cfg,
         "[agent]\nhidden = [32, 32]\nbatch_size = 32\n[train]\nlearning_starts = 200\nfinal_eval_episodes = 5\neval_episodes = 5\n",
     )
     .expect("write config");
+    cfg
+}
+
+#[test]
+fn train_resume_and_refusals() {
+    let tmp = tempfile::tempdir().expect("tmp");
+    let cfg = small_config(tmp.path());
     let run = tmp.path().join("run");
     let (cfg_s, run_s) = (cfg.display().to_string(), run.display().to_string());
     let o = bin(&[
@@ -109,13 +115,7 @@ fn train_resume_and_refusals() {
 fn a_run_folder_named_ik_is_evaluated_as_the_trained_run_it_holds() {
     // The grasp task used to take a run called `ik` for the scripted IK reach.
     let tmp = tempfile::tempdir().expect("tmp");
-    let cfg = tmp.path().join("tiny.toml");
-    std::fs::write(
-        &cfg,
-        "[agent]\nhidden = [32, 32]\nbatch_size = 32\n\
-         [train]\nlearning_starts = 200\neval_episodes = 1\nfinal_eval_episodes = 1\n",
-    )
-    .expect("config");
+    let cfg = small_config(tmp.path());
     let ik = tmp.path().join("ik");
     let (ik_s, cfg_s) = (ik.display().to_string(), cfg.display().to_string());
     let o = bin(&[

@@ -356,6 +356,11 @@ struct StopAt {
     at: u64,
     episodes: u64,
 }
+impl StopAt {
+    fn at(at: u64) -> Self {
+        StopAt { at, episodes: 0 }
+    }
+}
 impl Observer for StopAt {
     fn on_progress(&mut self, p: &Progress) {
         self.episodes = p.counters.episodes;
@@ -370,17 +375,8 @@ fn an_interrupted_run_resumes_with_the_same_metrics_and_counters() {
     let dir = tempfile::tempdir().expect("tmp");
     let mut cfg = config(6, 100);
     cfg.train.final_eval_episodes = 5;
-    let out = train::run(
-        &cfg,
-        &point,
-        dir.path(),
-        Start::New,
-        &mut StopAt {
-            at: 60,
-            episodes: 0,
-        },
-    )
-    .expect("first session");
+    let out = train::run(&cfg, &point, dir.path(), Start::New, &mut StopAt::at(60))
+        .expect("first session");
     assert!(!out.completed && out.final_eval.is_none());
     let stopped = out.counters;
     assert!(stopped.episodes >= 60 && stopped.episodes < 70);
@@ -465,10 +461,7 @@ fn a_save_cut_between_its_renames_falls_back_to_the_previous_pair() {
     let dir = tempfile::tempdir().expect("tmp");
     let mut cfg = config(7, 60);
     cfg.train.final_eval_episodes = 1;
-    let mut stop = StopAt {
-        at: 30,
-        episodes: 0,
-    };
+    let mut stop = StopAt::at(30);
     train::run(&cfg, &point, dir.path(), Start::New, &mut stop).expect("first save");
     let ck = dir.path().join("checkpoint");
     let read = |f: &str| std::fs::read(ck.join(f)).expect(f);
@@ -586,10 +579,7 @@ fn a_resumed_run_goes_on_from_its_saved_replay_buffer() {
     let dir = tempfile::tempdir().expect("tmp");
     let mut cfg = config(8, 80);
     cfg.train.final_eval_episodes = 2;
-    let mut stop = StopAt {
-        at: 60,
-        episodes: 0,
-    };
+    let mut stop = StopAt::at(60);
     let stopped = train::run(&cfg, &point, dir.path(), Start::New, &mut stop)
         .expect("first session")
         .counters;
