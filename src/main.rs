@@ -32,8 +32,33 @@ enum Command {
     Render(cli::render::RenderArgs),
 }
 
+/// A command-line parse error as one line: the message and its hint, without the usage
+/// block, so bad flags read like every other error.
+fn one_line(rendered: &str) -> String {
+    rendered
+        .lines()
+        .map(str::trim)
+        .filter(|l| {
+            !l.is_empty() && !l.starts_with("Usage:") && !l.starts_with("For more information")
+        })
+        .collect::<Vec<_>>()
+        .join("; ")
+}
+
 fn main() {
-    let cli = Cli::parse();
+    use clap::error::ErrorKind;
+    let cli = match Cli::try_parse() {
+        Ok(cli) => cli,
+        Err(e) => match e.kind() {
+            ErrorKind::DisplayHelp
+            | ErrorKind::DisplayVersion
+            | ErrorKind::DisplayHelpOnMissingArgumentOrSubcommand => e.exit(),
+            _ => {
+                eprintln!("{}", one_line(&e.render().to_string()));
+                std::process::exit(2);
+            }
+        },
+    };
     let result = match cli.command {
         Command::Config(args) => cli::config::run(&args),
         Command::Train(args) => cli::train::run(&args),

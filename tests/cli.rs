@@ -20,7 +20,22 @@ fn run_fail(args: &[&str]) -> String {
 #[test]
 fn unknown_flag_is_rejected_by_name() {
     let err = run_fail(&["eval", "--episodez", "3"]);
-    assert!(err.contains("--episodez"), "{err}");
+    assert!(
+        err.contains("--episodez") && err.contains("'--episodes'"),
+        "{err}"
+    );
+    // Parse errors are one line too (clap's usage block used to follow).
+    for args in [
+        &["eval", "--episodez", "3"][..],
+        &["eval", "--episodes", "abc"],
+        &["train", "--episodes", "5", "--steps", "500"],
+        &["train", "--task", "banana"],
+    ] {
+        let err = run_fail(args);
+        assert_eq!(err.trim_end().lines().count(), 1, "{args:?}: {err}");
+        assert!(err.starts_with("error: "), "{args:?}: {err}");
+    }
+    assert!(run_fail(&["train", "--task", "banana"]).contains("reach, point"));
 }
 
 #[test]
