@@ -465,6 +465,19 @@ impl Config {
             "task.control_period_s",
             || format!("{} is shorter than sim.dt = {}", t.control_period_s, s.dt),
         )?;
+        // The physics runs whole steps: another period would be rounded to a whole
+        // number of them while the speed limits, holds and clips used the period asked.
+        let steps = t.control_period_s / f64::from(s.dt);
+        check(
+            (steps - steps.round()).abs() <= 1e-3 * steps.round().max(1.0),
+            "task.control_period_s",
+            || {
+                format!(
+                    "{} is not a whole number of sim.dt = {} steps ({steps:.3})",
+                    t.control_period_s, s.dt
+                )
+            },
+        )?;
         check_within("task.action_exponent", t.action_exponent, [1.0, 4.0])?;
         check(
             t.action_scale_near_deg.is_finite()

@@ -98,7 +98,9 @@ impl Target {
             brick * Isometry3::from_parts(Translation3::from(grasp_offset), grasp_rotation());
         Target {
             brick,
-            angles: [altitude, 0.0, azimuth],
+            // Wrapped to (-pi, pi] as the relabelled goals' angles are (`euler_angles`),
+            // so one pose has one encoding whatever range `task.azimuth_deg` samples.
+            angles: [altitude, 0.0, azimuth.sin().atan2(azimuth.cos())],
             grasp,
         }
     }

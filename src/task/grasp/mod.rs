@@ -25,7 +25,8 @@
 //! Reward: the reach task's terms ([`crate::task::reward`]) towards the *current phase's
 //! target*: minus the cost objective's coarse and fine distance and rotation costs
 //! (`cost_parts`, never positive) and its penalties (joint range, contact when
-//! `task.collision` asks), plus `task.success_reward` for each phase completed and
+//! `task.collision` asks; `"terminate"` also ends the episode), plus `task.success_reward`
+//! for each phase completed and
 //! again for a successful pick; -1 when the physics blows up. As in the reach task,
 //! every step costs something, so no way of hovering beats completing the phases. The
 //! references are scripted; the reward is there for a learned whole pick.
@@ -461,7 +462,11 @@ impl Env for GraspEnv {
         let (cost_d, cost_r) = reward::cost_parts(task, d, theta);
         let mut reward = -cost_d - cost_r - reward::penalties(task, joint_limit, collision)
             + if advanced { task.success_reward } else { 0.0 };
-        let terminated = self.phase == Phase::Done;
+        // As in the reach task, `task.collision = "terminate"` ends the episode at a
+        // contact of the arm (it used to only subtract the penalty here).
+        let collision_ends =
+            collision && task.collision == crate::config::CollisionResponse::Terminate;
+        let terminated = self.phase == Phase::Done || collision_ends;
         let truncated = !terminated && self.reach.steps >= self.reach.cfg.grasp.max_steps;
         if terminated || truncated {
             self.finish();
