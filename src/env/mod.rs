@@ -103,10 +103,11 @@ pub struct VecStep {
     /// Reward of each world's transition.
     pub rewards: Vec<f32>,
     /// Each world's transition reached a terminal state (success, a contact that ends the
-    /// episode, an unstable world): its value does not bootstrap.
+    /// episode): its value does not bootstrap.
     pub terminated: Vec<bool>,
-    /// Each world's episode was cut by the time limit: not terminal, its value
-    /// bootstraps.
+    /// Each world's episode was cut: by the time limit, or because its physics blew up
+    /// (then with reward -1 and the last good observation as the next one). Not
+    /// terminal: its value bootstraps.
     pub truncated: Vec<bool>,
     /// Each world's step info.
     pub infos: Vec<StepInfo>,
