@@ -51,6 +51,12 @@ impl VecReachCore {
         if n == 0 {
             return Err(PyValueError::new_err("n: at least one world is needed"));
         }
+        let most = crate::config::limits::WORLDS;
+        if n > most {
+            return Err(PyValueError::new_err(format!(
+                "n: {n} worlds is more than the {most} this build allows (env.worlds)"
+            )));
+        }
         let (_, make) = world_maker(config_toml, origin, kind)?;
         let vec = build(&make, n, seed, threads)?;
         Ok(VecReachCore {

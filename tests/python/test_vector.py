@@ -86,6 +86,9 @@ def test_make_vec_uses_the_rust_vector_env():
         envs.step(np.zeros((3, 6), np.float32))
     with pytest.raises(ValueError):
         VecReachEnv(0)
+    # Used to build worlds until the memory ran out.
+    with pytest.raises(ValueError, match="more than the 4096"):
+        VecReachEnv(100_000_000)
 
 
 def test_make_vec_of_the_grasp_task_gives_the_single_grasp_worlds():
