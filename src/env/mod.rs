@@ -106,8 +106,8 @@ pub struct VecStep {
     /// episode): its value does not bootstrap.
     pub terminated: Vec<bool>,
     /// Each world's episode was cut: by the time limit, or because its physics blew up
-    /// (then with reward -1 and the last good observation as the next one). Not
-    /// terminal: its value bootstraps.
+    /// (then with reward -1 and the last good observation as the next one, a step the
+    /// replay buffer does not store). Not terminal: its value bootstraps.
     pub truncated: Vec<bool>,
     /// Each world's step info.
     pub infos: Vec<StepInfo>,

@@ -145,6 +145,11 @@ pub struct Batch {
     pub not_done: Tensor,
 }
 
+/// Whether world `i`'s step of `step` had its physics blow up.
+fn unstable(step: &VecStep, i: usize) -> bool {
+    step.infos.get(i).is_some_and(|info| info.unstable)
+}
+
 impl ReplayBuffer {
     /// An empty buffer; storage grows with use up to `capacity` transitions.
     pub fn new(capacity: usize, obs_dim: usize, act_dim: usize) -> Self {
@@ -309,6 +314,11 @@ impl ReplayBuffer {
     /// (`step.next_obs`, the final observation where an episode ended), and only
     /// `terminated` stops bootstrapping: a truncated (timed-out) transition keeps
     /// `not_done = 1`.
+    ///
+    /// A world's step whose physics blew up (`info.unstable`) is not stored: its next
+    /// observation is the state before the step and its reward the flat -1 of a fault,
+    /// which as data would pay the agent for breaking the simulator (a -1 step beats the
+    /// cost objective's ordinary ones). Its episode ends at the step before.
     pub fn push_step(&mut self, obs: &[f32], actions: &[f32], step: &VecStep) -> Result<()> {
         let (o, a) = (self.obs_dim, self.act_dim);
         let n = step.rewards.len();
@@ -325,7 +335,7 @@ impl ReplayBuffer {
         if self.n_step.is_some() {
             return self.queue_step(obs, actions, step);
         }
-        for i in 0..n {
+        for i in (0..n).filter(|&i| !unstable(step, i)) {
             self.push(
                 &obs[i * o..(i + 1) * o],
                 &actions[i * a..(i + 1) * a],
@@ -350,7 +360,9 @@ impl ReplayBuffer {
         }
         let mut result = Ok(());
         for i in 0..worlds {
-            ns.queues[i].push_back(Pending::of_world(i, (o, a), obs, actions, step));
+            if !unstable(step, i) {
+                ns.queues[i].push_back(Pending::of_world(i, (o, a), obs, actions, step));
+            }
             let ended = step.terminated[i] || step.truncated[i];
             while result.is_ok() && (ended || ns.queues[i].len() >= ns.n) {
                 let Some(first) = ns.queues[i].front() else {
@@ -403,6 +415,11 @@ impl ReplayBuffer {
                 h.staging.resize_with(n, Vec::new);
             }
             for i in 0..n {
+                if unstable(step, i) {
+                    // The episode ends with the step before (an empty one stores nothing).
+                    finished.push(std::mem::take(&mut h.staging[i]));
+                    continue;
+                }
                 h.staging[i].push(Staged {
                     step: Pending::of_world(i, (o, a), obs, actions, step),
                     achieved_before: step.achieved_before[i * g..(i + 1) * g].to_vec(),
@@ -422,6 +439,9 @@ impl ReplayBuffer {
     }
 
     fn insert_episode(&mut self, episode: Vec<Staged>) -> Result<()> {
+        if episode.is_empty() {
+            return Ok(());
+        }
         let len = episode.len() as u64;
         for t in episode {
             self.insert(Transition {
@@ -590,6 +610,54 @@ mod tests {
         }
         assert_eq!(seen.into_iter().collect::<Vec<_>>(), vec![2, 3, 4]);
         assert!(rb.push(&[0.0, 1.0], &[0.0], 0.0, &[0.0], false).is_err());
+    }
+
+    #[test]
+    fn a_step_whose_physics_blew_up_is_not_stored() {
+        let blown = |mut s: VecStep| {
+            s.truncated = vec![true];
+            s.rewards = vec![-1.0];
+            s.infos[0].unstable = true;
+            s
+        };
+        // Plain: the good step is stored, the blown one is not.
+        let mut rb = ReplayBuffer::new(10, 1, 1);
+        let (obs, step) = plain_step(0.0, -3.0, false, false);
+        rb.push_step(&obs, &[0.0], &step).expect("push");
+        let (obs, step) = plain_step(1.0, -3.0, false, false);
+        rb.push_step(&obs, &[0.0], &blown(step)).expect("push");
+        assert_eq!(rb.len(), 1);
+        // n-step: the queue is flushed as at an episode's end, without the blown step.
+        let mut rb = ReplayBuffer::new(10, 1, 1)
+            .with_n_step(3, 0.5)
+            .expect("n-step");
+        for x in [0.0, 1.0] {
+            let (obs, step) = plain_step(x, -3.0, false, false);
+            rb.push_step(&obs, &[0.0], &step).expect("push");
+        }
+        let (obs, step) = plain_step(2.0, -3.0, false, false);
+        rb.push_step(&obs, &[0.0], &blown(step)).expect("push");
+        assert_eq!(rb.len(), 2, "the two good steps, and not one more");
+        let norm = Normalizer::new(1, None);
+        let b = rb
+            .sample(&mut Rng::seed_from_u64(0), 16, &norm)
+            .expect("sample");
+        let r: Vec<f32> = b.rewards.flatten_all().expect("f").to_vec1().expect("v");
+        assert!(
+            r.iter().all(|&r| r == -3.0 + 0.5 * -3.0 || r == -3.0),
+            "{r:?}"
+        );
+        // Hindsight: the episode is stored up to the step before; the next one starts clean.
+        let mut rb = ReplayBuffer::with_hindsight(10, 2, 1, 1, 4);
+        let (obs, step) = point_step(0.0, 0.9, false);
+        rb.push_step(&obs, &[1.0], &step).expect("push");
+        let (obs, step) = point_step(0.1, 0.9, false);
+        rb.push_step(&obs, &[1.0], &blown(step)).expect("push");
+        assert_eq!((rb.len(), rb.staged()), (1, 0));
+        // A world that blows up at its first step stores nothing.
+        let (obs, step) = point_step(0.0, 0.9, false);
+        rb.push_step(&obs, &[1.0], &blown(step)).expect("push");
+        assert_eq!((rb.len(), rb.staged()), (1, 0));
     }
 
     /// One step of one world with a 1-D observation `x -> x + 1`.
