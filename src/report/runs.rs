@@ -442,32 +442,24 @@ pub fn load_runs(dir: &Path) -> Result<RunSet> {
     let mut set = RunSet::default();
     for path in paths {
         match load_run(&path) {
-            Ok((run, _))
-                if set
-                    .runs
-                    .iter()
-                    .any(|r| (&r.algo, r.seed) == (&run.algo, run.seed)) =>
-            {
-                let first = set
-                    .runs
-                    .iter()
-                    .find(|r| (&r.algo, r.seed) == (&run.algo, run.seed));
-                set.skipped.push(Skipped {
-                    reason: format!(
-                        "run {}: {} seed {} again (the report counts one run per seed; kept {})",
-                        path.display(),
-                        run.algo,
-                        run.seed,
-                        first
-                            .map(|r| r.dir.display().to_string())
-                            .unwrap_or_default()
-                    ),
-                    path: path.clone(),
-                });
-            }
             Ok((run, warnings)) => {
-                set.runs.push(run);
-                set.warnings.extend(warnings);
+                let same = |r: &&RunData| (&r.algo, r.seed) == (&run.algo, run.seed);
+                match set.runs.iter().find(same) {
+                    Some(first) => set.skipped.push(Skipped {
+                        reason: format!(
+                            "run {}: {} seed {} again (the report counts one run per seed; kept {})",
+                            path.display(),
+                            run.algo,
+                            run.seed,
+                            first.dir.display()
+                        ),
+                        path: path.clone(),
+                    }),
+                    None => {
+                        set.runs.push(run);
+                        set.warnings.extend(warnings);
+                    }
+                }
             }
             Err(e) => set.skipped.push(Skipped {
                 path: path.clone(),
