@@ -409,7 +409,7 @@ impl Config {
         ];
         sections.into_iter().find_map(|(name, a, b)| match (a, b) {
             (Ok(a), Ok(b)) => first_difference(name, &a, &b),
-            // Not expected (plain data); compare as a whole then.
+            // Plain data always serialises; were it ever not to, that section is not compared.
             _ => None,
         })
     }
