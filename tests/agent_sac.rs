@@ -244,7 +244,7 @@ fn save(dir: &std::path::Path, cfg: &AgentConfig, sac: &Sac, norm: &Normalizer) 
         updates: sac.updates,
         ..Counters::default()
     };
-    state::save(dir, sac, norm, &config, counters, None).expect("save");
+    state::save(dir, sac, norm, &config, counters, &Default::default()).expect("save");
 }
 
 #[test]

@@ -193,6 +193,42 @@ fn the_curriculum_tightens_the_training_threshold_to_the_task_s_as_success_rises
 }
 
 #[test]
+fn a_resumed_run_keeps_the_curriculum_s_window_of_episodes() {
+    // A resume used to start the promotion window empty, so every restart put off the
+    // next curriculum level by another 100 episodes.
+    let dir = tempfile::tempdir().expect("tmp");
+    let mut cfg = config(3, 200);
+    cfg.train.curriculum.levels = 2;
+    // Every one of 100 episodes at the start threshold: not within these budgets.
+    cfg.train.curriculum.promote_at = 1.0;
+    cfg.train.final_eval_episodes = 1;
+    let windows = |dir: &std::path::Path| {
+        let meta = Checkpoint::load(dir).expect("checkpoint").meta;
+        assert_eq!(meta.counters.curriculum_level, 0);
+        let (recent, level) = (meta.resume.recent_successes, meta.resume.level_successes);
+        assert_eq!(recent, level, "no promotion yet: the two windows are one");
+        (meta.counters.episodes, level.len())
+    };
+    train::run(&cfg, &point, dir.path(), Start::New, &mut StopAt::at(40)).expect("first");
+    let (episodes, window) = windows(dir.path());
+    assert_eq!(
+        window as u64, episodes,
+        "every episode so far is in the window"
+    );
+    train::run(&cfg, &point, dir.path(), Start::Resume, &mut StopAt::at(70)).expect("second");
+    let (episodes_after, window_after) = windows(dir.path());
+    assert!(episodes_after >= 70);
+    assert_eq!(window_after as u64, episodes_after.min(100));
+    // On disk a window is one character an episode.
+    let meta = std::fs::read_to_string(dir.path().join("checkpoint/meta.json")).expect("meta");
+    let saved: serde_json::Value = serde_json::from_str(&meta).expect("json");
+    let text = saved["level_successes"]
+        .as_str()
+        .expect("a string of 0 and 1");
+    assert!(text.len() == window_after && text.chars().all(|c| c == '0' || c == '1'));
+}
+
+#[test]
 fn a_time_budget_stops_with_a_checkpoint_and_the_final_evaluation() {
     let dir = tempfile::tempdir().expect("tmp");
     let mut cfg = config(2, 0);
@@ -500,6 +536,43 @@ fn a_save_cut_between_its_renames_falls_back_to_the_previous_pair() {
             && !err.contains('\n'),
         "{err}"
     );
+}
+
+#[test]
+fn two_cut_saves_in_a_row_keep_the_last_complete_pair() {
+    // The second save used to set aside the first cut's orphan tensors over the good ones.
+    let dir = tempfile::tempdir().expect("tmp");
+    let mut cfg = config(7, 60);
+    cfg.train.final_eval_episodes = 1;
+    train::run(&cfg, &point, dir.path(), Start::New, &mut StopAt::at(30)).expect("save A");
+    let ck = dir.path().join("checkpoint");
+    let read = |f: &str| std::fs::read(ck.join(f)).expect(f);
+    let (tensors_a, meta_a) = (read("agent.safetensors"), read("meta.json"));
+    let updates_a = Checkpoint::load(dir.path())
+        .expect("A")
+        .meta
+        .counters
+        .updates;
+    train::run(&cfg, &point, dir.path(), Start::Resume, &mut Silent).expect("save B");
+    let (tensors_b, meta_b) = (read("agent.safetensors"), read("meta.json"));
+    let write = |f: &str, bytes: &[u8]| std::fs::write(ck.join(f), bytes).expect(f);
+    // Save B cut before its meta.json: B's tensors, A's meta.json, A's set aside.
+    write("meta.json", &meta_a);
+    write("agent.previous.safetensors", &tensors_a);
+    // The next save starts by setting tensors aside; the pair left must still be A's.
+    train::state::set_aside_last_complete_tensors(dir.path()).expect("set aside");
+    assert_eq!(read("agent.previous.safetensors"), tensors_a);
+    assert!(!ck.join("agent.safetensors").exists());
+    let loaded = Checkpoint::load(dir.path()).expect("A's pair survives a second cut");
+    assert_eq!(loaded.meta.counters.updates, updates_a);
+    // Save B cut after its meta.json: then B's own tensors are the pair to keep.
+    write("meta.json", &meta_b);
+    write("agent.safetensors", &tensors_b);
+    write("agent.previous.safetensors", &tensors_a);
+    train::state::set_aside_last_complete_tensors(dir.path()).expect("set aside");
+    assert_eq!(read("agent.previous.safetensors"), tensors_b);
+    assert!(!ck.join("agent.safetensors").exists());
+    Checkpoint::load(dir.path()).expect("B's pair");
 }
 
 /// Panics, standing in for a kill, at the first progress report after the periodic

@@ -267,7 +267,7 @@ fn save_checkpoint(dir: &Path, cfg: &Config, obs_dim: usize, act_dim: usize) {
         &norm,
         cfg,
         brickgrasp::train::Counters::default(),
-        None,
+        &brickgrasp::train::ResumeState::default(),
     )
     .expect("save");
 }

@@ -31,7 +31,7 @@ pub mod state;
 
 pub use crate::run_dir::{milestones, Done, Metric, MetricsRow, Milestone, MILESTONES};
 pub use metrics::MetricsLog;
-pub use state::{load_policy, Checkpoint, Counters, Meta};
+pub use state::{load_policy, Checkpoint, Counters, Meta, ResumeState, SuccessWindow};
 
 use crate::agent::replay::Restored;
 use crate::agent::{ActorPolicy, Normalizer, ReplayBuffer, Sac, UpdateStats};
@@ -42,7 +42,6 @@ use crate::eval::{self, EvalSummary};
 use crate::fsutil::write_atomic;
 use crate::run_dir;
 use crate::seed;
-use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -170,9 +169,8 @@ struct Trainer<'a, E: Env> {
     counters: Counters,
     metrics: MetricsLog,
     period: Period,
-    recent: VecDeque<bool>,
-    /// Successes of the training episodes finished at the current curriculum level.
-    level_recent: VecDeque<bool>,
+    /// The success windows and the pending row a resume needs (saved in `meta.json`).
+    resume_state: ResumeState,
     eval_success: Option<f64>,
     session_start: Instant,
     wall_base: f64,
@@ -346,7 +344,11 @@ impl<'a, E: Env + 'static> Trainer<'a, E> {
             None => MetricsLog::create(&metrics_path)?,
             Some(_) => MetricsLog::resume(&metrics_path, counters.episodes)?,
         };
-        let lost_eval_row = match ck.as_ref().and_then(|c| c.meta.pending_eval_row.as_deref()) {
+        let resume_state = ck
+            .as_ref()
+            .map(|c| c.meta.resume.clone())
+            .unwrap_or_default();
+        let lost_eval_row = match resume_state.pending_eval_row.as_deref() {
             None => None,
             Some(line) => {
                 let row = MetricsRow::from_csv(line).ok_or_else(|| Error::Checkpoint {
@@ -378,8 +380,7 @@ impl<'a, E: Env + 'static> Trainer<'a, E> {
             steps_at_start: counters.env_steps,
             counters,
             metrics,
-            recent: VecDeque::with_capacity(100),
-            level_recent: VecDeque::with_capacity(100),
+            resume_state,
             eval_success: None,
             session_start: Instant::now(),
             timing: Timing::default(),
@@ -420,16 +421,15 @@ impl<'a, E: Env + 'static> Trainer<'a, E> {
             let c = &self.cfg.train.curriculum;
             (c.levels, c.promote_at)
         };
-        let window = self.level_recent.len();
-        if levels == 0 || self.counters.curriculum_level >= levels || window < 100 {
+        let window = &self.resume_state.level_successes;
+        if levels == 0 || self.counters.curriculum_level >= levels || !window.is_full() {
             return;
         }
-        let rate = self.level_recent.iter().filter(|&&s| s).count() as f64 / window as f64;
-        if rate < promote_at {
+        if window.rate().unwrap_or(0.0) < promote_at {
             return;
         }
         self.counters.curriculum_level += 1;
-        self.level_recent.clear();
+        self.resume_state.level_successes.clear();
         self.apply_curriculum_level();
         let (d, r) = self.curriculum_threshold();
         observer.on_message(&format!(
@@ -453,7 +453,7 @@ impl<'a, E: Env + 'static> Trainer<'a, E> {
         {
             self.finish_pending_eval(observer)?;
         }
-        let pending_eval_row = self.pending_eval.as_ref().map(|p| p.row.to_csv());
+        self.resume_state.pending_eval_row = self.pending_eval.as_ref().map(|p| p.row.to_csv());
         self.counters.wall_time_s = self.wall();
         state::save(
             &self.run_dir,
@@ -461,7 +461,7 @@ impl<'a, E: Env + 'static> Trainer<'a, E> {
             &self.norm,
             &self.cfg,
             self.counters,
-            pending_eval_row,
+            &self.resume_state,
         )?;
         // Written last: if it is cut off, the agent's checkpoint stands and a resume
         // sees the older replay file's stamp and re-warms instead.
@@ -564,9 +564,7 @@ impl<'a, E: Env + 'static> Trainer<'a, E> {
             } else {
                 0.0
             },
-            recent_success: (!self.recent.is_empty()).then(|| {
-                self.recent.iter().filter(|&&s| s).count() as f64 / self.recent.len() as f64
-            }),
+            recent_success: self.resume_state.recent_successes.rate(),
             eval_success: self.eval_success,
         }
     }
@@ -656,14 +654,8 @@ impl<'a, E: Env + 'static> Trainer<'a, E> {
             p.return_sum += f64::from(ep.episode_return);
             p.length_sum += ep.length as f64;
             p.successes += u64::from(ep.success);
-            if self.recent.len() == 100 {
-                self.recent.pop_front();
-            }
-            self.recent.push_back(ep.success);
-            if self.level_recent.len() == 100 {
-                self.level_recent.pop_front();
-            }
-            self.level_recent.push_back(ep.success);
+            self.resume_state.recent_successes.push(ep.success);
+            self.resume_state.level_successes.push(ep.success);
         }
         self.advance_curriculum(observer);
         Ok(())

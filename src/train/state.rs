@@ -13,6 +13,7 @@ use crate::fsutil::write_atomic;
 use crate::policy::Policy;
 use crate::run_dir;
 use serde::{Deserialize, Serialize};
+use std::collections::VecDeque;
 use std::path::{Path, PathBuf};
 
 /// Version of the checkpoint layout; bumped on any incompatible change.
@@ -101,6 +102,17 @@ pub struct Meta {
     /// `None` for tasks without an arm and for checkpoints written before it was kept.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub arm_dof: Option<usize>,
+    #[serde(flatten)]
+    pub resume: ResumeState,
+    #[serde(flatten)]
+    pub agent: AgentMeta,
+}
+
+/// What the trainer holds beyond its counters that a resumed run needs to go on as
+/// if it had not stopped. Each key is optional in `meta.json` (older checkpoints lack
+/// them; the windows then start empty).
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct ResumeState {
     /// The `metrics.csv` row (as its line, evaluation fields still empty) of a periodic
     /// evaluation that was running on its own thread when this checkpoint was written,
     /// of the agent saved here. A resume whose `metrics.csv` lacks that row (the process
@@ -108,8 +120,85 @@ pub struct Meta {
     /// episodes, the same row.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub pending_eval_row: Option<String>,
-    #[serde(flatten)]
-    pub agent: AgentMeta,
+    /// Outcomes of the run's last training episodes (the progress line's success rate).
+    #[serde(default)]
+    pub recent_successes: SuccessWindow,
+    /// Outcomes of the last training episodes at the current curriculum level: the
+    /// window that decides the next promotion.
+    #[serde(default)]
+    pub level_successes: SuccessWindow,
+}
+
+/// The outcomes of the last (at most [`SuccessWindow::LEN`]) training episodes, oldest
+/// first. Saved as a string of `1` (success) and `0`, one character an episode.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct SuccessWindow(VecDeque<bool>);
+
+impl SuccessWindow {
+    /// Episodes kept.
+    pub const LEN: usize = 100;
+
+    /// Add an episode's outcome, dropping the oldest once the window is full.
+    pub fn push(&mut self, success: bool) {
+        if self.0.len() == Self::LEN {
+            self.0.pop_front();
+        }
+        self.0.push_back(success);
+    }
+
+    /// Episodes in the window.
+    pub fn len(&self) -> usize {
+        self.0.len()
+    }
+
+    pub fn is_empty(&self) -> bool {
+        self.0.is_empty()
+    }
+
+    /// Whether the window holds [`SuccessWindow::LEN`] episodes.
+    pub fn is_full(&self) -> bool {
+        self.0.len() == Self::LEN
+    }
+
+    /// Fraction of successes; `None` while empty.
+    pub fn rate(&self) -> Option<f64> {
+        let successes = self.0.iter().filter(|&&s| s).count();
+        (!self.0.is_empty()).then(|| successes as f64 / self.0.len() as f64)
+    }
+
+    pub fn clear(&mut self) {
+        self.0.clear();
+    }
+}
+
+impl Serialize for SuccessWindow {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> std::result::Result<S::Ok, S::Error> {
+        let text: String = self.0.iter().map(|&b| if b { '1' } else { '0' }).collect();
+        s.serialize_str(&text)
+    }
+}
+
+impl<'de> Deserialize<'de> for SuccessWindow {
+    fn deserialize<D: serde::Deserializer<'de>>(d: D) -> std::result::Result<Self, D::Error> {
+        let text = String::deserialize(d)?;
+        if text.len() > Self::LEN {
+            return Err(serde::de::Error::custom(format!(
+                "a success window holds at most {} episodes, not {}",
+                Self::LEN,
+                text.len()
+            )));
+        }
+        text.chars()
+            .map(|c| match c {
+                '1' => Ok(true),
+                '0' => Ok(false),
+                other => Err(serde::de::Error::custom(format!(
+                    "a success window is a string of 0 and 1, not `{other}`"
+                ))),
+            })
+            .collect::<std::result::Result<VecDeque<bool>, _>>()
+            .map(SuccessWindow)
+    }
 }
 
 /// A checkpoint read from disk.
@@ -127,23 +216,19 @@ pub fn save(
     norm: &Normalizer,
     config: &Config,
     counters: Counters,
-    pending_eval_row: Option<String>,
+    resume: &ResumeState,
 ) -> Result<()> {
     let meta = Meta {
         format_version: FORMAT_VERSION,
         config: config.clone(),
         counters,
         arm_dof: (config.task.kind == crate::config::TaskKind::Reach).then_some(sac.act_dim),
-        pending_eval_row,
+        resume: resume.clone(),
         agent: AgentMeta::of(sac),
     };
     let tensors = run_dir::checkpoint_tensors(run_dir);
     let previous = run_dir::checkpoint_previous_tensors(run_dir);
-    // Set the last save's tensors aside (they still match the old meta.json) rather
-    // than overwrite them: until the new meta.json is in place, a cut leaves that pair.
-    if tensors.is_file() {
-        std::fs::rename(&tensors, &previous).map_err(|e| Error::io("rename", &tensors, e))?;
-    }
+    set_aside_last_complete_tensors(run_dir)?;
     write_tensors(&tensors, sac, norm, &counters.stamp())?;
     let path = run_dir::checkpoint_meta(run_dir);
     let json = serde_json::to_vec_pretty(&meta).map_err(|e| Error::Json {
@@ -156,6 +241,29 @@ pub fn save(
             Err(Error::io("remove", &previous, e))
         }
         _ => Ok(()),
+    }
+}
+
+/// Move the tensors that pair with the `meta.json` on disk to
+/// `agent.previous.safetensors`, so that a save cut before its new `meta.json` is in
+/// place still leaves one complete pair, and leave no `agent.safetensors` behind.
+///
+/// After a complete save only `agent.safetensors` exists and it is the one moved. After
+/// a cut save both files may exist, and either may be the good one: the cut came before
+/// the new `meta.json` (the set-aside file pairs) or after it (the new file does). The
+/// one that does not pair is removed, never moved over the one that does.
+pub fn set_aside_last_complete_tensors(run_dir: &Path) -> Result<()> {
+    let tensors = run_dir::checkpoint_tensors(run_dir);
+    let previous = run_dir::checkpoint_previous_tensors(run_dir);
+    if !tensors.is_file() {
+        return Ok(());
+    }
+    let keep_previous =
+        previous.is_file() && Checkpoint::load(run_dir).is_ok_and(|ck| ck.tensors.path == previous);
+    if keep_previous {
+        std::fs::remove_file(&tensors).map_err(|e| Error::io("remove", &tensors, e))
+    } else {
+        std::fs::rename(&tensors, &previous).map_err(|e| Error::io("rename", &tensors, e))
     }
 }
 
@@ -312,4 +420,36 @@ impl ActorPolicy {
 pub fn load_policy(run_dir: &Path) -> Result<(Config, Box<dyn Policy>)> {
     let (cfg, p) = ActorPolicy::from_run(run_dir)?;
     Ok((cfg, Box::new(p)))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::SuccessWindow;
+
+    #[test]
+    fn a_success_window_keeps_the_last_hundred_and_reads_back_what_it_wrote() {
+        let mut w = SuccessWindow::default();
+        assert_eq!(w.rate(), None);
+        for i in 0..150 {
+            w.push(i % 4 == 0);
+        }
+        assert!(w.is_full() && w.len() == SuccessWindow::LEN);
+        // Episodes 50..150: 25 of them are multiples of 4.
+        assert_eq!(w.rate(), Some(0.25));
+        let json = serde_json::to_string(&w).expect("json");
+        assert_eq!(json.len(), SuccessWindow::LEN + 2);
+        assert_eq!(
+            serde_json::from_str::<SuccessWindow>(&json).expect("back"),
+            w
+        );
+    }
+
+    #[test]
+    fn a_malformed_success_window_is_refused_by_what_is_wrong() {
+        let err = serde_json::from_str::<SuccessWindow>("\"01x\"").expect_err("x");
+        assert!(err.to_string().contains("not `x`"), "{err}");
+        let long = format!("\"{}\"", "1".repeat(101));
+        let err = serde_json::from_str::<SuccessWindow>(&long).expect_err("too long");
+        assert!(err.to_string().contains("at most 100"), "{err}");
+    }
 }
