@@ -21,6 +21,13 @@ use pyo3::exceptions::{PyOSError, PyRuntimeError, PyValueError};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
 
+/// A one-dimensional NumPy array handed to Python.
+pub(crate) type Array1Py<'py, T> = Bound<'py, PyArray1<T>>;
+/// A two-dimensional NumPy array handed to Python (one row a world or a sample).
+pub(crate) type Array2Py<'py, T> = Bound<'py, PyArray2<T>>;
+/// What a Gymnasium `step` returns: `(obs, reward, terminated, truncated, info)`.
+type StepOut<'py> = (Array1Py<'py, f32>, f32, bool, bool, Bound<'py, PyDict>);
+
 /// A seeded world, built the way `train` builds its worlds.
 pub(crate) type WorldMaker = Box<dyn Fn(u64) -> crate::Result<TaskEnv> + Send + Sync>;
 
@@ -144,7 +151,7 @@ pub(crate) fn rows<'py>(
     py: Python<'py>,
     data: Vec<f32>,
     cols: usize,
-) -> PyResult<Bound<'py, PyArray2<f32>>> {
+) -> PyResult<Array2Py<'py, f32>> {
     let n = data.len().checked_div(cols).unwrap_or(0);
     let a = Array2::from_shape_vec((n, cols), data)
         .map_err(|e| PyRuntimeError::new_err(format!("array shape: {e}")))?;
@@ -163,10 +170,7 @@ fn info_dict<'py>(py: Python<'py>, info: &StepInfo) -> PyResult<Bound<'py, PyDic
     Ok(d)
 }
 
-fn bounds_tuple<'py>(
-    py: Python<'py>,
-    b: &Bounds,
-) -> (Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<f32>>) {
+fn bounds_tuple<'py>(py: Python<'py>, b: &Bounds) -> (Array1Py<'py, f32>, Array1Py<'py, f32>) {
     (
         PyArray1::from_slice(py, &b.low),
         PyArray1::from_slice(py, &b.high),
@@ -277,11 +281,7 @@ impl ReachCore {
 
     /// Start an episode; with `seed`, first rebuild the world from that root seed.
     #[pyo3(signature = (seed=None))]
-    fn reset<'py>(
-        &mut self,
-        py: Python<'py>,
-        seed: Option<u64>,
-    ) -> PyResult<Bound<'py, PyArray1<f32>>> {
+    fn reset<'py>(&mut self, py: Python<'py>, seed: Option<u64>) -> PyResult<Array1Py<'py, f32>> {
         if let Some(s) = seed {
             self.env = (self.make)(world_seed(s, 0)).map_err(py_err)?;
         }
@@ -293,29 +293,18 @@ impl ReachCore {
 
     /// Start held-out evaluation episode `episode`: the world `brickgrasp eval` builds
     /// for its episode of that index (seeded from `train.eval_seed`), reset once.
-    fn reset_eval<'py>(
-        &mut self,
-        py: Python<'py>,
-        episode: usize,
-    ) -> PyResult<Bound<'py, PyArray1<f32>>> {
+    fn reset_eval<'py>(&mut self, py: Python<'py>, episode: usize) -> PyResult<Array1Py<'py, f32>> {
         let seed = crate::eval::episode_seed(self.cfg.train.eval_seed, episode);
         self.env = (self.make)(seed).map_err(py_err)?;
         self.reset(py, None)
     }
 
     /// One control step: `(obs, reward, terminated, truncated, info)`.
-    #[allow(clippy::type_complexity)]
     fn step<'py>(
         &mut self,
         py: Python<'py>,
         action: PyReadonlyArray1<'py, f32>,
-    ) -> PyResult<(
-        Bound<'py, PyArray1<f32>>,
-        f32,
-        bool,
-        bool,
-        Bound<'py, PyDict>,
-    )> {
+    ) -> PyResult<StepOut<'py>> {
         let a = vector(&action, self.env.act_dim(), "action")?;
         let env = &mut self.env;
         let step = py.detach(move || env.step(&a));
@@ -331,19 +320,18 @@ impl ReachCore {
     }
 
     /// The TCP pose now, `[x, y, z, qx, qy, qz, qw]` (m, base frame).
-    fn achieved_goal<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f32>> {
+    fn achieved_goal<'py>(&self, py: Python<'py>) -> Array1Py<'py, f32> {
         PyArray1::from_vec(py, self.env.achieved_goal())
     }
 
     /// The episode's grasp pose, `[x, y, z, qx, qy, qz, qw]`.
-    fn desired_goal<'py>(&self, py: Python<'py>) -> Bound<'py, PyArray1<f32>> {
+    fn desired_goal<'py>(&self, py: Python<'py>) -> Array1Py<'py, f32> {
         PyArray1::from_vec(py, self.env.desired_goal())
     }
 
     /// Rewards and success flags of `(N, 7)` goal pairs, with the step flags that the
     /// objective also charges (`None` = not set).
     #[pyo3(signature = (achieved, desired, joint_limit=None, collision=None))]
-    #[allow(clippy::type_complexity)]
     fn goal_reward<'py>(
         &self,
         py: Python<'py>,
@@ -351,7 +339,7 @@ impl ReachCore {
         desired: PyReadonlyArray2<'py, f32>,
         joint_limit: Option<PyReadonlyArray1<'py, bool>>,
         collision: Option<PyReadonlyArray1<'py, bool>>,
-    ) -> PyResult<(Bound<'py, PyArray1<f32>>, Bound<'py, PyArray1<bool>>)> {
+    ) -> PyResult<(Array1Py<'py, f32>, Array1Py<'py, bool>)> {
         let (n, a) = matrix(&achieved, None, GOAL_DIM, "achieved_goal")?;
         let (_, d) = matrix(&desired, Some(n), GOAL_DIM, "desired_goal")?;
         let jl = flags(&joint_limit, n, "joint_limit")?;
@@ -368,7 +356,7 @@ impl ReachCore {
         obs: PyReadonlyArray2<'py, f32>,
         achieved: PyReadonlyArray2<'py, f32>,
         desired: PyReadonlyArray2<'py, f32>,
-    ) -> PyResult<Bound<'py, PyArray2<f32>>> {
+    ) -> PyResult<Array2Py<'py, f32>> {
         let dim = self.env.obs_dim();
         let (n, mut o) = matrix(&obs, None, dim, "observation")?;
         let (_, a) = matrix(&achieved, Some(n), GOAL_DIM, "achieved_goal")?;

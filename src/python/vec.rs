@@ -1,13 +1,25 @@
 //! N worlds behind one call (the core of `brickgrasp.VecReachEnv` and `VecGraspEnv`):
 //! the crate's [`VecEnv`], stepped on its own threads while the GIL is released.
 
-use super::{bounds_dict, matrix, py_err, rows, world_maker, world_seed, WorldMaker};
+use super::{
+    bounds_dict, matrix, py_err, rows, world_maker, world_seed, Array1Py, Array2Py, WorldMaker,
+};
 use crate::env::VecEnv;
 use crate::task::{TaskEnv, GOAL_DIM};
-use numpy::{PyArray1, PyArray2, PyReadonlyArray2};
+use numpy::{PyArray1, PyReadonlyArray2};
 use pyo3::exceptions::PyValueError;
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
+
+/// What a vector `step` returns: `(obs, rewards, terminated, truncated, final_obs, info)`.
+type VecStepOut<'py> = (
+    Array2Py<'py, f32>,
+    Array1Py<'py, f32>,
+    Array1Py<'py, bool>,
+    Array1Py<'py, bool>,
+    Array2Py<'py, f32>,
+    Bound<'py, PyDict>,
+);
 
 /// N worlds of one task with auto-reset: a world whose episode ends starts the next one in
 /// the same step (Gymnasium's "same-step" autoreset).
@@ -79,11 +91,7 @@ impl VecReachCore {
 
     /// Reset every world; with `seed`, first rebuild them from that root seed.
     #[pyo3(signature = (seed=None))]
-    fn reset<'py>(
-        &mut self,
-        py: Python<'py>,
-        seed: Option<u64>,
-    ) -> PyResult<Bound<'py, PyArray2<f32>>> {
+    fn reset<'py>(&mut self, py: Python<'py>, seed: Option<u64>) -> PyResult<Array2Py<'py, f32>> {
         if let Some(s) = seed {
             self.vec = build(&self.make, self.vec.num_envs(), s, self.threads)?;
         }
@@ -99,19 +107,11 @@ impl VecReachCore {
     /// observation of each transition, and `info` a dict of `(n,)` arrays (distance_mm,
     /// rotation_deg, success, collision, joint_limit, unstable) plus the goals of the
     /// transition, `achieved_goal` and `desired_goal` `(n, 7)`.
-    #[allow(clippy::type_complexity)]
     fn step<'py>(
         &mut self,
         py: Python<'py>,
         actions: PyReadonlyArray2<'py, f32>,
-    ) -> PyResult<(
-        Bound<'py, PyArray2<f32>>,
-        Bound<'py, PyArray1<f32>>,
-        Bound<'py, PyArray1<bool>>,
-        Bound<'py, PyArray1<bool>>,
-        Bound<'py, PyArray2<f32>>,
-        Bound<'py, PyDict>,
-    )> {
+    ) -> PyResult<VecStepOut<'py>> {
         let n = self.vec.num_envs();
         let (_, acts) = matrix(&actions, Some(n), self.vec.act_dim(), "actions")?;
         let dim = self.vec.obs_dim();
