@@ -24,38 +24,37 @@ fn metric_rows(dir: &Path) -> usize {
         - 1
 }
 
-/// A small agent and short evaluations, written to `dir/small.toml`.
-fn small_config(dir: &Path) -> std::path::PathBuf {
-    let cfg = dir.join("small.toml");
+/// `brickgrasp train --out run` with a small agent and short evaluations (the config
+/// written beside `run` as `small.toml`) and `flags`.
+fn train_small(run: &Path, flags: &[&str]) -> Output {
+    let cfg = run.with_file_name("small.toml");
     std::fs::write(
         &cfg,
         "[agent]\nhidden = [32, 32]\nbatch_size = 32\n[train]\nlearning_starts = 200\nfinal_eval_episodes = 5\neval_episodes = 5\n",
     )
     .expect("write config");
-    cfg
+    let (cfg, run) = (cfg.display().to_string(), run.display().to_string());
+    let mut args = vec!["train", "--config", &cfg, "--out", &run];
+    args.extend_from_slice(flags);
+    bin(&args)
 }
 
 #[test]
 fn train_resume_and_refusals() {
     let tmp = tempfile::tempdir().expect("tmp");
-    let cfg = small_config(tmp.path());
     let run = tmp.path().join("run");
-    let (cfg_s, run_s) = (cfg.display().to_string(), run.display().to_string());
-    let o = bin(&[
-        "train",
+    let run_s = run.display().to_string();
+    let flags = [
         "--task",
         "point",
-        "--config",
-        &cfg_s,
         "--episodes",
         "30",
         "--seed",
         "2",
-        "--out",
-        &run_s,
         "--threads",
         "1",
-    ]);
+    ];
+    let o = train_small(&run, &flags);
     let stdout = common::success_stdout(&o);
     assert!(stdout.contains("run folder"), "{stdout}");
     for f in [
@@ -115,22 +114,9 @@ fn train_resume_and_refusals() {
 fn a_run_folder_named_ik_is_evaluated_as_the_trained_run_it_holds() {
     // The grasp task used to take a run called `ik` for the scripted IK reach.
     let tmp = tempfile::tempdir().expect("tmp");
-    let cfg = small_config(tmp.path());
     let ik = tmp.path().join("ik");
-    let (ik_s, cfg_s) = (ik.display().to_string(), cfg.display().to_string());
-    let o = bin(&[
-        "train",
-        "--config",
-        &cfg_s,
-        "--steps",
-        "400",
-        "--minutes",
-        "0",
-        "--worlds",
-        "2",
-        "--out",
-        &ik_s,
-    ]);
+    let ik_s = ik.display().to_string();
+    let o = train_small(&ik, &["--steps", "400", "--minutes", "0", "--worlds", "2"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let other = tmp.path().join("trained");
     std::fs::create_dir_all(other.join("checkpoint")).expect("mkdir");

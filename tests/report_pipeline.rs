@@ -76,14 +76,18 @@ fn write_run(dir: &Path, seed: u64, periods: u64, successes: usize, n_eval: usiz
     .expect("done");
 }
 
-/// sac: final success 5, 6, 7 of 10; sac-mean: 8, 8, 9 of 10.
-fn synthetic_experiment(root: &Path) {
+/// An experiment folder `exp` in a new temporary folder (kept while the first value
+/// lives). sac: final success 5, 6, 7 of 10; sac-mean: 8, 8, 9 of 10.
+fn synthetic_experiment() -> (tempfile::TempDir, PathBuf) {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let root = tmp.path().join("exp");
     for (seed, k) in [(0, 5), (1, 6), (2, 7)] {
         write_run(&root.join(format!("sac-s{seed}")), seed, 6, k, 10);
     }
     for (seed, k) in [(0, 8), (1, 8), (2, 9)] {
         write_run(&root.join(format!("sac-mean-s{seed}")), seed, 6, k, 10);
     }
+    (tmp, root)
 }
 
 fn has_color(img: &image::RgbImage, c: plotters::style::RGBColor) -> bool {
@@ -138,9 +142,7 @@ fn options(width: u32, height: u32) -> ReportOptions {
 
 #[test]
 fn report_builds_tables_and_readable_pngs() {
-    let tmp = tempfile::tempdir().expect("tempdir");
-    let root = tmp.path().join("exp");
-    synthetic_experiment(&root);
+    let (_tmp, root) = synthetic_experiment();
     let out = root.join("report");
     let opts = options(640, 400);
     let size = opts.size;
@@ -259,9 +261,7 @@ fn runs_in_train_s_default_folders_are_named_by_their_config() {
 
 #[test]
 fn bad_run_folders_are_reported_by_name_and_the_rest_still_reports() {
-    let tmp = tempfile::tempdir().expect("tempdir");
-    let root = tmp.path().join("exp");
-    synthetic_experiment(&root);
+    let (_tmp, root) = synthetic_experiment();
     // A metrics file cut off in its second row.
     let cut = root.join("sac-s3");
     write_run(&cut, 3, 4, 1, 2);
