@@ -36,6 +36,24 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     })
 }
 
+/// An exclusive lock on the file `path` (created if missing), held for as long as the
+/// returned file lives. The OS releases it when the process ends, however it ends, so a
+/// killed process leaves no stale lock behind. `Ok(None)` while someone else holds it
+/// (another process, or another open of the file in this one).
+pub fn try_lock(path: &Path) -> Result<Option<std::fs::File>> {
+    let file = std::fs::OpenOptions::new()
+        .create(true)
+        .truncate(false)
+        .write(true)
+        .open(path)
+        .map_err(|e| Error::io("open lock file", path, e))?;
+    match file.try_lock() {
+        Ok(()) => Ok(Some(file)),
+        Err(std::fs::TryLockError::WouldBlock) => Ok(None),
+        Err(std::fs::TryLockError::Error(e)) => Err(Error::io("lock", path, e)),
+    }
+}
+
 /// One CSV line, newline included, of fields that are already CSV-safe (numbers, names
 /// without commas; quote a free text before passing it).
 pub fn csv_line(fields: &[&dyn std::fmt::Display]) -> String {

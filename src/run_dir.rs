@@ -17,6 +17,9 @@ use serde::{Deserialize, Serialize};
 use std::path::{Path, PathBuf};
 
 pub const CONFIG: &str = "config.toml";
+/// Locked by the training writing to the folder, so a second one (a resume started twice,
+/// two experiments over one folder) stops before it touches anything.
+pub const LOCK: &str = ".lock";
 pub const METRICS: &str = "metrics.csv";
 pub const FINAL_EVAL_CSV: &str = "final_eval.csv";
 /// The columns of `final_eval.csv`, one row per held-out episode (flags as 0 / 1).

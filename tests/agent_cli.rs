@@ -69,7 +69,10 @@ fn train_resume_and_refusals() {
     assert_eq!(metric_rows(&run), 1);
     let saved = std::fs::read_to_string(run.join("config.toml")).expect("config");
     assert!(
-        saved.contains("seed = 2") && saved.contains("episodes = 30"),
+        // --episodes alone is the whole budget: the default 10 minutes no longer cut it.
+        saved.contains("seed = 2")
+            && saved.contains("episodes = 30")
+            && saved.contains("minutes = 0.0"),
         "{saved}"
     );
 
@@ -115,7 +118,6 @@ fn a_run_folder_named_ik_is_evaluated_as_the_trained_run_it_holds() {
     // The grasp task used to take a run called `ik` for the scripted IK reach.
     let tmp = tempfile::tempdir().expect("tmp");
     let ik = tmp.path().join("ik");
-    let ik_s = ik.display().to_string();
     let o = train_small(&ik, &["--steps", "400", "--minutes", "0", "--worlds", "2"]);
     assert!(o.status.success(), "{}", stderr(&o));
     let other = tmp.path().join("trained");

@@ -493,6 +493,23 @@ fn an_interrupted_run_resumes_with_the_same_metrics_and_counters() {
 }
 
 #[test]
+fn a_second_training_in_a_folder_in_use_stops_before_touching_it() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let mut cfg = config(2, 10);
+    cfg.train.final_eval_episodes = 1;
+    let held = brickgrasp::fsutil::try_lock(&dir.path().join(".lock"))
+        .expect("lock")
+        .expect("free");
+    let err = train::run(&cfg, &point, dir.path(), Start::New, &mut Silent)
+        .expect_err("in use")
+        .to_string();
+    assert!(err.contains("another training is writing"), "{err}");
+    assert!(!dir.path().join(files::CONFIG).exists(), "nothing written");
+    drop(held);
+    train::run(&cfg, &point, dir.path(), Start::New, &mut Silent).expect("free again");
+}
+
+#[test]
 fn a_save_cut_between_its_renames_falls_back_to_the_previous_pair() {
     let dir = tempfile::tempdir().expect("tmp");
     let mut cfg = config(7, 60);

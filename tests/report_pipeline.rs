@@ -393,6 +393,88 @@ fn plan(out: &Path) -> ExperimentPlan {
 fn no_events(_: brickgrasp::experiment::Event<'_>) {}
 
 #[test]
+fn a_second_invocation_keeps_the_first_s_baseline_runs_and_config() {
+    // Adding seeds for one algorithm used to rewrite the manifest with that algorithm
+    // alone, which made it the report's baseline and dropped the other runs' records.
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let out = tmp.path().join("exp");
+    let config = tmp.path().join("mine.toml");
+    std::fs::write(&config, "[train]\neval_episodes = 7\n").expect("config");
+    let first = ExperimentPlan {
+        config: Some(config.clone()),
+        ..plan(&out)
+    };
+    let stop = AtomicBool::new(false);
+    run_experiment(&first, &FakeLauncher::new(None), &stop, &no_events).expect("first");
+    let more = ExperimentPlan {
+        algos: vec!["sac-mean".into()],
+        seeds: vec![2],
+        ..first.clone()
+    };
+    let launcher = FakeLauncher::new(None);
+    let m = run_experiment(&more, &launcher, &stop, &no_events).expect("more seeds");
+    assert_eq!(
+        m.algorithms,
+        vec!["sac", "sac-mean"],
+        "the baseline stays first"
+    );
+    assert_eq!(m.seeds, vec![0, 1, 2]);
+    let dirs = |runs: &[brickgrasp::experiment::RunRecord]| {
+        let mut d: Vec<String> = runs.iter().map(|r| r.dir.clone()).collect();
+        d.sort_unstable();
+        d
+    };
+    assert_eq!(dirs(&m.runs), ["sac-mean-s2"]);
+    assert_eq!(m.count(RunStatus::Done), 1);
+    assert_eq!(
+        dirs(&m.earlier_runs),
+        ["sac-mean-s0", "sac-mean-s1", "sac-s0", "sac-s1"]
+    );
+    assert!(m.earlier_runs.iter().all(|r| r.status == RunStatus::Done));
+    let report = build_report(&out, &out.join("report"), &options(400, 300)).expect("report");
+    assert_eq!(report.aggregate.algos[0], "sac");
+    // Every run is handed the experiment folder's copy of the config, so an edit of the
+    // original after the start changes nothing.
+    let copy = out.join("config.toml");
+    let calls = launcher.calls();
+    assert!(calls[0]
+        .join(" ")
+        .contains(&format!("--config {}", copy.display())));
+    std::fs::write(&config, "[train]\neval_episodes = 9\n").expect("edit");
+    assert_eq!(
+        std::fs::read_to_string(&copy).expect("copy"),
+        "[train]\neval_episodes = 7\n"
+    );
+    // And the edited file is another config: refused, the copy left as it was.
+    let err = run_experiment(&more, &FakeLauncher::new(None), &stop, &no_events)
+        .expect_err("edited config")
+        .to_string();
+    assert!(err.contains("another config"), "{err}");
+    assert!(std::fs::read_to_string(&copy)
+        .expect("copy")
+        .ends_with("= 7\n"));
+}
+
+#[test]
+fn a_second_experiment_on_a_folder_in_use_is_refused_before_it_launches() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let out = tmp.path().join("exp");
+    std::fs::create_dir_all(&out).expect("mkdir");
+    let held = brickgrasp::fsutil::try_lock(&out.join(".lock"))
+        .expect("lock")
+        .expect("free");
+    let launcher = FakeLauncher::new(None);
+    let stop = AtomicBool::new(false);
+    let err = run_experiment(&plan(&out), &launcher, &stop, &no_events)
+        .expect_err("in use")
+        .to_string();
+    assert!(err.contains("in use by another experiment"), "{err}");
+    assert!(launcher.calls().is_empty() && !out.join("manifest.json").exists());
+    drop(held);
+    run_experiment(&plan(&out), &launcher, &stop, &no_events).expect("free again");
+}
+
+#[test]
 fn experiment_runs_all_then_skips_done_and_resumes_unfinished() {
     let tmp = tempfile::tempdir().expect("tempdir");
     let out = tmp.path().join("exp-tiny");

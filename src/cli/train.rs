@@ -41,14 +41,17 @@ pub struct TrainArgs {
     /// TOML config to start from (flags override it).
     #[arg(long)]
     pub config: Option<PathBuf>,
-    /// Training budget in episodes (the study: 15000).
+    /// Training budget in episodes (the study: 15000). Without --minutes it replaces
+    /// the configured budget, the time budget included.
     #[arg(long, conflicts_with = "steps")]
     pub episodes: Option<u64>,
-    /// Training budget in environment steps.
+    /// Training budget in environment steps. Without --minutes it replaces the
+    /// configured budget, the time budget included.
     #[arg(long)]
     pub steps: Option<u64>,
-    /// Wall-clock budget in minutes (alone, or with --episodes/--steps: whichever ends
-    /// first). Stops with a checkpoint and the final evaluation.
+    /// Wall-clock budget in minutes (alone it replaces the configured budget; with
+    /// --episodes/--steps, whichever ends first). Stops with a checkpoint and the final
+    /// evaluation.
     #[arg(long)]
     pub minutes: Option<f64>,
     /// Parallel worlds.
@@ -120,7 +123,14 @@ fn resolve(args: &TrainArgs) -> Result<(Config, PathBuf, Start)> {
     Ok((cfg, out, Start::New))
 }
 
+/// The budget flags given replace the configured budget (episodes, steps and minutes);
+/// given together they all apply and the run ends at whichever comes first.
 fn apply_budget_and_threads(cfg: &mut Config, args: &TrainArgs) {
+    // `--steps N` means N steps: a time budget left from the config would cut it short
+    // by however loaded the machine is.
+    if args.minutes.is_none() && (args.episodes.is_some() || args.steps.is_some()) {
+        cfg.train.minutes = 0.0;
+    }
     if let Some(e) = args.episodes {
         cfg.train.episodes = e;
         cfg.train.steps = 0;

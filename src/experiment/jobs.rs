@@ -75,13 +75,24 @@ pub fn emit_jobs(plan: &ExperimentPlan, format: JobsFormat, program: &Path) -> R
         config,
         ..plan.clone()
     };
+    let _lock = abs_plan.lock()?;
     std::fs::create_dir_all(out.join("logs"))
         .map_err(|e| Error::io("create folder", out.join("logs"), e))?;
-    let specs = abs_plan.specs();
+    let mut specs = abs_plan.specs();
+    let launcher = match format {
+        JobsFormat::Slurm => "slurm",
+        JobsFormat::Parallel => "parallel",
+    };
+    // Checked (config, an earlier manifest) before anything is written.
+    let mut m = new_manifest(&abs_plan, &specs, launcher, program.clone())?;
+    let config = abs_plan.pin_config(&m.config_toml)?;
+    for s in &mut specs {
+        s.config.clone_from(&config);
+    }
     let n = specs.len();
     let t = plan.threads_per_job;
     let outq = sq(&out.display().to_string());
-    let (path, text, instructions, launcher) = match format {
+    let (path, text, instructions) = match format {
         JobsFormat::Slurm => {
             let mut s = String::from("#!/bin/bash\n");
             s.push_str(&format!(
@@ -129,7 +140,7 @@ pub fn emit_jobs(plan: &ExperimentPlan, format: JobsFormat, program: &Path) -> R
                 sq(&path.display().to_string()),
                 sq(&program)
             );
-            (path, s, how, "slurm")
+            (path, s, how)
         }
         JobsFormat::Parallel => {
             let mut s = String::new();
@@ -157,11 +168,9 @@ pub fn emit_jobs(plan: &ExperimentPlan, format: JobsFormat, program: &Path) -> R
                 sq(&path.display().to_string()),
                 sq(&program)
             );
-            (path, s, how, "parallel")
+            (path, s, how)
         }
     };
-    // Checked (config, an earlier manifest) before anything is written.
-    let mut m = new_manifest(&abs_plan, &specs, launcher, program)?;
     write_atomic(&path, text.as_bytes())?;
     #[cfg(unix)]
     if format == JobsFormat::Slurm {

@@ -106,7 +106,8 @@ pub enum Event<'a> {
 /// The manifest of a new invocation of `plan`. The folder's runs were trained with the
 /// budget and config of the manifest already there, if one is: an invocation with others
 /// is refused, since it would skip those runs as if trained so and record its settings
-/// for them. More algorithms or seeds, other jobs or threads are fine.
+/// for them. More algorithms or seeds, other jobs or threads are fine, and the earlier
+/// manifest's algorithms (its baseline first), seeds and runs outside this plan are kept.
 pub(super) fn new_manifest(
     plan: &ExperimentPlan,
     specs: &[RunSpec],
@@ -114,8 +115,12 @@ pub(super) fn new_manifest(
     program: String,
 ) -> Result<Manifest> {
     let config_toml = plan.config_toml()?;
-    if plan.out.join(super::MANIFEST).is_file() {
-        let before = Manifest::read(&plan.out)?;
+    let before = if plan.out.join(super::MANIFEST).is_file() {
+        Some(Manifest::read(&plan.out)?)
+    } else {
+        None
+    };
+    if let Some(before) = &before {
         let differs = if before.budget != plan.budget {
             Some(format!(
                 "{} (now {})",
@@ -143,9 +148,38 @@ pub(super) fn new_manifest(
             });
         }
     }
+    let runs: Vec<RunRecord> = specs
+        .iter()
+        .map(|s| RunRecord {
+            algo: s.algo.clone(),
+            seed: s.seed,
+            dir: s.name(),
+            status: if s.state == RunState::Done {
+                RunStatus::AlreadyDone
+            } else {
+                RunStatus::Pending
+            },
+            resumed: false,
+            started_at: None,
+            finished_at: None,
+            wall_s: None,
+            message: None,
+        })
+        .collect();
+    let (mut algorithms, mut seeds) = (plan.algos.clone(), plan.seeds.clone());
+    let mut earlier_runs = Vec::new();
+    if let Some(before) = before {
+        // The first invocation's order stays: its first algorithm is the report's baseline.
+        algorithms = union(before.algorithms, &plan.algos);
+        seeds = union(before.seeds, &plan.seeds);
+        let planned: Vec<String> = specs.iter().map(RunSpec::name).collect();
+        earlier_runs = (before.runs.into_iter().chain(before.earlier_runs))
+            .filter(|r| !planned.contains(&r.dir))
+            .collect();
+    }
     Ok(Manifest {
-        algorithms: plan.algos.clone(),
-        seeds: plan.seeds.clone(),
+        algorithms,
+        seeds,
         budget: plan.budget.clone(),
         config_path: plan.config.as_ref().map(|p| p.display().to_string()),
         config_toml,
@@ -157,25 +191,19 @@ pub(super) fn new_manifest(
         threads_per_job: plan.threads_per_job,
         started_at: now(),
         finished_at: None,
-        runs: specs
-            .iter()
-            .map(|s| RunRecord {
-                algo: s.algo.clone(),
-                seed: s.seed,
-                dir: s.name(),
-                status: if s.state == RunState::Done {
-                    RunStatus::AlreadyDone
-                } else {
-                    RunStatus::Pending
-                },
-                resumed: false,
-                started_at: None,
-                finished_at: None,
-                wall_s: None,
-                message: None,
-            })
-            .collect(),
+        runs,
+        earlier_runs,
     })
+}
+
+/// `first`, then the items of `more` it lacks, in their order.
+fn union<T: Clone + PartialEq>(mut first: Vec<T>, more: &[T]) -> Vec<T> {
+    for x in more {
+        if !first.contains(x) {
+            first.push(x.clone());
+        }
+    }
+    first
 }
 
 /// Run every unfinished training of `plan`, `plan.jobs` at a time, through `launcher`.
@@ -189,9 +217,13 @@ pub fn run_experiment(
     on_event: &(dyn Fn(Event<'_>) + Sync),
 ) -> Result<Manifest> {
     plan.validate()?;
-    std::fs::create_dir_all(&plan.out).map_err(|e| Error::io("create folder", &plan.out, e))?;
-    let specs = plan.specs();
+    let _lock = plan.lock()?;
+    let mut specs = plan.specs();
     let manifest = new_manifest(plan, &specs, "local", launcher.program())?;
+    let config = plan.pin_config(&manifest.config_toml)?;
+    for s in &mut specs {
+        s.config.clone_from(&config);
+    }
     manifest.write(&plan.out)?;
     for s in specs.iter().filter(|s| s.state == RunState::Done) {
         on_event(Event::Skipped(s));

@@ -57,7 +57,7 @@ pub struct RunRecord {
 pub struct Manifest {
     /// Algorithms compared, baseline first.
     pub algorithms: Vec<String>,
-    /// Root seeds, one run per algorithm and seed.
+    /// Root seeds, one run per algorithm and seed (of every invocation in this folder).
     pub seeds: Vec<u64>,
     /// Episodes, steps, worlds and task handed to every run (`None` = train's own).
     #[serde(flatten)]
@@ -82,8 +82,12 @@ pub struct Manifest {
     pub started_at: String,
     /// When the experiment ended; `None` while it runs (or when its process was killed).
     pub finished_at: Option<String>,
-    /// Every run of the plan, in launch order.
+    /// Every run of this invocation's plan, in launch order.
     pub runs: Vec<RunRecord>,
+    /// The runs of earlier invocations in this folder that this one did not plan, as
+    /// they were last recorded.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub earlier_runs: Vec<RunRecord>,
 }
 
 impl Manifest {

@@ -63,6 +63,36 @@ mod tests {
     }
 
     #[test]
+    fn a_time_budget_is_handed_to_train_and_checked() {
+        let budget = RunBudget {
+            steps: Some(1000),
+            minutes: Some(2.5),
+            ..RunBudget::default()
+        };
+        assert_eq!(
+            budget.train_flags(),
+            ["--steps", "1000", "--minutes", "2.5"].map(String::from)
+        );
+        let plan = |minutes: f64| ExperimentPlan {
+            out: "exp".into(),
+            algos: vec!["sac".into()],
+            seeds: vec![0],
+            budget: RunBudget {
+                minutes: Some(minutes),
+                ..budget.clone()
+            },
+            config: None,
+            jobs: 1,
+            threads_per_job: 1,
+        };
+        assert!(plan(0.0).validate().is_ok());
+        for bad in [-1.0, f64::NAN, f64::INFINITY] {
+            let err = plan(bad).validate().expect_err("bad minutes").to_string();
+            assert!(err.contains("minutes"), "{err}");
+        }
+    }
+
+    #[test]
     fn threads_split_the_cores() {
         assert_eq!(threads_per_job(3, 16), 5);
         assert_eq!(threads_per_job(4, 2), 1);

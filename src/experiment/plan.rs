@@ -99,6 +99,11 @@ pub fn threads_per_job(jobs: usize, cores: usize) -> usize {
     (cores / jobs.max(1)).max(1)
 }
 
+/// The experiment folder's copy of its config file, the one every fresh run is handed.
+pub const CONFIG_COPY: &str = "config.toml";
+/// Locked by the `experiment` process using the folder.
+pub const EXPERIMENT_LOCK: &str = ".lock";
+
 /// What every training of an experiment is handed: its budget, worlds and task; `None`
 /// leaves `train`'s own (the config's, the study's reach task). Also the experiment's
 /// flags and, flattened, part of its manifest.
@@ -111,6 +116,12 @@ pub struct RunBudget {
     #[arg(long)]
     #[serde(default)]
     pub steps: Option<u64>,
+    /// Wall-clock budget per run in minutes (with --episodes/--steps, whichever ends
+    /// first). Without it, --episodes or --steps alone is the whole budget, so that
+    /// every algorithm gets the same one however loaded the machine is.
+    #[arg(long)]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub minutes: Option<f64>,
     /// Parallel worlds per training (default: the config's).
     #[arg(long)]
     #[serde(default)]
@@ -183,6 +194,9 @@ impl RunBudget {
         }
         if let Some(n) = self.steps {
             a.extend(["--steps".into(), n.to_string()]);
+        }
+        if let Some(m) = self.minutes {
+            a.extend(["--minutes".into(), m.to_string()]);
         }
         if let Some(w) = self.worlds {
             a.extend(["--worlds".into(), w.to_string()]);
@@ -266,6 +280,12 @@ impl ExperimentPlan {
                 reason: "must be at least 1".into(),
             });
         }
+        if let Some(m) = b.minutes.filter(|m| !m.is_finite() || *m < 0.0) {
+            return Err(Error::InvalidArgument {
+                name: "minutes",
+                reason: format!("{m} is not a number of minutes (0 or more)"),
+            });
+        }
         if b.episodes.is_some() && b.steps.is_some() {
             return Err(Error::InvalidArgument {
                 name: "episodes/steps",
@@ -273,6 +293,34 @@ impl ExperimentPlan {
             });
         }
         Ok(())
+    }
+
+    /// Write `config_toml` (the text the manifest records) to the experiment folder's
+    /// [`CONFIG_COPY`] and return that path for the runs, if the plan has a config file.
+    /// A run launched hours later, or by a scheduler, then trains with the config the
+    /// manifest records, whatever has happened to the file it came from since.
+    pub(super) fn pin_config(&self, config_toml: &str) -> Result<Option<PathBuf>> {
+        if self.config.is_none() {
+            return Ok(None);
+        }
+        let copy = self.out.join(CONFIG_COPY);
+        crate::fsutil::write_atomic(&copy, config_toml.as_bytes())?;
+        Ok(Some(copy))
+    }
+
+    /// Hold the experiment folder's lock ([`EXPERIMENT_LOCK`]) while it lives: a second
+    /// invocation on the same folder would train the same runs twice at once.
+    pub(super) fn lock(&self) -> Result<std::fs::File> {
+        std::fs::create_dir_all(&self.out).map_err(|e| Error::io("create folder", &self.out, e))?;
+        crate::fsutil::try_lock(&self.out.join(EXPERIMENT_LOCK))?.ok_or_else(|| {
+            Error::InvalidArgument {
+                name: "experiment",
+                reason: format!(
+                    "{} is in use by another experiment (it holds {EXPERIMENT_LOCK}): wait for it to end, or use another --out",
+                    self.out.display()
+                ),
+            }
+        })
     }
 
     /// The config as TOML text: the file's own text, or the defaults.

@@ -159,6 +159,8 @@ struct Trainer<'a, E: Env> {
     cfg: Config,
     make_env: &'a dyn Fn(u64) -> Result<E>,
     run_dir: PathBuf,
+    /// Held while this trainer writes to `run_dir` ([`run_dir::LOCK`]).
+    _run_lock: std::fs::File,
     worlds: VecEnv<E>,
     /// A world of its own whose goal functions relabel replayed transitions (HER), so
     /// relabelling never waits for the worlds being stepped.
@@ -334,6 +336,12 @@ impl<'a, E: Env + 'static> Trainer<'a, E> {
         };
         // Everything is checked; only now touch the folder.
         std::fs::create_dir_all(run_dir).map_err(|e| Error::io("create folder", run_dir, e))?;
+        let run_lock = crate::fsutil::try_lock(&run_dir.join(run_dir::LOCK))?.ok_or_else(|| {
+            run_err(format!(
+                "another training is writing to this folder (it holds {}): wait for it to end or stop it",
+                run_dir::LOCK
+            ))
+        })?;
         write_atomic(&run_dir.join(run_dir::CONFIG), cfg.to_toml()?.as_bytes())?;
         let done = run_dir.join(run_dir::DONE);
         if done.exists() {
@@ -367,6 +375,7 @@ impl<'a, E: Env + 'static> Trainer<'a, E> {
             goal_env,
             make_env,
             run_dir: run_dir.to_path_buf(),
+            _run_lock: run_lock,
             replay,
             worlds,
             sac,
