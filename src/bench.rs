@@ -132,7 +132,11 @@ pub fn sweep_world(robot: &Robot, cfg: &Config) -> Result<World> {
 /// The motor targets of physics step `k` of the sweep, from those of step `k - 1`: every
 /// joint at 20 deg/s (at 240 Hz), reversing each second, a +-20 deg sweep clear of contacts.
 pub fn sweep_targets(target: &mut [f64], limits: &[(f64, f64)], k: usize) {
-    let dir = if (k / 240) % 2 == 0 { 1.0 } else { -1.0 };
+    let dir = if (k / 240).is_multiple_of(2) {
+        1.0
+    } else {
+        -1.0
+    };
     for (t, (lo, hi)) in target.iter_mut().zip(limits) {
         *t = (*t + dir * (1.0f64 / 12.0).to_radians()).clamp(*lo, *hi);
     }

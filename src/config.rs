@@ -551,6 +551,28 @@ impl Config {
         check_at_most("env.worlds", self.env.worlds, limits::WORLDS)?;
         check_at_most("env.threads", self.env.threads, limits::THREADS)?;
         self.perception.validate()?;
+        if self.perception.source == PerceptionSource::Depth {
+            // The pose fit tells the brick's axes apart by their lengths: with two sides
+            // alike it can pick a frame a quarter turn off and still fit perfectly.
+            let s = t.brick_size_mm;
+            let closest = [
+                (s[0] - s[1]).abs(),
+                (s[1] - s[2]).abs(),
+                (s[0] - s[2]).abs(),
+            ]
+            .into_iter()
+            .fold(f64::INFINITY, f64::min);
+            check(
+                closest >= MIN_BRICK_SIDE_DIFFERENCE_MM,
+                "task.brick_size_mm",
+                || {
+                    format!(
+                        "{s:?}: with perception.source = \"depth\" the three sides must differ by at least {} mm each (the pose fit tells the axes apart by length)",
+                        MIN_BRICK_SIDE_DIFFERENCE_MM
+                    )
+                },
+            )?;
+        }
         self.agent.validate()?;
         self.grasp.validate()?;
         self.train.validate()?;
@@ -1146,6 +1168,22 @@ mod tests {
     use super::*;
 
     #[test]
+    fn regression_a_brick_with_two_equal_sides_is_refused_for_depth_perception() {
+        // The fit could then return a frame a quarter turn off, reported as found.
+        let mut cfg = Config::default();
+        cfg.task.brick_size_mm = [200.0, 100.0, 100.0];
+        cfg.validate().expect("fine with the true pose");
+        cfg.perception.source = PerceptionSource::Depth;
+        let e = cfg.validate().expect_err("equal sides").to_string();
+        assert!(
+            e.contains("task.brick_size_mm") && e.contains("differ"),
+            "{e}"
+        );
+        cfg.task.brick_size_mm = [200.0, 100.0, 80.0];
+        cfg.validate().expect("three distinct sides");
+    }
+
+    #[test]
     fn study_preset_is_the_study() {
         let path = Path::new(env!("CARGO_MANIFEST_DIR")).join("assets/configs/study.toml");
         let cfg = Config::load(&path).expect("study preset");
@@ -1245,6 +1283,10 @@ mod tests {
         }
     }
 }
+
+/// How much each two of the brick's sides must differ, mm, for the depth pose fit: it
+/// tells the axes apart by their lengths.
+pub const MIN_BRICK_SIDE_DIFFERENCE_MM: f64 = 10.0;
 
 /// Where the policy's target pose comes from.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]

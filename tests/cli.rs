@@ -150,3 +150,38 @@ fn a_terminated_training_writes_its_checkpoint_and_resumes() {
     );
     assert!(run.join("done.json").is_file());
 }
+
+#[test]
+fn a_depth_still_uses_the_config_given_not_the_latest_run_s() {
+    // With a run under runs/, `render --perception depth --config F` used that run's
+    // config instead of F: here a point-task run, which has no brick to look at.
+    let dir = tempfile::tempdir().expect("tempdir");
+    let run = brickgrasp()
+        .current_dir(dir.path())
+        .args([
+            "train",
+            "--task",
+            "point",
+            "--steps",
+            "200",
+            "--out",
+            "runs/point",
+        ])
+        .output()
+        .expect("train");
+    common::success_stdout(&run);
+    std::fs::write(
+        dir.path().join("small.toml"),
+        "[perception.camera]\nwidth = 160\nheight = 120\n",
+    )
+    .expect("config");
+    let seen = brickgrasp()
+        .current_dir(dir.path())
+        .args(["render", "--perception", "depth", "--config", "small.toml"])
+        .args(["--episode", "0", "--out", "seen.png"])
+        .output()
+        .expect("render");
+    let stdout = common::success_stdout(&seen);
+    let img = image::open(dir.path().join("seen.png")).expect("png");
+    assert_eq!(img.height(), 120, "{stdout}");
+}

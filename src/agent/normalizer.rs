@@ -38,7 +38,7 @@ impl Normalizer {
     /// Fold in a batch `[n * dim]`.
     pub fn update(&mut self, batch: &[f32]) -> Result<()> {
         let d = self.dim();
-        if d == 0 || batch.len() % d != 0 {
+        if d == 0 || !batch.len().is_multiple_of(d) {
             return Err(Error::Shape {
                 context: "normaliser batch",
                 expected: d,

@@ -96,11 +96,10 @@ pub fn run(args: &RenderArgs) -> Result<()> {
             .and_then(|o| OutputKind::from_path(o).ok())
             == Some(OutputKind::Png)
     {
-        // No policy acts in a start-of-episode still: a run only lends its config.
+        // No policy acts in a start-of-episode still: a run only lends its config, and
+        // the latest run only when neither --policy nor --config says otherwise.
         let run = args.source.run.clone().or_else(|| {
-            args.source
-                .policy
-                .is_none()
+            (args.source.policy.is_none() && args.source.config.is_none())
                 .then(|| latest_run(Path::new("runs")).ok())
                 .flatten()
         });
@@ -140,7 +139,8 @@ pub fn run(args: &RenderArgs) -> Result<()> {
         .unwrap_or_else(|| PathBuf::from(format!("videos/{label}-ep{}.mp4", args.episode)));
     // Bad extension, odd size or a --frame for a clip: fail before the episode runs.
     let kind = OutputKind::from_path(&out)?;
-    if kind == OutputKind::Mp4 && (args.width % 2 != 0 || args.height % 2 != 0) {
+    if kind == OutputKind::Mp4 && (!args.width.is_multiple_of(2) || !args.height.is_multiple_of(2))
+    {
         bail!(
             "--width {} --height {}: an MP4 clip needs an even width and height",
             args.width,

@@ -59,7 +59,7 @@ impl Mp4Encoder {
     /// Prepare a `width` x `height` clip at `fps` frames per second, to be written to `path`.
     /// H.264 needs even sizes: odd ones are an error.
     pub fn new(path: &Path, width: u32, height: u32, fps: f64) -> Result<Self> {
-        if width == 0 || height == 0 || width % 2 != 0 || height % 2 != 0 {
+        if width == 0 || height == 0 || !width.is_multiple_of(2) || !height.is_multiple_of(2) {
             return Err(Error::InvalidArgument {
                 name: "size",
                 reason: format!("{width}x{height}: H.264 needs an even, non-zero width and height"),

@@ -221,7 +221,7 @@ pub fn render_to_file(
                     reason: "a single frame can only be written as a .png still".into(),
                 });
             }
-            if opts.width % 2 != 0 || opts.height % 2 != 0 {
+            if !opts.width.is_multiple_of(2) || !opts.height.is_multiple_of(2) {
                 return Err(Error::InvalidArgument {
                     name: "size",
                     reason: format!(

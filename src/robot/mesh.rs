@@ -112,12 +112,44 @@ pub fn read_mesh(path: &Path) -> Result<LoadedMesh, String> {
     if mesh.vertices.iter().flatten().any(|v| !v.is_finite()) {
         return Err(format!("mesh `{}` has a non-finite vertex", path.display()));
     }
+    // The COLLADA reader applies `<unit>` and the node transforms but not `<up_axis>`.
+    match collada_up_axis(path)?.as_deref() {
+        None | Some("Z_UP") => {}
+        // A quarter turn about x takes y up to z up.
+        Some("Y_UP") => {
+            for v in &mut mesh.vertices {
+                *v = [v[0], -v[2], v[1]];
+            }
+        }
+        Some(other) => {
+            return Err(format!(
+                "mesh `{}`: <up_axis> {other} is not read (Z_UP and Y_UP are): export it Z-up",
+                path.display()
+            ))
+        }
+    }
     let color = scene
         .materials
         .iter()
         .find_map(|m| m.color.diffuse)
         .map(|c| [c[0], c[1], c[2]]);
     Ok(LoadedMesh { mesh, color })
+}
+
+/// The `<up_axis>` of a COLLADA file (`None` for other formats, or when it has none).
+fn collada_up_axis(path: &Path) -> Result<Option<String>, String> {
+    let is_dae = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("dae"));
+    if !is_dae {
+        return Ok(None);
+    }
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| format!("cannot read mesh `{}`: {e}", path.display()))?;
+    Ok(text.split_once("<up_axis>").and_then(|(_, rest)| {
+        rest.split_once("</up_axis>")
+            .map(|(axis, _)| axis.trim().to_string())
+    }))
 }
 
 /// `mesh` with every vertex scaled per axis (a negative factor mirrors, so the winding
@@ -226,6 +258,33 @@ pub fn convex_pieces(mesh: &TriangleMesh, mode: MeshCollision) -> Result<Vec<Mes
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn regression_a_y_up_collada_mesh_is_turned_z_up_not_read_lying_down() {
+        let fixture = Path::new(env!("CARGO_MANIFEST_DIR"))
+            .join("tests/fixtures/toy7_description/meshes/flange.dae");
+        let z_up = read_mesh(&fixture).expect("Z_UP fixture");
+        let text = std::fs::read_to_string(&fixture).expect("fixture");
+        let dir = tempfile::tempdir().expect("tmp");
+        let write = |axis: &str| {
+            let p = dir.path().join(format!("{axis}.dae"));
+            let edited = text.replace(
+                "<up_axis>Z_UP</up_axis>",
+                &format!("<up_axis>{axis}</up_axis>"),
+            );
+            std::fs::write(&p, edited).expect("write");
+            p
+        };
+        let y_up = read_mesh(&write("Y_UP")).expect("Y_UP");
+        // The same vertices, what was y now z: read as Z_UP they are (x, y, z), so the
+        // Y_UP reading of the same numbers is (x, -z, y).
+        assert_eq!(y_up.mesh.vertices.len(), z_up.mesh.vertices.len());
+        for (y, z) in y_up.mesh.vertices.iter().zip(&z_up.mesh.vertices) {
+            assert_eq!(*y, [z[0], -z[2], z[1]]);
+        }
+        let e = read_mesh(&write("X_UP")).expect_err("X_UP").to_string();
+        assert!(e.contains("X_UP") && e.contains("export it Z-up"), "{e}");
+    }
 
     fn cube() -> TriangleMesh {
         let mut vertices = Vec::new();

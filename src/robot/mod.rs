@@ -196,6 +196,56 @@ impl Robot {
         Ok(robot)
     }
 
+    /// The gripper's fingers: indices into `joints` of the prismatic joints off the arm.
+    pub fn finger_joints(&self) -> Vec<usize> {
+        (0..self.joints.len())
+            .filter(|j| {
+                self.joints[*j].kind == JointKind::Prismatic && !self.arm_joints.contains(j)
+            })
+            .collect()
+    }
+
+    /// Refuse a gripper the grasp task cannot drive. It drives two prismatic fingers on
+    /// one body, open at 0 and closing (coming together) with positive travel up to
+    /// `stroke_m`; a gripper built the other way round (0 = closed, as the Panda's) would
+    /// open when told to close.
+    pub fn check_parallel_gripper(&self, stroke_m: f64) -> crate::Result<()> {
+        let refuse = |why: String| {
+            Err(crate::Error::config(
+                "task.kind",
+                format!(
+                    "the grasp task needs a parallel gripper: robot `{}` {why}",
+                    self.name
+                ),
+            ))
+        };
+        let fingers = self.finger_joints();
+        let [a, b] = fingers[..] else {
+            return refuse(format!(
+                "has {} prismatic finger joints off the arm, not 2",
+                fingers.len()
+            ));
+        };
+        let (fa, fb) = (&self.joints[a], &self.joints[b]);
+        if fa.parent != fb.parent {
+            return refuse(format!(
+                "has fingers `{}` and `{}` on different bodies",
+                fa.name, fb.name
+            ));
+        }
+        let at = |f: &Joint, q: f64| {
+            f.origin.translation.vector + f.origin.rotation * (f.axis.into_inner() * q)
+        };
+        let gap = |q: f64| (at(fa, q) - at(fb, q)).norm();
+        if gap(stroke_m) >= gap(0.0) {
+            return refuse(format!(
+                "has fingers `{}` and `{}` that do not come together with positive travel (0 = open, positive = closing)",
+                fa.name, fb.name
+            ));
+        }
+        Ok(())
+    }
+
     /// Number of arm degrees of freedom.
     pub fn dof(&self) -> usize {
         self.arm_joints.len()

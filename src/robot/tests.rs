@@ -192,6 +192,97 @@ fn malformed_or_unsupported_urdf_names_the_element() {
 }
 
 #[test]
+fn regression_a_revolute_joint_without_limits_is_refused_not_frozen() {
+    // A missing <limit> reads as lower = upper = 0: the joint counted as an arm joint
+    // that could never move.
+    let text = MINIMAL.replace(
+        "<limit lower=\"-1\" upper=\"1\" effort=\"10\" velocity=\"1\"/>",
+        "",
+    );
+    let e = Robot::from_urdf_str(&text, "l2")
+        .expect_err("no limits")
+        .to_string();
+    assert!(
+        e.contains("joint `j1`") && e.contains("no range of motion"),
+        "{e}"
+    );
+}
+
+#[test]
+fn regression_an_inertia_that_is_not_positive_definite_is_refused() {
+    // Positive diagonals, but the products make one principal moment negative
+    // (eigenvalues 3e-4, 1e-4 and -1e-4): the physics would have clamped it to zero.
+    let inertial = |ixy: &str| {
+        MINIMAL.replace(
+            "<link name=\"l1\">",
+            &format!("<link name=\"l1\"><inertial><mass value=\"1\"/><inertia ixx=\"1e-4\" ixy=\"{ixy}\" ixz=\"0\" iyy=\"1e-4\" iyz=\"0\" izz=\"1e-4\"/></inertial>"),
+        )
+    };
+    let e = Robot::from_urdf_str(&inertial("2e-4"), "l2")
+        .expect_err("not positive definite")
+        .to_string();
+    assert!(
+        e.contains("link `l1`") && e.contains("not positive definite"),
+        "{e}"
+    );
+    let e = Robot::from_urdf_str(&inertial("nan"), "l2")
+        .expect_err("nan product")
+        .to_string();
+    assert!(e.contains("link `l1`"), "{e}");
+    Robot::from_urdf_str(&inertial("5e-5"), "l2").expect("a valid tensor with products");
+}
+
+#[test]
+fn regression_links_on_a_cycle_off_the_tcp_path_are_refused_not_dropped() {
+    let text = MINIMAL.replace(
+        "</robot>",
+        r#"<link name="b"/><link name="c"/>
+  <joint name="bc" type="fixed"><parent link="b"/><child link="c"/></joint>
+  <joint name="cb" type="fixed"><parent link="c"/><child link="b"/></joint>
+</robot>"#,
+    );
+    let e = Robot::from_urdf_str(&text, "l2")
+        .expect_err("cycle")
+        .to_string();
+    assert!(
+        e.contains("cycle") && (e.contains("link `b`") || e.contains("link `c`")),
+        "{e}"
+    );
+}
+
+#[test]
+fn regression_the_grasp_task_refuses_grippers_it_would_drive_the_wrong_way() {
+    robot()
+        .check_parallel_gripper(0.04)
+        .expect("the bundled gripper: open at 0, closing with positive travel");
+    // The Panda's kind of hand: fingers together at 0, opening with positive travel.
+    // The task used to run it, its "close" opening the hand.
+    let hand = MINIMAL.replace(
+        "</robot>",
+        r#"<link name="left"/><link name="right"/>
+  <joint name="left_finger" type="prismatic"><parent link="l2"/><child link="left"/>
+    <axis xyz="0 1 0"/><limit lower="0" upper="0.04" effort="20" velocity="0.2"/></joint>
+  <joint name="right_finger" type="prismatic"><parent link="l2"/><child link="right"/>
+    <axis xyz="0 -1 0"/><limit lower="0" upper="0.04" effort="20" velocity="0.2"/></joint>
+</robot>"#,
+    );
+    let r = Robot::from_urdf_str(&hand, "l2").expect("loads");
+    assert_eq!(r.finger_joints().len(), 2);
+    let e = r
+        .check_parallel_gripper(0.04)
+        .expect_err("inverted")
+        .to_string();
+    assert!(e.contains("task.kind") && e.contains("left_finger"), "{e}");
+    // No fingers at all: the pick could never close on the brick.
+    let bare = Robot::from_urdf_str(MINIMAL, "l2").expect("loads");
+    let e = bare
+        .check_parallel_gripper(0.04)
+        .expect_err("no fingers")
+        .to_string();
+    assert!(e.contains("0 prismatic finger joints"), "{e}");
+}
+
+#[test]
 fn regression_zero_inertia_of_a_massive_link_is_rejected_not_simulated_into_nan() {
     let text = MINIMAL.replace(
         "<link name=\"l1\">",

@@ -170,10 +170,16 @@ fn link_data(
 ) -> Result<LinkData> {
     let el = format!("link `{}`", link.name);
     let i = &link.inertial;
+    let t = &i.inertia;
     finite(
         &el,
         "inertia",
-        &[i.mass.value, i.inertia.ixx, i.inertia.iyy, i.inertia.izz],
+        &[i.mass.value, t.ixx, t.iyy, t.izz, t.ixy, t.ixz, t.iyz],
+    )?;
+    finite(
+        &el,
+        "inertial origin",
+        &[i.origin.xyz.0, i.origin.rpy.0].concat(),
     )?;
     if i.mass.value < 0.0 {
         return Err(err(&el, format!("mass {} is negative", i.mass.value)));
@@ -200,6 +206,15 @@ fn link_data(
         i.inertia.iyz,
         i.inertia.izz,
     );
+    // Positive diagonals are not enough: products of inertia can make a principal moment
+    // negative (a CAD export rounded badly), which the physics would clamp to zero.
+    let smallest = inertia.symmetric_eigenvalues().min();
+    if i.mass.value > 0.0 && smallest <= 0.0 {
+        return Err(err(
+            &el,
+            format!("inertia is not positive definite (smallest principal moment {smallest:.3e} kg m^2): check ixy, ixz and iyz"),
+        ));
+    }
     // The visual colour of the first visual with a known material colours every shape.
     let color = link
         .visual
@@ -440,6 +455,14 @@ pub(super) fn build(text: &str, tcp_link: &str, meshes: &mut MeshContext) -> Res
                     if lower.is_nan() || upper.is_nan() || lower > upper {
                         return Err(err(&el, format!("limit lower {lower} > upper {upper}")));
                     }
+                    // What a revolute or prismatic joint without `<limit>` reads as: a joint
+                    // that would count as moving but never move.
+                    if lower == upper {
+                        return Err(err(
+                            &el,
+                            format!("has no range of motion (lower = upper = {lower}; a joint without <limit lower upper> reads so): give it its limits, or make it a fixed joint"),
+                        ));
+                    }
                     if kind == JointKind::Prismatic && on_path[child] {
                         return Err(err(&el, "prismatic joints between the root and the TCP are not supported (arms must be revolute chains)"));
                     }
@@ -472,6 +495,14 @@ pub(super) fn build(text: &str, tcp_link: &str, meshes: &mut MeshContext) -> Res
             }
             queue.push_back(child);
         }
+    }
+    // With one root and one parent per link, a link the walk from the root never reached
+    // sits on a cycle of joints (off the TCP's path, which was checked above).
+    if let Some(lost) = (0..parsed.links.len()).find(|&i| body_of[i].is_none()) {
+        return Err(err(
+            format!("link `{}`", parsed.links[lost].name),
+            "not reached from the root: its joints form a cycle",
+        ));
     }
     // Arm joints: moving joints on the root -> tcp path, root first.
     let mut arm_joints: Vec<usize> = path_links

@@ -22,7 +22,7 @@
 
 use super::{to_glam_pose, World, TAG_BRICK, TAG_GROUND, TAG_ROBOT};
 use crate::config::GraspConfig;
-use crate::robot::{JointKind, Robot};
+use crate::robot::Robot;
 use nalgebra::{Isometry3, Vector3};
 use rapier3d::prelude::*;
 
@@ -192,15 +192,7 @@ impl World {
         brick_pose: &Isometry3<f64>,
         brick_half_extents: [f32; 3],
     ) {
-        let fingers: Vec<usize> = robot
-            .joints
-            .iter()
-            .enumerate()
-            .filter(|(j, joint)| {
-                joint.kind == JointKind::Prismatic && !robot.arm_joints.contains(j)
-            })
-            .map(|(j, _)| j)
-            .collect();
+        let fingers = robot.finger_joints();
         let finger_bodies = fingers.iter().map(|&j| robot.joints[j].child).collect();
         let physics = &mut self.physics;
         // Stiffer contacts than Rapier's default (30 Hz) keep a 100 N grip from sinking

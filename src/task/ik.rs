@@ -169,11 +169,12 @@ impl IkPolicy {
             f[n - 1] += turn;
             f
         };
-        let mut seeds = vec![
-            q.to_vec(),
-            flip(q, std::f64::consts::PI),
-            flip(q, -std::f64::consts::PI),
-        ];
+        let mut seeds = vec![q.to_vec()];
+        // The flips assume a wrist of three joints; an arm of fewer has none to flip.
+        if n >= 3 {
+            seeds.push(flip(q, std::f64::consts::PI));
+            seeds.push(flip(q, -std::f64::consts::PI));
+        }
         if n > 6 {
             // The home pose, and the home pose turned about the base towards the target:
             // a redundant arm's elbow then starts where it should end.
@@ -282,5 +283,34 @@ impl Policy for IkPolicy {
             }));
         }
         Ok(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn regression_the_ik_of_an_arm_of_two_joints_does_not_index_past_it() {
+        // The wrist-flip seeds read the last three joints: a 2-joint arm panicked.
+        let robot = Robot::from_urdf_str(
+            r#"<robot name="two">
+  <link name="base"/><link name="l1"/><link name="tcp"/>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>
+    <axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+  <joint name="j2" type="revolute"><parent link="l1"/><child link="tcp"/>
+    <origin xyz="0 0 0.5"/><axis xyz="0 1 0"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+</robot>"#,
+            "tcp",
+        )
+        .expect("robot");
+        let task = TaskConfig {
+            initial_joints_deg: vec![0.0, 0.0],
+            ..TaskConfig::default()
+        };
+        let ik = IkPolicy::new(Arc::new(robot), &task);
+        let home = ik.robot.tcp_pose(&[0.0, 0.0]);
+        let goal = ik.goal(&home, &[0.1, -0.1]).expect("its own pose solves");
+        assert_eq!(goal.len(), 2);
     }
 }

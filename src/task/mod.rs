@@ -167,7 +167,10 @@ pub fn rotation_error(
 }
 
 /// A necessary condition for reachability: the target lies within the arm's reach
-/// (shoulder to wrist) plus the tool length from the shoulder circle.
+/// (shoulder to wrist) plus the tool length from the shoulder circle. The reach is an
+/// upper bound, the lengths of the links between shoulder and wrist, so that an arm
+/// whose zero pose is bent (an L-shaped upper and forearm, the Panda's elbow offsets) is
+/// not refused targets it can reach; the IK finds out the rest.
 fn check_reachable(robot: &Robot, cfg: &TaskConfig) -> Result<()> {
     let (frames, tcp) = robot.kinematics.joint_frames(&vec![0.0; robot.dof()]);
     if frames.len() < 5 {
@@ -176,16 +179,11 @@ fn check_reachable(robot: &Robot, cfg: &TaskConfig) -> Result<()> {
     let shoulder = frames[1].translation.vector;
     // The wrist: the second joint from the tip (A5 of the KR 50).
     let wrist = frames[frames.len() - 2].translation.vector;
-    let reach = if frames.len() == 6 {
-        (wrist - shoulder).norm()
-    } else {
-        // Arms that are not straight at zero (the Panda's elbow offsets): an upper
-        // bound by the lengths of the links between shoulder and wrist.
-        frames[1..frames.len() - 1]
-            .windows(2)
-            .map(|w| (w[1].translation.vector - w[0].translation.vector).norm())
-            .sum()
-    } + (tcp.translation.vector - wrist).norm();
+    let links: f64 = frames[1..frames.len() - 1]
+        .windows(2)
+        .map(|w| (w[1].translation.vector - w[0].translation.vector).norm())
+        .sum();
+    let reach = links + (tcp.translation.vector - wrist).norm();
     let offset = Vector3::from(cfg.grasp_offset_mm).norm() / 1000.0;
     let radial = shoulder.xy().norm();
     for &x in &cfg.corner_x_mm {
@@ -261,8 +259,10 @@ impl ReachEnv {
                 return Err(Error::config(
                     format!("task.initial_joints_deg[{i}]"),
                     format!(
-                        "{} deg is outside the joint range",
-                        cfg.task.initial_joints_deg[i]
+                        "{} deg is outside the joint range [{:.1}, {:.1}] deg",
+                        cfg.task.initial_joints_deg[i],
+                        lo.to_degrees(),
+                        hi.to_degrees()
                     ),
                 ));
             }

@@ -225,6 +225,46 @@ fn nan_actions_are_treated_as_zero() {
     }
 }
 
+/// Six revolute joints, bent at zero like most industrial arms' descriptions: the upper
+/// arm stands up from the shoulder (0.6 m), the forearm points forward (0.6 m), then a
+/// 0.1 m wrist and a 0.2 m tool.
+const L_SHAPED_ARM: &str = r#"<robot name="l_arm">
+  <link name="base"/><link name="l1"/><link name="l2"/><link name="l3"/>
+  <link name="l4"/><link name="l5"/><link name="l6"/><link name="tcp"/>
+  <joint name="j1" type="revolute"><parent link="base"/><child link="l1"/>
+    <origin xyz="0 0 0.4"/><axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+  <joint name="j2" type="revolute"><parent link="l1"/><child link="l2"/>
+    <axis xyz="0 1 0"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+  <joint name="j3" type="revolute"><parent link="l2"/><child link="l3"/>
+    <origin xyz="0 0 0.6"/><axis xyz="0 1 0"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+  <joint name="j4" type="revolute"><parent link="l3"/><child link="l4"/>
+    <origin xyz="0.6 0 0"/><axis xyz="1 0 0"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+  <joint name="j5" type="revolute"><parent link="l4"/><child link="l5"/>
+    <origin xyz="0.1 0 0"/><axis xyz="0 1 0"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+  <joint name="j6" type="revolute"><parent link="l5"/><child link="l6"/>
+    <origin xyz="0.1 0 0"/><axis xyz="1 0 0"/><limit lower="-3" upper="3" effort="1" velocity="1"/></joint>
+  <joint name="flange" type="fixed"><parent link="l6"/><child link="tcp"/><origin xyz="0.1 0 0"/></joint>
+</robot>"#;
+
+#[test]
+fn regression_a_six_joint_arm_bent_at_zero_is_not_refused_targets_it_reaches() {
+    // The reach of a 6-joint arm was its shoulder-to-wrist distance at zero, 0.92 m
+    // here instead of the 1.3 m its links stretch to, so a reachable range was refused.
+    let robot = crate::robot::Robot::from_urdf_str(L_SHAPED_ARM, "tcp").expect("robot");
+    let mut task = cfg().task;
+    // 1.4 m out at shoulder height: 1.2 m from the shoulder once the 0.2 m grasp offset
+    // is taken off, within 1.3 m of links plus the 0.2 m tool.
+    task.corner_x_mm = [1400.0, 1400.0];
+    task.corner_y_mm = [0.0, 0.0];
+    task.corner_z_mm = [400.0, 400.0];
+    check_reachable(&robot, &task).expect("within the stretched arm's reach");
+    task.corner_x_mm = [1800.0, 1800.0];
+    let e = check_reachable(&robot, &task)
+        .expect_err("beyond")
+        .to_string();
+    assert!(e.contains("1800") && e.contains("1500 mm reach"), "{e}");
+}
+
 #[test]
 fn unreachable_ranges_and_targets_are_reported() {
     let mut c = cfg();

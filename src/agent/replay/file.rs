@@ -344,11 +344,11 @@ mod tests {
             step.next_obs.extend([x + 1.0, 5.0]);
             step.rewards.push(-(5.0 - x - 1.0f32).abs());
             step.terminated.push(false);
-            step.truncated.push((t + 1) % (3 + w) == 0);
+            step.truncated.push((t + 1).is_multiple_of(3 + w));
             step.infos.push(StepInfo {
                 distance_mm: x * 3.0,
                 rotation_deg: x,
-                joint_limit: t % 2 == 0,
+                joint_limit: t.is_multiple_of(2),
                 ..StepInfo::default()
             });
             step.finished.push(None);

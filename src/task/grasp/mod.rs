@@ -176,6 +176,7 @@ impl GraspEnv {
     /// A world sharing `robot`, with its own random stream (the same brick poses as the
     /// reach task for the same seed).
     pub fn new(robot: Arc<Robot>, cfg: &Config, seed: u64) -> Result<Self> {
+        robot.check_parallel_gripper(cfg.grasp.stroke_mm / 1000.0)?;
         let reach = ReachEnv::new(robot, &inner_config(cfg), seed)?;
         let mut env = GraspEnv {
             reach,
