@@ -141,6 +141,42 @@ fn options(width: u32, height: u32) -> ReportOptions {
 }
 
 #[test]
+fn a_learning_curve_group_with_a_run_not_yet_evaluated_is_refused_by_name() {
+    // Such a run used to empty its whole group: a legend entry over no band.
+    let (_tmp, root) = synthetic_experiment();
+    let early = root.join("early");
+    write_run(&early, 9, 0, 0, 1);
+    let group = vec![root.join("sac-s0"), root.join("sac-s1"), early.clone()];
+    let out = root.join("curves");
+    let err = brickgrasp::report::learning::draw(
+        &[("A".into(), group)],
+        &out,
+        Size {
+            width: 400,
+            height: 300,
+        },
+    )
+    .expect_err("no evaluation")
+    .to_string();
+    assert!(
+        err.contains(&early.display().to_string()) && err.contains("group `A`"),
+        "{err}"
+    );
+    let fine = vec![root.join("sac-s0"), root.join("sac-s1")];
+    let written = brickgrasp::report::learning::draw(
+        &[("A".into(), fine)],
+        &out,
+        Size {
+            width: 400,
+            height: 300,
+        },
+    )
+    .expect("two evaluated runs");
+    let csv = std::fs::read_to_string(written.last().expect("csv")).expect("read");
+    assert!(csv.lines().count() > 1, "{csv}");
+}
+
+#[test]
 fn report_builds_tables_and_readable_pngs() {
     let (_tmp, root) = synthetic_experiment();
     let out = root.join("report");
@@ -348,7 +384,13 @@ impl FakeLauncher {
 }
 
 impl Launcher for FakeLauncher {
-    fn launch(&self, spec: &RunSpec, args: &[String], _log: &Path) -> Result<()> {
+    fn launch(
+        &self,
+        spec: &RunSpec,
+        args: &[String],
+        _log: &Path,
+        _stop: &AtomicBool,
+    ) -> Result<()> {
         use std::sync::atomic::Ordering::SeqCst;
         self.calls.lock().expect("lock").push(args.to_vec());
         let now = self.active.fetch_add(1, SeqCst) + 1;
@@ -639,6 +681,60 @@ fn script(path: &Path, body: &str) {
     use std::os::unix::fs::PermissionsExt;
     std::fs::write(path, body).expect("script");
     std::fs::set_permissions(path, std::fs::Permissions::from_mode(0o755)).expect("chmod");
+}
+
+#[cfg(unix)]
+#[test]
+fn stopping_an_experiment_hands_its_trainings_one_sigterm() {
+    // The experiment used to wait out the trainings' whole budget after a SIGTERM of
+    // its own; a Ctrl-C at the terminal reached them besides, and a second signal makes
+    // `train` exit without a checkpoint.
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let out = tmp.path().join("exp");
+    let fake = tmp.path().join("fake-train");
+    // Counts the SIGTERMs it gets into <run>/terms, ends after the first.
+    script(
+        &fake,
+        r#"#!/bin/sh
+dir=""
+while [ $# -gt 0 ]; do
+  case "$1" in --out|--resume) dir="$2"; shift ;; esac
+  shift
+done
+mkdir -p "$dir"
+trap 'echo term >> "$dir/terms"; exit 0' TERM
+touch "$dir/started"
+i=0
+while [ $i -lt 300 ]; do sleep 0.1; i=$((i+1)); done
+"#,
+    );
+    let plan = ExperimentPlan {
+        seeds: vec![0],
+        algos: vec!["sac".into()],
+        jobs: 1,
+        ..plan(&out)
+    };
+    let launcher = brickgrasp::experiment::ProcessLauncher { program: fake };
+    let stop = AtomicBool::new(false);
+    let run = out.join("sac-s0");
+    let t0 = std::time::Instant::now();
+    let m = std::thread::scope(|scope| {
+        let experiment = scope.spawn(|| run_experiment(&plan, &launcher, &stop, &no_events));
+        while !run.join("started").exists() {
+            assert!(t0.elapsed().as_secs() < 20, "the training never started");
+            std::thread::sleep(std::time::Duration::from_millis(50));
+        }
+        stop.store(true, std::sync::atomic::Ordering::SeqCst);
+        experiment.join().expect("thread")
+    })
+    .expect("experiment");
+    assert!(
+        t0.elapsed().as_secs() < 20,
+        "waited for the training's budget"
+    );
+    let terms = std::fs::read_to_string(run.join("terms")).expect("the training got a SIGTERM");
+    assert_eq!(terms.lines().count(), 1, "{terms}");
+    assert_eq!(m.count(RunStatus::Interrupted), 1);
 }
 
 #[cfg(unix)]

@@ -15,11 +15,19 @@ Ids: ``brickgrasp/Reach-v0`` (``ReachEnv``; ``gym.make_vec`` gives ``VecReachEnv
 
 from gymnasium.envs.registration import register as _register, registry as _registry
 
-from ._brickgrasp import __version__
+from ._brickgrasp import UNSTABLE_REWARD, __version__
 from .envs import GraspEnv, ReachEnv, ReachGoalEnv
 from .vector import VecGraspEnv, VecReachEnv
 
-__all__ = ["GraspEnv", "ReachEnv", "ReachGoalEnv", "VecGraspEnv", "VecReachEnv", "__version__"]
+__all__ = [
+    "UNSTABLE_REWARD",
+    "GraspEnv",
+    "ReachEnv",
+    "ReachGoalEnv",
+    "VecGraspEnv",
+    "VecReachEnv",
+    "__version__",
+]
 
 # The env ends its own episodes at task.max_steps (truncated), so no TimeLimit wrapper.
 if "brickgrasp/Reach-v0" not in _registry:

@@ -9,7 +9,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from ._brickgrasp import ReachCore
+from ._brickgrasp import UNSTABLE_REWARD, ReachCore
 from ._config import ConfigLike, config_text
 
 #: The keys of every step's ``info``.
@@ -23,6 +23,14 @@ def _seed(seed: Any) -> int | None:
     if s < 0 or s >= 2**64:
         raise ValueError(f"seed must be in [0, 2**64), got {seed}")
     return s
+
+
+def _root_seed(seed: Any) -> int:
+    """The constructor's root seed: ``seed`` itself, or fresh OS entropy for ``None``
+    (Gymnasium's convention), so that unseeded envs made side by side (a
+    ``SyncVectorEnv``, an evaluation env beside a training one) are different worlds."""
+    s = _seed(seed)
+    return int(np.random.SeedSequence().entropy) % 2**64 if s is None else s
 
 
 def _box(bounds: tuple[np.ndarray, np.ndarray]) -> spaces.Box:
@@ -39,7 +47,7 @@ class _WorkcellEnv(gym.Env):
     def __init__(
         self,
         config: ConfigLike = None,
-        seed: int = 0,
+        seed: int | None = None,
         render_mode: str | None = None,
         render_width: int = 640,
         render_height: int = 480,
@@ -47,7 +55,9 @@ class _WorkcellEnv(gym.Env):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode {render_mode!r}: only 'rgb_array' (or None) is supported")
         text, origin = config_text(config)
-        self._core = ReachCore(text, origin, _seed(seed), self._KIND)
+        #: The root seed the worlds were built from (drawn when ``seed`` was None).
+        self.root_seed = _root_seed(seed)
+        self._core = ReachCore(text, origin, self.root_seed, self._KIND)
         self.render_mode = render_mode
         self.render_width = int(render_width)
         self.render_height = int(render_height)
@@ -148,7 +158,9 @@ class ReachEnv(_WorkcellEnv):
 
         Goals are ``(7,)`` or ``(N, 7)``; ``info`` is a step's info dict, a sequence of them
         (one per pair), or ``None``: its ``joint_limit`` and ``collision`` flags are charged
-        as the objective says. Returns a float for one pair, else an ``(N,)`` float32 array.
+        as the objective says, and a pair flagged ``unstable`` (the physics blew up) gets
+        ``UNSTABLE_REWARD`` and no success whatever its goals. Returns a float for one pair,
+        else an ``(N,)`` float32 array.
         """
         rewards, _ = self._goal_reward(achieved_goal, desired_goal, info)
         return rewards
@@ -169,8 +181,12 @@ class ReachEnv(_WorkcellEnv):
         a = np.atleast_2d(a)
         d = np.atleast_2d(np.asarray(desired_goal, dtype=np.float32))
         n = a.shape[0]
-        jl, co = _info_flags(info, n)
+        jl, co, unstable = _info_flags(info, n)
         rewards, success = self._core.goal_reward(a, d, jl, co)
+        # A blown-up step reports the desired goal as achieved (its tool pose is not a
+        # number): relabelled, it must stay the failure step() called it.
+        rewards[unstable] = UNSTABLE_REWARD
+        success[unstable] = False
         if one:
             return float(rewards[0]), bool(success[0])
         return rewards, success
@@ -199,22 +215,22 @@ class GraspEnv(_WorkcellEnv):
 
 
 def _info_flags(info, n: int):
-    """``joint_limit`` and ``collision`` of ``n`` goal pairs from ``info``: one step's info
-    dict (applied to every pair), a dict of ``(n,)`` arrays (a vector env's info), or a
-    sequence of ``n`` info dicts (what HER replay buffers pass). ``None``: not set."""
+    """``joint_limit``, ``collision`` and ``unstable`` of ``n`` goal pairs from ``info``:
+    one step's info dict (applied to every pair), a dict of ``(n,)`` arrays (a vector
+    env's info), or a sequence of ``n`` info dicts (what HER replay buffers pass).
+    ``None``: not set."""
+    keys = ("joint_limit", "collision", "unstable")
     if info is None:
-        return None, None
+        return None, None, np.zeros(n, dtype=bool)
     if isinstance(info, dict):
         def flag(key):
             return np.ascontiguousarray(np.broadcast_to(np.asarray(info.get(key, False), dtype=bool), (n,)))
 
-        return flag("joint_limit"), flag("collision")
+        return tuple(flag(k) for k in keys)
     infos = list(np.asarray(info, dtype=object).reshape(-1))
     if len(infos) != n:
         raise ValueError(f"info has {len(infos)} entries for {n} goal pairs")
-    jl = np.array([bool(i.get("joint_limit", False)) for i in infos], dtype=bool)
-    co = np.array([bool(i.get("collision", False)) for i in infos], dtype=bool)
-    return jl, co
+    return tuple(np.array([bool(i.get(k, False)) for i in infos], dtype=bool) for k in keys)
 
 
 class ReachGoalEnv(ReachEnv):

@@ -12,7 +12,7 @@ from gymnasium.vector.utils import batch_space
 
 from ._brickgrasp import VecReachCore
 from ._config import ConfigLike, config_text
-from .envs import INFO_KEYS, _seed
+from .envs import INFO_KEYS, _root_seed, _seed
 
 
 class VecReachEnv(VectorEnv):
@@ -37,14 +37,16 @@ class VecReachEnv(VectorEnv):
         self,
         num_envs: int = 8,
         config: ConfigLike = None,
-        seed: int = 0,
+        seed: int | None = None,
         threads: int = 0,
         max_episode_steps: int | None = None,
     ):
         if max_episode_steps is not None:
             raise ValueError("max_episode_steps: set task.max_steps in the config instead")
         text, origin = config_text(config)
-        self._core = VecReachCore(int(num_envs), text, origin, _seed(seed), int(threads), self._KIND)
+        #: The root seed the worlds were built from (drawn when ``seed`` was None).
+        self.root_seed = _root_seed(seed)
+        self._core = VecReachCore(int(num_envs), text, origin, self.root_seed, int(threads), self._KIND)
         self.num_envs = self._core.num_envs
         low, high = self._core.bounds()["observation"]
         self.single_observation_space = spaces.Box(low=low, high=high, dtype=np.float32)

@@ -148,8 +148,8 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
     let stop = Arc::new(AtomicBool::new(false));
     {
         let stop = stop.clone();
-        // The trainings get the same Ctrl-C and checkpoint themselves; here it only
-        // means "start nothing new".
+        // Start nothing new, and tell the running trainings to checkpoint and end (they
+        // are in process groups of their own: this is the one signal they get).
         ctrlc::set_handler(move || {
             stop.store(true, Ordering::SeqCst);
         })

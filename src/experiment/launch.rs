@@ -38,14 +38,19 @@ pub fn move_stale(out: &Path, dir: &Path) -> Result<PathBuf> {
 }
 
 /// Starts one training and waits for it. `Err` means the training failed; its message
-/// goes into the manifest.
+/// goes into the manifest. `stop` turns true when the experiment is asked to stop
+/// (Ctrl-C, SIGTERM): the training should then checkpoint and end.
 pub trait Launcher: Sync {
-    fn launch(&self, spec: &RunSpec, args: &[String], log: &Path) -> Result<()>;
+    fn launch(&self, spec: &RunSpec, args: &[String], log: &Path, stop: &AtomicBool) -> Result<()>;
     /// The program named in the manifest.
     fn program(&self) -> String;
 }
 
 /// Runs `program train ...` as a child process, stdout and stderr appended to the log.
+/// On Unix the child has its own process group, so a Ctrl-C at the terminal reaches the
+/// experiment alone, and the experiment hands it on as one SIGTERM (which `train` answers
+/// with a checkpoint): a signal sent to the experiment's process reaches its trainings,
+/// and no training gets two (its second interrupt would exit without a checkpoint).
 #[derive(Clone, Debug)]
 pub struct ProcessLauncher {
     pub program: PathBuf,
@@ -60,7 +65,7 @@ impl ProcessLauncher {
 }
 
 impl Launcher for ProcessLauncher {
-    fn launch(&self, spec: &RunSpec, args: &[String], log: &Path) -> Result<()> {
+    fn launch(&self, spec: &RunSpec, args: &[String], log: &Path, stop: &AtomicBool) -> Result<()> {
         if let Some(dir) = log.parent() {
             std::fs::create_dir_all(dir).map_err(|e| Error::io("create folder", dir, e))?;
         }
@@ -72,13 +77,30 @@ impl Launcher for ProcessLauncher {
         let err_file = file
             .try_clone()
             .map_err(|e| Error::io("open log", log, e))?;
-        let status = std::process::Command::new(&self.program)
+        let mut command = std::process::Command::new(&self.program);
+        command
             .args(args)
             .stdin(std::process::Stdio::null())
             .stdout(file)
-            .stderr(err_file)
-            .status()
+            .stderr(err_file);
+        #[cfg(unix)]
+        std::os::unix::process::CommandExt::process_group(&mut command, 0);
+        let mut child = command
+            .spawn()
             .map_err(|e| Error::io("start", &self.program, e))?;
+        let mut told = false;
+        let status = loop {
+            match child.try_wait() {
+                Ok(Some(status)) => break status,
+                Ok(None) => {}
+                Err(e) => return Err(Error::io("wait for", &self.program, e)),
+            }
+            if !told && stop.load(Ordering::SeqCst) {
+                told = true;
+                terminate(&child);
+            }
+            std::thread::sleep(std::time::Duration::from_millis(100));
+        };
         if status.success() {
             Ok(())
         } else {
@@ -92,6 +114,20 @@ impl Launcher for ProcessLauncher {
     fn program(&self) -> String {
         self.program.display().to_string()
     }
+}
+
+/// Ask a training to checkpoint and end (SIGTERM). Elsewhere than on Unix there is no
+/// such signal to send: the training runs to the end of its budget.
+fn terminate(child: &std::process::Child) {
+    #[cfg(unix)]
+    if let Ok(pid) = libc::pid_t::try_from(child.id()) {
+        // SAFETY: kill(2) on the pid of a child not yet reaped (try_wait saw it running).
+        unsafe {
+            libc::kill(pid, libc::SIGTERM);
+        }
+    }
+    #[cfg(not(unix))]
+    let _ = child;
 }
 
 /// Progress of an experiment, for the command line to show.
@@ -279,7 +315,7 @@ pub fn run_experiment(
                 let t0 = Instant::now();
                 let result = match moved {
                     Some(Err(e)) => Err(e),
-                    _ => launcher.launch(spec, &args, &plan.log_path(spec)),
+                    _ => launcher.launch(spec, &args, &plan.log_path(spec), stop),
                 }
                 .and_then(|()| {
                     // `train` also exits cleanly when stopped early (checkpoint written):

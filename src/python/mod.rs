@@ -427,5 +427,6 @@ fn _brickgrasp(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_class::<ReachCore>()?;
     m.add_class::<vec::VecReachCore>()?;
     m.add("__version__", env!("CARGO_PKG_VERSION"))?;
+    m.add("UNSTABLE_REWARD", crate::task::UNSTABLE_REWARD)?;
     Ok(())
 }

@@ -82,6 +82,17 @@ pub fn draw(groups: &[(String, Vec<PathBuf>)], out_dir: &Path, size: Size) -> Re
         let mut s = Vec::new();
         for d in dirs {
             let (a, b) = run_curves(d)?;
+            // A band needs every run at every point: one run without an evaluation
+            // would leave the whole group an empty legend entry.
+            if a.is_empty() {
+                return Err(Error::Run {
+                    path: d.clone(),
+                    reason: format!(
+                        "has no periodic evaluation yet (no eval/success_rate in its {}): leave it out of group `{label}`",
+                        crate::run_dir::METRICS
+                    ),
+                });
+            }
             m.push(a);
             s.push(b);
         }

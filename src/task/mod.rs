@@ -205,6 +205,10 @@ fn check_reachable(robot: &Robot, cfg: &TaskConfig) -> Result<()> {
     Ok(())
 }
 
+/// The reward of a step whose physics blew up (`info.unstable`): such a transition is
+/// not one to learn from, and the trainer does not store it.
+pub const UNSTABLE_REWARD: f32 = -1.0;
+
 /// One world of the reach task.
 pub struct ReachEnv {
     robot: Arc<Robot>,
@@ -421,11 +425,12 @@ impl ReachEnv {
     }
 
     /// The step that ends an episode whose physics blew up. Never hand a NaN to the
-    /// learner: it repeats the last good observation and errors, truncated, reward -1.
+    /// learner: it repeats the last good observation and errors, truncated, reward
+    /// [`UNSTABLE_REWARD`].
     pub(crate) fn unstable_step(&self, collision: bool, joint_limit: bool) -> Step {
         Step {
             obs: self.last_obs.clone(),
-            reward: -1.0,
+            reward: UNSTABLE_REWARD,
             terminated: false,
             truncated: true,
             info: StepInfo {

@@ -6,7 +6,7 @@ import pytest
 from gymnasium.utils.env_checker import check_env
 
 import brickgrasp
-from brickgrasp import GraspEnv, ReachEnv, ReachGoalEnv
+from brickgrasp import GraspEnv, ReachEnv, ReachGoalEnv, VecReachEnv
 
 
 def test_check_env_passes_for_the_flat_env():
@@ -142,6 +142,12 @@ def test_goal_env_rewards_recompute_the_step_rewards(short_config):
     hit = env.compute_reward(np.array(achieved), np.array(achieved), None)
     assert np.all(hit > 0.9)
     assert np.all(env.compute_terminated(np.array(achieved), np.array(achieved), None))
+    # A blown-up step reports the desired goal as achieved; relabelled, it must stay the
+    # failure the step was (it used to score as a success).
+    blown = [dict(i, unstable=True) for i in infos]
+    relabelled = env.compute_reward(np.array(achieved), np.array(achieved), np.array(blown))
+    assert np.all(relabelled == brickgrasp.UNSTABLE_REWARD)
+    assert not np.any(env.compute_terminated(np.array(achieved), np.array(achieved), blown[0]))
     # The flat observation is rebuilt from the dict exactly as ReachEnv reports it.
     flat = ReachEnv(config=short_config, seed=6)
     flat.reset()
@@ -205,3 +211,15 @@ def test_grasp_env_steps_the_pick_and_its_spaces_hold():
     # The fingers closed: their stroke fraction rose from open to (nearly) shut.
     assert closed[9] < 0.05 and closed[-1] > 0.5
     assert not hasattr(env, "compute_reward")
+
+
+def test_unseeded_envs_side_by_side_are_different_worlds():
+    # Every unseeded env used to be world 0 of seed 0: a SyncVectorEnv of them stepped
+    # N copies of one world.
+    a, b = ReachEnv(), ReachEnv()
+    assert a.root_seed != b.root_seed
+    assert not np.array_equal(a.reset()[0], b.reset()[0])
+    again = ReachEnv(seed=a.root_seed)
+    assert np.array_equal(again.reset()[0], ReachEnv(seed=a.root_seed).reset()[0])
+    v = VecReachEnv(2)
+    assert v.root_seed != VecReachEnv(2).root_seed
