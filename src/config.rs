@@ -414,6 +414,23 @@ impl Config {
         })
     }
 
+    /// The first key (dotted, sections in order) whose value differs between `self` and
+    /// `other`: `(key, value here, value there)`, `None` when the two are the same config.
+    pub fn difference(&self, other: &Config) -> Option<(String, String, String)> {
+        let (Ok(toml::Value::Table(a)), Ok(toml::Value::Table(b))) =
+            (toml::Value::try_from(self), toml::Value::try_from(other))
+        else {
+            return None;
+        };
+        let mut keys: Vec<&String> = a.keys().chain(b.keys()).collect();
+        keys.sort();
+        keys.dedup();
+        keys.into_iter().find_map(|k| match (a.get(k), b.get(k)) {
+            (Some(x), Some(y)) => first_difference(k, x, y),
+            (x, y) => Some((k.clone(), shown(x), shown(y))),
+        })
+    }
+
     /// A run's saved configuration (`text`, TOML or JSON) as it ran: a key its build did
     /// not have yet takes the value that build behaved with, not today's default. Today:
     /// `agent.actor_average_rate` (0 before the averaged actor existed).

@@ -276,12 +276,21 @@ fn runs_in_train_s_default_folders_are_named_by_their_config() {
     let set = brickgrasp::report::runs::load_runs(&root).expect("runs");
     let runs: Vec<(&str, u64)> = set.runs.iter().map(|r| (r.algo.as_str(), r.seed)).collect();
     assert_eq!(runs, [("sac", 4), ("sac-median", 9)], "{:?}", set.skipped);
-    // The second run of sac seed 4 is left out by name, not counted as another seed.
+    // The earlier run of sac seed 4 is left out by name, not counted as another seed:
+    // the later one (it used to be the other way round) is the run a re-run replaces it with.
     assert_eq!(set.skipped.len(), 1, "{:?}", set.skipped);
     let why = &set.skipped[0].reason;
     assert!(
-        why.contains("sac-s4-20261217-020000") && why.contains("seed 4 again"),
+        why.contains("sac-s4-20261217-015141")
+            && why.contains("seed 4 again")
+            && why.contains("kept the later"),
         "{why}"
+    );
+    let kept = set.runs.iter().find(|r| r.algo == "sac").expect("sac");
+    assert!(
+        kept.dir.ends_with("sac-s4-20261217-020000"),
+        "{:?}",
+        kept.dir
     );
     // Without a config, such a folder says what it lacks.
     std::fs::remove_file(root.join("my-run/config.toml")).expect("rm");
@@ -491,10 +500,17 @@ fn a_second_invocation_keeps_the_first_s_baseline_runs_and_config() {
     let err = run_experiment(&more, &FakeLauncher::new(None), &stop, &no_events)
         .expect_err("edited config")
         .to_string();
-    assert!(err.contains("another config"), "{err}");
+    assert!(
+        err.contains("another config")
+            && err.contains("`train.eval_episodes` is 9, the runs had 7"),
+        "{err}"
+    );
     assert!(std::fs::read_to_string(&copy)
         .expect("copy")
         .ends_with("= 7\n"));
+    // An edit that changes no value (a comment) is the same config.
+    std::fs::write(&config, "# the first config\n[train]\neval_episodes = 7\n").expect("edit");
+    run_experiment(&more, &FakeLauncher::new(None), &stop, &no_events).expect("same config");
 }
 
 #[test]

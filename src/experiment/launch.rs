@@ -164,13 +164,16 @@ pub(super) fn new_manifest(
                 plan.budget.describe()
             ))
         } else if before.config_toml != config_toml {
-            Some(format!(
-                "another config ({}; now {})",
-                before.config_path.as_deref().unwrap_or("the defaults"),
-                plan.config
-                    .as_ref()
-                    .map_or("the defaults".into(), |p| p.display().to_string())
-            ))
+            let defaults = before.config_path.is_none();
+            config_difference(&before.config_toml, defaults, &config_toml).map(|what| {
+                format!(
+                    "another config ({}; now {}: {what})",
+                    before.config_path.as_deref().unwrap_or("the defaults"),
+                    plan.config
+                        .as_ref()
+                        .map_or("the defaults".into(), |p| p.display().to_string())
+                )
+            })
         } else {
             None
         };
@@ -230,6 +233,30 @@ pub(super) fn new_manifest(
         runs,
         earlier_runs,
     })
+}
+
+/// What differs in meaning between the config the folder's runs were trained with
+/// (`before`, as the manifest holds it) and `now`; `None` when only the text does (a
+/// comment, the order of keys). The defaults are written out key by key, so a default
+/// that changed between builds is named as such; `before_is_defaults` says `before` is
+/// such a full write-out (a key missing from it is one its build did not have yet).
+fn config_difference(before: &str, before_is_defaults: bool, now: &str) -> Option<String> {
+    use crate::config::Config;
+    let parsed = (
+        Config::from_toml_str(before, "manifest.json config_toml"),
+        Config::from_toml_str(now, "the config"),
+    );
+    let (Ok(before_cfg), Ok(now_cfg)) = parsed else {
+        return Some("its text differs".into());
+    };
+    let before_cfg = if before_is_defaults {
+        before_cfg.as_saved_by_an_older_build(before)
+    } else {
+        before_cfg
+    };
+    now_cfg
+        .difference(&before_cfg)
+        .map(|(key, now, was)| format!("`{key}` is {now}, the runs had {was}"))
 }
 
 /// `first`, then the items of `more` it lacks, in their order.

@@ -438,7 +438,10 @@ pub fn load_runs(dir: &Path) -> Result<RunSet> {
             paths.push(path);
         }
     }
+    // Last name first: `train`'s folders of one algorithm and seed differ by their UTC
+    // timestamp, and the latest run is the one a re-run meant to replace the others with.
     paths.sort();
+    paths.reverse();
     let mut set = RunSet::default();
     for path in paths {
         match load_run(&path) {
@@ -447,7 +450,7 @@ pub fn load_runs(dir: &Path) -> Result<RunSet> {
                 match set.runs.iter().find(same) {
                     Some(first) => set.skipped.push(Skipped {
                         reason: format!(
-                            "run {}: {} seed {} again (the report counts one run per seed; kept {})",
+                            "run {}: {} seed {} again (the report counts one run per seed; kept the later {})",
                             path.display(),
                             run.algo,
                             run.seed,

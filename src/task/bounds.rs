@@ -153,7 +153,14 @@ impl ReachEnv {
                 let (az_lo, az_hi) = deg(task.azimuth_deg);
                 obs.push(alt_lo, alt_hi);
                 obs.push(0.0, 0.0);
-                obs.push(az_lo, az_hi);
+                // The observed azimuth is wrapped to (-pi, pi]: so is its range, which is
+                // all of it when the sampled range passes the wrap.
+                let wrap = |a: f64| a.sin().atan2(a.cos());
+                if az_hi - az_lo >= 2.0 * PI || wrap(az_lo) > wrap(az_hi) {
+                    obs.push(-PI, PI);
+                } else {
+                    obs.push(wrap(az_lo), wrap(az_hi));
+                }
             }
             ObservationMode::Relative => {
                 for i in 0..3 {
@@ -246,6 +253,30 @@ pub(crate) mod tests {
         check_rollouts(&cfg, 400);
         cfg.task.observation = ObservationMode::Study;
         check_rollouts(&cfg, 200);
+    }
+
+    #[test]
+    fn regression_a_study_azimuth_range_past_180_deg_bounds_the_wrapped_azimuth() {
+        // The bound was the configured range, [90, 270] deg here, while the observed
+        // azimuth of 180..270 deg comes wrapped to -180..-90.
+        let mut cfg = Config::default();
+        cfg.task.observation = ObservationMode::Study;
+        cfg.task.azimuth_deg = [90.0, 270.0];
+        let b = super::super::make_env(&cfg, 7).expect("env").space_bounds();
+        let az = b.observation.low.len() - 1;
+        assert!(b.observation.low[az] <= -3.14 && b.observation.high[az] >= 3.14);
+        let mut env = super::super::make_env(&cfg, 7).expect("env");
+        for _ in 0..64 {
+            let obs = env.reset();
+            assert!(b.observation.contains(&obs), "{obs:?}");
+        }
+        // A range inside (-180, 180] keeps its own bound, wrapped: 200..250 deg is
+        // -160..-110.
+        cfg.task.azimuth_deg = [200.0, 250.0];
+        let b = super::super::make_env(&cfg, 7).expect("env").space_bounds();
+        let (lo, hi) = (b.observation.low[az], b.observation.high[az]);
+        assert!((f64::from(lo) + 160f64.to_radians()).abs() < 1e-5, "{lo}");
+        assert!((f64::from(hi) + 110f64.to_radians()).abs() < 1e-5, "{hi}");
     }
 
     #[test]
