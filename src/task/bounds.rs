@@ -264,7 +264,8 @@ pub(crate) mod tests {
         cfg.task.azimuth_deg = [90.0, 270.0];
         let b = super::super::make_env(&cfg, 7).expect("env").space_bounds();
         let az = b.observation.low.len() - 1;
-        assert!(b.observation.low[az] <= -3.14 && b.observation.high[az] >= 3.14);
+        let pi = std::f32::consts::PI;
+        assert!(b.observation.low[az] <= -pi + 1e-6 && b.observation.high[az] >= pi - 1e-6);
         let mut env = super::super::make_env(&cfg, 7).expect("env");
         for _ in 0..64 {
             let obs = env.reset();
