@@ -96,9 +96,10 @@ class _WorkcellEnv(gym.Env):
         return self._core.reset(seed), {}
 
     def step(self, action):
-        obs, reward, terminated, truncated, info = self._core.step(
-            np.asarray(action, dtype=np.float32).reshape(-1)
-        )
+        a = np.asarray(action, dtype=np.float32)
+        if a.shape != self.action_space.shape:
+            raise ValueError(f"action of shape {a.shape}: this env takes {self.action_space.shape}")
+        obs, reward, terminated, truncated, info = self._core.step(a)
         return obs, reward, terminated, truncated, info
 
     def render(self):

@@ -4,7 +4,9 @@
 //! Links joined by `fixed` joints are merged into one body (their shapes and mass are
 //! carried over), so every body the simulator builds moves on its own. Revolute and
 //! continuous joints on the root-to-TCP path are the arm's degrees of freedom; prismatic
-//! joints off that path (fingers) are supported; anything else is an error naming it.
+//! joints off that path are the gripper's fingers; a revolute joint off that path (a
+//! gripper's linkage) is simulated, held at 0 by its motor, and `<mimic>` is not read.
+//! Other joint types are an error naming the joint.
 
 mod kinematics;
 pub mod mesh;

@@ -154,6 +154,14 @@ fn any_serial_urdf_loads() {
     assert!(close(r.tcp_pose(&[0.0, 0.0]).translation.z, 0.5, 1e-12));
 }
 
+/// The one-line error `Robot::from_urdf_str(text, "l2")` must give.
+fn refusal(text: &str) -> String {
+    match Robot::from_urdf_str(text, "l2") {
+        Ok(_) => panic!("loaded, but must be refused"),
+        Err(e) => e.to_string(),
+    }
+}
+
 #[test]
 fn malformed_or_unsupported_urdf_names_the_element() {
     let cases = [
@@ -180,9 +188,7 @@ fn malformed_or_unsupported_urdf_names_the_element() {
         ),
     ];
     for (text, needle) in cases {
-        let e = Robot::from_urdf_str(text, "l2")
-            .expect_err("must fail")
-            .to_string();
+        let e = refusal(text);
         assert!(e.contains(needle), "expected `{needle}` in: {e}");
     }
     let e = Robot::from_urdf_str(MINIMAL, "missing")
@@ -199,9 +205,7 @@ fn regression_a_revolute_joint_without_limits_is_refused_not_frozen() {
         "<limit lower=\"-1\" upper=\"1\" effort=\"10\" velocity=\"1\"/>",
         "",
     );
-    let e = Robot::from_urdf_str(&text, "l2")
-        .expect_err("no limits")
-        .to_string();
+    let e = refusal(&text);
     assert!(
         e.contains("joint `j1`") && e.contains("no range of motion"),
         "{e}"
@@ -218,16 +222,12 @@ fn regression_an_inertia_that_is_not_positive_definite_is_refused() {
             &format!("<link name=\"l1\"><inertial><mass value=\"1\"/><inertia ixx=\"1e-4\" ixy=\"{ixy}\" ixz=\"0\" iyy=\"1e-4\" iyz=\"0\" izz=\"1e-4\"/></inertial>"),
         )
     };
-    let e = Robot::from_urdf_str(&inertial("2e-4"), "l2")
-        .expect_err("not positive definite")
-        .to_string();
+    let e = refusal(&inertial("2e-4"));
     assert!(
         e.contains("link `l1`") && e.contains("not positive definite"),
         "{e}"
     );
-    let e = Robot::from_urdf_str(&inertial("nan"), "l2")
-        .expect_err("nan product")
-        .to_string();
+    let e = refusal(&inertial("nan"));
     assert!(e.contains("link `l1`"), "{e}");
     Robot::from_urdf_str(&inertial("5e-5"), "l2").expect("a valid tensor with products");
 }
@@ -241,9 +241,7 @@ fn regression_links_on_a_cycle_off_the_tcp_path_are_refused_not_dropped() {
   <joint name="cb" type="fixed"><parent link="c"/><child link="b"/></joint>
 </robot>"#,
     );
-    let e = Robot::from_urdf_str(&text, "l2")
-        .expect_err("cycle")
-        .to_string();
+    let e = refusal(&text);
     assert!(
         e.contains("cycle") && (e.contains("link `b`") || e.contains("link `c`")),
         "{e}"
@@ -288,8 +286,6 @@ fn regression_zero_inertia_of_a_massive_link_is_rejected_not_simulated_into_nan(
         "<link name=\"l1\">",
         "<link name=\"l1\"><inertial><mass value=\"0.15\"/><inertia ixx=\"1e-4\" ixy=\"0\" ixz=\"0\" iyy=\"1e-4\" iyz=\"0\" izz=\"0.0\"/></inertial>",
     );
-    let e = Robot::from_urdf_str(&text, "l2")
-        .expect_err("zero izz")
-        .to_string();
+    let e = refusal(&text);
     assert!(e.contains("link `l1`") && e.contains("inertia"), "{e}");
 }

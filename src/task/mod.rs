@@ -375,7 +375,8 @@ impl ReachEnv {
                 let a = action
                     .get(i)
                     .copied()
-                    .filter(|a| a.is_finite())
+                    // NaN means nothing: hold still. An infinity is as far as it goes.
+                    .filter(|a| !a.is_nan())
                     .unwrap_or(0.0)
                     .clamp(-1.0, 1.0);
                 let delta = (shape_action(f64::from(a), p) * scale)

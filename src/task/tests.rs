@@ -199,30 +199,42 @@ fn leaving_a_joint_range_is_clamped_and_penalised() {
     );
 }
 
+/// Step two worlds in the same state, one with `a`, the other with `b`, three times:
+/// every bit of the outcome must agree.
+fn assert_same_steps(a: &[f32], b: &[f32]) {
+    let mut world_a = make_env(&cfg(), 2).expect("env");
+    let mut world_b = make_env(&cfg(), 2).expect("env");
+    world_a.reset();
+    world_b.reset();
+    let bits = |s: &Step| {
+        s.obs
+            .iter()
+            .chain(std::iter::once(&s.reward))
+            .map(|x| x.to_bits())
+            .collect::<Vec<_>>()
+    };
+    for _ in 0..3 {
+        let (sa, sb) = (world_a.step(a), world_b.step(b));
+        assert!(sa.obs.iter().all(|v| v.is_finite()) && !sa.info.unstable);
+        assert_eq!(bits(&sa), bits(&sb));
+        assert_eq!(sa.info, sb.info);
+    }
+}
+
 #[test]
 fn nan_actions_are_treated_as_zero() {
-    // Two worlds in the same state: one gets NaNs (and a mix of NaN and infinity), the
-    // other zeros; every bit of the outcome must agree.
-    let mut with_nan = make_env(&cfg(), 2).expect("env");
-    let mut with_zero = make_env(&cfg(), 2).expect("env");
-    with_nan.reset();
-    with_zero.reset();
     let mut nan_action = [f32::NAN; 6];
     nan_action[3] = f32::INFINITY * 0.0;
-    for _ in 0..3 {
-        let a = with_nan.step(&nan_action);
-        let b = with_zero.step(&[0.0; 6]);
-        assert!(a.obs.iter().all(|v| v.is_finite()) && !a.info.unstable);
-        let bits = |s: &Step| {
-            s.obs
-                .iter()
-                .chain(std::iter::once(&s.reward))
-                .map(|x| x.to_bits())
-                .collect::<Vec<_>>()
-        };
-        assert_eq!(bits(&a), bits(&b));
-        assert_eq!(a.info, b.info);
-    }
+    assert_same_steps(&nan_action, &[0.0; 6]);
+}
+
+#[test]
+fn regression_infinite_actions_are_clamped_like_any_other_out_of_range_action() {
+    // An infinity used to count as NaN (zero) while 1e30 counted as 1.
+    assert_same_steps(
+        &[f32::INFINITY, f32::NEG_INFINITY, 0.0, 0.0, 0.0, 0.0],
+        &[1.0, -1.0, 0.0, 0.0, 0.0, 0.0],
+    );
 }
 
 /// Six revolute joints, bent at zero like most industrial arms' descriptions: the upper

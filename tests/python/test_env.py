@@ -113,8 +113,11 @@ def test_config_from_a_file_a_string_and_bad_input(tmp_path):
         ReachEnv(config=tmp_path / "missing.toml")
     env = ReachEnv()
     env.reset()
-    with pytest.raises(ValueError, match="action has 3 values"):
+    with pytest.raises(ValueError, match=r"action of shape \(3,\)"):
         env.step(np.zeros(3, np.float32))
+    # Six values in another shape used to be flattened into an action.
+    with pytest.raises(ValueError, match=r"action of shape \(2, 3\)"):
+        env.step(np.zeros((2, 3), np.float32))
     with pytest.raises(ValueError, match="seed"):
         env.reset(seed=-1)
 

@@ -414,9 +414,7 @@ impl Env for GraspEnv {
     fn step(&mut self, action: &[f32]) -> Step {
         let (d_prev, _) = self.errors();
         let (targets, joint_limit) = self.reach.joint_targets_for(action, d_prev);
-        let close = action
-            .get(ACT_DIM)
-            .is_some_and(|a| a.is_finite() && *a > 0.0);
+        let close = action.get(ACT_DIM).is_some_and(|a| *a > 0.0);
         self.reach.world.set_gripper(if close {
             GripperCommand::Close
         } else {
