@@ -12,7 +12,7 @@ from gymnasium.vector.utils import batch_space
 
 from ._brickgrasp import VecReachCore
 from ._config import ConfigLike, config_text
-from .envs import INFO_KEYS, _root_seed, _seed
+from .envs import _root_seed, _seed
 
 
 class VecReachEnv(VectorEnv):
@@ -24,10 +24,12 @@ class VecReachEnv(VectorEnv):
     seed ``s`` (one int, not a list). ``threads``: workers stepping the worlds (0 = one per
     core, 1 = the calling thread). Autoreset is Gymnasium's ``SAME_STEP`` mode: a world
     whose episode ends starts its next one in the same step; its true last observation is
-    ``infos["final_obs"][i]`` (masked by ``infos["_final_obs"]``) and its last info
-    ``infos["final_info"]``. ``infos`` holds ``(num_envs,)`` arrays of distance_mm,
-    rotation_deg, success, collision, joint_limit, unstable, and the transition's
-    ``achieved_goal`` and ``desired_goal`` ``(num_envs, 7)`` (reach task only).
+    ``infos["final_obs"][i]`` (masked by ``infos["_final_obs"]``) and its last info is in
+    ``infos["final_info"]`` (masked by ``done``); at the top level such a world shows its
+    reset's info, which is empty, so its ``_key`` masks are False. ``infos`` holds
+    ``(num_envs,)`` arrays of distance_mm, rotation_deg, success, collision, joint_limit,
+    unstable, and the transition's ``achieved_goal`` and ``desired_goal`` ``(num_envs, 7)``
+    (reach task only).
     """
 
     metadata = {"autoreset_mode": AutoresetMode.SAME_STEP, "render_modes": []}
@@ -53,7 +55,6 @@ class VecReachEnv(VectorEnv):
         self.single_action_space = spaces.Box(-1.0, 1.0, shape=(self._core.act_dim,), dtype=np.float32)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
-        self._all = np.ones(self.num_envs, dtype=bool)
 
     def reset(self, *, seed: int | None = None, options: dict[str, Any] | None = None):
         """Reset every world (``options`` are not used)."""
@@ -67,11 +68,14 @@ class VecReachEnv(VectorEnv):
         obs, rewards, terminated, truncated, final_obs, raw = self._core.step(
             np.asarray(actions, dtype=np.float32).reshape(self.num_envs, -1)
         )
+        done = terminated | truncated
+        # As Gymnasium's SyncVectorEnv in same-step mode: at the top level a world that
+        # just reset shows its reset's info (ours has none, so its masks are False), and
+        # the step's own info goes to final_info.
         infos: dict[str, Any] = {}
         for key, value in raw.items():
             infos[key] = value
-            infos["_" + key] = self._all
-        done = terminated | truncated
+            infos["_" + key] = ~done
         if done.any():
             finals = np.full(self.num_envs, None, dtype=object)
             for i in np.flatnonzero(done):
@@ -79,8 +83,8 @@ class VecReachEnv(VectorEnv):
             infos["final_obs"] = finals
             infos["_final_obs"] = done
             final_info: dict[str, Any] = {}
-            for key in INFO_KEYS:
-                final_info[key] = raw[key]
+            for key, value in raw.items():
+                final_info[key] = value
                 final_info["_" + key] = done
             infos["final_info"] = final_info
             infos["_final_info"] = done

@@ -71,7 +71,7 @@ pub(crate) fn world_maker(
         ("grasp", TaskKind::Reach) => cfg.task.kind = TaskKind::Grasp,
         ("reach", TaskKind::Grasp) => {
             return Err(PyValueError::new_err(format!(
-                "config {origin}: task.kind = \"grasp\": use brickgrasp.GraspEnv (or \"brickgrasp/Grasp-v0\")"
+                "config {origin}: task.kind = \"grasp\": use brickgrasp.GraspEnv or VecGraspEnv (\"brickgrasp/Grasp-v0\")"
             )))
         }
         ("reach" | "grasp", _) => {

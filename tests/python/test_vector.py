@@ -19,9 +19,16 @@ def test_vector_env_runs_and_resets_worlds_in_the_same_step(short_config):
         assert envs.observation_space.contains(obs)
         obs, rewards, terminated, truncated, infos = envs.step(envs.action_space.sample())
         assert rewards.shape == (4,) and rewards.dtype == np.float32
-        assert infos["distance_mm"].shape == (4,) and infos["_distance_mm"].all()
-        assert infos["achieved_goal"].shape == (4, 7)
         done = terminated | truncated
+        # A world that reset this step has no info of its own at the top level; its
+        # last step's is in final_info (goals included), as SyncVectorEnv does it.
+        assert infos["distance_mm"].shape == (4,)
+        assert np.array_equal(infos["_distance_mm"], ~done)
+        assert infos["achieved_goal"].shape == (4, 7)
+        if done.any():
+            final = infos["final_info"]
+            assert np.array_equal(final["_distance_mm"], done)
+            assert final["desired_goal"].shape == (4, 7) and np.array_equal(final["_desired_goal"], done)
         if (t + 1) % 20 == 0:
             assert truncated.all()
             assert infos["_final_obs"].all()
