@@ -36,22 +36,32 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
     })
 }
 
-/// An exclusive lock on the file `path` (created if missing), held for as long as the
-/// returned file lives. The OS releases it when the process ends, however it ends, so a
-/// killed process leaves no stale lock behind. `Ok(None)` while someone else holds it
-/// (another process, or another open of the file in this one).
-pub fn try_lock(path: &Path) -> Result<Option<std::fs::File>> {
+/// An exclusive lock on a file: see [`lock`].
+#[derive(Debug)]
+pub enum Lock {
+    /// Held until this file is dropped.
+    Held(std::fs::File),
+    /// Someone else holds it (another process, or another open of the file in this one).
+    Busy,
+    /// The file system cannot lock files (some network and FUSE file systems): nothing is
+    /// locked, and work goes on as it did before locks existed.
+    Unsupported,
+}
+
+/// Take the exclusive lock on the file `path` (created if missing). The OS releases it
+/// when the process ends, however it ends, so a killed process leaves no stale lock.
+pub fn lock(path: &Path) -> Result<Lock> {
     let file = std::fs::OpenOptions::new()
         .create(true)
         .truncate(false)
         .write(true)
         .open(path)
         .map_err(|e| Error::io("open lock file", path, e))?;
-    match file.try_lock() {
-        Ok(()) => Ok(Some(file)),
-        Err(std::fs::TryLockError::WouldBlock) => Ok(None),
-        Err(std::fs::TryLockError::Error(e)) => Err(Error::io("lock", path, e)),
-    }
+    Ok(match file.try_lock() {
+        Ok(()) => Lock::Held(file),
+        Err(std::fs::TryLockError::WouldBlock) => Lock::Busy,
+        Err(std::fs::TryLockError::Error(_)) => Lock::Unsupported,
+    })
 }
 
 /// One CSV line, newline included, of fields that are already CSV-safe (numbers, names

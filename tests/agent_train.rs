@@ -497,9 +497,8 @@ fn a_second_training_in_a_folder_in_use_stops_before_touching_it() {
     let dir = tempfile::tempdir().expect("tmp");
     let mut cfg = config(2, 10);
     cfg.train.final_eval_episodes = 1;
-    let held = brickgrasp::fsutil::try_lock(&dir.path().join(".lock"))
-        .expect("lock")
-        .expect("free");
+    let held = brickgrasp::fsutil::lock(&dir.path().join(".lock")).expect("lock");
+    assert!(matches!(held, brickgrasp::fsutil::Lock::Held(_)));
     let err = train::run(&cfg, &point, dir.path(), Start::New, &mut Silent)
         .expect_err("in use")
         .to_string();
@@ -590,6 +589,15 @@ fn two_cut_saves_in_a_row_keep_the_last_complete_pair() {
     assert_eq!(read("agent.previous.safetensors"), tensors_b);
     assert!(!ck.join("agent.safetensors").exists());
     Checkpoint::load(dir.path()).expect("B's pair");
+    // A cut that left agent.safetensors unreadable: the set-aside pair still loads, and
+    // the next save keeps it rather than setting the damaged file aside over it.
+    write("meta.json", &meta_a);
+    write("agent.previous.safetensors", &tensors_a);
+    write("agent.safetensors", &tensors_b[..tensors_b.len() / 3]);
+    let loaded = Checkpoint::load(dir.path()).expect("the set-aside pair");
+    assert_eq!(loaded.meta.counters.updates, updates_a);
+    train::state::set_aside_last_complete_tensors(dir.path()).expect("set aside");
+    assert_eq!(read("agent.previous.safetensors"), tensors_a);
 }
 
 /// Panics, standing in for a kill, at the first progress report after the periodic

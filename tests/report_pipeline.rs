@@ -514,13 +514,37 @@ fn a_second_invocation_keeps_the_first_s_baseline_runs_and_config() {
 }
 
 #[test]
+fn a_run_folder_a_training_still_writes_to_is_not_moved_aside() {
+    // A folder without a checkpoint used to be moved to stale/ and started again even
+    // while its training was in its first checkpoint period, writing on in the old place.
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let out = tmp.path().join("exp");
+    let run = out.join("sac-s0");
+    std::fs::create_dir_all(&run).expect("mkdir");
+    let held = brickgrasp::fsutil::lock(&run.join(".lock")).expect("lock");
+    assert!(matches!(held, brickgrasp::fsutil::Lock::Held(_)));
+    let one = ExperimentPlan {
+        algos: vec!["sac".into()],
+        seeds: vec![0],
+        ..plan(&out)
+    };
+    let launcher = FakeLauncher::new(None);
+    let stop = AtomicBool::new(false);
+    let m = run_experiment(&one, &launcher, &stop, &no_events).expect("experiment");
+    assert!(launcher.calls().is_empty());
+    assert_eq!(m.count(RunStatus::Failed), 1);
+    let why = m.runs[0].message.clone().unwrap_or_default();
+    assert!(why.contains("a training is writing to it"), "{why}");
+    assert!(run.is_dir() && !out.join("stale").exists());
+}
+
+#[test]
 fn a_second_experiment_on_a_folder_in_use_is_refused_before_it_launches() {
     let tmp = tempfile::tempdir().expect("tempdir");
     let out = tmp.path().join("exp");
     std::fs::create_dir_all(&out).expect("mkdir");
-    let held = brickgrasp::fsutil::try_lock(&out.join(".lock"))
-        .expect("lock")
-        .expect("free");
+    let held = brickgrasp::fsutil::lock(&out.join(".lock")).expect("lock");
+    assert!(matches!(held, brickgrasp::fsutil::Lock::Held(_)));
     let launcher = FakeLauncher::new(None);
     let stop = AtomicBool::new(false);
     let err = run_experiment(&plan(&out), &launcher, &stop, &no_events)

@@ -151,7 +151,16 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
         // Start nothing new, and tell the running trainings to checkpoint and end (they
         // are in process groups of their own: this is the one signal they get).
         ctrlc::set_handler(move || {
-            stop.store(true, Ordering::SeqCst);
+            if stop.swap(true, Ordering::SeqCst) {
+                // The trainings were told already and checkpoint on their own.
+                eprintln!(
+                    "second interrupt: exiting; the trainings are finishing their checkpoints"
+                );
+                std::process::exit(130);
+            }
+            eprintln!(
+                "interrupt: the trainings write their checkpoints and stop (again to exit at once)"
+            );
         })
         .context("installing the Ctrl-C handler")?;
     }

@@ -39,6 +39,8 @@ pub fn measure(cfg: &Config, seed: u64, episodes: usize, out: &Path) -> Result<P
 /// Held-out episode `episode` as the depth camera sees it at the start: the colour
 /// image beside the colour-mapped depth with the fitted box drawn over it.
 pub fn seen(cfg: &Config, seed: u64, episode: usize, out: &Path) -> Result<()> {
+    // The caller switched the source to depth: what that asks of the task is checked here.
+    cfg.validate()?;
     let sensor = DepthSensor::new(&cfg.perception, &cfg.task)?;
     let mut truth_cfg = cfg.clone();
     truth_cfg.perception.source = PerceptionSource::Truth;

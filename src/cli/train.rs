@@ -125,6 +125,9 @@ fn resolve(args: &TrainArgs) -> Result<(Config, PathBuf, Start)> {
 
 /// The budget flags given replace the configured budget (episodes, steps and minutes);
 /// given together they all apply and the run ends at whichever comes first.
+/// A second interrupt this soon after the first is the same request, not "exit at once".
+const REPEAT_SIGNAL_WINDOW: std::time::Duration = std::time::Duration::from_secs(2);
+
 fn apply_budget_and_threads(cfg: &mut Config, args: &TrainArgs) {
     // `--steps N` means N steps: a time budget left from the config would cut it short
     // by however loaded the machine is.
@@ -253,11 +256,19 @@ fn train_on<E: Env + 'static>(
     let stop = Arc::new(AtomicBool::new(false));
     {
         let stop = stop.clone();
+        let first = std::sync::Mutex::new(None::<std::time::Instant>);
         ctrlc::set_handler(move || {
+            let mut first = first.lock().unwrap_or_else(|p| p.into_inner());
             if stop.swap(true, Ordering::SeqCst) {
+                // One stop often arrives twice (a scheduler signals every process of the
+                // job, and `experiment` hands its own on): only a later one means "now".
+                if first.is_some_and(|t| t.elapsed() < REPEAT_SIGNAL_WINDOW) {
+                    return;
+                }
                 eprintln!("second interrupt: exiting without a checkpoint");
                 std::process::exit(130);
             }
+            *first = Some(std::time::Instant::now());
             // Ctrl-C, or SIGTERM / SIGHUP (a scheduler's time limit, `timeout`, a
             // container stop): checkpoint at the next step and stop.
             eprintln!("interrupt: writing a checkpoint (Ctrl-C again to exit at once)");

@@ -15,8 +15,18 @@ pub fn run_state(dir: &Path) -> RunState {
 }
 
 /// Move a run folder without a checkpoint to `<out>/stale/<name>-<unix time>` and
-/// return the new place.
+/// return the new place. A folder a training still writes to (in its first checkpoint
+/// period, its lock held) is left where it is: the error says so.
 pub fn move_stale(out: &Path, dir: &Path) -> Result<PathBuf> {
+    if let crate::fsutil::Lock::Busy = crate::fsutil::lock(&dir.join(crate::run_dir::LOCK))? {
+        return Err(Error::Run {
+            path: dir.to_path_buf(),
+            reason: format!(
+                "has no checkpoint yet but a training is writing to it (it holds {}): not moved aside or started again",
+                crate::run_dir::LOCK
+            ),
+        });
+    }
     let stale = out.join("stale");
     std::fs::create_dir_all(&stale).map_err(|e| Error::io("create folder", &stale, e))?;
     let name = dir
@@ -116,14 +126,16 @@ impl Launcher for ProcessLauncher {
     }
 }
 
-/// Ask a training to checkpoint and end (SIGTERM). Elsewhere than on Unix there is no
-/// such signal to send: the training runs to the end of its budget.
+/// Ask a training to checkpoint and end: SIGTERM to the child's process group, so that a
+/// training under a wrapper script (`--train-bin`) is told too. Elsewhere than on Unix
+/// there is no such signal to send: the training runs to the end of its budget.
 fn terminate(child: &std::process::Child) {
     #[cfg(unix)]
     if let Ok(pid) = libc::pid_t::try_from(child.id()) {
-        // SAFETY: kill(2) on the pid of a child not yet reaped (try_wait saw it running).
+        // SAFETY: kill(2) on the group the child leads (process_group(0)); the child is
+        // not yet reaped (try_wait saw it running), so its pid is not reused.
         unsafe {
-            libc::kill(pid, libc::SIGTERM);
+            libc::kill(-pid, libc::SIGTERM);
         }
     }
     #[cfg(not(unix))]
@@ -271,8 +283,9 @@ fn union<T: Clone + PartialEq>(mut first: Vec<T>, more: &[T]) -> Vec<T> {
 
 /// Run every unfinished training of `plan`, `plan.jobs` at a time, through `launcher`.
 /// Finished runs are skipped, unfinished ones resumed. When `stop` becomes true no new
-/// training starts (running ones are left to finish or checkpoint). A failed training does
-/// not stop the others: check the returned manifest.
+/// training starts and the launcher tells the running ones to checkpoint and end. A
+/// failed training does not stop the others: check the returned manifest. Nor does a
+/// failed manifest write stop them: no new training starts, and the error is returned.
 pub fn run_experiment(
     plan: &ExperimentPlan,
     launcher: &dyn Launcher,
@@ -295,8 +308,9 @@ pub fn run_experiment(
         .filter(|&i| specs[i].state != RunState::Done)
         .collect();
     let manifest = Mutex::new(manifest);
-    // The first write error stops new launches and is returned at the end.
+    // The first write error stops new launches (not the running ones) and is returned.
     let write_error: Mutex<Option<Error>> = Mutex::new(None);
+    let no_more = AtomicBool::new(false);
     let update = |i: usize, f: &dyn Fn(&mut RunRecord)| -> RunRecord {
         let mut m = manifest.lock().unwrap_or_else(|p| p.into_inner());
         f(&mut m.runs[i]);
@@ -305,7 +319,7 @@ pub fn run_experiment(
                 .lock()
                 .unwrap_or_else(|p| p.into_inner())
                 .get_or_insert(e);
-            stop.store(true, Ordering::SeqCst);
+            no_more.store(true, Ordering::SeqCst);
         }
         m.runs[i].clone()
     };
@@ -313,7 +327,7 @@ pub fn run_experiment(
     std::thread::scope(|scope| {
         for _ in 0..plan.jobs.min(todo.len()) {
             scope.spawn(|| loop {
-                if stop.load(Ordering::SeqCst) {
+                if stop.load(Ordering::SeqCst) || no_more.load(Ordering::SeqCst) {
                     break;
                 }
                 let k = next.fetch_add(1, Ordering::SeqCst);

@@ -57,7 +57,8 @@ pub struct RunRecord {
 pub struct Manifest {
     /// Algorithms compared, baseline first.
     pub algorithms: Vec<String>,
-    /// Root seeds, one run per algorithm and seed (of every invocation in this folder).
+    /// Root seeds of every invocation in this folder. Each invocation runs every pair of
+    /// its own algorithms and seeds, so not every pair of these lists need have a run.
     pub seeds: Vec<u64>,
     /// Episodes, steps, worlds and task handed to every run (`None` = train's own).
     #[serde(flatten)]

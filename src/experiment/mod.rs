@@ -86,6 +86,15 @@ mod tests {
             threads_per_job: 1,
         };
         assert!(plan(0.0).validate().is_ok());
+        let no_budget = ExperimentPlan {
+            budget: RunBudget {
+                minutes: Some(0.0),
+                ..RunBudget::default()
+            },
+            ..plan(0.0)
+        };
+        let err = no_budget.validate().expect_err("no budget").to_string();
+        assert!(err.contains("no budget"), "{err}");
         for bad in [-1.0, f64::NAN, f64::INFINITY] {
             let err = plan(bad).validate().expect_err("bad minutes").to_string();
             assert!(err.contains("minutes"), "{err}");

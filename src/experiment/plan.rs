@@ -286,6 +286,13 @@ impl ExperimentPlan {
                 reason: format!("{m} is not a number of minutes (0 or more)"),
             });
         }
+        if b.minutes == Some(0.0) && b.episodes.is_none() && b.steps.is_none() {
+            return Err(Error::InvalidArgument {
+                name: "minutes",
+                reason: "--minutes 0 alone leaves the runs no budget: give --episodes or --steps with it"
+                    .into(),
+            });
+        }
         if b.episodes.is_some() && b.steps.is_some() {
             return Err(Error::InvalidArgument {
                 name: "episodes/steps",
@@ -310,17 +317,18 @@ impl ExperimentPlan {
 
     /// Hold the experiment folder's lock ([`EXPERIMENT_LOCK`]) while it lives: a second
     /// invocation on the same folder would train the same runs twice at once.
-    pub(super) fn lock(&self) -> Result<std::fs::File> {
+    pub(super) fn lock(&self) -> Result<crate::fsutil::Lock> {
         std::fs::create_dir_all(&self.out).map_err(|e| Error::io("create folder", &self.out, e))?;
-        crate::fsutil::try_lock(&self.out.join(EXPERIMENT_LOCK))?.ok_or_else(|| {
-            Error::InvalidArgument {
+        match crate::fsutil::lock(&self.out.join(EXPERIMENT_LOCK))? {
+            crate::fsutil::Lock::Busy => Err(Error::InvalidArgument {
                 name: "experiment",
                 reason: format!(
                     "{} is in use by another experiment (it holds {EXPERIMENT_LOCK}): wait for it to end, or use another --out",
                     self.out.display()
                 ),
-            }
-        })
+            }),
+            lock => Ok(lock),
+        }
     }
 
     /// The config as TOML text: the file's own text, or the defaults.

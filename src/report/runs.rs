@@ -438,10 +438,20 @@ pub fn load_runs(dir: &Path) -> Result<RunSet> {
             paths.push(path);
         }
     }
-    // Last name first: `train`'s folders of one algorithm and seed differ by their UTC
-    // timestamp, and the latest run is the one a re-run meant to replace the others with.
+    // The latest written first (its metrics.csv, else the folder): of two runs of one
+    // algorithm and seed, the later is the one a re-run meant to replace the other with.
+    // Ties (and equal clocks) fall back to the name, the last first.
+    let written = |p: &PathBuf| {
+        std::fs::metadata(p.join(run_dir::METRICS))
+            .or_else(|_| std::fs::metadata(p))
+            .and_then(|m| m.modified())
+            .ok()
+    };
+    let mut paths: Vec<(Option<std::time::SystemTime>, PathBuf)> =
+        paths.into_iter().map(|p| (written(&p), p)).collect();
     paths.sort();
     paths.reverse();
+    let paths: Vec<PathBuf> = paths.into_iter().map(|(_, p)| p).collect();
     let mut set = RunSet::default();
     for path in paths {
         match load_run(&path) {

@@ -460,7 +460,7 @@ pub(super) fn build(text: &str, tcp_link: &str, meshes: &mut MeshContext) -> Res
                     if lower == upper {
                         return Err(err(
                             &el,
-                            format!("has no range of motion (lower = upper = {lower}; a joint without <limit lower upper> reads so): give it its limits, or make it a fixed joint"),
+                            format!("has no range of motion (lower = upper = {lower}; a joint without <limit> reads so before URDF 1.2): give it its limits, or make it a fixed joint"),
                         ));
                     }
                     if kind == JointKind::Prismatic && on_path[child] {

@@ -160,7 +160,7 @@ struct Trainer<'a, E: Env> {
     make_env: &'a dyn Fn(u64) -> Result<E>,
     run_dir: PathBuf,
     /// Held while this trainer writes to `run_dir` ([`run_dir::LOCK`]).
-    _run_lock: std::fs::File,
+    _run_lock: crate::fsutil::Lock,
     worlds: VecEnv<E>,
     /// A world of its own whose goal functions relabel replayed transitions (HER), so
     /// relabelling never waits for the worlds being stepped.
@@ -241,6 +241,20 @@ fn restore_replay(replay: &mut ReplayBuffer, run_dir: &Path, counters: Counters)
     })
 }
 
+/// Lock the run folder `run_dir` (which exists) for this training, or say who has it.
+fn lock_run(run_dir: &Path) -> Result<crate::fsutil::Lock> {
+    match crate::fsutil::lock(&run_dir.join(run_dir::LOCK))? {
+        crate::fsutil::Lock::Busy => Err(Error::Run {
+            path: run_dir.to_path_buf(),
+            reason: format!(
+                "another training is writing to this folder (it holds {}): wait for it to end or stop it",
+                run_dir::LOCK
+            ),
+        }),
+        lock => Ok(lock),
+    }
+}
+
 impl<'a, E: Env + 'static> Trainer<'a, E> {
     fn open(
         cfg: &Config,
@@ -253,6 +267,13 @@ impl<'a, E: Env + 'static> Trainer<'a, E> {
         let run_err = |reason: String| Error::Run {
             path: run_dir.to_path_buf(),
             reason,
+        };
+        // A folder that exists is locked before anything in it is read: a checkpoint read
+        // while another training writes the next one would be resumed from and overwritten.
+        let run_lock = if run_dir.is_dir() {
+            Some(lock_run(run_dir)?)
+        } else {
+            None
         };
         let ck = match start {
             Start::New => {
@@ -336,12 +357,10 @@ impl<'a, E: Env + 'static> Trainer<'a, E> {
         };
         // Everything is checked; only now touch the folder.
         std::fs::create_dir_all(run_dir).map_err(|e| Error::io("create folder", run_dir, e))?;
-        let run_lock = crate::fsutil::try_lock(&run_dir.join(run_dir::LOCK))?.ok_or_else(|| {
-            run_err(format!(
-                "another training is writing to this folder (it holds {}): wait for it to end or stop it",
-                run_dir::LOCK
-            ))
-        })?;
+        let run_lock = match run_lock {
+            Some(lock) => lock,
+            None => lock_run(run_dir)?,
+        };
         write_atomic(&run_dir.join(run_dir::CONFIG), cfg.to_toml()?.as_bytes())?;
         let done = run_dir.join(run_dir::DONE);
         if done.exists() {

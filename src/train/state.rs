@@ -314,17 +314,22 @@ impl Checkpoint {
                 (got != Some(want)).then(|| format!("{key}: {got:?} vs {:?}", Some(want)))
             })
         };
+        // A file that does not read (cut, damaged) is no pair either: the set-aside
+        // file may still be one, and a save must not set the unreadable one aside over it.
         let current = if tensors_path.is_file() {
-            let t = AgentTensors::read(&tensors_path)?;
-            match mismatch(&t) {
-                None => {
-                    return Ok(Checkpoint {
-                        dir,
-                        meta,
-                        tensors: t,
-                    })
-                }
-                Some(why) => Some(why),
+            match AgentTensors::read(&tensors_path) {
+                Ok(t) => match mismatch(&t) {
+                    None => {
+                        return Ok(Checkpoint {
+                            dir,
+                            meta,
+                            tensors: t,
+                        })
+                    }
+                    Some(why) => Some(why),
+                },
+                Err(e) if previous_path.is_file() => Some(e.to_string()),
+                Err(e) => return Err(e),
             }
         } else {
             None
