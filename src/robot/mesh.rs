@@ -144,11 +144,15 @@ fn collada_up_axis(path: &Path) -> Result<Option<String>, String> {
     if !is_dae {
         return Ok(None);
     }
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| format!("cannot read mesh `{}`: {e}", path.display()))?;
-    Ok(text.split_once("<up_axis>").and_then(|(_, rest)| {
-        rest.split_once("</up_axis>")
-            .map(|(axis, _)| axis.trim().to_string())
+    // Bytes, not text: the mesh reader takes encodings other than UTF-8 (and such a file
+    // is read as it is, Z up).
+    let bytes =
+        std::fs::read(path).map_err(|e| format!("cannot read mesh `{}`: {e}", path.display()))?;
+    let find = |hay: &[u8], needle: &[u8]| hay.windows(needle.len()).position(|w| w == needle);
+    Ok(find(&bytes, b"<up_axis>").and_then(|start| {
+        let rest = &bytes[start + b"<up_axis>".len()..];
+        find(rest, b"</up_axis>")
+            .map(|end| String::from_utf8_lossy(&rest[..end]).trim().to_string())
     }))
 }
 
