@@ -514,6 +514,32 @@ fn a_second_invocation_keeps_the_first_s_baseline_runs_and_config() {
 }
 
 #[test]
+fn a_folder_from_before_budget_flags_stood_alone_goes_on_with_the_budget_it_had() {
+    // Its runs had `--episodes 50` and the config's 10 minutes beside them; going on
+    // without the minutes would have mixed two budgets under one manifest.
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let out = tmp.path().join("exp");
+    let stop = AtomicBool::new(false);
+    run_experiment(&plan(&out), &FakeLauncher::new(None), &stop, &no_events).expect("first");
+    let path = out.join("manifest.json");
+    let mut json: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&path).expect("read")).expect("json");
+    json.as_object_mut().expect("object").remove("format");
+    std::fs::write(&path, serde_json::to_string(&json).expect("json")).expect("write");
+    let err = run_experiment(&plan(&out), &FakeLauncher::new(None), &stop, &no_events)
+        .expect_err("another budget")
+        .to_string();
+    assert!(
+        err.contains("--episodes 50 --minutes 10 (now --episodes 50)"),
+        "{err}"
+    );
+    let mut same = plan(&out);
+    same.budget.minutes = Some(10.0);
+    let m = run_experiment(&same, &FakeLauncher::new(None), &stop, &no_events).expect("same");
+    assert_eq!(m.format, brickgrasp::experiment::MANIFEST_FORMAT);
+}
+
+#[test]
 fn a_run_folder_a_training_still_writes_to_is_not_moved_aside() {
     // A folder without a checkpoint used to be moved to stale/ and started again even
     // while its training was in its first checkpoint period, writing on in the old place.

@@ -169,10 +169,11 @@ pub(super) fn new_manifest(
         None
     };
     if let Some(before) = &before {
-        let differs = if before.budget != plan.budget {
+        let before_budget = budget_as_run(before);
+        let differs = if before_budget != plan.budget {
             Some(format!(
                 "{} (now {})",
-                before.budget.describe(),
+                before_budget.describe(),
                 plan.budget.describe()
             ))
         } else if before.config_toml != config_toml {
@@ -229,6 +230,7 @@ pub(super) fn new_manifest(
             .collect();
     }
     Ok(Manifest {
+        format: MANIFEST_FORMAT,
         algorithms,
         seeds,
         budget: plan.budget.clone(),
@@ -269,6 +271,21 @@ fn config_difference(before: &str, before_is_defaults: bool, now: &str) -> Optio
     now_cfg
         .difference(&before_cfg)
         .map(|(key, now, was)| format!("`{key}` is {now}, the runs had {was}"))
+}
+
+/// The budget the folder's runs actually had. Before [`MANIFEST_FORMAT`] 1, `--episodes`
+/// or `--steps` kept the config's time budget beside them: those runs had `--minutes` of
+/// the config too, and going on with the same budget means passing it.
+fn budget_as_run(before: &Manifest) -> RunBudget {
+    let mut b = before.budget.clone();
+    if before.format == 0 && b.minutes.is_none() && (b.episodes.is_some() || b.steps.is_some()) {
+        let minutes = crate::config::Config::from_toml_str(&before.config_toml, "manifest.json")
+            .map_or(0.0, |c| c.train.minutes);
+        if minutes > 0.0 {
+            b.minutes = Some(minutes);
+        }
+    }
+    b
 }
 
 /// `first`, then the items of `more` it lacks, in their order.

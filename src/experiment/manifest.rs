@@ -9,6 +9,8 @@ use std::time::SystemTime;
 
 /// File name of the manifest inside the experiment folder.
 pub const MANIFEST: &str = "manifest.json";
+/// [`Manifest::format`] of this build: a budget flag alone is the whole budget.
+pub const MANIFEST_FORMAT: u32 = 1;
 
 /// Status of one run in the manifest.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -55,6 +57,10 @@ pub struct RunRecord {
 /// change, so an interrupted experiment still says what happened.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Manifest {
+    /// Version of the manifest's meaning; 0 (absent) for manifests written before it.
+    /// Under 0, `--episodes`/`--steps` kept the config's time budget beside them.
+    #[serde(default)]
+    pub format: u32,
     /// Algorithms compared, baseline first.
     pub algorithms: Vec<String>,
     /// Root seeds of every invocation in this folder. Each invocation runs every pair of
