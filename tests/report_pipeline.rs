@@ -804,6 +804,61 @@ while [ $i -lt 300 ]; do sleep 0.1; i=$((i+1)); done
 }
 
 #[cfg(unix)]
+#[test]
+fn job_files_leave_a_folder_a_training_still_writes_to() {
+    // The job files moved a folder without a checkpoint aside in shell, lock or not.
+    let has_flock = std::process::Command::new("flock")
+        .arg("--version")
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !has_flock || !have("bash") {
+        eprintln!("skipped: no flock(1) or bash here");
+        return;
+    }
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let out = tmp.path().join("exp");
+    let run = out.join("sac-s0");
+    std::fs::create_dir_all(&run).expect("mkdir");
+    let fake = tmp.path().join("fake-train");
+    script(
+        &fake,
+        "#!/bin/sh\necho started >> \"$(dirname \"$0\")/started\"\n",
+    );
+    let one = ExperimentPlan {
+        algos: vec!["sac".into()],
+        seeds: vec![0],
+        ..plan(&out)
+    };
+    let held = brickgrasp::fsutil::lock(&run.join(".lock")).expect("lock");
+    assert!(matches!(held, brickgrasp::fsutil::Lock::Held(_)));
+    let parallel = emit_jobs(&one, JobsFormat::Parallel, &fake).expect("parallel");
+    let line = std::fs::read_to_string(&parallel.path).expect("jobs");
+    let o = std::process::Command::new("sh")
+        .args(["-c", line.trim()])
+        .output()
+        .expect("sh");
+    assert!(!o.status.success(), "{o:?}");
+    assert!(String::from_utf8_lossy(&o.stderr).contains("a training is writing to it"));
+    let slurm = emit_jobs(&one, JobsFormat::Slurm, &fake).expect("slurm");
+    let o = std::process::Command::new("bash")
+        .arg(&slurm.path)
+        .env("SLURM_ARRAY_TASK_ID", "0")
+        .output()
+        .expect("bash");
+    assert!(!o.status.success(), "{o:?}");
+    assert!(run.is_dir() && !out.join("stale").exists());
+    assert!(!tmp.path().join("started").exists(), "nothing was started");
+    // Once the lock is free the folder is moved aside and the run started, as before.
+    drop(held);
+    let o = std::process::Command::new("sh")
+        .args(["-c", line.trim()])
+        .output()
+        .expect("sh");
+    assert!(o.status.success(), "{o:?}");
+    assert!(out.join("stale").is_dir() && tmp.path().join("started").is_file());
+}
+
+#[cfg(unix)]
 fn have(program: &str) -> bool {
     std::process::Command::new(program)
         .arg("-c")

@@ -126,9 +126,16 @@ pub fn emit_jobs(plan: &ExperimentPlan, format: JobsFormat, program: &Path) -> R
                  if [ -f \"$DIR/{done}\" ]; then echo \"$DIR is done\"; exit 0; fi\n\
                  if [ -f \"$DIR/{marker}\" ]; then exec \"$BRICKGRASP\" \"${RESUME[@]}\"; fi\n\
                  # Died before its first checkpoint: keep it aside, start over.\n\
-                 if [ -e \"$DIR\" ]; then mkdir -p \"$STALE\"; mv \"$DIR\" \"$STALE/$(basename \"$DIR\")-$(date +%s)\"; fi\n\
+                 if [ -e \"$DIR\" ]; then\n\
+                   # A training still writing to it (its first checkpoint to come) holds its lock.\n\
+                   if [ -f \"$DIR/{lock}\" ] && command -v flock >/dev/null && ! flock -n \"$DIR/{lock}\" true; then\n\
+                     echo \"$DIR: a training is writing to it (it holds {lock}); not started again\" >&2; exit 1\n\
+                   fi\n\
+                   mkdir -p \"$STALE\"; mv \"$DIR\" \"$STALE/$(basename \"$DIR\")-$(date +%s)\"\n\
+                 fi\n\
                  exec \"$BRICKGRASP\" \"${FRESH[@]}\"\n"
                 .replace("{done}", run_dir::DONE)
+                .replace("{lock}", run_dir::LOCK)
                 .replace(
                     "{marker}",
                     &format!("{}/{}", run_dir::CHECKPOINT_DIR, run_dir::CHECKPOINT_META),
@@ -152,8 +159,13 @@ pub fn emit_jobs(plan: &ExperimentPlan, format: JobsFormat, program: &Path) -> R
                 let ck = sq(&run_dir::checkpoint_meta(&spec.dir).display().to_string());
                 let stale = sq(&out.join("stale").display().to_string());
                 let aside = sq(&out.join("stale").join(spec.name()).display().to_string());
+                let lock = sq(&spec.dir.join(run_dir::LOCK).display().to_string());
+                // A folder whose training still writes to it (its lock held) is left alone.
+                let busy = format!(
+                    "[ -f {lock} ] && command -v flock >/dev/null && ! flock -n {lock} true"
+                );
                 s.push_str(&format!(
-                    "if [ -f {done} ]; then echo {dir} is done; elif [ -f {ck} ]; then {}; else if [ -e {dir} ]; then mkdir -p {stale} && mv {dir} {aside}-$(date +%s); fi; {}; fi\n",
+                    "if [ -f {done} ]; then echo {dir} is done; elif [ -f {ck} ]; then {}; elif {busy}; then echo {dir}: a training is writing to it >&2; exit 1; else if [ -e {dir} ]; then mkdir -p {stale} && mv {dir} {aside}-$(date +%s); fi; {}; fi\n",
                     resume.join(" "),
                     fresh.join(" ")
                 ));
