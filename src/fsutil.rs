@@ -64,6 +64,14 @@ pub fn lock(path: &Path) -> Result<Lock> {
     })
 }
 
+/// [`lock`], with `busy()` as the error when someone else holds it.
+pub fn lock_or_else(path: &Path, busy: impl FnOnce() -> Error) -> Result<Lock> {
+    match lock(path)? {
+        Lock::Busy => Err(busy()),
+        lock => Ok(lock),
+    }
+}
+
 /// One CSV line, newline included, of fields that are already CSV-safe (numbers, names
 /// without commas; quote a free text before passing it).
 pub fn csv_line(fields: &[&dyn std::fmt::Display]) -> String {

@@ -18,15 +18,19 @@ pub fn run_state(dir: &Path) -> RunState {
 /// return the new place. A folder a training still writes to (in its first checkpoint
 /// period, its lock held) is left where it is: the error says so.
 pub fn move_stale(out: &Path, dir: &Path) -> Result<PathBuf> {
-    if let crate::fsutil::Lock::Busy = crate::fsutil::lock(&dir.join(crate::run_dir::LOCK))? {
-        return Err(Error::Run {
+    // Taken only to see that it is free: released before the move.
+    drop(crate::fsutil::lock_or_else(
+        &dir.join(crate::run_dir::LOCK),
+        || {
+            Error::Run {
             path: dir.to_path_buf(),
             reason: format!(
                 "has no checkpoint yet but a training is writing to it (it holds {}): not moved aside or started again",
                 crate::run_dir::LOCK
             ),
-        });
-    }
+        }
+        },
+    )?);
     let stale = out.join("stale");
     std::fs::create_dir_all(&stale).map_err(|e| Error::io("create folder", &stale, e))?;
     let name = dir

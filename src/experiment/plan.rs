@@ -319,16 +319,15 @@ impl ExperimentPlan {
     /// invocation on the same folder would train the same runs twice at once.
     pub(super) fn lock(&self) -> Result<crate::fsutil::Lock> {
         std::fs::create_dir_all(&self.out).map_err(|e| Error::io("create folder", &self.out, e))?;
-        match crate::fsutil::lock(&self.out.join(EXPERIMENT_LOCK))? {
-            crate::fsutil::Lock::Busy => Err(Error::InvalidArgument {
+        crate::fsutil::lock_or_else(&self.out.join(EXPERIMENT_LOCK), || {
+            Error::InvalidArgument {
                 name: "experiment",
                 reason: format!(
                     "{} is in use by another experiment (it holds {EXPERIMENT_LOCK}): wait for it to end, or use another --out",
                     self.out.display()
                 ),
-            }),
-            lock => Ok(lock),
-        }
+            }
+        })
     }
 
     /// The config as TOML text: the file's own text, or the defaults.
