@@ -502,7 +502,10 @@ fn a_second_training_in_a_folder_in_use_stops_before_touching_it() {
     let err = train::run(&cfg, &point, dir.path(), Start::New, &mut Silent)
         .expect_err("in use")
         .to_string();
-    assert!(err.contains("another training is writing"), "{err}");
+    assert!(
+        err.contains("another training writes to this folder"),
+        "{err}"
+    );
     assert!(!dir.path().join(files::CONFIG).exists(), "nothing written");
     drop(held);
     train::run(&cfg, &point, dir.path(), Start::New, &mut Silent).expect("free again");

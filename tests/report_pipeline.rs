@@ -560,7 +560,7 @@ fn a_run_folder_a_training_still_writes_to_is_not_moved_aside() {
     assert!(launcher.calls().is_empty());
     assert_eq!(m.count(RunStatus::Failed), 1);
     let why = m.runs[0].message.clone().unwrap_or_default();
-    assert!(why.contains("a training is writing to it"), "{why}");
+    assert!(why.contains("a training writes to it"), "{why}");
     assert!(run.is_dir() && !out.join("stale").exists());
 }
 

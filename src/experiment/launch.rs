@@ -19,17 +19,16 @@ pub fn run_state(dir: &Path) -> RunState {
 /// period, its lock held) is left where it is: the error says so.
 pub fn move_stale(out: &Path, dir: &Path) -> Result<PathBuf> {
     // Taken only to see that it is free: released before the move.
+    let busy = || Error::Run {
+        path: dir.to_path_buf(),
+        reason: format!(
+            "has no checkpoint, but a training writes to it (it holds {}): left alone",
+            crate::run_dir::LOCK
+        ),
+    };
     drop(crate::fsutil::lock_or_else(
         &dir.join(crate::run_dir::LOCK),
-        || {
-            Error::Run {
-            path: dir.to_path_buf(),
-            reason: format!(
-                "has no checkpoint yet but a training is writing to it (it holds {}): not moved aside or started again",
-                crate::run_dir::LOCK
-            ),
-        }
-        },
+        busy,
     )?);
     let stale = out.join("stale");
     std::fs::create_dir_all(&stale).map_err(|e| Error::io("create folder", &stale, e))?;

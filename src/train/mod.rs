@@ -243,15 +243,14 @@ fn restore_replay(replay: &mut ReplayBuffer, run_dir: &Path, counters: Counters)
 
 /// Lock the run folder `run_dir` (which exists) for this training, or say who has it.
 fn lock_run(run_dir: &Path) -> Result<crate::fsutil::Lock> {
-    crate::fsutil::lock_or_else(&run_dir.join(run_dir::LOCK), || {
-        Error::Run {
+    let busy = || Error::Run {
         path: run_dir.to_path_buf(),
         reason: format!(
-            "another training is writing to this folder (it holds {}): wait for it to end or stop it",
+            "another training writes to this folder (it holds {}): wait for it, or stop it",
             run_dir::LOCK
         ),
-    }
-    })
+    };
+    crate::fsutil::lock_or_else(&run_dir.join(run_dir::LOCK), busy)
 }
 
 impl<'a, E: Env + 'static> Trainer<'a, E> {
