@@ -417,18 +417,11 @@ impl Config {
     /// The first key (dotted, sections in order) whose value differs between `self` and
     /// `other`: `(key, value here, value there)`, `None` when the two are the same config.
     pub fn difference(&self, other: &Config) -> Option<(String, String, String)> {
-        let (Ok(toml::Value::Table(a)), Ok(toml::Value::Table(b))) =
-            (toml::Value::try_from(self), toml::Value::try_from(other))
-        else {
-            return None;
-        };
-        let mut keys: Vec<&String> = a.keys().chain(b.keys()).collect();
-        keys.sort();
-        keys.dedup();
-        keys.into_iter().find_map(|k| match (a.get(k), b.get(k)) {
-            (Some(x), Some(y)) => first_difference(k, x, y),
-            (x, y) => Some((k.clone(), shown(x), shown(y))),
-        })
+        match (toml::Value::try_from(self), toml::Value::try_from(other)) {
+            (Ok(a), Ok(b)) => first_difference("", &a, &b),
+            // Plain data always serialises; were it ever not to, nothing is compared.
+            _ => None,
+        }
     }
 
     /// A run's saved configuration (`text`, TOML or JSON) as it ran: a key its build did
@@ -1080,7 +1073,8 @@ impl TrainConfig {
     }
 }
 
-/// The first key under `path` whose values differ, with both values.
+/// The first key under `path` (`""` = the top level) whose values differ, with both
+/// values.
 fn first_difference(
     path: &str,
     a: &toml::Value,
@@ -1092,7 +1086,11 @@ fn first_difference(
             keys.sort();
             keys.dedup();
             keys.into_iter().find_map(|k| {
-                let sub = format!("{path}.{k}");
+                let sub = if path.is_empty() {
+                    k.clone()
+                } else {
+                    format!("{path}.{k}")
+                };
                 match (ta.get(k), tb.get(k)) {
                     (Some(x), Some(y)) => first_difference(&sub, x, y),
                     (x, y) => Some((sub, shown(x), shown(y))),

@@ -447,11 +447,7 @@ pub fn load_runs(dir: &Path) -> Result<RunSet> {
             .and_then(|m| m.modified())
             .ok()
     };
-    let mut paths: Vec<(Option<std::time::SystemTime>, PathBuf)> =
-        paths.into_iter().map(|p| (written(&p), p)).collect();
-    paths.sort();
-    paths.reverse();
-    let paths: Vec<PathBuf> = paths.into_iter().map(|(_, p)| p).collect();
+    paths.sort_by_cached_key(|p| std::cmp::Reverse((written(p), p.clone())));
     let mut set = RunSet::default();
     for path in paths {
         match load_run(&path) {

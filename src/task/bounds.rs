@@ -155,11 +155,11 @@ impl ReachEnv {
                 obs.push(0.0, 0.0);
                 // The observed azimuth is wrapped to (-pi, pi]: so is its range, which is
                 // all of it when the sampled range passes the wrap.
-                let wrap = |a: f64| a.sin().atan2(a.cos());
-                if az_hi - az_lo >= 2.0 * PI || wrap(az_lo) > wrap(az_hi) {
+                let (lo, hi) = (super::wrap_angle(az_lo), super::wrap_angle(az_hi));
+                if az_hi - az_lo >= 2.0 * PI || lo > hi {
                     obs.push(-PI, PI);
                 } else {
-                    obs.push(wrap(az_lo), wrap(az_hi));
+                    obs.push(lo, hi);
                 }
             }
             ObservationMode::Relative => {

@@ -100,7 +100,7 @@ impl Target {
             brick,
             // Wrapped to (-pi, pi] as the relabelled goals' angles are (`euler_angles`),
             // so one pose has one encoding whatever range `task.azimuth_deg` samples.
-            angles: [altitude, 0.0, azimuth.sin().atan2(azimuth.cos())],
+            angles: [altitude, 0.0, wrap_angle(azimuth)],
             grasp,
         }
     }
@@ -203,6 +203,11 @@ fn check_reachable(robot: &Robot, cfg: &TaskConfig) -> Result<()> {
         }
     }
     Ok(())
+}
+
+/// `angle` (rad) wrapped to (-pi, pi], as the observation's azimuth is.
+pub(crate) fn wrap_angle(angle: f64) -> f64 {
+    angle.sin().atan2(angle.cos())
 }
 
 /// The reward of a step whose physics blew up (`info.unstable`): such a transition is
