@@ -413,7 +413,7 @@ impl Launcher for FakeLauncher {
                 reason: "training exited with exit status: 3".into(),
             });
         }
-        let periods = spec.budget.episodes.unwrap_or(50) / 25;
+        let periods = spec.budget.limits.episodes.unwrap_or(50) / 25;
         write_run(&spec.dir, spec.seed, periods, 1 + spec.seed as usize, 4);
         if self.no_done == Some(spec.name().as_str()) {
             std::fs::remove_file(spec.dir.join("done.json")).expect("rm");
@@ -432,7 +432,10 @@ fn plan(out: &Path) -> ExperimentPlan {
         algos: vec!["sac".into(), "sac-mean".into()],
         seeds: vec![0, 1],
         budget: RunBudget {
-            episodes: Some(50),
+            limits: brickgrasp::train::Budget {
+                episodes: Some(50),
+                ..Default::default()
+            },
             ..RunBudget::default()
         },
         config: None,
@@ -534,7 +537,7 @@ fn a_folder_from_before_budget_flags_stood_alone_goes_on_with_the_budget_it_had(
         "{err}"
     );
     let mut same = plan(&out);
-    same.budget.minutes = Some(10.0);
+    same.budget.limits.minutes = Some(10.0);
     let m = run_experiment(&same, &FakeLauncher::new(None), &stop, &no_events).expect("same");
     assert_eq!(m.format, brickgrasp::experiment::MANIFEST_FORMAT);
 }
@@ -615,7 +618,7 @@ fn experiment_runs_all_then_skips_done_and_resumes_unfinished() {
     let saved = Manifest::read(&out).expect("manifest");
     assert_eq!(saved.algorithms, vec!["sac", "sac-mean"]);
     assert_eq!(saved.seeds, vec![0, 1]);
-    assert_eq!(saved.budget.episodes, Some(50));
+    assert_eq!(saved.budget.limits.episodes, Some(50));
     assert!(saved.config_toml.contains("[task]"));
     assert!(!saved.code_version.is_empty() && saved.finished_at.is_some());
     assert!(saved
@@ -626,7 +629,7 @@ fn experiment_runs_all_then_skips_done_and_resumes_unfinished() {
     // Another budget over the same folder used to skip the finished runs and record the
     // new budget for them; now it is refused, and nothing is launched or rewritten.
     let mut longer = plan.clone();
-    longer.budget.episodes = Some(500);
+    longer.budget.limits.episodes = Some(500);
     let none = FakeLauncher::new(None);
     let err = run_experiment(&longer, &none, &stop, &no_events)
         .expect_err("another budget")

@@ -41,19 +41,8 @@ pub struct TrainArgs {
     /// TOML config to start from (flags override it).
     #[arg(long)]
     pub config: Option<PathBuf>,
-    /// Training budget in episodes (the study: 15000). Without --minutes it replaces
-    /// the configured budget, the time budget included.
-    #[arg(long, conflicts_with = "steps")]
-    pub episodes: Option<u64>,
-    /// Training budget in environment steps. Without --minutes it replaces the
-    /// configured budget, the time budget included.
-    #[arg(long)]
-    pub steps: Option<u64>,
-    /// Wall-clock budget in minutes (alone it replaces the configured budget; with
-    /// --episodes/--steps, whichever ends first). Stops with a checkpoint and the final
-    /// evaluation.
-    #[arg(long)]
-    pub minutes: Option<f64>,
+    #[command(flatten)]
+    pub budget: train::Budget,
     /// Parallel worlds.
     #[arg(long)]
     pub worlds: Option<usize>,
@@ -96,7 +85,7 @@ fn resolve(args: &TrainArgs) -> Result<(Config, PathBuf, Start)> {
                 cfg.task.kind
             );
         }
-        apply_budget_and_threads(&mut cfg, args);
+        apply_budget_and_threads(&mut cfg, args)?;
         cfg.validate()?;
         return Ok((cfg, dir.clone(), Start::Resume));
     }
@@ -110,7 +99,7 @@ fn resolve(args: &TrainArgs) -> Result<(Config, PathBuf, Start)> {
     if let Some(task) = args.task {
         cfg.task.kind = task.kind();
     }
-    apply_budget_and_threads(&mut cfg, args);
+    apply_budget_and_threads(&mut cfg, args)?;
     cfg.validate()?;
     let out = args.out.clone().unwrap_or_else(|| {
         PathBuf::from("runs").join(format!(
@@ -123,33 +112,13 @@ fn resolve(args: &TrainArgs) -> Result<(Config, PathBuf, Start)> {
     Ok((cfg, out, Start::New))
 }
 
-/// The budget flags given replace the configured budget (episodes, steps and minutes);
-/// given together they all apply and the run ends at whichever comes first.
 /// A second interrupt this soon after the first is the same request, not "exit at once".
 const REPEAT_SIGNAL_WINDOW: std::time::Duration = std::time::Duration::from_secs(2);
 
-fn apply_budget_and_threads(cfg: &mut Config, args: &TrainArgs) {
-    // `--steps N` means N steps: a time budget left from the config would cut it short
-    // by however loaded the machine is.
-    if args.minutes.is_none() && (args.episodes.is_some() || args.steps.is_some()) {
-        cfg.train.minutes = 0.0;
-    }
-    if let Some(e) = args.episodes {
-        cfg.train.episodes = e;
-        cfg.train.steps = 0;
-    }
-    if let Some(s) = args.steps {
-        cfg.train.steps = s;
-        cfg.train.episodes = 0;
-    }
-    if let Some(m) = args.minutes {
-        cfg.train.minutes = m;
-        // A time budget alone replaces the configured episode/step budget.
-        if args.episodes.is_none() && args.steps.is_none() {
-            cfg.train.episodes = 0;
-            cfg.train.steps = 0;
-        }
-    }
+/// The budget flags (the rule in [`train::Budget`]) and the thread flags.
+fn apply_budget_and_threads(cfg: &mut Config, args: &TrainArgs) -> Result<()> {
+    args.budget.validate()?;
+    args.budget.apply(&mut cfg.train);
     if let Some(w) = args.worlds {
         cfg.env.worlds = w;
     }
@@ -159,6 +128,7 @@ fn apply_budget_and_threads(cfg: &mut Config, args: &TrainArgs) {
     if let Some(t) = args.update_threads {
         cfg.train.update_threads = t;
     }
+    Ok(())
 }
 
 /// Candle's kernels read their thread count from the environment; set it before any

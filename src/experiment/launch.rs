@@ -281,11 +281,12 @@ fn config_difference(before: &str, before_is_defaults: bool, now: &str) -> Optio
 /// the config too, and going on with the same budget means passing it.
 fn budget_as_run(before: &Manifest) -> RunBudget {
     let mut b = before.budget.clone();
-    if before.format == 0 && b.minutes.is_none() && (b.episodes.is_some() || b.steps.is_some()) {
+    let l = &mut b.limits;
+    if before.format == 0 && l.minutes.is_none() && (l.episodes.is_some() || l.steps.is_some()) {
         let minutes = crate::config::Config::from_toml_str(&before.config_toml, "manifest.json")
             .map_or(0.0, |c| c.train.minutes);
         if minutes > 0.0 {
-            b.minutes = Some(minutes);
+            l.minutes = Some(minutes);
         }
     }
     b

@@ -63,42 +63,47 @@ mod tests {
     }
 
     #[test]
-    fn a_time_budget_is_handed_to_train_and_checked() {
+    fn a_run_budget_is_handed_to_train_and_checked() {
         let budget = RunBudget {
-            steps: Some(1000),
-            minutes: Some(2.5),
-            ..RunBudget::default()
+            limits: crate::train::Budget {
+                steps: Some(1000),
+                minutes: Some(2.5),
+                ..Default::default()
+            },
+            worlds: Some(8),
+            task: None,
         };
         assert_eq!(
             budget.train_flags(),
-            ["--steps", "1000", "--minutes", "2.5"].map(String::from)
+            ["--steps", "1000", "--minutes", "2.5", "--worlds", "8"].map(String::from)
         );
-        let plan = |minutes: f64| ExperimentPlan {
+        let plan = |budget: RunBudget| ExperimentPlan {
             out: "exp".into(),
             algos: vec!["sac".into()],
             seeds: vec![0],
-            budget: RunBudget {
-                minutes: Some(minutes),
-                ..budget.clone()
-            },
+            budget,
             config: None,
             jobs: 1,
             threads_per_job: 1,
         };
-        assert!(plan(0.0).validate().is_ok());
-        let no_budget = ExperimentPlan {
-            budget: RunBudget {
-                minutes: Some(0.0),
-                ..RunBudget::default()
-            },
-            ..plan(0.0)
-        };
-        let err = no_budget.validate().expect_err("no budget").to_string();
+        assert!(plan(budget.clone()).validate().is_ok());
+        // The budget's own checks (train::budget's tests) run before anything launches.
+        let mut no_budget = RunBudget::default();
+        no_budget.limits.minutes = Some(0.0);
+        let err = plan(no_budget)
+            .validate()
+            .expect_err("no budget")
+            .to_string();
         assert!(err.contains("no budget"), "{err}");
-        for bad in [-1.0, f64::NAN, f64::INFINITY] {
-            let err = plan(bad).validate().expect_err("bad minutes").to_string();
-            assert!(err.contains("minutes"), "{err}");
-        }
+        let no_worlds = RunBudget {
+            worlds: Some(0),
+            ..budget
+        };
+        let err = plan(no_worlds)
+            .validate()
+            .expect_err("0 worlds")
+            .to_string();
+        assert!(err.contains("worlds"), "{err}");
     }
 
     #[test]

@@ -109,19 +109,10 @@ pub const EXPERIMENT_LOCK: &str = ".lock";
 /// flags and, flattened, part of its manifest.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, clap::Args)]
 pub struct RunBudget {
-    /// Training episodes per run (default: the config's).
-    #[arg(long, conflicts_with = "steps")]
-    pub episodes: Option<u64>,
-    /// Training budget in env steps per run, instead of episodes.
-    #[arg(long)]
-    #[serde(default)]
-    pub steps: Option<u64>,
-    /// Wall-clock budget per run in minutes (with --episodes/--steps, whichever ends
-    /// first). Without it, --episodes or --steps alone is the whole budget, so that
-    /// every algorithm gets the same one however loaded the machine is.
-    #[arg(long)]
-    #[serde(default, skip_serializing_if = "Option::is_none")]
-    pub minutes: Option<f64>,
+    /// Episodes, steps or minutes per run.
+    #[command(flatten)]
+    #[serde(flatten)]
+    pub limits: crate::train::Budget,
     /// Parallel worlds per training (default: the config's).
     #[arg(long)]
     #[serde(default)]
@@ -188,16 +179,7 @@ pub fn train_args(spec: &RunSpec, threads: &str) -> Vec<String> {
 impl RunBudget {
     /// The `train` flags that hand this budget on (none for `train`'s own).
     pub fn train_flags(&self) -> Vec<String> {
-        let mut a: Vec<String> = Vec::new();
-        if let Some(n) = self.episodes {
-            a.extend(["--episodes".into(), n.to_string()]);
-        }
-        if let Some(n) = self.steps {
-            a.extend(["--steps".into(), n.to_string()]);
-        }
-        if let Some(m) = self.minutes {
-            a.extend(["--minutes".into(), m.to_string()]);
-        }
+        let mut a = self.limits.flags();
         if let Some(w) = self.worlds {
             a.extend(["--worlds".into(), w.to_string()]);
         }
@@ -273,32 +255,13 @@ impl ExperimentPlan {
                 reason: "must be at least 1".into(),
             });
         }
-        let b = &self.budget;
-        if b.episodes == Some(0) || b.steps == Some(0) || b.worlds == Some(0) {
+        if self.budget.worlds == Some(0) {
             return Err(Error::InvalidArgument {
-                name: "episodes/steps/worlds",
+                name: "worlds",
                 reason: "must be at least 1".into(),
             });
         }
-        if let Some(m) = b.minutes.filter(|m| !m.is_finite() || *m < 0.0) {
-            return Err(Error::InvalidArgument {
-                name: "minutes",
-                reason: format!("{m} is not a number of minutes (0 or more)"),
-            });
-        }
-        if b.minutes == Some(0.0) && b.episodes.is_none() && b.steps.is_none() {
-            return Err(Error::InvalidArgument {
-                name: "minutes",
-                reason: "--minutes 0 alone leaves the runs no budget: give --episodes or --steps with it"
-                    .into(),
-            });
-        }
-        if b.episodes.is_some() && b.steps.is_some() {
-            return Err(Error::InvalidArgument {
-                name: "episodes/steps",
-                reason: "give the budget in episodes or in steps, not both".into(),
-            });
-        }
+        self.budget.limits.validate()?;
         Ok(())
     }
 

@@ -91,7 +91,7 @@ pub fn build_report(runs_dir: &Path, out_dir: &Path, opts: &ReportOptions) -> Re
         opts.algos.clone()
     };
     let agg = aggregate::aggregate(&set, &preferred, opts.smooth)?;
-    let planned = manifest.as_ref().and_then(|m| m.budget.episodes);
+    let planned = manifest.as_ref().and_then(|m| m.budget.limits.episodes);
     let mut budget = agg.budget.describe();
     if let Some(p) = planned.filter(|&p| p != agg.budget.episodes) {
         budget.push_str(&format!(" (planned {p})"));

@@ -212,16 +212,20 @@ fn regression_a_revolute_joint_without_limits_is_refused_not_frozen() {
     );
 }
 
+/// [`MINIMAL`] with link `l1` given mass `mass` and the inertia `ixy`, `izz` (the other
+/// moments 1e-4, the other products 0).
+fn with_l1_inertia(mass: &str, ixy: &str, izz: &str) -> String {
+    MINIMAL.replace(
+        "<link name=\"l1\">",
+        &format!("<link name=\"l1\"><inertial><mass value=\"{mass}\"/><inertia ixx=\"1e-4\" ixy=\"{ixy}\" ixz=\"0\" iyy=\"1e-4\" iyz=\"0\" izz=\"{izz}\"/></inertial>"),
+    )
+}
+
 #[test]
 fn regression_an_inertia_that_is_not_positive_definite_is_refused() {
     // Positive diagonals, but the products make one principal moment negative
     // (eigenvalues 3e-4, 1e-4 and -1e-4): the physics would have clamped it to zero.
-    let inertial = |ixy: &str| {
-        MINIMAL.replace(
-            "<link name=\"l1\">",
-            &format!("<link name=\"l1\"><inertial><mass value=\"1\"/><inertia ixx=\"1e-4\" ixy=\"{ixy}\" ixz=\"0\" iyy=\"1e-4\" iyz=\"0\" izz=\"1e-4\"/></inertial>"),
-        )
-    };
+    let inertial = |ixy: &str| with_l1_inertia("1", ixy, "1e-4");
     let e = refusal(&inertial("2e-4"));
     assert!(
         e.contains("link `l1`") && e.contains("not positive definite"),
@@ -282,10 +286,6 @@ fn regression_the_grasp_task_refuses_grippers_it_would_drive_the_wrong_way() {
 
 #[test]
 fn regression_zero_inertia_of_a_massive_link_is_rejected_not_simulated_into_nan() {
-    let text = MINIMAL.replace(
-        "<link name=\"l1\">",
-        "<link name=\"l1\"><inertial><mass value=\"0.15\"/><inertia ixx=\"1e-4\" ixy=\"0\" ixz=\"0\" iyy=\"1e-4\" iyz=\"0\" izz=\"0.0\"/></inertial>",
-    );
-    let e = refusal(&text);
+    let e = refusal(&with_l1_inertia("0.15", "0", "0.0"));
     assert!(e.contains("link `l1`") && e.contains("inertia"), "{e}");
 }

@@ -26,10 +26,12 @@
 //! `train.update_threads` before any tensor work, which a library cannot do safely.
 //! Same seed + config + thread counts gives an identical run.
 
+pub mod budget;
 pub mod metrics;
 pub mod state;
 
 pub use crate::run_dir::{milestones, Done, Metric, MetricsRow, Milestone, MILESTONES};
+pub use budget::Budget;
 pub use metrics::MetricsLog;
 pub use state::{load_policy, Checkpoint, Counters, Meta, ResumeState, SuccessWindow};
 
