@@ -39,8 +39,9 @@ pub struct RobotConfig {
     pub urdf: String,
     /// Name of the tool-centre-point link. Default "tcp".
     pub tcp_link: String,
-    /// Folders searched for `package://NAME/...` mesh paths, before `ROS_PACKAGE_PATH` and
-    /// the URDF's own folder; each holds a folder `NAME` or is that folder. Default [].
+    /// Folders searched for `package://NAME/...` mesh paths, before `ROS_PACKAGE_PATH`,
+    /// `AMENT_PREFIX_PATH` and the URDF's own folder; each holds a folder `NAME`, is that
+    /// folder, or holds the package named `NAME` deeper down (a workspace). Default [].
     pub package_paths: Vec<String>,
     /// How a collision mesh becomes colliders. Default "convex-hull".
     pub mesh_collision: MeshCollision,

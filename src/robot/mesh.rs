@@ -10,6 +10,10 @@ use parry3d::transformation::vhacd::{VHACDParameters, VHACD};
 use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
+/// How deep below a package root a package folder is searched for, as ROS's crawl of
+/// `ROS_PACKAGE_PATH` does (a catkin workspace keeps packages at `src/<repository>/<package>`).
+pub const PACKAGE_SEARCH_DEPTH: usize = 6;
+
 /// Where mesh files are looked for.
 #[derive(Clone, Debug, Default)]
 pub struct MeshPaths {
@@ -17,25 +21,59 @@ pub struct MeshPaths {
     /// file (then relative paths start at the working directory).
     pub urdf_dir: Option<PathBuf>,
     /// Package roots searched for `package://NAME/...`, in order: each holds a folder
-    /// `NAME`, or is itself that folder (named `NAME`).
+    /// `NAME`, or is itself that folder (named `NAME`), or holds a package named `NAME`
+    /// (a folder with a `package.xml` whose `<name>` is `NAME`) at most
+    /// [`PACKAGE_SEARCH_DEPTH`] folders down.
     pub package_roots: Vec<PathBuf>,
+    /// The packages below each root, `(name, folder)`, found at the first lookup that
+    /// needs them (one search for all of a URDF's meshes).
+    found_packages: std::sync::OnceLock<Vec<Vec<(String, PathBuf)>>>,
 }
 
 impl MeshPaths {
-    /// The configured roots, then `ROS_PACKAGE_PATH` (colon separated), then the URDF's
-    /// own folder (pybullet's data writes `package://meshes/...` next to the URDF).
+    /// The configured roots, then `ROS_PACKAGE_PATH` (colon separated), then the `share`
+    /// folder of every `AMENT_PREFIX_PATH` prefix (ROS 2), then the URDF's own folder
+    /// (pybullet's data writes `package://meshes/...` next to the URDF).
     pub fn new(urdf_dir: Option<PathBuf>, configured: &[String]) -> Self {
         let mut package_roots: Vec<PathBuf> = configured.iter().map(PathBuf::from).collect();
-        if let Some(ros) = std::env::var_os("ROS_PACKAGE_PATH") {
-            package_roots.extend(std::env::split_paths(&ros).filter(|p| !p.as_os_str().is_empty()));
-        }
+        let listed = |var: &str| -> Vec<PathBuf> {
+            std::env::var_os(var).map_or_else(Vec::new, |v| {
+                std::env::split_paths(&v)
+                    .filter(|p| !p.as_os_str().is_empty())
+                    .collect()
+            })
+        };
+        package_roots.extend(listed("ROS_PACKAGE_PATH"));
+        package_roots.extend(
+            listed("AMENT_PREFIX_PATH")
+                .into_iter()
+                .map(|prefix| prefix.join("share")),
+        );
         if let Some(d) = &urdf_dir {
             package_roots.push(d.clone());
         }
         MeshPaths {
             urdf_dir,
             package_roots,
+            found_packages: std::sync::OnceLock::new(),
         }
+    }
+
+    /// The packages below each root, searched once. The URDF's own folder is not
+    /// searched: it is a root for files beside the URDF, and may be any folder at all.
+    fn packages_below_roots(&self) -> &[Vec<(String, PathBuf)>] {
+        self.found_packages.get_or_init(|| {
+            self.package_roots
+                .iter()
+                .map(|root| {
+                    let mut found = Vec::new();
+                    if self.urdf_dir.as_ref() != Some(root) {
+                        find_packages(root, PACKAGE_SEARCH_DEPTH, &mut found);
+                    }
+                    found
+                })
+                .collect()
+        })
     }
 
     /// The file a URDF `filename` names; `Err` says where it was looked for.
@@ -44,13 +82,19 @@ impl MeshPaths {
             let (package, inner) = rest.split_once('/').ok_or_else(|| {
                 format!("`{filename}` names no file inside the package (package://NAME/PATH)")
             })?;
-            for root in &self.package_roots {
+            // The first root that has the package wins, as in ROS.
+            for (i, root) in self.package_roots.iter().enumerate() {
                 let inside = root.join(package).join(inner);
                 if inside.is_file() {
                     return Ok(inside);
                 }
                 if root.file_name().is_some_and(|n| n == package) && root.join(inner).is_file() {
                     return Ok(root.join(inner));
+                }
+                for (name, folder) in &self.packages_below_roots()[i] {
+                    if name == package && folder.join(inner).is_file() {
+                        return Ok(folder.join(inner));
+                    }
                 }
             }
             let roots: Vec<String> = self
@@ -74,6 +118,59 @@ impl MeshPaths {
             Err(format!("file `{}` does not exist", full.display()))
         }
     }
+}
+
+/// Add the packages at or below `dir` (at most `depth` folders down) to `found`, in
+/// name order: a folder with a `package.xml` is a package (named by its `<name>`, else
+/// by the folder) and is not searched further, since packages do not nest; hidden
+/// folders and those marked `CATKIN_IGNORE`, `COLCON_IGNORE` or `AMENT_IGNORE` are
+/// skipped, as the ROS build tools skip them.
+fn find_packages(dir: &Path, depth: usize, found: &mut Vec<(String, PathBuf)>) {
+    let manifest = dir.join("package.xml");
+    if manifest.is_file() {
+        let name = std::fs::read_to_string(&manifest)
+            .ok()
+            .and_then(|text| package_name(&text))
+            .or_else(|| dir.file_name().map(|n| n.to_string_lossy().into_owned()));
+        if let Some(name) = name {
+            found.push((name, dir.to_path_buf()));
+        }
+        return;
+    }
+    let ignored = ["CATKIN_IGNORE", "COLCON_IGNORE", "AMENT_IGNORE"];
+    if depth == 0 || ignored.iter().any(|marker| dir.join(marker).exists()) {
+        return;
+    }
+    let Ok(entries) = std::fs::read_dir(dir) else {
+        return;
+    };
+    let mut folders: Vec<PathBuf> = entries
+        .flatten()
+        .filter(|e| !e.file_name().to_string_lossy().starts_with('.'))
+        .map(|e| e.path())
+        .filter(|p| p.is_dir())
+        .collect();
+    folders.sort();
+    for folder in folders {
+        find_packages(&folder, depth - 1, found);
+    }
+}
+
+/// The `<name>` of a `package.xml` (its first `<name>` element outside comments).
+fn package_name(text: &str) -> Option<String> {
+    let mut rest = text;
+    let mut plain = String::new();
+    while let Some(start) = rest.find("<!--") {
+        plain.push_str(&rest[..start]);
+        rest = rest[start..]
+            .find("-->")
+            .map_or("", |end| &rest[start + end + 3..]);
+    }
+    plain.push_str(rest);
+    let open = plain.find("<name>")? + "<name>".len();
+    let close = plain[open..].find("</name>")? + open;
+    let name = plain[open..close].trim();
+    (!name.is_empty()).then(|| name.to_string())
 }
 
 /// A mesh file as read: triangles in the file's units (URDF says metres) and the first
@@ -347,6 +444,7 @@ mod tests {
         let root = MeshPaths {
             urdf_dir: None,
             package_roots: vec![dir.path().to_path_buf()],
+            ..MeshPaths::default()
         };
         assert_eq!(
             root.resolve("package://my_robot/meshes/a.stl")
@@ -356,6 +454,7 @@ mod tests {
         let itself = MeshPaths {
             urdf_dir: None,
             package_roots: vec![pkg.clone()],
+            ..MeshPaths::default()
         };
         assert!(itself.resolve("package://my_robot/meshes/a.stl").is_ok());
         let err = itself
@@ -365,11 +464,102 @@ mod tests {
         let rel = MeshPaths {
             urdf_dir: Some(pkg.clone()),
             package_roots: vec![],
+            ..MeshPaths::default()
         };
         assert_eq!(
             rel.resolve("meshes/a.stl").expect("rel"),
             pkg.join("meshes/a.stl")
         );
         assert!(rel.resolve("meshes/b.stl").is_err());
+    }
+
+    #[test]
+    fn regression_a_package_deep_in_a_workspace_is_found_as_ros_finds_it() {
+        // `ROS_PACKAGE_PATH=~/catkin_ws/src` names a workspace whose packages lie a
+        // repository down, in folders not always named after the package: only roots
+        // that held the package folder itself used to be searched.
+        let ws = tempfile::tempdir().expect("tmp");
+        let write = |path: &str, text: &str| {
+            let p = ws.path().join(path);
+            std::fs::create_dir_all(p.parent().expect("parent")).expect("mkdir");
+            std::fs::write(p, text).expect("write");
+        };
+        let manifest = |name: &str| {
+            format!("<?xml version=\"1.0\"?>\n<!-- <name>not_this</name> -->\n<package format=\"2\">\n  <name> {name} </name>\n</package>\n")
+        };
+        write(
+            "src/kr_repo/kr_support/package.xml",
+            &manifest("kr50_support"),
+        );
+        write("src/kr_repo/kr_support/meshes/link_1.stl", "x");
+        // An ignored copy and a hidden one come first by name and must not win.
+        write("src/a_old/CATKIN_IGNORE", "");
+        write(
+            "src/a_old/kr_support/package.xml",
+            &manifest("kr50_support"),
+        );
+        write("src/a_old/kr_support/meshes/link_1.stl", "old");
+        write(
+            "src/.cache/kr_support/package.xml",
+            &manifest("kr50_support"),
+        );
+        write("src/.cache/kr_support/meshes/link_1.stl", "hidden");
+        let paths = MeshPaths {
+            package_roots: vec![ws.path().join("src")],
+            ..MeshPaths::default()
+        };
+        assert_eq!(
+            paths
+                .resolve("package://kr50_support/meshes/link_1.stl")
+                .expect("found a repository down"),
+            ws.path().join("src/kr_repo/kr_support/meshes/link_1.stl")
+        );
+        // A commented-out name is not the package's.
+        assert!(paths
+            .resolve("package://not_this/meshes/link_1.stl")
+            .is_err());
+        // Packages do not nest, and the search stops at its depth.
+        write(
+            "src/kr_repo/kr_support/inner/package.xml",
+            &manifest("inner_pkg"),
+        );
+        write("src/kr_repo/kr_support/inner/m.stl", "x");
+        let deep =
+            (0..=PACKAGE_SEARCH_DEPTH).fold(String::from("deep"), |p, i| format!("{p}/d{i}"));
+        write(&format!("{deep}/p/package.xml"), &manifest("too_deep"));
+        write(&format!("{deep}/p/m.stl"), "x");
+        let fresh = MeshPaths {
+            package_roots: vec![ws.path().to_path_buf()],
+            ..MeshPaths::default()
+        };
+        assert!(fresh.resolve("package://inner_pkg/m.stl").is_err());
+        assert!(fresh.resolve("package://too_deep/m.stl").is_err());
+        assert!(fresh
+            .resolve("package://kr50_support/meshes/link_1.stl")
+            .is_ok());
+        // Root order decides, deep or not: the workspace before a later share folder.
+        write("share/kr50_support/meshes/link_1.stl", "share");
+        let both = MeshPaths {
+            package_roots: vec![ws.path().join("src"), ws.path().join("share")],
+            ..MeshPaths::default()
+        };
+        let first = both
+            .resolve("package://kr50_support/meshes/link_1.stl")
+            .expect("found");
+        assert_eq!(std::fs::read(first).expect("read"), b"x");
+    }
+
+    #[test]
+    fn package_names_skip_comments_and_blank_names() {
+        assert_eq!(
+            package_name("<package><name>a_b</name></package>"),
+            Some("a_b".into())
+        );
+        assert_eq!(
+            package_name("<!-- <name>x</name> --><package><name>y</name></package>"),
+            Some("y".into())
+        );
+        assert_eq!(package_name("<package><name>  </name></package>"), None);
+        assert_eq!(package_name("<package><!-- unclosed"), None);
     }
 }

@@ -102,7 +102,8 @@ pub struct Robot {
 
 impl Robot {
     /// Parse URDF text; `tcp_link` names the link whose frame is the tool centre point.
-    /// Mesh paths resolve from the working directory and `ROS_PACKAGE_PATH`.
+    /// Mesh paths resolve from the working directory, `ROS_PACKAGE_PATH` and
+    /// `AMENT_PREFIX_PATH`.
     pub fn from_urdf_str(text: &str, tcp_link: &str) -> crate::Result<Self> {
         Self::from_urdf_str_with(
             text,
@@ -128,7 +129,7 @@ impl Robot {
     }
 
     /// Read the URDF file at `path` (meshes relative to its folder, `package://` through
-    /// `package_paths`, `ROS_PACKAGE_PATH` and that folder).
+    /// `package_paths`, `ROS_PACKAGE_PATH`, `AMENT_PREFIX_PATH` and that folder).
     pub fn from_urdf_file(
         path: &std::path::Path,
         tcp_link: &str,
