@@ -6,7 +6,12 @@ use clap::{Parser, Subcommand};
 
 /// A KUKA KR 50 R2500 learns to reach the grasp pose of a brick at a complex pose.
 #[derive(Parser)]
-#[command(name = "brickgrasp", version, about, propagate_version = true)]
+#[command(
+    name = "brickgrasp",
+    version = env!("BRICKGRASP_VERSION_LINE"),
+    about,
+    propagate_version = true
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,

@@ -1125,6 +1125,18 @@ fn experiment_with_the_real_trainer_on_the_point_task() {
     );
     let m = Manifest::read(&out).expect("manifest");
     assert_eq!(m.count(RunStatus::Done), 4);
+    // The manifest names the build that trained, as `--version` does, not whatever the
+    // checkout held when the experiment ran.
+    let version = std::process::Command::new(bin)
+        .arg("--version")
+        .output()
+        .expect("--version");
+    let version = String::from_utf8_lossy(&version.stdout).trim().to_string();
+    let built_from = match version.split_once(" (") {
+        Some((_, described)) => described.trim_end_matches(')').to_string(),
+        None => version.clone(),
+    };
+    assert_eq!(m.code_version, built_from, "{version}");
     for run in ["sac-s0", "sac-s1", "sac-mean-s0", "sac-mean-s1"] {
         for f in ["config.toml", "metrics.csv", "final_eval.csv", "done.json"] {
             assert!(out.join(run).join(f).is_file(), "{run}/{f}");

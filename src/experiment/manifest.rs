@@ -73,7 +73,7 @@ pub struct Manifest {
     pub config_path: Option<String>,
     /// The config as TOML text (the file's text, or the defaults).
     pub config_toml: String,
-    /// `git describe --always --dirty` of the source tree, or the crate version.
+    /// The source the experiment's binary was built from ([`code_version`]).
     pub code_version: String,
     /// The crate's version (Cargo.toml).
     pub crate_version: String,
@@ -124,29 +124,13 @@ impl Manifest {
     }
 }
 
-/// The source version: `git describe --always --dirty` in the source tree when git and
-/// the tree are there, else the crate version.
+/// The source this binary was built from: `git <describe>` (`git describe --always
+/// --dirty` of the checkout at build time), else the crate version (a build outside a
+/// git checkout).
 pub fn code_version() -> String {
-    let out = std::process::Command::new("git")
-        .args([
-            "-C",
-            env!("CARGO_MANIFEST_DIR"),
-            "describe",
-            "--always",
-            "--dirty",
-        ])
-        .stderr(std::process::Stdio::null())
-        .output();
-    match out {
-        Ok(o) if o.status.success() => {
-            let s = String::from_utf8_lossy(&o.stdout).trim().to_string();
-            if s.is_empty() {
-                format!("brickgrasp {}", env!("CARGO_PKG_VERSION"))
-            } else {
-                format!("git {s}")
-            }
-        }
-        _ => format!("brickgrasp {}", env!("CARGO_PKG_VERSION")),
+    match env!("BRICKGRASP_SOURCE") {
+        "" => format!("brickgrasp {}", env!("CARGO_PKG_VERSION")),
+        described => format!("git {described}"),
     }
 }
 
