@@ -561,7 +561,7 @@ impl Config {
         check_at_least("env.worlds", self.env.worlds, 1)?;
         check_at_most("env.worlds", self.env.worlds, limits::WORLDS)?;
         check_at_most("env.threads", self.env.threads, limits::THREADS)?;
-        self.perception.validate()?;
+        self.perception.validate(&self.task)?;
         if self.perception.source == PerceptionSource::Depth {
             // The pose fit tells the brick's axes apart by their lengths: with two sides
             // alike it can pick a frame a quarter turn off and still fit perfectly.
@@ -1326,9 +1326,10 @@ pub struct PerceptionConfig {
     pub noise: DepthNoiseConfig,
 }
 
-/// A fixed pinhole depth camera with an aligned colour image. The default stands in
+/// A fixed pinhole depth camera with an aligned colour image. The default pose stands in
 /// front of and above the target region on the far side from the arm, so the arm at its
-/// home pose never hides a brick, and frames every sampled brick (a test checks it).
+/// home pose never hides a brick, and frames every sampled brick (a test checks it, for
+/// the study's region and for the Panda's); see [`DepthCameraConfig::pose`].
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct DepthCameraConfig {
@@ -1338,10 +1339,12 @@ pub struct DepthCameraConfig {
     pub height: u32,
     /// Vertical field of view, deg (square pixels). Default 40.
     pub fov_y_deg: f64,
-    /// Camera position, m (world). Default [3.2, 2.8, 2.2].
-    pub eye: [f64; 3],
-    /// Point on the optical axis, m (world). Default [1.4, 0.9, 0.45].
-    pub look_at: [f64; 3],
+    /// Camera position, m (world). Default: framed to the task's region, which is
+    /// [3.2, 2.8, 2.2] for the study's ([`DepthCameraConfig::pose`]).
+    pub eye: Option<[f64; 3]>,
+    /// Point on the optical axis, m (world). Default: framed to the task's region,
+    /// [1.4, 0.9, 0.45] for the study's.
+    pub look_at: Option<[f64; 3]>,
     /// Nearest depth the sensor returns, m. Default 0.3.
     pub near_m: f64,
     /// Farthest depth the sensor returns, m. Default 6.
@@ -1354,12 +1357,69 @@ impl Default for DepthCameraConfig {
             width: 640,
             height: 480,
             fov_y_deg: 40.0,
-            eye: [3.2, 2.8, 2.2],
-            look_at: [1.4, 0.9, 0.45],
+            eye: None,
+            look_at: None,
             near_m: 0.3,
             far_m: 6.0,
         }
     }
+}
+
+impl DepthCameraConfig {
+    /// The pose that frames the study's target region.
+    pub const STUDY_EYE: [f64; 3] = [3.2, 2.8, 2.2];
+    pub const STUDY_LOOK_AT: [f64; 3] = [1.4, 0.9, 0.45];
+
+    /// Eye and look-at point, m: those given, and for those not given the study's pose
+    /// carried over to `task`'s region: moved with the region's centre and scaled about
+    /// it by the region's size (half its diagonal plus the brick's diagonal, as the
+    /// brick reaches that far from its sampled corner). So the study's task gets the
+    /// study's pose exactly, and a smaller arm's region the same view from nearer,
+    /// where the depth noise (growing with the square of the range) is smaller too.
+    pub fn pose(&self, task: &TaskConfig) -> ([f64; 3], [f64; 3]) {
+        let (eye, look_at) = match framing(task) {
+            None => (Self::STUDY_EYE, Self::STUDY_LOOK_AT),
+            Some((centre, s)) => {
+                let study_centre = region_centre(&TaskConfig::default());
+                let carried =
+                    |p: [f64; 3]| std::array::from_fn(|i| centre[i] + (p[i] - study_centre[i]) * s);
+                (carried(Self::STUDY_EYE), carried(Self::STUDY_LOOK_AT))
+            }
+        };
+        (self.eye.unwrap_or(eye), self.look_at.unwrap_or(look_at))
+    }
+}
+
+/// Centre of the task's corner region, m.
+fn region_centre(task: &TaskConfig) -> [f64; 3] {
+    let mid = |r: [f64; 2]| (r[0] + r[1]) * 0.5e-3;
+    [
+        mid(task.corner_x_mm),
+        mid(task.corner_y_mm),
+        mid(task.corner_z_mm),
+    ]
+}
+
+/// The region's centre and its size over the study's; `None` for the study's region and
+/// brick (whose pose is given exactly) or a size that is not a positive number.
+fn framing(task: &TaskConfig) -> Option<([f64; 3], f64)> {
+    let size = |t: &TaskConfig| {
+        let span = |r: [f64; 2]| (r[1] - r[0]) * 1e-3;
+        let diagonal = |v: [f64; 3]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+        let region = [
+            span(t.corner_x_mm),
+            span(t.corner_y_mm),
+            span(t.corner_z_mm),
+        ];
+        0.5 * diagonal(region) + diagonal(t.brick_size_mm.map(|v| v * 1e-3))
+    };
+    let study = TaskConfig::default();
+    let same = task.corner_x_mm == study.corner_x_mm
+        && task.corner_y_mm == study.corner_y_mm
+        && task.corner_z_mm == study.corner_z_mm
+        && task.brick_size_mm == study.brick_size_mm;
+    let s = size(task) / size(&study);
+    (!same && s.is_finite() && s > 0.0).then(|| (region_centre(task), s))
 }
 
 /// The depth sensor's errors, applied to the rendered (exact) depth. The defaults are a
@@ -1398,8 +1458,9 @@ impl Default for DepthNoiseConfig {
 }
 
 impl PerceptionConfig {
-    /// Reject values out of range with the key that is wrong.
-    pub fn validate(&self) -> Result<()> {
+    /// Reject values out of range with the key that is wrong (`task` frames the camera
+    /// where its pose is not given).
+    pub fn validate(&self, task: &TaskConfig) -> Result<()> {
         let c = &self.camera;
         check(
             (1..=8192).contains(&c.width) && (1..=8192).contains(&c.height),
@@ -1411,11 +1472,12 @@ impl PerceptionConfig {
             "perception.camera.fov_y_deg",
             || format!("{} must be in (0, 170) deg", c.fov_y_deg),
         )?;
-        for (i, v) in c.eye.iter().chain(&c.look_at).enumerate() {
+        let (eye, look_at) = c.pose(task);
+        for (i, v) in eye.iter().chain(&look_at).enumerate() {
             let key = if i < 3 { "eye" } else { "look_at" };
             check_finite(&format!("perception.camera.{key}[{}]", i % 3), *v)?;
         }
-        let d: f64 = (0..3).map(|i| (c.look_at[i] - c.eye[i]).powi(2)).sum();
+        let d: f64 = (0..3).map(|i| (look_at[i] - eye[i]).powi(2)).sum();
         check(d.sqrt() > 1e-3, "perception.camera.look_at", || {
             "must differ from eye".into()
         })?;

@@ -74,9 +74,9 @@ fn depth_of_the_ground_plane_is_metric() {
     let mut cfg = PerceptionConfig::default().camera;
     cfg.width = 160;
     cfg.height = 120;
-    cfg.eye = [3.0, -1.0, 2.0];
-    cfg.look_at = [1.0, 0.5, 0.0];
-    let cam = brickgrasp::perception::DepthCamera::new(&cfg);
+    cfg.eye = Some([3.0, -1.0, 2.0]);
+    cfg.look_at = Some([1.0, 0.5, 0.0]);
+    let cam = brickgrasp::perception::DepthCamera::new(&cfg, &Default::default());
     let d = r
         .render_depth(&bodies, &frame, &cam.view, 0.3, 6.0)
         .expect("depth");
@@ -196,9 +196,9 @@ fn a_brick_out_of_view_or_hidden_is_not_found() {
     let mut bodies = env.visual_bodies();
     let mut frame = env.frame(false);
     bodies.push(slab("wall", [0.6, 0.02, 0.6]));
-    let mid = (Vector3::new(1.2, 0.8, 0.45) + Vector3::from(cfg.perception.camera.eye)) * 0.5;
-    let to_cam =
-        (Vector3::from(cfg.perception.camera.eye) - Vector3::new(1.2, 0.8, 0.45)).normalize();
+    let eye = Vector3::from(cfg.perception.camera.pose(&cfg.task).0);
+    let mid = (Vector3::new(1.2, 0.8, 0.45) + eye) * 0.5;
+    let to_cam = (eye - Vector3::new(1.2, 0.8, 0.45)).normalize();
     let face = nalgebra::UnitQuaternion::rotation_between(&Vector3::y(), &to_cam).expect("turn");
     frame
         .body_poses

@@ -1,7 +1,7 @@
 //! The depth camera's geometry: pixel rays, back-projection to a point cloud, and
 //! projection of world points into the image (for drawing the fitted box).
 
-use crate::config::DepthCameraConfig;
+use crate::config::{DepthCameraConfig, TaskConfig};
 use crate::render::{camera_basis, Camera, DepthImage};
 use nalgebra::{Point3, Vector3};
 
@@ -25,10 +25,13 @@ pub struct DepthCamera {
 }
 
 impl DepthCamera {
-    pub fn new(cfg: &DepthCameraConfig) -> DepthCamera {
+    /// The camera of `cfg`, posed where `cfg` says or framed to `task`'s region
+    /// ([`DepthCameraConfig::pose`]).
+    pub fn new(cfg: &DepthCameraConfig, task: &TaskConfig) -> DepthCamera {
+        let (eye, look_at) = cfg.pose(task);
         let view = Camera {
-            eye: cfg.eye.map(|v| v as f32),
-            look_at: cfg.look_at.map(|v| v as f32),
+            eye: eye.map(|v| v as f32),
+            look_at: look_at.map(|v| v as f32),
             fov_y_deg: cfg.fov_y_deg as f32,
         };
         let (forward, right, up) = camera_basis(&view);
@@ -105,7 +108,7 @@ mod tests {
 
     #[test]
     fn rays_agree_with_the_renderers_projection() {
-        let cam = DepthCamera::new(&DepthCameraConfig::default());
+        let cam = DepthCamera::new(&DepthCameraConfig::default(), &TaskConfig::default());
         let vp = cam
             .view
             .view_proj(cam.width as f32 / cam.height as f32)
@@ -128,18 +131,16 @@ mod tests {
 #[cfg(test)]
 mod coverage {
     use super::*;
-    use crate::config::TaskConfig;
+    use crate::config::{Config, TaskConfig};
+    use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion};
 
-    /// Every brick the default task can sample lies well inside the default image: the
-    /// eight corners of bricks at the ends of the corner ranges, over a grid of azimuth
-    /// and altitude across their ranges.
-    #[test]
-    fn default_camera_frames_every_sampled_brick() {
-        use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion};
-        let cam = DepthCamera::new(&DepthCameraConfig::default());
-        let t = TaskConfig::default();
+    /// Where the bricks `task` can sample land in `cam`'s image: the eight corners of
+    /// bricks at the ends of the corner ranges, over a grid of azimuth and altitude
+    /// across their ranges. Returns the pixel bounds `(lo, hi)` after checking every
+    /// corner lies inside the depth range.
+    fn sampled_brick_span(cam: &DepthCamera, t: &TaskConfig) -> ((f64, f64), (f64, f64)) {
         let s = t.brick_size_mm.map(|v| v / 1000.0);
-        let (mut checked, margin) = (0, 10.0);
+        let mut checked = 0;
         let (mut lo, mut hi) = ((f64::MAX, f64::MAX), (f64::MIN, f64::MIN));
         let steps = 6;
         let at = |r: [f64; 2], k: usize| r[0] + (r[1] - r[0]) * k as f64 / steps as f64;
@@ -177,14 +178,65 @@ mod coverage {
                 }
             }
         }
-        assert!(
-            lo.0 > margin && lo.1 > margin && hi.0 < 640.0 - margin && hi.1 < 480.0 - margin,
-            "bricks span ({:.0}, {:.0})..({:.0}, {:.0})",
-            lo.0,
-            lo.1,
-            hi.0,
-            hi.1
-        );
         assert_eq!(checked, 8 * 49 * 8);
+        (lo, hi)
+    }
+
+    fn inside_with_margin(cam: &DepthCamera, (lo, hi): ((f64, f64), (f64, f64))) -> bool {
+        let margin = 10.0;
+        let (w, h) = (f64::from(cam.width), f64::from(cam.height));
+        lo.0 > margin && lo.1 > margin && hi.0 < w - margin && hi.1 < h - margin
+    }
+
+    #[test]
+    fn default_camera_frames_every_sampled_brick() {
+        let t = TaskConfig::default();
+        let cfg = DepthCameraConfig::default();
+        assert_eq!(
+            cfg.pose(&t),
+            (
+                DepthCameraConfig::STUDY_EYE,
+                DepthCameraConfig::STUDY_LOOK_AT
+            ),
+            "the study's task keeps the study's pose exactly"
+        );
+        let cam = DepthCamera::new(&cfg, &t);
+        let span = sampled_brick_span(&cam, &t);
+        assert!(inside_with_margin(&cam, span), "bricks span {span:?}");
+    }
+
+    #[test]
+    fn regression_the_default_camera_follows_a_smaller_arm_s_region() {
+        // The camera used to stay at the study's pose for any region: the Panda's bricks
+        // were 4 m away, a few pixels each, with the noise of that range.
+        for (name, text) in [
+            ("panda", include_str!("../../assets/configs/panda.toml")),
+            ("iiwa", include_str!("../../assets/configs/iiwa.toml")),
+        ] {
+            let t = Config::from_toml_str(text, name).expect("config").task;
+            let cfg = DepthCameraConfig::default();
+            let cam = DepthCamera::new(&cfg, &t);
+            let span = sampled_brick_span(&cam, &t);
+            assert!(
+                inside_with_margin(&cam, span),
+                "{name}: bricks span {span:?}"
+            );
+            // Framed, not merely inside: the bricks fill a good part of the image.
+            let (lo, hi) = span;
+            assert!(hi.0 - lo.0 > 0.5 * f64::from(cam.width), "{name}: {span:?}");
+            let study = DepthCamera::new(&cfg, &TaskConfig::default());
+            let range =
+                |c: &DepthCamera| (Vector3::from(c.view.look_at.map(f64::from)) - c.eye()).norm();
+            assert!(
+                range(&cam) < 0.5 * range(&study),
+                "{name}: nearer than the study's"
+            );
+            // A pose given in the config is kept as given.
+            let given = DepthCameraConfig {
+                eye: Some([3.0, 3.0, 2.0]),
+                ..DepthCameraConfig::default()
+            };
+            assert_eq!(given.pose(&t).0, [3.0, 3.0, 2.0]);
+        }
     }
 }

@@ -89,8 +89,8 @@ impl DepthSensor {
     /// Open a graphics adapter for the configured camera; `task` gives the sampling
     /// ranges that resolve the box's symmetry.
     pub fn new(cfg: &PerceptionConfig, task: &TaskConfig) -> Result<DepthSensor> {
-        cfg.validate()?;
-        let camera = DepthCamera::new(&cfg.camera);
+        cfg.validate(task)?;
+        let camera = DepthCamera::new(&cfg.camera, task);
         let renderer = DepthRenderer::new(camera.width, camera.height).map_err(|e| {
             Error::Render(format!(
                 "perception.source = \"depth\" needs a renderer: {e}"
