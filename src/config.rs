@@ -386,25 +386,26 @@ impl Config {
     /// `other`: `(key, self's value, other's)`; `None` when they agree. A resumed run must keep them
     /// (its budget, worlds, threads and robot files may change).
     pub fn problem_difference(&self, other: &Config) -> Option<(String, String, String)> {
+        let (this, other) = (self.resolved(), other.resolved());
         let sections = [
             (
                 "task",
-                toml::Value::try_from(&self.task),
+                toml::Value::try_from(&this.task),
                 toml::Value::try_from(&other.task),
             ),
             (
                 "sim",
-                toml::Value::try_from(self.sim),
+                toml::Value::try_from(this.sim),
                 toml::Value::try_from(other.sim),
             ),
             (
                 "grasp",
-                toml::Value::try_from(&self.grasp),
+                toml::Value::try_from(&this.grasp),
                 toml::Value::try_from(&other.grasp),
             ),
             (
                 "perception",
-                toml::Value::try_from(&self.perception),
+                toml::Value::try_from(&this.perception),
                 toml::Value::try_from(&other.perception),
             ),
         ];
@@ -418,7 +419,8 @@ impl Config {
     /// The first key (dotted, sections in order) whose value differs between `self` and
     /// `other`: `(key, value here, value there)`, `None` when the two are the same config.
     pub fn difference(&self, other: &Config) -> Option<(String, String, String)> {
-        match (toml::Value::try_from(self), toml::Value::try_from(other)) {
+        let (this, other) = (self.resolved(), other.resolved());
+        match (toml::Value::try_from(&this), toml::Value::try_from(&other)) {
             (Ok(a), Ok(b)) => first_difference("", &a, &b),
             // Plain data always serialises; were it ever not to, nothing is compared.
             _ => None,
@@ -435,9 +437,21 @@ impl Config {
         self
     }
 
-    /// The configuration as TOML (what a run folder saves).
+    /// This config with the values it derives from other keys written out: today the
+    /// depth camera's pose, framed to the task's region where not given. What is saved
+    /// and compared, so that a run keeps the pose it ran with whatever a later build
+    /// would frame, and a pose given equal to the framed one is the same config.
+    pub fn resolved(&self) -> Config {
+        let mut c = self.clone();
+        let (eye, look_at) = c.perception.camera.pose(&c.task);
+        c.perception.camera.eye = Some(eye);
+        c.perception.camera.look_at = Some(look_at);
+        c
+    }
+
+    /// The configuration as TOML, [resolved](Config::resolved) (what a run folder saves).
     pub fn to_toml(&self) -> Result<String> {
-        toml::to_string_pretty(self).map_err(|e| Error::ConfigParse {
+        toml::to_string_pretty(&self.resolved()).map_err(|e| Error::ConfigParse {
             path: "<serialise>".into(),
             message: e.to_string(),
         })
@@ -1184,6 +1198,32 @@ mod tests {
     use super::*;
 
     #[test]
+    fn regression_a_camera_pose_written_out_by_an_older_build_is_the_same_config() {
+        // Older builds wrote the study's pose key by key; once the pose became optional
+        // (framed when absent), the defaults read as "`perception.camera.eye` is unset,
+        // the runs had [3.2, 2.8, 2.2]" and an experiment folder was refused.
+        let old = Config::from_toml_str(
+            "[perception.camera]\neye = [3.2, 2.8, 2.2]\nlook_at = [1.4, 0.9, 0.45]\n",
+            "old",
+        )
+        .expect("parses");
+        assert_eq!(Config::default().difference(&old), None);
+        assert_eq!(Config::default().problem_difference(&old), None);
+        // A saved config keeps the pose it ran with, written out: a later edit of the
+        // region in the saved file would not move the camera of that run.
+        let mut small = Config::default();
+        small.task.corner_x_mm = [400.0, 600.0];
+        let saved = Config::from_toml_str(&small.to_toml().expect("toml"), "saved").expect("reads");
+        let pose = small.perception.camera.pose(&small.task);
+        assert_eq!(saved.perception.camera.eye, Some(pose.0));
+        assert_eq!(saved.perception.camera.look_at, Some(pose.1));
+        assert_eq!(saved.difference(&small), None);
+        let mut moved = saved.clone();
+        moved.task.corner_x_mm = [800.0, 2000.0];
+        assert_eq!(moved.perception.camera.pose(&moved.task), pose);
+    }
+
+    #[test]
     fn regression_a_brick_with_two_equal_sides_is_refused_for_depth_perception() {
         // The fit could then return a frame a quarter turn off, reported as found.
         let mut cfg = Config::default();
@@ -1235,7 +1275,9 @@ mod tests {
         let cfg = Config::default();
         let text = cfg.to_toml().expect("serialise");
         let back = Config::from_toml_str(&text, "test").expect("parse");
-        assert_eq!(cfg, back);
+        // What is saved is the resolved config (the camera pose written out).
+        assert_eq!(cfg.resolved(), back);
+        assert_eq!(back.resolved(), back);
     }
 
     #[test]
@@ -1371,22 +1413,47 @@ impl DepthCameraConfig {
     pub const STUDY_LOOK_AT: [f64; 3] = [1.4, 0.9, 0.45];
 
     /// Eye and look-at point, m: those given, and for those not given the study's pose
-    /// carried over to `task`'s region: moved with the region's centre and scaled about
-    /// it by the region's size (half its diagonal plus the brick's diagonal, as the
-    /// brick reaches that far from its sampled corner). So the study's task gets the
-    /// study's pose exactly, and a smaller arm's region the same view from nearer,
-    /// where the depth noise (growing with the square of the range) is smaller too.
+    /// carried over to `task`'s region: turned about the vertical through the base by the
+    /// azimuth from the study's region to this one (so the camera keeps its side of the
+    /// region, away from the arm), moved with the region's centre and scaled about it by
+    /// the region's size (half its diagonal plus the brick's diagonal, as the brick
+    /// reaches that far from its sampled corner), but never so near that the region's
+    /// nearest brick comes closer than `near_m`. So the study's task gets the study's
+    /// pose exactly, and a smaller arm's region the same view from nearer, where the
+    /// depth noise (growing with the square of the range) is smaller too.
     pub fn pose(&self, task: &TaskConfig) -> ([f64; 3], [f64; 3]) {
-        let (eye, look_at) = match framing(task) {
-            None => (Self::STUDY_EYE, Self::STUDY_LOOK_AT),
-            Some((centre, s)) => {
-                let study_centre = region_centre(&TaskConfig::default());
-                let carried =
-                    |p: [f64; 3]| std::array::from_fn(|i| centre[i] + (p[i] - study_centre[i]) * s);
-                (carried(Self::STUDY_EYE), carried(Self::STUDY_LOOK_AT))
-            }
+        let study = TaskConfig::default();
+        let same_region = task.corner_x_mm == study.corner_x_mm
+            && task.corner_y_mm == study.corner_y_mm
+            && task.corner_z_mm == study.corner_z_mm
+            && task.brick_size_mm == study.brick_size_mm;
+        let (from, to) = (region_centre(&study), region_centre(task));
+        let eye_range = (0..3)
+            .map(|i| (Self::STUDY_EYE[i] - from[i]).powi(2))
+            .sum::<f64>()
+            .sqrt();
+        let s = (region_size(task) / region_size(&study))
+            .max((self.near_m + region_size(task)) / eye_range);
+        let azimuth = |c: [f64; 3]| c[1].atan2(c[0]);
+        let turn = if to[0].hypot(to[1]) > 1e-9 {
+            azimuth(to) - azimuth(from)
+        } else {
+            0.0
         };
-        (self.eye.unwrap_or(eye), self.look_at.unwrap_or(look_at))
+        let framed = !same_region && s.is_finite() && s > 0.0 && turn.is_finite();
+        let carried = |p: [f64; 3]| -> [f64; 3] {
+            if !framed {
+                return p;
+            }
+            let d = [p[0] - from[0], p[1] - from[1], p[2] - from[2]];
+            let (sin, cos) = turn.sin_cos();
+            let turned = [d[0] * cos - d[1] * sin, d[0] * sin + d[1] * cos, d[2]];
+            std::array::from_fn(|i| to[i] + turned[i] * s)
+        };
+        (
+            self.eye.unwrap_or_else(|| carried(Self::STUDY_EYE)),
+            self.look_at.unwrap_or_else(|| carried(Self::STUDY_LOOK_AT)),
+        )
     }
 }
 
@@ -1400,26 +1467,17 @@ fn region_centre(task: &TaskConfig) -> [f64; 3] {
     ]
 }
 
-/// The region's centre and its size over the study's; `None` for the study's region and
-/// brick (whose pose is given exactly) or a size that is not a positive number.
-fn framing(task: &TaskConfig) -> Option<([f64; 3], f64)> {
-    let size = |t: &TaskConfig| {
-        let span = |r: [f64; 2]| (r[1] - r[0]) * 1e-3;
-        let diagonal = |v: [f64; 3]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
-        let region = [
-            span(t.corner_x_mm),
-            span(t.corner_y_mm),
-            span(t.corner_z_mm),
-        ];
-        0.5 * diagonal(region) + diagonal(t.brick_size_mm.map(|v| v * 1e-3))
-    };
-    let study = TaskConfig::default();
-    let same = task.corner_x_mm == study.corner_x_mm
-        && task.corner_y_mm == study.corner_y_mm
-        && task.corner_z_mm == study.corner_z_mm
-        && task.brick_size_mm == study.brick_size_mm;
-    let s = size(task) / size(&study);
-    (!same && s.is_finite() && s > 0.0).then(|| (region_centre(task), s))
+/// How far a brick can reach from the centre of the task's region, m: half the region's
+/// diagonal plus the brick's diagonal.
+fn region_size(task: &TaskConfig) -> f64 {
+    let span = |r: [f64; 2]| (r[1] - r[0]) * 1e-3;
+    let diagonal = |v: [f64; 3]| v.iter().map(|x| x * x).sum::<f64>().sqrt();
+    let region = [
+        span(task.corner_x_mm),
+        span(task.corner_y_mm),
+        span(task.corner_z_mm),
+    ];
+    0.5 * diagonal(region) + diagonal(task.brick_size_mm.map(|v| v * 1e-3))
 }
 
 /// The depth sensor's errors, applied to the rendered (exact) depth. The defaults are a

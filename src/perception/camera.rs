@@ -239,4 +239,46 @@ mod coverage {
             assert_eq!(given.pose(&t).0, [3.0, 3.0, 2.0]);
         }
     }
+
+    #[test]
+    fn a_framed_camera_stays_on_the_far_side_of_its_region_and_beyond_its_near_plane() {
+        let cfg = DepthCameraConfig::default();
+        // A region to the arm's right (negative y): the camera turns with it, so it
+        // still looks at the region from beyond it, not across the arm.
+        let right = TaskConfig {
+            corner_x_mm: [400.0, 600.0],
+            corner_y_mm: [-400.0, -150.0],
+            corner_z_mm: [150.0, 350.0],
+            brick_size_mm: [107.5, 51.25, 32.5],
+            azimuth_deg: [0.0, 90.0],
+            ..TaskConfig::default()
+        };
+        let cam = DepthCamera::new(&cfg, &right);
+        let centre = Vector3::new(0.5, -0.275, 0.25);
+        let outward = Vector3::new(centre.x, centre.y, 0.0).normalize();
+        let from_centre = cam.eye() - centre;
+        let horizontal = Vector3::new(from_centre.x, from_centre.y, 0.0);
+        // The study's camera stands 14 deg off the line from the base through its region.
+        let off = horizontal.angle(&outward).to_degrees();
+        assert!(off < 20.0, "eye {:?} is {off:.0} deg off", cam.eye());
+        let span = sampled_brick_span(&cam, &right);
+        assert!(inside_with_margin(&cam, span), "bricks span {span:?}");
+        // One target and a small brick: scaling by size alone would put the eye within
+        // the near plane of the brick; the eye stays near_m beyond the farthest reach.
+        let fixed = TaskConfig {
+            corner_x_mm: [500.0; 2],
+            corner_y_mm: [300.0; 2],
+            corner_z_mm: [200.0; 2],
+            brick_size_mm: [60.0, 30.0, 20.0],
+            ..TaskConfig::default()
+        };
+        let cam = DepthCamera::new(&cfg, &fixed);
+        let reach = (0.06f64.powi(2) + 0.03f64.powi(2) + 0.02f64.powi(2)).sqrt();
+        let range = (cam.eye() - Vector3::new(0.5, 0.3, 0.2)).norm();
+        assert!(
+            range >= cfg.near_m + reach - 1e-6,
+            "eye {range} m from the target"
+        );
+        sampled_brick_span(&cam, &fixed);
+    }
 }
