@@ -215,7 +215,9 @@ fn presets_and_overrides_resolve_from_toml() {
     }
     let resolved =
         Config::from_toml_str(&Config::default().to_toml().expect("toml"), "t").expect("again");
-    assert_eq!(resolved, Config::default());
+    // The saved text has the derived values written out (the camera pose).
+    assert_eq!(resolved, Config::default().resolved());
+    assert_eq!(resolved.difference(&Config::default()), None);
 }
 
 fn trained(cfg: &AgentConfig, updates: usize) -> (Sac, Normalizer) {

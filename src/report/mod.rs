@@ -91,7 +91,11 @@ pub fn build_report(runs_dir: &Path, out_dir: &Path, opts: &ReportOptions) -> Re
         opts.algos.clone()
     };
     let agg = aggregate::aggregate(&set, &preferred, opts.smooth)?;
-    let planned = manifest.as_ref().and_then(|m| m.budget.limits.episodes);
+    // 0 episodes = no episode limit (the budget is in minutes).
+    let planned = manifest
+        .as_ref()
+        .and_then(|m| m.budget.limits.episodes)
+        .filter(|&p| p > 0);
     let mut budget = agg.budget.describe();
     if let Some(p) = planned.filter(|&p| p != agg.budget.episodes) {
         budget.push_str(&format!(" (planned {p})"));

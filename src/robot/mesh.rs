@@ -1,5 +1,6 @@
 //! Mesh geometry of a URDF: finding the file (relative to the URDF, or `package://`
-//! through the configured package roots and `ROS_PACKAGE_PATH`), reading STL, OBJ or
+//! through the configured package roots, `ROS_PACKAGE_PATH` and `AMENT_PREFIX_PATH`,
+//! down to the packages of a workspace), reading STL, OBJ or
 //! COLLADA with `mesh-loader`, applying `<mesh scale>`, and turning a collision mesh into
 //! convex pieces (one hull, or a VHACD decomposition) the simulator can use.
 
@@ -23,12 +24,14 @@ pub struct MeshPaths {
     /// Package roots searched for `package://NAME/...`, in order: each holds a folder
     /// `NAME`, or is itself that folder (named `NAME`), or holds a package named `NAME`
     /// (a folder with a `package.xml` whose `<name>` is `NAME`) at most
-    /// [`PACKAGE_SEARCH_DEPTH`] folders down.
+    /// [`PACKAGE_SEARCH_DEPTH`] folders down. The URDF's own folder is never searched
+    /// deeper: it is a root for the files beside the URDF, and may be any folder at all.
     pub package_roots: Vec<PathBuf>,
-    /// The packages below each root, `(name, folder)`, found at the first lookup that
-    /// needs them (one search for all of a URDF's meshes).
-    found_packages: std::sync::OnceLock<Vec<Vec<(String, PathBuf)>>>,
 }
+
+/// The packages found below each package root searched so far, `(name, folder)` in
+/// search order: one search per root for all of a URDF's meshes.
+pub type PackagesBelow = HashMap<PathBuf, Vec<(String, PathBuf)>>;
 
 impl MeshPaths {
     /// The configured roots, then `ROS_PACKAGE_PATH` (colon separated), then the `share`
@@ -55,35 +58,26 @@ impl MeshPaths {
         MeshPaths {
             urdf_dir,
             package_roots,
-            found_packages: std::sync::OnceLock::new(),
         }
-    }
-
-    /// The packages below each root, searched once. The URDF's own folder is not
-    /// searched: it is a root for files beside the URDF, and may be any folder at all.
-    fn packages_below_roots(&self) -> &[Vec<(String, PathBuf)>] {
-        self.found_packages.get_or_init(|| {
-            self.package_roots
-                .iter()
-                .map(|root| {
-                    let mut found = Vec::new();
-                    if self.urdf_dir.as_ref() != Some(root) {
-                        find_packages(root, PACKAGE_SEARCH_DEPTH, &mut found);
-                    }
-                    found
-                })
-                .collect()
-        })
     }
 
     /// The file a URDF `filename` names; `Err` says where it was looked for.
     pub fn resolve(&self, filename: &str) -> Result<PathBuf, String> {
+        self.resolve_with(filename, &mut PackagesBelow::new())
+    }
+
+    /// [`MeshPaths::resolve`], keeping the package searches of the roots in `below`.
+    pub fn resolve_with(
+        &self,
+        filename: &str,
+        below: &mut PackagesBelow,
+    ) -> Result<PathBuf, String> {
         if let Some(rest) = filename.strip_prefix("package://") {
             let (package, inner) = rest.split_once('/').ok_or_else(|| {
                 format!("`{filename}` names no file inside the package (package://NAME/PATH)")
             })?;
             // The first root that has the package wins, as in ROS.
-            for (i, root) in self.package_roots.iter().enumerate() {
+            for root in &self.package_roots {
                 let inside = root.join(package).join(inner);
                 if inside.is_file() {
                     return Ok(inside);
@@ -91,7 +85,16 @@ impl MeshPaths {
                 if root.file_name().is_some_and(|n| n == package) && root.join(inner).is_file() {
                     return Ok(root.join(inner));
                 }
-                for (name, folder) in &self.packages_below_roots()[i] {
+                if self.urdf_dir.as_ref() == Some(root) {
+                    continue;
+                }
+                let packages = below.entry(root.clone()).or_insert_with(|| {
+                    let mut found = Vec::new();
+                    let mut seen = std::collections::HashSet::new();
+                    find_packages(root, PACKAGE_SEARCH_DEPTH, &mut seen, &mut found);
+                    found
+                });
+                for (name, folder) in packages.iter() {
                     if name == package && folder.join(inner).is_file() {
                         return Ok(folder.join(inner));
                     }
@@ -103,7 +106,7 @@ impl MeshPaths {
                 .map(|p| p.display().to_string())
                 .collect();
             return Err(format!(
-                "package `{package}` file `{inner}` not found under the package roots {roots:?} (set robot.package_paths or ROS_PACKAGE_PATH)"
+                "package `{package}` file `{inner}` not found under the package roots {roots:?} (set robot.package_paths, ROS_PACKAGE_PATH or AMENT_PREFIX_PATH)"
             ));
         }
         let plain = filename.strip_prefix("file://").unwrap_or(filename);
@@ -122,10 +125,29 @@ impl MeshPaths {
 
 /// Add the packages at or below `dir` (at most `depth` folders down) to `found`, in
 /// name order: a folder with a `package.xml` is a package (named by its `<name>`, else
-/// by the folder) and is not searched further, since packages do not nest; hidden
-/// folders and those marked `CATKIN_IGNORE`, `COLCON_IGNORE` or `AMENT_IGNORE` are
-/// skipped, as the ROS build tools skip them.
-fn find_packages(dir: &Path, depth: usize, found: &mut Vec<(String, PathBuf)>) {
+/// by the folder) and is not searched further, since packages do not nest. Skipped, as
+/// the ROS build tools skip them: hidden folders and those marked `CATKIN_IGNORE`,
+/// `COLCON_IGNORE` or `AMENT_IGNORE`; and, as backup tools do, cache folders marked
+/// `CACHEDIR.TAG` (Cargo's `target/`). `seen` holds the folders visited (canonical), so
+/// a link back up the tree is followed once.
+fn find_packages(
+    dir: &Path,
+    depth: usize,
+    seen: &mut std::collections::HashSet<PathBuf>,
+    found: &mut Vec<(String, PathBuf)>,
+) {
+    let markers = [
+        "CATKIN_IGNORE",
+        "COLCON_IGNORE",
+        "AMENT_IGNORE",
+        "CACHEDIR.TAG",
+    ];
+    if markers.iter().any(|marker| dir.join(marker).exists()) {
+        return;
+    }
+    if !seen.insert(dir.canonicalize().unwrap_or_else(|_| dir.to_path_buf())) {
+        return;
+    }
     let manifest = dir.join("package.xml");
     if manifest.is_file() {
         let name = std::fs::read_to_string(&manifest)
@@ -137,8 +159,7 @@ fn find_packages(dir: &Path, depth: usize, found: &mut Vec<(String, PathBuf)>) {
         }
         return;
     }
-    let ignored = ["CATKIN_IGNORE", "COLCON_IGNORE", "AMENT_IGNORE"];
-    if depth == 0 || ignored.iter().any(|marker| dir.join(marker).exists()) {
+    if depth == 0 {
         return;
     }
     let Ok(entries) = std::fs::read_dir(dir) else {
@@ -152,7 +173,7 @@ fn find_packages(dir: &Path, depth: usize, found: &mut Vec<(String, PathBuf)>) {
         .collect();
     folders.sort();
     for folder in folders {
-        find_packages(&folder, depth - 1, found);
+        find_packages(&folder, depth - 1, seen, found);
     }
 }
 
@@ -275,6 +296,7 @@ pub fn scaled(mesh: &TriangleMesh, scale: [f32; 3]) -> TriangleMesh {
 /// collision mesh's convex pieces once per (file, scale).
 #[derive(Default)]
 pub struct MeshCache {
+    packages: PackagesBelow,
     files: HashMap<PathBuf, LoadedMesh>,
     convex: HashMap<(PathBuf, [u32; 3]), Vec<MeshData>>,
 }
@@ -287,7 +309,7 @@ impl MeshCache {
         filename: &str,
         scale: [f32; 3],
     ) -> Result<(PathBuf, TriangleMesh, Option<[f32; 3]>), String> {
-        let path = paths.resolve(filename)?;
+        let path = paths.resolve_with(filename, &mut self.packages)?;
         let loaded = match self.files.get(&path) {
             Some(l) => l,
             None => {
@@ -444,7 +466,6 @@ mod tests {
         let root = MeshPaths {
             urdf_dir: None,
             package_roots: vec![dir.path().to_path_buf()],
-            ..MeshPaths::default()
         };
         assert_eq!(
             root.resolve("package://my_robot/meshes/a.stl")
@@ -454,7 +475,6 @@ mod tests {
         let itself = MeshPaths {
             urdf_dir: None,
             package_roots: vec![pkg.clone()],
-            ..MeshPaths::default()
         };
         assert!(itself.resolve("package://my_robot/meshes/a.stl").is_ok());
         let err = itself
@@ -464,7 +484,6 @@ mod tests {
         let rel = MeshPaths {
             urdf_dir: Some(pkg.clone()),
             package_roots: vec![],
-            ..MeshPaths::default()
         };
         assert_eq!(
             rel.resolve("meshes/a.stl").expect("rel"),
@@ -505,8 +524,8 @@ mod tests {
         );
         write("src/.cache/kr_support/meshes/link_1.stl", "hidden");
         let paths = MeshPaths {
+            urdf_dir: None,
             package_roots: vec![ws.path().join("src")],
-            ..MeshPaths::default()
         };
         assert_eq!(
             paths
@@ -529,19 +548,44 @@ mod tests {
         write(&format!("{deep}/p/package.xml"), &manifest("too_deep"));
         write(&format!("{deep}/p/m.stl"), "x");
         let fresh = MeshPaths {
+            urdf_dir: None,
             package_roots: vec![ws.path().to_path_buf()],
-            ..MeshPaths::default()
         };
         assert!(fresh.resolve("package://inner_pkg/m.stl").is_err());
         assert!(fresh.resolve("package://too_deep/m.stl").is_err());
         assert!(fresh
             .resolve("package://kr50_support/meshes/link_1.stl")
             .is_ok());
+        // A marker in the package's own folder hides it too, and a cache folder
+        // (Cargo's target/) is not searched; a link back up the tree ends the search.
+        write(
+            "src/b_marked/kr_support/package.xml",
+            &manifest("marked_pkg"),
+        );
+        write("src/b_marked/kr_support/COLCON_IGNORE", "");
+        write("src/b_marked/kr_support/m.stl", "x");
+        write(
+            "src/target/CACHEDIR.TAG",
+            "Signature: 8a477f597d28d172789f06886806bc55",
+        );
+        write("src/target/cached/package.xml", &manifest("cached_pkg"));
+        write("src/target/cached/m.stl", "x");
+        #[cfg(unix)]
+        std::os::unix::fs::symlink(ws.path(), ws.path().join("src/loop")).expect("link");
+        let marked = MeshPaths {
+            urdf_dir: None,
+            package_roots: vec![ws.path().join("src")],
+        };
+        assert!(marked.resolve("package://marked_pkg/m.stl").is_err());
+        assert!(marked.resolve("package://cached_pkg/m.stl").is_err());
+        assert!(marked
+            .resolve("package://kr50_support/meshes/link_1.stl")
+            .is_ok());
         // Root order decides, deep or not: the workspace before a later share folder.
         write("share/kr50_support/meshes/link_1.stl", "share");
         let both = MeshPaths {
+            urdf_dir: None,
             package_roots: vec![ws.path().join("src"), ws.path().join("share")],
-            ..MeshPaths::default()
         };
         let first = both
             .resolve("package://kr50_support/meshes/link_1.stl")

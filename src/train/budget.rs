@@ -12,8 +12,8 @@ use serde::{Deserialize, Serialize};
 /// first.
 #[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize, clap::Args)]
 pub struct Budget {
-    /// Training budget in episodes (the study: 15000). Without --minutes it replaces
-    /// the configured budget, the time budget included.
+    /// Training budget in episodes, of each run for `experiment` (the study: 15000).
+    /// Without --minutes it replaces the configured budget, the time budget included.
     #[arg(long, conflicts_with = "steps")]
     pub episodes: Option<u64>,
     /// Training budget in environment steps, instead of episodes. Without --minutes it
@@ -30,23 +30,26 @@ pub struct Budget {
 }
 
 impl Budget {
-    /// Refuse flags that name no budget or two: a zero count, minutes that are not a
-    /// finite number of 0 or more, `--minutes 0` alone, episodes and steps together.
+    /// Refuse flags that leave no budget or name two: minutes that are not a finite
+    /// number of 0 or more; flags whose every value is 0 (0 means "no limit of this
+    /// kind", as in the config, so `--episodes 0 --minutes 5` is five minutes, but
+    /// `--minutes 0` alone would never end); episodes and steps together.
     pub fn validate(&self) -> Result<()> {
         let refuse = |name, reason: String| Err(Error::InvalidArgument { name, reason });
-        if self.episodes == Some(0) || self.steps == Some(0) {
-            return refuse("episodes/steps", "must be at least 1".into());
-        }
         if let Some(m) = self.minutes.filter(|m| !m.is_finite() || *m < 0.0) {
             return refuse(
                 "minutes",
                 format!("{m} is not a number of minutes (0 or more)"),
             );
         }
-        if self.minutes == Some(0.0) && self.episodes.is_none() && self.steps.is_none() {
+        let given = self.episodes.is_some() || self.steps.is_some() || self.minutes.is_some();
+        let some_limit = self.episodes.is_some_and(|n| n > 0)
+            || self.steps.is_some_and(|n| n > 0)
+            || self.minutes.is_some_and(|m| m > 0.0);
+        if given && !some_limit {
             return refuse(
-                "minutes",
-                "--minutes 0 alone leaves no budget: give --episodes or --steps with it".into(),
+                "episodes/steps/minutes",
+                "every budget flag given is 0 (no limit), which leaves no budget".into(),
             );
         }
         if self.episodes.is_some() && self.steps.is_some() {
@@ -123,8 +126,9 @@ mod tests {
     #[test]
     fn budgets_that_never_end_or_name_two_units_are_refused() {
         let cases = [
-            (Some(0), None, None, "at least 1"),
-            (None, None, Some(0.0), "alone leaves no budget"),
+            (Some(0), None, None, "leaves no budget"),
+            (None, None, Some(0.0), "leaves no budget"),
+            (None, Some(0), Some(0.0), "leaves no budget"),
             (None, None, Some(-1.0), "0 or more"),
             (None, None, Some(f64::NAN), "0 or more"),
             (None, None, Some(f64::INFINITY), "0 or more"),
@@ -147,5 +151,13 @@ mod tests {
         zero_minutes_with_steps
             .validate()
             .expect("0 minutes = no time limit");
+        // 0 episodes = no episode limit, as in the config: the minutes are the budget.
+        let minutes_only = Budget {
+            episodes: Some(0),
+            minutes: Some(5.0),
+            ..Budget::default()
+        };
+        minutes_only.validate().expect("five minutes");
+        assert_eq!(applied(minutes_only), (0, 0, 5.0));
     }
 }
