@@ -1,5 +1,7 @@
-//! The configuration, read from TOML. `Config::default()` is the study's setup; every
-//! section rejects unknown keys, and [`Config::validate`] rejects values out of range.
+//! The configuration, read from TOML. `Config::default()` is the study's task and
+//! network with this project's objective and learning defaults (the study's own setup
+//! is the preset `assets/configs/study.toml`); every section rejects unknown keys, and
+//! [`Config::validate`] rejects values out of range.
 //! Each section's field docs give the default and the unit.
 
 use crate::error::{Error, Result};
@@ -9,9 +11,9 @@ use std::path::Path;
 mod grasp;
 pub use grasp::GraspConfig;
 
-/// Root seed of the held-out evaluation set unless configured otherwise (`train`, `eval`
-/// and `render` share it). It is not the training seed, so every run is measured on the
-/// same poses.
+/// Root seed of the held-out evaluation set unless configured otherwise (`train.eval_seed`,
+/// which `train`, and `eval` and `render` without `--seed`, use). It is not the training
+/// seed, so every run is measured on the same poses.
 pub const DEFAULT_EVAL_SEED: u64 = 20_240_601;
 
 /// Root of the configuration file.
@@ -698,7 +700,9 @@ impl Algo {
     }
 }
 
-/// The agent's hyperparameters (`[agent]`). Defaults follow the study (SB3 SAC).
+/// The agent's hyperparameters (`[agent]`). Defaults follow the study (SB3 SAC) except
+/// where a field's doc says otherwise: the entropy target, hindsight relabelling and the
+/// averaged actor.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct AgentConfig {

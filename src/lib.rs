@@ -30,3 +30,4 @@ pub mod run_dir;
 pub mod sim;
 pub mod task;
 pub mod train;
+pub mod version;

@@ -286,6 +286,10 @@ pub struct Done {
     /// When the periodic held-out success first reached each of [`MILESTONES`].
     #[serde(default)]
     pub milestones: Vec<Milestone>,
+    /// The build that finished the run ([`crate::version::code_version`]); empty in
+    /// records written before it was kept.
+    #[serde(default)]
+    pub code_version: String,
 }
 
 /// The success rates whose first crossing a run reports.

@@ -144,3 +144,60 @@ fn a_run_folder_named_ik_is_evaluated_as_the_trained_run_it_holds() {
     };
     assert_eq!(outcomes(&ik), outcomes(&other));
 }
+
+#[test]
+fn regression_eval_of_a_run_uses_the_run_s_own_held_out_set() {
+    // `eval --run` used the built-in eval seed whatever the run's `train.eval_seed`, so
+    // it measured other poses than the run's own final evaluation.
+    let tmp = tempfile::tempdir().expect("tmp");
+    let (run, cfg) = (tmp.path().join("run"), tmp.path().join("seeded.toml"));
+    std::fs::write(
+        &cfg,
+        "[agent]\nhidden = [32, 32]\nbatch_size = 32\n[train]\nlearning_starts = 200\nfinal_eval_episodes = 4\neval_episodes = 4\neval_seed = 7\n",
+    )
+    .expect("write config");
+    let (cfg_s, run_s) = (cfg.display().to_string(), run.display().to_string());
+    let o = bin(&[
+        "train",
+        "--config",
+        &cfg_s,
+        "--out",
+        &run_s,
+        "--task",
+        "point",
+        "--episodes",
+        "30",
+        "--threads",
+        "1",
+    ]);
+    common::success_stdout(&o);
+    let out = tmp.path().join("eval");
+    let out_s = out.display().to_string();
+    let o = bin(&["eval", "--run", &run_s, "--episodes", "4", "--out", &out_s]);
+    common::success_stdout(&o);
+    let read = |p: &Path| std::fs::read_to_string(p).expect("csv");
+    assert_eq!(
+        read(&out.join("eval.csv")),
+        read(&run.join("final_eval.csv")),
+        "the same episodes as the run's final evaluation"
+    );
+    // --seed still picks another set.
+    let other = tmp.path().join("other");
+    let other_s = other.display().to_string();
+    let o = bin(&[
+        "eval",
+        "--run",
+        &run_s,
+        "--episodes",
+        "4",
+        "--out",
+        &other_s,
+        "--seed",
+        "8",
+    ]);
+    common::success_stdout(&o);
+    assert_ne!(
+        read(&other.join("eval.csv")),
+        read(&run.join("final_eval.csv"))
+    );
+}

@@ -245,7 +245,10 @@ fn a_time_budget_stops_with_a_checkpoint_and_the_final_evaluation() {
     // Generous: the budget is checked after every step of all worlds.
     assert!(t0.elapsed().as_secs_f64() < 60.0);
     assert_eq!(out.final_eval.expect("final eval").episodes, 5);
-    assert!(dir.path().join(files::DONE).is_file());
+    let done = brickgrasp::run_dir::Done::read(dir.path())
+        .expect("done.json")
+        .expect("written");
+    assert_eq!(done.code_version, brickgrasp::version::code_version());
     Checkpoint::load(dir.path()).expect("checkpoint");
     // A run with no budget at all is refused by name.
     cfg.train.minutes = 0.0;

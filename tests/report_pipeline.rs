@@ -71,6 +71,7 @@ fn write_run(dir: &Path, seed: u64, periods: u64, successes: usize, n_eval: usiz
         env_steps: 25 * periods * 300,
         wall_time_s: (2 * periods) as f64,
         milestones: Vec::new(),
+        code_version: String::new(),
     }
     .write(dir)
     .expect("done");

@@ -39,9 +39,10 @@ pub struct PolicyArgs {
     /// TOML config (for `--policy`; a run uses its saved config).
     #[arg(long)]
     pub config: Option<PathBuf>,
-    /// Root seed of the held-out target set.
-    #[arg(long, default_value_t = eval::DEFAULT_EVAL_SEED)]
-    pub seed: u64,
+    /// Root seed of the held-out target set (default: the config's `train.eval_seed`;
+    /// for a --run its own, the set its final evaluation used).
+    #[arg(long)]
+    pub seed: Option<u64>,
     /// Task: `grasp` runs the whole pick (a `--run`'s reach policy, or the IK, reaches the
     /// pre-grasp pose; the scripted grasp does the rest). Default: the config's
     /// `task.kind`.
@@ -54,6 +55,13 @@ pub struct PolicyArgs {
     /// outlined.
     #[arg(long, value_parser = ["truth", "depth"])]
     pub perception: Option<String>,
+}
+
+impl PolicyArgs {
+    /// The held-out set's root seed: `--seed`, else `cfg`'s `train.eval_seed`.
+    pub fn eval_seed(&self, cfg: &Config) -> u64 {
+        self.seed.unwrap_or(cfg.train.eval_seed)
+    }
 }
 
 /// Apply a `--perception` flag to the config.
@@ -101,23 +109,19 @@ pub fn run(args: &EvalArgs) -> Result<()> {
         return crate::cli::grasp::eval(args, &cfg, policy, &name);
     }
     let mut policy = policy;
+    let seed = args.source.eval_seed(&cfg);
     let make = brickgrasp::task::env_factory(&cfg)?;
     let outcomes = in_batches(args, "eval", |range| {
-        Ok(eval::run_episodes(
-            policy.as_mut(),
-            &make,
-            args.source.seed,
-            range,
-        )?)
+        Ok(eval::run_episodes(policy.as_mut(), &make, seed, range)?)
     })?;
-    let summary = EvalSummary::from_outcomes(&name, args.source.seed, &outcomes);
+    let summary = EvalSummary::from_outcomes(&name, seed, &outcomes);
     // Estimated poses write beside, not over, the true-pose evaluation.
     let depth = cfg.perception.source == brickgrasp::config::PerceptionSource::Depth;
     let out = out_dir(args, &name, if depth { "-depth" } else { "" });
     eval::write_outcomes_csv(&out.join("eval.csv"), &outcomes)?;
     let mut lines = vec![summary.to_text()];
     if depth {
-        let seen = crate::cli::perception::measure(&cfg, args.source.seed, args.episodes, &out)?;
+        let seen = crate::cli::perception::measure(&cfg, seed, args.episodes, &out)?;
         lines.push(seen.to_text());
     }
     report(args, &out, &summary, &lines, &summary.failed_episodes)

@@ -37,14 +37,9 @@ pub fn eval(
     name: &str,
 ) -> Result<()> {
     let mut policy = grasp_policy(cfg, loaded, args.source.run.is_some())?;
+    let seed = args.source.eval_seed(cfg);
     let episodes = crate::cli::eval::in_batches(args, "eval grasp", |range| {
-        Ok(grasp::run_grasp_episodes(
-            &mut policy,
-            cfg,
-            args.source.seed,
-            range,
-            0,
-        )?)
+        Ok(grasp::run_grasp_episodes(&mut policy, cfg, seed, range, 0)?)
     })?;
     let depth = cfg.perception.source == brickgrasp::config::PerceptionSource::Depth;
     let seen = if depth { " (depth camera)" } else { "" };
@@ -52,7 +47,7 @@ pub fn eval(
         Some(_) => format!("{name} + scripted grasp{seen}"),
         None => format!("ik + scripted grasp{seen}"),
     };
-    let summary = GraspSummary::from_episodes(&label, args.source.seed, &episodes);
+    let summary = GraspSummary::from_episodes(&label, seed, &episodes);
     let tag = if depth { "-grasp-depth" } else { "-grasp" };
     let out = crate::cli::eval::out_dir(args, name, tag);
     write_atomic(

@@ -109,7 +109,7 @@ pub fn run(args: &RenderArgs) -> Result<()> {
         };
         crate::cli::eval::set_perception(&mut cfg, Some("depth"));
         let out = args.out.clone().unwrap_or_default();
-        return crate::cli::perception::seen(&cfg, args.source.seed, args.episode, &out);
+        return crate::cli::perception::seen(&cfg, args.source.eval_seed(&cfg), args.episode, &out);
     }
     // Without --run or --policy: the latest trained run.
     let run = match (&args.source.run, &args.source.policy) {
@@ -151,11 +151,11 @@ pub fn run(args: &RenderArgs) -> Result<()> {
         bail!("--frame picks a still: use an --out ending in .png");
     }
 
+    let seed = args.source.eval_seed(&cfg);
     let traj = if crate::cli::grasp::wants_grasp(args.source.task.as_deref(), &mut cfg) {
-        crate::cli::grasp::record(&cfg, policy, run.is_some(), args.source.seed, args.episode)
+        crate::cli::grasp::record(&cfg, policy, run.is_some(), seed, args.episode)
     } else {
-        task::record_episode(&cfg, policy.as_mut(), args.source.seed, args.episode)
-            .map_err(Into::into)
+        task::record_episode(&cfg, policy.as_mut(), seed, args.episode).map_err(Into::into)
     }
     .with_context(|| format!("recording episode {} with {name}", args.episode))?;
     let bar = ProgressBar::new(0);

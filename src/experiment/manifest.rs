@@ -124,15 +124,7 @@ impl Manifest {
     }
 }
 
-/// The source this binary was built from: `git <describe>` (`git describe --always
-/// --dirty` of the checkout at build time), else the crate version (a build outside a
-/// git checkout).
-pub fn code_version() -> String {
-    match env!("BRICKGRASP_SOURCE") {
-        "" => format!("brickgrasp {}", env!("CARGO_PKG_VERSION")),
-        described => format!("git {described}"),
-    }
-}
+pub use crate::version::code_version;
 
 pub use crate::civil_time::utc_rfc3339;
 

@@ -577,6 +577,7 @@ impl<'a, E: Env + 'static> Trainer<'a, E> {
             env_steps: self.counters.env_steps,
             wall_time_s: self.wall(),
             milestones: milestones(self.metrics.history()),
+            code_version: crate::version::code_version(),
         };
         done.write(&self.run_dir)?;
         Ok(self.outcome(true, Some(summary)))
