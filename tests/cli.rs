@@ -185,3 +185,37 @@ fn a_depth_still_uses_the_config_given_not_the_latest_run_s() {
     let img = image::open(dir.path().join("seen.png")).expect("png");
     assert_eq!(img.height(), 120, "{stdout}");
 }
+
+#[test]
+fn budget_flags_that_never_end_are_refused_before_anything_starts() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("exp");
+    let out_s = out.to_str().expect("utf8");
+    for args in [
+        &["train", "--minutes", "0", "--out", out_s][..],
+        &["train", "--episodes", "0", "--out", out_s],
+        &["experiment", "--minutes", "0", "--out", out_s],
+        &[
+            "experiment",
+            "--steps",
+            "0",
+            "--minutes",
+            "0",
+            "--out",
+            out_s,
+        ],
+    ] {
+        let o = brickgrasp().args(args).output().expect("run brickgrasp");
+        assert_eq!(o.status.code(), Some(1), "{args:?}");
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert!(err.contains("leaves no budget"), "{args:?}: {err}");
+        assert_eq!(err.trim_end().lines().count(), 1, "{args:?}: {err}");
+        // The experiment used to print its plan as if it were starting.
+        assert!(
+            o.stdout.is_empty(),
+            "{args:?}: {}",
+            String::from_utf8_lossy(&o.stdout)
+        );
+        assert!(!out.exists(), "{args:?} wrote {out:?}");
+    }
+}

@@ -80,7 +80,7 @@ fn plan(args: &ExperimentArgs) -> Result<ExperimentPlan> {
             brickgrasp::agent::Algo::parse(a)?;
         }
     }
-    Ok(ExperimentPlan {
+    let plan = ExperimentPlan {
         out: args.out.clone(),
         algos,
         seeds: parse_seeds(&args.seeds)?,
@@ -90,7 +90,10 @@ fn plan(args: &ExperimentArgs) -> Result<ExperimentPlan> {
         threads_per_job: args
             .threads
             .unwrap_or_else(|| experiment::threads_per_job(args.jobs, cores)),
-    })
+    };
+    // Refuse a bad plan before printing it as if it were starting.
+    plan.validate()?;
+    Ok(plan)
 }
 
 fn launcher(args: &ExperimentArgs) -> Result<ProcessLauncher> {
