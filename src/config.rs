@@ -1436,8 +1436,8 @@ impl DepthCameraConfig {
             .map(|i| (Self::STUDY_EYE[i] - from[i]).powi(2))
             .sum::<f64>()
             .sqrt();
-        let s = (region_size(task) / region_size(&study))
-            .max((self.near_m + region_size(task)) / eye_range);
+        let size = region_size(task);
+        let s = (size / region_size(&study)).max((self.near_m + size) / eye_range);
         let azimuth = |c: [f64; 3]| c[1].atan2(c[0]);
         let turn = if to[0].hypot(to[1]) > 1e-9 {
             azimuth(to) - azimuth(from)

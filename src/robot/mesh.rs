@@ -76,7 +76,7 @@ impl MeshPaths {
             let (package, inner) = rest.split_once('/').ok_or_else(|| {
                 format!("`{filename}` names no file inside the package (package://NAME/PATH)")
             })?;
-            // The first root that has the package wins, as in ROS.
+            // Roots in order, as ROS searches them: the first one where the file is found wins.
             for root in &self.package_roots {
                 let inside = root.join(package).join(inner);
                 if inside.is_file() {
