@@ -1,5 +1,6 @@
 // Depth-camera pass: metric depth along the optical axis and the cosine of the angle
-// between the view ray and the surface normal, into an Rg32Float target. Depth is
+// between the view ray and the surface normal, as f32 bits into an Rg32Uint target (integer
+// targets render on every backend; float ones need an extension on GL). Depth is
 // linear in world space over a triangle, so the interpolated value is exact at every
 // pixel centre (no depth-buffer linearisation, no precision loss with range).
 
@@ -21,9 +22,9 @@ fn vs_depth(v: VsIn) -> VsOut {
 }
 
 @fragment
-fn fs_depth(v: VsOut) -> @location(0) vec2<f32> {
+fn fs_depth(v: VsOut) -> @location(0) vec2<u32> {
     let ray = v.world - g.eye.xyz;
     let z = dot(ray, g.forward.xyz);
     let cos_incidence = abs(dot(normalize(v.normal), normalize(ray)));
-    return vec2<f32>(z, cos_incidence);
+    return vec2<u32>(bitcast<u32>(z), bitcast<u32>(cos_incidence));
 }

@@ -1,5 +1,6 @@
 //! A depth camera on the renderer: metric depth (float metres along the optical axis,
-//! written by the fragment shader into an `Rg32Float` target and read back as floats)
+//! written by the fragment shader as the bits of an f32 into an `Rg32Uint` target and read
+//! back as floats)
 //! with the cosine of the incidence angle per pixel, and an aligned colour image of the
 //! same view without the overlays (no triads, no caption), as a camera would see it.
 //!
@@ -17,7 +18,10 @@ use crate::render::Quality;
 use crate::trajectory::{BodyVisual, Frame};
 use nalgebra::{Matrix4, Point3, Vector3};
 
-const DEPTH_TARGET_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rg32Float;
+/// Two 32-bit channels holding f32 bits: 32-bit integer targets are renderable on every
+/// backend, `Rg32Float` is not (GL without `EXT_color_buffer_float`, as Mesa's llvmpipe
+/// offers it, refuses it).
+const DEPTH_TARGET_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rg32Uint;
 /// Bytes per pixel of the depth target (two f32).
 const DEPTH_TEXEL: u32 = 8;
 
@@ -254,6 +258,7 @@ impl DepthRenderer {
             width * DEPTH_TEXEL,
             height,
         )?;
+        // The target holds the bits of f32s: read them as such.
         let texels: &[f32] = bytemuck::try_cast_slice(&bytes)
             .map_err(|e| Error::Render(format!("depth read-back layout: {e}")))?;
         let n = (width * height) as usize;
