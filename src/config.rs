@@ -1,5 +1,5 @@
-//! The configuration, read from TOML. `Config::default()` is the study's task and
-//! network with this project's objective and learning defaults (the study's own setup
+//! The configuration, read from TOML. `Config::default()` is the study's task set-up and
+//! network with this project's objective, observation and learning defaults (the study's own setup
 //! is the preset `assets/configs/study.toml`); every section rejects unknown keys, and
 //! [`Config::validate`] rejects values out of range.
 //! Each section's field docs give the default and the unit.

@@ -365,6 +365,14 @@ mod tests {
     use super::*;
 
     #[test]
+    fn a_done_record_from_before_milestones_and_code_version_still_reads() {
+        let done: Done = serde_json::from_str(r#"{"episodes":1,"env_steps":2,"wall_time_s":3.0}"#)
+            .expect("old done.json");
+        assert_eq!((done.episodes, done.env_steps), (1, 2));
+        assert!(done.milestones.is_empty() && done.code_version.is_empty());
+    }
+
+    #[test]
     fn header_lists_the_metric_columns_in_order() {
         // The file format is a contract with every reader of old runs: pin it.
         assert_eq!(

@@ -219,3 +219,82 @@ fn budget_flags_that_never_end_are_refused_before_anything_starts() {
         assert!(!out.exists(), "{args:?} wrote {out:?}");
     }
 }
+
+#[test]
+fn render_with_a_config_alone_plays_the_ik_under_it() {
+    // `render --config F` without --run or --policy used the latest run under runs/ and
+    // dropped F; with no runs/ folder it failed as if no config had been given.
+    let dir = tempfile::tempdir().expect("tempdir");
+    std::fs::write(dir.path().join("seeded.toml"), "[train]\neval_seed = 7\n").expect("config");
+    let still = brickgrasp()
+        .current_dir(dir.path())
+        .args(["render", "--config", "seeded.toml", "--episode", "0"])
+        .args(["--width", "64", "--height", "48", "--out", "still.png"])
+        .output()
+        .expect("render");
+    common::success_stdout(&still);
+    let img = image::open(dir.path().join("still.png")).expect("png");
+    assert_eq!((img.width(), img.height()), (64, 48));
+}
+
+#[test]
+fn a_run_with_a_config_is_refused_naming_both() {
+    // A run plays under its own saved config: a --config beside it was silently dropped.
+    let err = run_fail(&["eval", "--run", "runs/any", "--config", "other.toml"]);
+    assert!(err.contains("--config") && err.contains("--run"), "{err}");
+}
+
+#[test]
+fn eval_without_seed_takes_the_configs_eval_seed() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let cfg = dir.path().join("seeded.toml");
+    std::fs::write(&cfg, "[train]\neval_seed = 7\n").expect("config");
+    for (seed, want) in [(None, 7), (Some("8"), 8)] {
+        let mut cmd = brickgrasp();
+        cmd.args([
+            "eval",
+            "--policy",
+            "ik",
+            "--episodes",
+            "1",
+            "--json",
+            "--config",
+        ])
+        .arg(&cfg)
+        .arg("--out")
+        .arg(dir.path().join(format!("eval-{want}")));
+        if let Some(s) = seed {
+            cmd.args(["--seed", s]);
+        }
+        let v = common::json_stdout(&cmd.output().expect("eval"));
+        assert_eq!(v["eval_seed"], want, "{v}");
+    }
+}
+
+#[test]
+fn regression_the_depth_camera_renders_on_gl() {
+    // Its target was Rg32Float, which Mesa's GL cannot render to: with no Vulkan driver
+    // installed every depth perception failed.
+    let dir = tempfile::tempdir().expect("tempdir");
+    std::fs::write(
+        dir.path().join("small.toml"),
+        "[perception.camera]\nwidth = 160\nheight = 120\n",
+    )
+    .expect("config");
+    let seen = brickgrasp()
+        .current_dir(dir.path())
+        .env("WGPU_BACKEND", "gl")
+        .args(["render", "--perception", "depth", "--policy", "ik"])
+        .args([
+            "--config",
+            "small.toml",
+            "--episode",
+            "0",
+            "--out",
+            "seen.png",
+        ])
+        .output()
+        .expect("render");
+    let stdout = common::success_stdout(&seen);
+    assert!(stdout.contains("brick found"), "{stdout}");
+}

@@ -30,17 +30,18 @@ pub struct EvalArgs {
 /// the flags `eval` and `render` share.
 #[derive(clap::Args)]
 pub struct PolicyArgs {
-    /// Run folder with a trained agent (`render`'s default: the latest run under runs/).
+    /// Run folder with a trained agent (`render`'s default without --policy or --config:
+    /// the latest run under runs/).
     #[arg(long)]
     pub run: Option<PathBuf>,
     /// Scripted policy instead of a trained agent (`ik`).
     #[arg(long, value_parser = ["ik"], conflicts_with = "run")]
     pub policy: Option<String>,
-    /// TOML config (for `--policy`; a run uses its saved config).
-    #[arg(long)]
+    /// TOML config for the IK (a run plays under its own saved config).
+    #[arg(long, conflicts_with = "run")]
     pub config: Option<PathBuf>,
-    /// Root seed of the held-out target set (default: the config's `train.eval_seed`;
-    /// for a --run its own, the set its final evaluation used).
+    /// Root seed of the held-out target set. Default: a run's own `train.eval_seed` (the
+    /// set its final evaluation used), else the config's (20240601 unless configured).
     #[arg(long)]
     pub seed: Option<u64>,
     /// Task: `grasp` runs the whole pick (a `--run`'s reach policy, or the IK, reaches the

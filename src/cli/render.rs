@@ -111,11 +111,12 @@ pub fn run(args: &RenderArgs) -> Result<()> {
         let out = args.out.clone().unwrap_or_default();
         return crate::cli::perception::seen(&cfg, args.source.eval_seed(&cfg), args.episode, &out);
     }
-    // Without --run or --policy: the latest trained run.
-    let run = match (&args.source.run, &args.source.policy) {
-        (Some(r), _) => Some(r.clone()),
-        (None, Some(_)) => None,
-        (None, None) => Some(latest_run(Path::new("runs"))?),
+    // Without --run, --policy or --config: the latest trained run. A --config alone is
+    // played by the IK under it, as in `eval` and the depth still.
+    let run = match (&args.source.run, &args.source.policy, &args.source.config) {
+        (Some(r), _, _) => Some(r.clone()),
+        (None, Some(_), _) | (None, None, Some(_)) => None,
+        (None, None, None) => Some(latest_run(Path::new("runs"))?),
     };
     let (mut cfg, mut policy, name) = crate::cli::eval::load_policy(
         args.source.policy.as_deref(),

@@ -38,7 +38,7 @@ impl Budget {
         let refuse = |name, reason: String| Err(Error::InvalidArgument { name, reason });
         if let Some(m) = self.minutes.filter(|m| !m.is_finite() || *m < 0.0) {
             return refuse(
-                "minutes",
+                "--minutes",
                 format!("{m} is not a number of minutes (0 or more)"),
             );
         }
@@ -48,13 +48,13 @@ impl Budget {
             || self.minutes.is_some_and(|m| m > 0.0);
         if given && !some_limit {
             return refuse(
-                "episodes/steps/minutes",
+                "--episodes/--steps/--minutes",
                 "every budget flag given is 0 (no limit), which leaves no budget".into(),
             );
         }
         if self.episodes.is_some() && self.steps.is_some() {
             return refuse(
-                "episodes/steps",
+                "--episodes/--steps",
                 "give the budget in episodes or in steps, not both".into(),
             );
         }
