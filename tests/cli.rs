@@ -151,6 +151,15 @@ fn a_terminated_training_writes_its_checkpoint_and_resumes() {
     assert!(run.join("done.json").is_file());
 }
 
+/// `small.toml` in `dir`: a 160 x 120 depth camera.
+fn write_small_camera_config(dir: &std::path::Path) {
+    std::fs::write(
+        dir.join("small.toml"),
+        "[perception.camera]\nwidth = 160\nheight = 120\n",
+    )
+    .expect("config");
+}
+
 #[test]
 fn a_depth_still_uses_the_config_given_not_the_latest_run_s() {
     // With a run under runs/, `render --perception depth --config F` used that run's
@@ -170,11 +179,7 @@ fn a_depth_still_uses_the_config_given_not_the_latest_run_s() {
         .output()
         .expect("train");
     common::success_stdout(&run);
-    std::fs::write(
-        dir.path().join("small.toml"),
-        "[perception.camera]\nwidth = 160\nheight = 120\n",
-    )
-    .expect("config");
+    write_small_camera_config(dir.path());
     let seen = brickgrasp()
         .current_dir(dir.path())
         .args(["render", "--perception", "depth", "--config", "small.toml"])
@@ -251,18 +256,10 @@ fn eval_without_seed_takes_the_configs_eval_seed() {
     std::fs::write(&cfg, "[train]\neval_seed = 7\n").expect("config");
     for (seed, want) in [(None, 7), (Some("8"), 8)] {
         let mut cmd = brickgrasp();
-        cmd.args([
-            "eval",
-            "--policy",
-            "ik",
-            "--episodes",
-            "1",
-            "--json",
-            "--config",
-        ])
-        .arg(&cfg)
-        .arg("--out")
-        .arg(dir.path().join(format!("eval-{want}")));
+        cmd.args(["eval", "--policy=ik", "--episodes=1", "--json"]);
+        cmd.arg("--config").arg(&cfg);
+        cmd.arg("--out")
+            .arg(dir.path().join(format!("eval-{want}")));
         if let Some(s) = seed {
             cmd.args(["--seed", s]);
         }
@@ -276,11 +273,7 @@ fn regression_the_depth_camera_renders_on_gl() {
     // Its target was Rg32Float, which Mesa's GL cannot render to: with no Vulkan driver
     // installed every depth perception failed.
     let dir = tempfile::tempdir().expect("tempdir");
-    std::fs::write(
-        dir.path().join("small.toml"),
-        "[perception.camera]\nwidth = 160\nheight = 120\n",
-    )
-    .expect("config");
+    write_small_camera_config(dir.path());
     let seen = brickgrasp()
         .current_dir(dir.path())
         .env("WGPU_BACKEND", "gl")
