@@ -5,8 +5,10 @@
 //! carried over), so every body the simulator builds moves on its own. Revolute and
 //! continuous joints on the root-to-TCP path are the arm's degrees of freedom; prismatic
 //! joints off that path are the gripper's fingers; a revolute joint off that path (a
-//! gripper's linkage) is simulated, held at 0 by its motor, and `<mimic>` is not read.
-//! Other joint types are an error naming the joint.
+//! gripper's linkage) is simulated, held at 0 by its motor. A joint off the path with
+//! `<mimic>` follows its leader instead (see [`Mimic`]); an arm joint with `<mimic>` is
+//! refused (the arm's joints are driven one by one). Other joint types are an error
+//! naming the joint.
 
 mod kinematics;
 pub mod mesh;
@@ -78,6 +80,35 @@ pub struct Joint {
     pub max_velocity: f64,
     /// Effort limit, N m or N (infinite when none).
     pub max_effort: f64,
+    /// The joint this one follows (URDF `<mimic>`); `None` for a joint of its own.
+    pub mimic: Option<Mimic>,
+}
+
+/// A joint that follows another (URDF `<mimic>`): its value is `multiplier * q +
+/// offset` for the leader's value `q`, kept within its own limits (as the simulated
+/// joint is). Only joints off the arm follow: a linkage drawn with the arm or the
+/// gripper. The grasp task drives its two fingers itself, together, so there a finger's
+/// own `<mimic>` is not applied (joints that follow a finger still follow it).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Mimic {
+    /// Index into [`Robot::joints`] of the joint followed; the loader makes sure it is
+    /// not itself a follower.
+    pub leader: usize,
+    /// Default 1 (URDF), follower units per leader unit.
+    pub multiplier: f64,
+    /// Default 0 (URDF), rad or m (the follower's unit).
+    pub offset: f64,
+}
+
+impl Mimic {
+    /// The follower's value for the leader's value `leader`, within the follower's
+    /// `[lower, upper]`.
+    pub fn follow(&self, leader: f64, lower: f64, upper: f64) -> f64 {
+        // max/min, not clamp: never a panic, whatever a hand-built joint holds.
+        (self.multiplier * leader + self.offset)
+            .max(lower)
+            .min(upper)
+    }
 }
 
 /// A robot loaded from URDF.
@@ -267,13 +298,35 @@ impl Robot {
             .collect()
     }
 
-    /// World pose of every body for arm angles `q` (other joints at 0).
+    /// World pose of every body for arm angles `q` (other joints at
+    /// [`Robot::joint_values`]).
     pub fn body_isometries(&self, q: &[f64]) -> Vec<Isometry3<f64>> {
+        self.body_isometries_all(&self.joint_values(q))
+    }
+
+    /// The value of every joint (in `joints` order) for arm angles `q`: the arm's from
+    /// `q`, a follower's from its leader ([`Mimic`]), every other joint at 0.
+    pub fn joint_values(&self, q: &[f64]) -> Vec<f64> {
         let mut values = vec![0.0; self.joints.len()];
         for (i, &j) in self.arm_joints.iter().enumerate() {
             values[j] = q.get(i).copied().unwrap_or(0.0);
         }
-        self.body_isometries_all(&values)
+        self.apply_mimics(&mut values, &[]);
+        values
+    }
+
+    /// Set every follower in `values` (one per joint) from its leader's value, except
+    /// the joints in `driven` (driven by something else, as the grasp world's fingers).
+    pub fn apply_mimics(&self, values: &mut [f64], driven: &[usize]) {
+        // Leaders are never followers themselves, so one pass sees every leader's value.
+        for (j, joint) in self.joints.iter().enumerate() {
+            if let (Some(m), false) = (joint.mimic, driven.contains(&j)) {
+                let leader = values.get(m.leader).copied().unwrap_or(0.0);
+                if let Some(v) = values.get_mut(j) {
+                    *v = m.follow(leader, joint.lower, joint.upper);
+                }
+            }
+        }
     }
 
     /// World pose of every body for values of every joint (in `joints` order).

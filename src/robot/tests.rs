@@ -186,6 +186,11 @@ fn malformed_or_unsupported_urdf_names_the_element() {
             &MINIMAL.replace("axis xyz=\"0 0 1\"", "axis xyz=\"0 0 0\""),
             "joint `j1`",
         ),
+        // Two joints of one name: a <mimic> naming it could follow either.
+        (
+            &MINIMAL.replace("joint name=\"j2\"", "joint name=\"j1\""),
+            "joint `j1`: defined twice",
+        ),
     ];
     for (text, needle) in cases {
         let e = refusal(text);
@@ -288,4 +293,115 @@ fn regression_the_grasp_task_refuses_grippers_it_would_drive_the_wrong_way() {
 fn regression_zero_inertia_of_a_massive_link_is_rejected_not_simulated_into_nan() {
     let e = refusal(&with_l1_inertia("0.15", "0", "0.0"));
     assert!(e.contains("link `l1`") && e.contains("inertia"), "{e}");
+}
+
+/// [`MINIMAL`] with a link `pointer` on `l1`, off the arm, turned by `pointer_joint`
+/// (about z, +-2 rad) whose element ends with `mimic` (XML, or "").
+fn with_pointer(mimic: &str) -> String {
+    MINIMAL.replace(
+        "</robot>",
+        &format!(
+            r#"<link name="pointer"/>
+  <joint name="pointer_joint" type="revolute"><parent link="l1"/><child link="pointer"/>
+    <origin xyz="0.1 0 0.25"/><axis xyz="0 0 1"/>
+    <limit lower="-2" upper="2" effort="1" velocity="1"/>{mimic}</joint>
+</robot>"#
+        ),
+    )
+}
+
+#[test]
+fn a_joint_off_the_arm_with_mimic_follows_its_leader() {
+    let text = with_pointer(r#"<mimic joint="j2" multiplier="-0.5" offset="0.25"/>"#);
+    let r = Robot::from_urdf_str(&text, "l2").expect("loads");
+    assert_eq!(r.dof(), 2, "a follower is no degree of freedom of the arm");
+    let p = r
+        .joints
+        .iter()
+        .position(|j| j.name == "pointer_joint")
+        .expect("pointer");
+    let mimic = Mimic {
+        leader: r.arm_joints[1],
+        multiplier: -0.5,
+        offset: 0.25,
+    };
+    assert_eq!(r.joints[p].mimic, Some(mimic));
+    assert!(close(
+        r.joint_values(&[0.3, 0.8])[p],
+        -0.5 * 0.8 + 0.25,
+        1e-12
+    ));
+    // Within its own limits: -0.5 * -5 + 0.25 = 2.75 is held at the upper limit, 2.
+    assert!(close(r.joint_values(&[0.0, -5.0])[p], 2.0, 1e-12));
+    // The URDF's defaults: multiplier 1, offset 0. The pointer turns about z on a link
+    // turned about z: the body poses add the two angles.
+    let r = Robot::from_urdf_str(&with_pointer(r#"<mimic joint="j1"/>"#), "l2").expect("loads");
+    let p = r
+        .joints
+        .iter()
+        .position(|j| j.name == "pointer_joint")
+        .expect("pointer");
+    assert_eq!(
+        r.joints[p].mimic.map(|m| (m.multiplier, m.offset)),
+        Some((1.0, 0.0))
+    );
+    let pointer = r.body_isometries(&[0.3, 0.0])[r.joints[p].child];
+    assert!(close(pointer.rotation.angle(), 0.6, 1e-12), "{pointer}");
+}
+
+#[test]
+fn a_mimic_that_cannot_be_followed_is_refused_by_name() {
+    let second_follower = |of: &str| {
+        with_pointer(r#"<mimic joint="j1"/>"#).replace(
+            "</robot>",
+            &format!(
+                r#"<link name="p2"/><joint name="p2_joint" type="revolute"><parent link="l1"/>
+    <child link="p2"/><axis xyz="0 0 1"/><limit lower="-1" upper="1" velocity="1"/>
+    <mimic joint="{of}"/></joint>
+  <link name="plate"/><joint name="plate_fixed" type="fixed"><parent link="l1"/><child link="plate"/></joint>
+</robot>"#
+            ),
+        )
+    };
+    let cases = [
+        (
+            with_pointer(r#"<mimic joint="nope"/>"#),
+            "pointer_joint",
+            "no joint has that name",
+        ),
+        (
+            with_pointer(r#"<mimic joint="pointer_joint"/>"#),
+            "pointer_joint",
+            "itself",
+        ),
+        (
+            with_pointer(r#"<mimic joint="j1" multiplier="nan"/>"#),
+            "pointer_joint",
+            "not finite",
+        ),
+        (
+            second_follower("pointer_joint"),
+            "p2_joint",
+            "chains of <mimic>",
+        ),
+        (second_follower("plate_fixed"), "p2_joint", "fixed"),
+        // An arm joint that follows another: the arm would have a degree of freedom
+        // the policy could not move on its own.
+        (
+            MINIMAL.replace(
+                r#"<axis xyz="0 1 0"/></joint>"#,
+                r#"<axis xyz="0 1 0"/><mimic joint="j1"/></joint>"#,
+            ),
+            "j2",
+            "coupled arm joints",
+        ),
+    ];
+    for (text, joint, needle) in cases {
+        let e = refusal(&text);
+        assert!(
+            e.contains(&format!("joint `{joint}`")) && e.contains(needle),
+            "expected joint `{joint}` and `{needle}` in: {e}"
+        );
+    }
+    Robot::from_urdf_str(&second_follower("j1"), "l2").expect("two followers of one leader");
 }

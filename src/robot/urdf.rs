@@ -2,7 +2,7 @@
 //! turns it into bodies and joints, naming the element at fault in every error.
 
 use super::mesh::{MeshCache, MeshPaths};
-use super::{ArmKinematics, Body, Joint, JointKind, LinkShape, Robot};
+use super::{ArmKinematics, Body, Joint, JointKind, LinkShape, Mimic, Robot};
 use crate::config::MeshCollision;
 use crate::error::{Error, Result};
 use crate::trajectory::{BodyKind, Geometry, MeshData};
@@ -317,8 +317,13 @@ pub(super) fn build(text: &str, tcp_link: &str, meshes: &mut MeshContext) -> Res
     }
     // Tree structure: one parent per link, exactly one root.
     let mut parent_joint: Vec<Option<usize>> = vec![None; parsed.links.len()];
+    let mut joint_names = std::collections::HashSet::new();
     for (j, joint) in parsed.joints.iter().enumerate() {
         let el = format!("joint `{}`", joint.name);
+        // A name is how `<mimic>` finds its leader.
+        if !joint_names.insert(joint.name.as_str()) {
+            return Err(err(&el, "defined twice"));
+        }
         let p = *link_index.get(&joint.parent.link).ok_or_else(|| {
             err(
                 &el,
@@ -487,6 +492,8 @@ pub(super) fn build(text: &str, tcp_link: &str, meshes: &mut MeshContext) -> Res
                         upper,
                         max_velocity: positive_or_inf(joint.limit.velocity),
                         max_effort: positive_or_inf(joint.limit.effort),
+                        // Set below, once every joint has its index.
+                        mimic: None,
                     });
                 }
                 ref other => {
@@ -517,6 +524,7 @@ pub(super) fn build(text: &str, tcp_link: &str, meshes: &mut MeshContext) -> Res
             "no moving joint between the root and the TCP",
         ));
     }
+    resolve_mimics(&parsed.joints, &joint_of_urdf, &arm_joints, &mut joints)?;
     let (tcp_body, tcp_offset) =
         body_of[tcp].ok_or_else(|| err("robot", "internal: TCP not visited"))?;
     let kinematics = ArmKinematics::new(&joints, &arm_joints, tcp_body, tcp_offset)?;
@@ -530,4 +538,54 @@ pub(super) fn build(text: &str, tcp_link: &str, meshes: &mut MeshContext) -> Res
         tcp_offset,
         kinematics,
     })
+}
+
+/// Give every moving joint with `<mimic>` its [`Mimic`], or refuse one that names no
+/// moving joint, itself, or a follower (chains), and an arm joint that follows: the
+/// arm's joints are its independent degrees of freedom.
+fn resolve_mimics(
+    urdf_joints: &[urdf_rs::Joint],
+    joint_of_urdf: &[Option<usize>],
+    arm_joints: &[usize],
+    joints: &mut [Joint],
+) -> Result<()> {
+    let by_name: HashMap<&str, usize> = urdf_joints
+        .iter()
+        .enumerate()
+        .map(|(u, j)| (j.name.as_str(), u))
+        .collect();
+    for (u, joint) in urdf_joints.iter().enumerate() {
+        let (Some(m), Some(follower)) = (&joint.mimic, joint_of_urdf[u]) else {
+            continue;
+        };
+        let el = format!("joint `{}`", joint.name);
+        let named = |why: &str| err(&el, format!("<mimic joint=\"{}\">: {why}", m.joint));
+        let leader_urdf = *by_name
+            .get(m.joint.as_str())
+            .ok_or_else(|| named("no joint has that name"))?;
+        let leader = joint_of_urdf[leader_urdf]
+            .ok_or_else(|| named("that joint is fixed, so there is nothing to follow"))?;
+        if leader == follower {
+            return Err(named("a joint cannot follow itself"));
+        }
+        if urdf_joints[leader_urdf].mimic.is_some() {
+            return Err(named(
+                "that joint follows another in turn (chains of <mimic> are not supported: name the first leader)",
+            ));
+        }
+        if arm_joints.contains(&follower) {
+            return Err(named(
+                "it is an arm joint (between the root and the TCP), and the arm's joints are driven one by one: coupled arm joints are not supported",
+            ));
+        }
+        let multiplier = m.multiplier.unwrap_or(1.0);
+        let offset = m.offset.unwrap_or(0.0);
+        finite(&el, "<mimic> multiplier or offset", &[multiplier, offset])?;
+        joints[follower].mimic = Some(Mimic {
+            leader,
+            multiplier,
+            offset,
+        });
+    }
+    Ok(())
 }

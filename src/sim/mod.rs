@@ -7,7 +7,7 @@
 
 use crate::config::SimConfig;
 use crate::error::{Error, Result};
-use crate::robot::{JointKind, Robot};
+use crate::robot::{JointKind, Mimic, Robot};
 use crate::trajectory::Geometry;
 use nalgebra::{Isometry3, Quaternion, Translation3, UnitQuaternion, Vector3};
 use rapier3d::prelude::*;
@@ -173,6 +173,50 @@ pub struct World {
     /// The grasp task's dynamic brick, support, materials and finger motors (`None` in
     /// the reach task's world, whose brick is fixed).
     grasp: Option<grasp::GraspParts>,
+    /// The joints that follow another (URDF `<mimic>`), whose motors track their leader.
+    followers: Vec<Follower>,
+}
+
+/// A joint that follows another ([`Mimic`]), as its motor sees it.
+struct Follower {
+    /// Index of the joint (robot joint order), its rule, its limits and its motor's axis.
+    index: usize,
+    mimic: Mimic,
+    lower: f64,
+    upper: f64,
+    axis: JointAxis,
+    /// The leader's position among the arm joints: it follows the leader's ramped
+    /// target, as the leader's own motor does. `None`: it follows where the leader is.
+    leader_on_arm: Option<usize>,
+    /// The leader's generalised coordinate (3 for a revolute joint, 0 for a prismatic one).
+    leader_coordinate: usize,
+}
+
+/// Point the position motor of joint `handle` on `axis` at `target` (rad or m), with
+/// `gains` (stiffness, damping).
+fn set_motor_position(
+    physics: &mut PhysicsWorld,
+    handle: MultibodyJointHandle,
+    axis: JointAxis,
+    target: f64,
+    (stiffness, damping): (f32, f32),
+) {
+    if let Some((mb, link)) = physics.multibody_joints.get_mut(handle) {
+        if let Some(l) = mb.link_mut(link) {
+            l.joint
+                .data
+                .set_motor_position(axis, target as f32, stiffness, damping);
+        }
+    }
+}
+
+/// The generalised coordinate of a joint of `kind` (a revolute joint's angle comes after
+/// x, y, z) and the motor axis that drives it.
+fn free_axis(kind: JointKind) -> (usize, JointAxis) {
+    match kind {
+        JointKind::Revolute => (3, JointAxis::AngX),
+        JointKind::Prismatic => (0, JointAxis::LinX),
+    }
 }
 
 impl World {
@@ -188,7 +232,13 @@ impl World {
         brick_half_extents: [f32; 3],
         grasp: Option<&crate::config::GraspConfig>,
     ) -> Result<Self> {
-        let mut world = Self::arm(robot, sim, q0)?;
+        // The grasp world drives the fingers itself: they start open and follow no one.
+        let driven = if grasp.is_some() {
+            robot.finger_joints()
+        } else {
+            Vec::new()
+        };
+        let mut world = Self::arm(robot, sim, q0, &driven)?;
         let ground = ColliderBuilder::halfspace(nalgebra::Unit::new_unchecked(Vector::Z))
             .friction(0.8)
             .user_data(TAG_GROUND)
@@ -218,7 +268,9 @@ impl World {
 
     /// The arm alone at `q0` (no ground, no brick yet: `brick` is a placeholder handle
     /// the caller replaces).
-    fn arm(robot: &Robot, sim: &SimConfig, q0: &[f64]) -> Result<Self> {
+    /// The arm at `q0`; the joints in `driven` are left at 0 for another drive (the
+    /// grasp world's fingers), the other followers are set from their leaders.
+    fn arm(robot: &Robot, sim: &SimConfig, q0: &[f64], driven: &[usize]) -> Result<Self> {
         if q0.len() != robot.dof() {
             return Err(Error::Shape {
                 context: "initial joint angles",
@@ -237,7 +289,12 @@ impl World {
             2.0 * sim.motor_stiffness.sqrt()
         };
         // Bodies at their pose for q0, so the multibody starts consistent.
-        let poses = robot.body_isometries(q0);
+        let mut values = robot.joint_values(q0);
+        for &j in driven {
+            values[j] = 0.0;
+        }
+        robot.apply_mimics(&mut values, driven);
+        let poses = robot.body_isometries_all(&values);
         let mut bodies = Vec::with_capacity(robot.bodies.len());
         for (i, (body, pose)) in robot.bodies.iter().zip(&poses).enumerate() {
             let builder = if i == 0 {
@@ -293,11 +350,7 @@ impl World {
                 JointKind::Revolute => (JointAxesMask::LOCKED_REVOLUTE_AXES, JointAxis::AngX),
                 JointKind::Prismatic => (JointAxesMask::LOCKED_PRISMATIC_AXES, JointAxis::LinX),
             };
-            let target = robot
-                .arm_joints
-                .iter()
-                .position(|&a| a == j)
-                .map_or(0.0, |i| q0[i]);
+            let target = values[j];
             let mut builder = GenericJointBuilder::new(axes)
                 .local_frame1(to_glam_pose(&frame1))
                 .local_frame2(to_glam_pose(&frame2))
@@ -315,14 +368,34 @@ impl World {
             joints.push(handle);
             adjacent.push((joint.parent.min(joint.child), joint.parent.max(joint.child)));
         }
-        // Generalised coordinates start at zero: displace the arm joints to q0.
-        for (i, &j) in robot.arm_joints.iter().enumerate() {
+        // Generalised coordinates start at zero: displace the arm joints to q0 and the
+        // followers to their leaders' values.
+        let displaced = |j: &usize| {
+            robot.arm_joints.contains(j)
+                || (robot.joints[*j].mimic.is_some() && !driven.contains(j))
+        };
+        for (j, &value) in values.iter().enumerate().filter(|(j, _)| displaced(j)) {
             if let Some((mb, link)) = physics.multibody_joints.get_mut(joints[j]) {
                 if let Some(l) = mb.link_mut(link) {
-                    l.joint.apply_displacement(&[q0[i] as f32]);
+                    l.joint.apply_displacement(&[value as f32]);
                 }
             }
         }
+        let followers = (robot.joints.iter().enumerate())
+            .filter(|(index, _)| !driven.contains(index))
+            .filter_map(|(index, joint)| {
+                let mimic = joint.mimic?;
+                Some(Follower {
+                    index,
+                    mimic,
+                    lower: joint.lower,
+                    upper: joint.upper,
+                    axis: free_axis(joint.kind).1,
+                    leader_on_arm: robot.arm_joints.iter().position(|&a| a == mimic.leader),
+                    leader_coordinate: free_axis(robot.joints.get(mimic.leader)?.kind).0,
+                })
+            })
+            .collect();
         if let Some((mb, _)) = joints
             .first()
             .and_then(|h| physics.multibody_joints.get_mut(*h))
@@ -347,6 +420,7 @@ impl World {
             hooks: (!robot.ignored_pairs.is_empty())
                 .then(|| IgnoredPairs(robot.ignored_pairs.clone())),
             grasp: None,
+            followers,
         })
     }
 
@@ -374,17 +448,30 @@ impl World {
     }
 
     fn set_motor_targets(&mut self, targets: &[f64]) {
+        let gains = (self.stiffness, self.damping);
         for (i, &j) in self.arm_joints.iter().enumerate() {
-            if let Some((mb, link)) = self.physics.multibody_joints.get_mut(self.joints[j]) {
-                if let Some(l) = mb.link_mut(link) {
-                    l.joint.data.set_motor_position(
-                        JointAxis::AngX,
-                        targets[i] as f32,
-                        self.stiffness,
-                        self.damping,
-                    );
-                }
-            }
+            let handle = self.joints[j];
+            set_motor_position(
+                &mut self.physics,
+                handle,
+                JointAxis::AngX,
+                targets[i],
+                gains,
+            );
+        }
+        for f in &self.followers {
+            let leader = match f.leader_on_arm {
+                Some(i) => targets[i],
+                None => self.joint_coordinate(f.mimic.leader, f.leader_coordinate),
+            };
+            let target = f.mimic.follow(leader, f.lower, f.upper);
+            set_motor_position(
+                &mut self.physics,
+                self.joints[f.index],
+                f.axis,
+                target,
+                gains,
+            );
         }
     }
 

@@ -104,3 +104,103 @@ fn same_inputs_give_bitwise_identical_states() {
     };
     assert_eq!(run(), run());
 }
+
+/// The bundled robot with a pointer on link 1 whose joint ends with `mimic` (XML), and
+/// `finger_right_joint` ending with `finger_mimic` (XML, or ""); the pointer's joint index.
+fn robot_with_followers(mimic: &str, finger_mimic: &str) -> (Robot, usize) {
+    let right = "<limit lower=\"0\" upper=\"0.04\" effort=\"140\" velocity=\"0.1\"/>\n  </joint>\n  <joint name=\"gripper_tcp\"";
+    assert!(
+        crate::robot::DEFAULT_URDF.contains(right),
+        "the right finger's limit"
+    );
+    let text = crate::robot::DEFAULT_URDF
+        .replace(
+            right,
+            &right.replace("/>\n  </joint>", &format!("/>{finger_mimic}\n  </joint>")),
+        )
+        .replace(
+            "</robot>",
+            &format!(
+                r#"<link name="pointer"><inertial><mass value="0.5"/>
+    <inertia ixx="1e-3" ixy="0" ixz="0" iyy="1e-3" iyz="0" izz="1e-3"/></inertial></link>
+  <joint name="pointer_joint" type="revolute"><parent link="link_1"/><child link="pointer"/>
+    <origin xyz="0 0 0.3"/><axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="100" velocity="2"/>
+    {mimic}</joint>
+</robot>"#
+            ),
+        );
+    let robot = Robot::from_urdf_str(&text, "tcp").expect("robot");
+    let p = (robot.joints.iter().position(|j| j.name == "pointer_joint")).expect("pointer");
+    (robot, p)
+}
+
+#[test]
+fn a_mimic_joint_tracks_its_arm_leaders_command_in_the_simulation() {
+    let mimic = r#"<mimic joint="joint_a2" multiplier="-0.5" offset="0.25"/>"#;
+    let (robot, p) = robot_with_followers(mimic, "");
+    let mut w = World::new(
+        &robot,
+        &SimConfig::default(),
+        &HOME,
+        &far_brick(),
+        [0.1075, 0.05125, 0.0325],
+        None,
+    )
+    .expect("world");
+    let follows = |q2: f64| -0.5 * q2 + 0.25;
+    assert!((w.joint_coordinate(p, 3) - follows(HOME[1])).abs() < 1e-5);
+    // A2 moves 0.3 rad over 10 steps, then holds for 20.
+    let mut target = HOME;
+    for k in 1..=30 {
+        target[1] = HOME[1] + 0.3 * (f64::from(k.min(10)) / 10.0);
+        assert!(!w.step(&target, 12).unstable);
+    }
+    let (q, pointer) = (w.joint_angles(), w.joint_coordinate(p, 3));
+    assert!((q[1] - target[1]).abs() < 1e-3, "A2 at {q:?}");
+    assert!(
+        (pointer - follows(q[1])).abs() < 1e-3,
+        "pointer at {pointer}, A2 at {}",
+        q[1]
+    );
+    // The recorded body poses and the robot's kinematics agree on where it is.
+    let body = robot.joints[p].child;
+    let (sim, fk) = (w.body_poses()[body], robot.body_isometries(&q)[body]);
+    assert!(sim.rotation.angle_to(&fk.rotation) < 2e-3, "{sim} vs {fk}");
+}
+
+#[test]
+fn in_the_grasp_world_a_follower_of_a_finger_follows_where_it_is() {
+    // The pointer follows the left finger (40 rad per m); the right finger's own mimic
+    // (an offset of 10 mm) is the grasp world's to override: the fingers start open.
+    let mimic = r#"<mimic joint="finger_left_joint" multiplier="40" offset="-0.5"/>"#;
+    let finger_mimic = r#"<mimic joint="finger_left_joint" offset="0.01"/>"#;
+    let (robot, p) = robot_with_followers(mimic, finger_mimic);
+    let grasp = crate::config::GraspConfig::default();
+    let mut w = World::new(
+        &robot,
+        &SimConfig::default(),
+        &HOME,
+        &far_brick(),
+        [0.1075, 0.05125, 0.0325],
+        Some(&grasp),
+    )
+    .expect("world");
+    let fingers = w.finger_positions();
+    assert!(fingers.iter().all(|f| f.abs() < 1e-6), "{fingers:?}");
+    assert!((w.joint_coordinate(p, 3) + 0.5).abs() < 1e-5);
+    // Nothing between the fingers: they close to their limit, the pointer with them.
+    w.set_gripper(GripperCommand::Close);
+    for _ in 0..60 {
+        assert!(!w.step(&HOME, 12).unstable);
+    }
+    let (fingers, pointer) = (w.finger_positions(), w.joint_coordinate(p, 3));
+    assert!(fingers[0] > 0.02, "the fingers closed: {fingers:?}");
+    assert!(
+        (fingers[0] - fingers[1]).abs() < 2e-3,
+        "together: {fingers:?}"
+    );
+    assert!(
+        (pointer - (40.0 * fingers[0] - 0.5)).abs() < 0.02,
+        "pointer {pointer}, {fingers:?}"
+    );
+}

@@ -127,16 +127,13 @@ fn closed_grip() -> Result<Trajectory> {
     let q = solve_ik(&robot, &target, &HOME_Q)?;
     // Every joint's value: the arm's angles, and each finger closed until its pad meets
     // the brick (open, the pads are 130 mm apart).
-    let mut values = vec![0.0; robot.joints.len()];
-    for (i, &j) in robot.arm_joints.iter().enumerate() {
-        values[j] = q[i];
-    }
+    let mut values = robot.joint_values(&q);
     let closing = (0.130 - 2.0 * h[1]) / 2.0;
-    for (j, joint) in robot.joints.iter().enumerate() {
-        if joint.kind == crate::robot::JointKind::Prismatic && !robot.arm_joints.contains(&j) {
-            values[j] = closing;
-        }
+    let fingers = robot.finger_joints();
+    for &j in &fingers {
+        values[j] = closing;
     }
+    robot.apply_mimics(&mut values, &fingers);
     let mut body_poses: Vec<Pose> = robot
         .body_isometries_all(&values)
         .iter()
