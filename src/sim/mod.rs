@@ -267,9 +267,8 @@ impl World {
     }
 
     /// The arm alone at `q0` (no ground, no brick yet: `brick` is a placeholder handle
-    /// the caller replaces).
-    /// The arm at `q0`; the joints in `driven` are left at 0 for another drive (the
-    /// grasp world's fingers), the other followers are set from their leaders.
+    /// the caller replaces). The joints in `driven` are left at 0 for another drive (the
+    /// grasp world's fingers); the other followers start at their leaders' values.
     fn arm(robot: &Robot, sim: &SimConfig, q0: &[f64], driven: &[usize]) -> Result<Self> {
         if q0.len() != robot.dof() {
             return Err(Error::Shape {
@@ -370,11 +369,8 @@ impl World {
         }
         // Generalised coordinates start at zero: displace the arm joints to q0 and the
         // followers to their leaders' values.
-        let displaced = |j: &usize| {
-            robot.arm_joints.contains(j)
-                || (robot.joints[*j].mimic.is_some() && !driven.contains(j))
-        };
-        for (j, &value) in values.iter().enumerate().filter(|(j, _)| displaced(j)) {
+        let displaced = |(j, value): &(usize, &f64)| robot.arm_joints.contains(j) || **value != 0.0;
+        for (j, &value) in values.iter().enumerate().filter(displaced) {
             if let Some((mb, link)) = physics.multibody_joints.get_mut(joints[j]) {
                 if let Some(l) = mb.link_mut(link) {
                     l.joint.apply_displacement(&[value as f32]);

@@ -7,16 +7,21 @@ fn far_brick() -> Isometry3<f64> {
 
 fn world(q0: &[f64]) -> (Robot, World) {
     let robot = Robot::load_default().expect("robot");
-    let w = World::new(
-        &robot,
+    let w = world_of(&robot, q0, None);
+    (robot, w)
+}
+
+/// `robot`'s world at `q0` with the study's brick far away (a grasp world with `grasp`).
+fn world_of(robot: &Robot, q0: &[f64], grasp: Option<&crate::config::GraspConfig>) -> World {
+    World::new(
+        robot,
         &SimConfig::default(),
         q0,
         &far_brick(),
         [0.1075, 0.05125, 0.0325],
-        None,
+        grasp,
     )
-    .expect("world");
-    (robot, w)
+    .expect("world")
 }
 
 const HOME: [f64; 6] = [
@@ -138,15 +143,7 @@ fn robot_with_followers(mimic: &str, finger_mimic: &str) -> (Robot, usize) {
 fn a_mimic_joint_tracks_its_arm_leaders_command_in_the_simulation() {
     let mimic = r#"<mimic joint="joint_a2" multiplier="-0.5" offset="0.25"/>"#;
     let (robot, p) = robot_with_followers(mimic, "");
-    let mut w = World::new(
-        &robot,
-        &SimConfig::default(),
-        &HOME,
-        &far_brick(),
-        [0.1075, 0.05125, 0.0325],
-        None,
-    )
-    .expect("world");
+    let mut w = world_of(&robot, &HOME, None);
     let follows = |q2: f64| -0.5 * q2 + 0.25;
     assert!((w.joint_coordinate(p, 3) - follows(HOME[1])).abs() < 1e-5);
     // A2 moves 0.3 rad over 10 steps, then holds for 20.
@@ -176,15 +173,7 @@ fn in_the_grasp_world_a_follower_of_a_finger_follows_where_it_is() {
     let finger_mimic = r#"<mimic joint="finger_left_joint" offset="0.01"/>"#;
     let (robot, p) = robot_with_followers(mimic, finger_mimic);
     let grasp = crate::config::GraspConfig::default();
-    let mut w = World::new(
-        &robot,
-        &SimConfig::default(),
-        &HOME,
-        &far_brick(),
-        [0.1075, 0.05125, 0.0325],
-        Some(&grasp),
-    )
-    .expect("world");
+    let mut w = world_of(&robot, &HOME, Some(&grasp));
     let fingers = w.finger_positions();
     assert!(fingers.iter().all(|f| f.abs() < 1e-6), "{fingers:?}");
     assert!((w.joint_coordinate(p, 3) + 0.5).abs() < 1e-5);
