@@ -169,7 +169,7 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
     }
 
     // Progress in episodes when the budget is known, else in trainings.
-    let per_run = plan.budget.limits.episodes.filter(|&n| n > 0);
+    let per_run = plan.budget.limits.episode_limit();
     let bar = match per_run {
         Some(n) => ProgressBar::new(n * todo.len() as u64).with_style(
             ProgressStyle::with_template(

@@ -91,11 +91,9 @@ pub fn build_report(runs_dir: &Path, out_dir: &Path, opts: &ReportOptions) -> Re
         opts.algos.clone()
     };
     let agg = aggregate::aggregate(&set, &preferred, opts.smooth)?;
-    // 0 episodes = no episode limit (the budget is in minutes).
     let planned = manifest
         .as_ref()
-        .and_then(|m| m.budget.limits.episodes)
-        .filter(|&p| p > 0);
+        .and_then(|m| m.budget.limits.episode_limit());
     let mut budget = agg.budget.describe();
     if let Some(p) = planned.filter(|&p| p != agg.budget.episodes) {
         budget.push_str(&format!(" (planned {p})"));

@@ -71,6 +71,11 @@ impl Budget {
         train.minutes = self.minutes.unwrap_or(0.0);
     }
 
+    /// The episode count given, if it limits anything (0 = no episode limit).
+    pub fn episode_limit(&self) -> Option<u64> {
+        self.episodes.filter(|&n| n > 0)
+    }
+
     /// The flags that hand this budget on to `train` (none for the config's own).
     pub fn flags(&self) -> Vec<String> {
         let mut a: Vec<String> = Vec::new();
