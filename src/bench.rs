@@ -265,7 +265,7 @@ pub fn grasp_physics(cfg: &Config, repeats: usize) -> Result<GraspPhysicsFigures
         let mut env = GraspEnv::new(
             robot.clone(),
             cfg,
-            crate::eval::episode_seed(cfg.train.eval_seed, k),
+            crate::seed::episode_seed(cfg.train.eval_seed, k),
         )?;
         let mut policy = GraspPolicy::new(robot.clone(), cfg, None);
         let mut obs = env.reset();

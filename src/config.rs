@@ -191,6 +191,36 @@ pub enum TaskKind {
     Grasp,
 }
 
+impl TaskKind {
+    /// Every task, in the order the command line lists them.
+    pub const ALL: [TaskKind; 3] = [TaskKind::Reach, TaskKind::Grasp, TaskKind::Point];
+    /// The names `--task` and `task.kind` take.
+    pub const NAMES: [&'static str; 3] = ["reach", "grasp", "point"];
+
+    /// The name used on the command line and in the config.
+    pub fn name(self) -> &'static str {
+        match self {
+            TaskKind::Reach => Self::NAMES[0],
+            TaskKind::Grasp => Self::NAMES[1],
+            TaskKind::Point => Self::NAMES[2],
+        }
+    }
+
+    /// Parse a command-line name.
+    pub fn parse(s: &str) -> Result<Self> {
+        TaskKind::ALL
+            .into_iter()
+            .find(|k| k.name() == s)
+            .ok_or_else(|| Error::InvalidArgument {
+                name: "task",
+                reason: format!(
+                    "unknown task `{s}` (expected one of {})",
+                    Self::NAMES.join(", ")
+                ),
+            })
+    }
+}
+
 /// The study's reach task. Angles in degrees, lengths in millimetres.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -760,9 +790,12 @@ pub struct AgentConfig {
     pub obs_clip: f64,
     /// Hindsight relabelling (HER, `future` strategy): relabel `her_k` of every
     /// `her_k + 1` drawn transitions with a goal achieved later in their episode;
-    /// 0 = off. Needs a goal-conditioned env (reach and point are). Default 4 (README,
-    /// recipe L: 94 % held-out success after 8 minutes against 79 % without it).
-    pub her_k: usize,
+    /// 0 = off. Needs a goal-conditioned env (reach and point are; the pick is not).
+    /// Unset (the default): 4 on a goal-conditioned task (docs/learning.md, recipe L:
+    /// 94 % held-out success after 8 minutes against 79 % without it), 0 on the others
+    /// and with n-step returns; a training saves the value it used.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub her_k: Option<usize>,
     /// n-step returns: each stored transition sums up to `n_step` discounted rewards
     /// and bootstraps `n_step` steps later; 1 = one-step TD (SAC's). Not with `her_k`.
     /// Default 1.
@@ -805,7 +838,7 @@ impl Default for AgentConfig {
             adam_eps: 1e-8,
             normalize_obs: true,
             obs_clip: 10.0,
-            her_k: 4,
+            her_k: None,
             n_step: 1,
             actor_average_rate: 0.001,
             critic_layer_norm: false,
@@ -814,6 +847,17 @@ impl Default for AgentConfig {
 }
 
 impl AgentConfig {
+    /// Hindsight relabelling's `k` on a task whose goals have `goal_dim` values:
+    /// `agent.her_k` where it is set, else 4 on a goal-conditioned task without n-step
+    /// returns and 0 otherwise.
+    pub fn her_k_for(&self, goal_dim: usize) -> usize {
+        self.her_k.unwrap_or(if goal_dim > 0 && self.n_step == 1 {
+            4
+        } else {
+            0
+        })
+    }
+
     /// The preset of `algo` with everything else at its default.
     pub fn for_algo(algo: Algo) -> Self {
         AgentConfig {
@@ -876,9 +920,11 @@ impl AgentConfig {
         check_at_least("agent.batch_size", self.batch_size, 1)?;
         check_at_most("agent.batch_size", self.batch_size, limits::BATCH_SIZE)?;
         check_at_least("agent.n_step", self.n_step, 1)?;
-        check(self.n_step == 1 || self.her_k == 0, "agent.n_step", || {
-            "n-step returns and hindsight relabelling (agent.her_k) do not combine".into()
-        })?;
+        check(
+            self.n_step == 1 || self.her_k.unwrap_or(0) == 0,
+            "agent.n_step",
+            || "n-step returns and hindsight relabelling (agent.her_k) do not combine".into(),
+        )?;
         check(
             self.buffer_size >= self.batch_size,
             "agent.buffer_size",
@@ -977,6 +1023,15 @@ pub struct TrainConfig {
     pub background_eval: bool,
     /// A curriculum on the success threshold (`[train.curriculum]`); off by default.
     pub curriculum: CurriculumConfig,
+    /// Demonstrations: the first `demo_worlds` worlds act with the task's scripted
+    /// reference policy instead of the actor, so its episodes fill the replay buffer
+    /// beside the agent's own (the pick's first successes come from them). Their episodes
+    /// count in the budget, not in the training return and success. Must be fewer than
+    /// `env.worlds`; 0 = none. Default 0.
+    pub demo_worlds: usize,
+    /// Env steps (all worlds) after which the demonstration worlds hand over to the
+    /// actor; 0 = demonstrate for the whole run. Default 0.
+    pub demo_steps: u64,
 }
 
 /// A curriculum on the success threshold (`[train.curriculum]`): the training worlds
@@ -1060,6 +1115,8 @@ impl Default for TrainConfig {
             overlap: true,
             background_eval: true,
             curriculum: CurriculumConfig::default(),
+            demo_worlds: 0,
+            demo_steps: 0,
         }
     }
 }

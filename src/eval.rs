@@ -1,23 +1,19 @@
-//! Deterministic evaluation on a held-out set of episodes, for any [`Env`] and
-//! [`Policy`]. Episode `k` of the set is a fresh env seeded with
+//! Deterministic evaluation on a held-out set of episodes, for any [`Task`] and
+//! [`Policy`]: each episode's outcome record (the common fields and the task's own) and
+//! its summary. Episode `k` of the set is a fresh env seeded with
 //! `seed::derive(eval_seed, "eval", k)` and reset once, so "evaluation episode 12" is the
 //! same target pose for `eval`, `render` and the evaluations during training.
 
-use crate::env::{Env, StepInfo};
+use crate::distribution::Distribution;
+use crate::env::StepInfo;
 use crate::error::{Error, Result};
 use crate::policy::Policy;
-use crate::seed;
+use crate::seed::episode_seed;
+use crate::task::{Task, TaskOutcome, TaskSummary};
 use serde::{Deserialize, Serialize};
 use std::path::Path;
 
-pub use crate::config::DEFAULT_EVAL_SEED;
-
-/// The seed of held-out episode `k`.
-pub fn episode_seed(eval_seed: u64, k: usize) -> u64 {
-    seed::derive(eval_seed, seed::stream::EVAL, k as u64)
-}
-
-/// What one evaluation episode ended with.
+/// What one evaluation episode ended with: the fields every task has, and the task's own.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
 pub struct EpisodeOutcome {
     pub episode: usize,
@@ -33,12 +29,15 @@ pub struct EpisodeOutcome {
     pub collided: bool,
     /// The physics blew up during the episode.
     pub unstable: bool,
+    /// What the task adds (the pick: phase reached, rise, slip, grip).
+    #[serde(default)]
+    pub task: TaskOutcome,
 }
 
 /// Run held-out episodes `episodes` (indices into the set) with `policy`, acting
 /// deterministically, all worlds stepped together in one batch and in parallel on every
 /// core. The outcomes do not depend on the number of threads.
-pub fn run_episodes<E: Env>(
+pub fn run_episodes<E: Task>(
     policy: &mut dyn Policy,
     make_env: &dyn Fn(u64) -> Result<E>,
     eval_seed: u64,
@@ -50,7 +49,7 @@ pub fn run_episodes<E: Env>(
 /// [`run_episodes`] on `threads` worker threads (0 = one per core, 1 = the calling
 /// thread). A private pool, so a process-wide `RAYON_NUM_THREADS` (which the command
 /// line sets for the update's kernels) does not serialise the evaluation.
-pub fn run_episodes_on<E: Env>(
+pub fn run_episodes_on<E: Task>(
     policy: &mut dyn Policy,
     make_env: &dyn Fn(u64) -> Result<E>,
     eval_seed: u64,
@@ -67,7 +66,7 @@ pub fn run_episodes_on<E: Env>(
 /// Run one held-out episode in each of `envs` (already built for episodes
 /// `first_episode..`, not yet reset) on `threads` worker threads, as
 /// [`run_episodes_on`] does. Envs built on one thread can be evaluated on another.
-pub fn run_built_episodes<E: Env>(
+pub fn run_built_episodes<E: Task>(
     policy: &mut dyn Policy,
     mut envs: Vec<E>,
     first_episode: usize,
@@ -128,13 +127,16 @@ pub fn run_built_episodes<E: Env>(
             collided[i] |= step.info.collision;
             obs[i * obs_dim..(i + 1) * obs_dim].copy_from_slice(&step.obs);
             if step.terminated || step.truncated {
-                outcomes[i] = Some(outcome(
-                    first_episode + i,
-                    &step.info,
-                    steps[i],
-                    returns[i],
-                    collided[i],
-                ));
+                outcomes[i] = Some(EpisodeOutcome {
+                    task: envs[i].outcome(),
+                    ..outcome(
+                        first_episode + i,
+                        &step.info,
+                        steps[i],
+                        returns[i],
+                        collided[i],
+                    )
+                });
                 slot[i] = None;
             }
         }
@@ -164,59 +166,8 @@ fn outcome(
         rotation_deg: info.rotation_deg,
         collided,
         unstable: info.unstable,
+        task: TaskOutcome::None,
     }
-}
-
-/// Mean, median and 90th percentile of a sample.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
-pub struct Distribution {
-    pub mean: f64,
-    pub median: f64,
-    pub p90: f64,
-    pub min: f64,
-    pub max: f64,
-}
-
-impl Distribution {
-    /// Summary of `values` (all zero when empty). Percentiles interpolate linearly.
-    pub fn of(values: &[f64]) -> Self {
-        if values.is_empty() {
-            return Distribution::default();
-        }
-        let mut v = values.to_vec();
-        v.sort_by(f64::total_cmp);
-        Distribution {
-            mean: v.iter().sum::<f64>() / v.len() as f64,
-            median: percentile(&v, 0.5),
-            p90: percentile(&v, 0.9),
-            min: v[0],
-            max: v[v.len() - 1],
-        }
-    }
-}
-
-impl Distribution {
-    /// `mean .. median .. p90 ..`, fixed width, for text reports.
-    pub fn mean_median_p90(&self) -> String {
-        format!(
-            "mean {:8.2}  median {:8.2}  p90 {:8.2}",
-            self.mean, self.median, self.p90
-        )
-    }
-
-    /// `median .. p90 .. max ..`, fixed width, for text reports.
-    pub fn median_p90_max(&self) -> String {
-        format!(
-            "median {:7.2}  p90 {:7.2}  max {:7.2}",
-            self.median, self.p90, self.max
-        )
-    }
-}
-
-fn percentile(sorted: &[f64], q: f64) -> f64 {
-    let pos = q * (sorted.len() - 1) as f64;
-    let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
-    sorted[lo] + (sorted[hi] - sorted[lo]) * (pos - lo as f64)
 }
 
 /// The summary `eval` prints and saves (`--json` prints exactly this object).
@@ -243,6 +194,9 @@ pub struct EvalSummary {
     pub unstable_episodes: usize,
     /// Indices of the episodes that failed.
     pub failed_episodes: Vec<usize>,
+    /// What the task adds (the pick: failures by phase, rise, slip, grip).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub task: Option<TaskSummary>,
 }
 
 impl EvalSummary {
@@ -286,6 +240,7 @@ impl EvalSummary {
                 .filter(|o| !o.success)
                 .map(|o| o.episode)
                 .collect(),
+            task: TaskSummary::of(&outcomes.iter().map(|o| o.task).collect::<Vec<_>>()),
         }
     }
 
@@ -303,17 +258,25 @@ impl EvalSummary {
             self.mean_return,
             self.collided_episodes,
             self.unstable_episodes
-        )
+        ) + &self
+            .task
+            .as_ref()
+            .map(|t| format!("\n{}", t.to_text()))
+            .unwrap_or_default()
     }
 }
 
-/// Write per-episode outcomes as CSV, in the columns of
-/// [`FINAL_EVAL_COLUMNS`](crate::run_dir::FINAL_EVAL_COLUMNS).
+/// Write per-episode outcomes as CSV: the common columns of
+/// [`FINAL_EVAL_COLUMNS`](crate::run_dir::FINAL_EVAL_COLUMNS), then the task's own
+/// ([`TaskOutcome::columns`]). The one writer of `eval.csv` and `final_eval.csv`.
 pub fn write_outcomes_csv(path: &Path, outcomes: &[EpisodeOutcome]) -> Result<()> {
-    let mut text = crate::run_dir::FINAL_EVAL_COLUMNS.join(",") + "\n";
+    let extra = outcomes.first().map_or(&[][..], |o| o.task.columns());
+    let mut header: Vec<&str> = crate::run_dir::FINAL_EVAL_COLUMNS.to_vec();
+    header.extend_from_slice(extra);
+    let mut text = header.join(",") + "\n";
     for o in outcomes {
-        text.push_str(&crate::fsutil::csv_line(&[
-            &o.episode,
+        let mut fields: Vec<String> = [
+            &o.episode as &dyn std::fmt::Display,
             &u8::from(o.success),
             &o.steps,
             &o.episode_return,
@@ -321,14 +284,20 @@ pub fn write_outcomes_csv(path: &Path, outcomes: &[EpisodeOutcome]) -> Result<()
             &o.rotation_deg,
             &u8::from(o.collided),
             &u8::from(o.unstable),
-        ]));
+        ]
+        .iter()
+        .map(ToString::to_string)
+        .collect();
+        fields.extend(o.task.values());
+        text.push_str(&fields.join(","));
+        text.push('\n');
     }
     crate::fsutil::write_atomic(path, text.as_bytes())
 }
 
 #[cfg(test)]
 mod tests {
-    use super::*;
+    use crate::distribution::Distribution;
 
     #[test]
     fn distribution_percentiles_interpolate() {

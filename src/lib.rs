@@ -18,6 +18,7 @@ pub mod trajectory;
 pub use error::{Error, Result};
 pub mod bench;
 pub mod civil_time;
+pub mod distribution;
 pub mod eval;
 pub mod experiment;
 pub mod fsutil;

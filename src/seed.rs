@@ -56,3 +56,9 @@ mod tests {
         assert_ne!(derive(7, "world", 3), derive(8, "world", 3));
     }
 }
+
+/// The seed of held-out evaluation episode `k` of the set rooted at `eval_seed`: the same
+/// brick pose for `eval`, `render` and the evaluations during training.
+pub fn episode_seed(eval_seed: u64, k: usize) -> u64 {
+    derive(eval_seed, stream::EVAL, k as u64)
+}

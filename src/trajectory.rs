@@ -154,7 +154,7 @@ pub struct BodyVisual {
 }
 
 /// The state of the scene at one control step.
-#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
 pub struct Frame {
     /// Control step index within the episode (0 = after reset).
     pub step: usize,

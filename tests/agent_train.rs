@@ -87,7 +87,7 @@ fn sac_learns_point_reach_to_ninety_percent() {
 fn hindsight_relabelling_trains_and_learns_point_reach() {
     let dir = tempfile::tempdir().expect("tmp");
     let mut cfg = config(1, 300);
-    cfg.agent.her_k = 4;
+    cfg.agent.her_k = Some(4);
     let out = train::run(&cfg, &point, dir.path(), Start::New, &mut Silent).expect("train");
     let summary = out.final_eval.expect("final eval");
     assert!(
@@ -96,7 +96,7 @@ fn hindsight_relabelling_trains_and_learns_point_reach() {
         summary.success_rate
     );
     let saved = Config::load(&dir.path().join(files::CONFIG)).expect("config");
-    assert_eq!(saved.agent.her_k, 4);
+    assert_eq!(saved.agent.her_k, Some(4));
 }
 
 /// What a test changes in [`Wrapped`] PointReach; by default nothing.
@@ -109,6 +109,11 @@ trait Hooks: Send {
 struct Wrapped<H> {
     inner: PointReach,
     hooks: H,
+}
+impl<H: Hooks> brickgrasp::task::Task for Wrapped<H> {
+    fn max_steps(&self) -> usize {
+        self.inner.max_steps()
+    }
 }
 impl<H: Hooks> Env for Wrapped<H> {
     fn obs_dim(&self) -> usize {
@@ -145,7 +150,7 @@ impl Hooks for NoGoals {}
 fn hindsight_on_a_task_without_goals_is_refused_by_name() {
     let dir = tempfile::tempdir().expect("tmp");
     let mut cfg = config(1, 10);
-    cfg.agent.her_k = 4;
+    cfg.agent.her_k = Some(4);
     let make = |seed: u64| wrapped(seed, NoGoals);
     let err = train::run(&cfg, &make, dir.path(), Start::New, &mut Silent).expect_err("no goals");
     assert!(err.to_string().contains("agent.her_k"), "{err}");
@@ -171,7 +176,7 @@ fn the_curriculum_tightens_the_training_threshold_to_the_task_s_as_success_rises
     cfg.train.curriculum.levels = 2;
     cfg.train.curriculum.promote_at = 0.5;
     // The wrapped task has no goals to relabel with.
-    cfg.agent.her_k = 0;
+    cfg.agent.her_k = Some(0);
     let log = std::sync::Arc::new(std::sync::Mutex::new(Vec::new()));
     let make = |seed: u64| wrapped(seed, Thresholds(log.clone()));
     let out = train::run(&cfg, &make, dir.path(), Start::New, &mut Silent).expect("train");
@@ -365,7 +370,7 @@ fn a_nan_loss_stops_training_after_saving_the_last_good_state() {
     let dir = tempfile::tempdir().expect("tmp");
     let mut cfg = config(5, 1000);
     // The wrapped task has no goals to relabel with.
-    cfg.agent.her_k = 0;
+    cfg.agent.her_k = Some(0);
     let make = |seed: u64| {
         wrapped(
             seed,

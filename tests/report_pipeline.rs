@@ -61,6 +61,7 @@ fn write_run(dir: &Path, seed: u64, periods: u64, successes: usize, n_eval: usiz
             },
             collided: false,
             unstable: false,
+            task: Default::default(),
         })
         .collect();
     write_outcomes_csv(&dir.join("final_eval.csv"), &outcomes).expect("final eval");

@@ -1,15 +1,13 @@
 //! `brickgrasp eval`: deterministic episodes on the held-out target set.
 
 use anyhow::{bail, Context, Result};
-use brickgrasp::config::Config;
+use brickgrasp::config::{Config, PerceptionSource, TaskKind};
 use brickgrasp::eval::{self, EvalSummary};
 use brickgrasp::fsutil::write_atomic;
 use brickgrasp::policy::Policy;
-use brickgrasp::robot::Robot;
-use brickgrasp::task::IkPolicy;
+use brickgrasp::task;
 use indicatif::{ProgressBar, ProgressStyle};
-use std::path::PathBuf;
-use std::sync::Arc;
+use std::path::{Path, PathBuf};
 
 #[derive(clap::Args)]
 pub struct EvalArgs {
@@ -44,10 +42,10 @@ pub struct PolicyArgs {
     /// set its final evaluation used), else the config's (20240601 unless configured).
     #[arg(long)]
     pub seed: Option<u64>,
-    /// Task: `grasp` runs the whole pick (a `--run`'s reach policy, or the IK, reaches the
-    /// pre-grasp pose; the scripted grasp does the rest). Default: the config's
-    /// `task.kind`.
-    #[arg(long, value_parser = ["reach", "grasp"])]
+    /// Task to play (default: the config's `task.kind`, a run's own). A run plays the
+    /// task it was trained on; a reach run plays the pick's reach, the scripted grasp
+    /// doing the rest (`--task grasp`).
+    #[arg(long, value_parser = TaskKind::NAMES)]
     pub task: Option<String>,
     /// Target the policy observes: `truth`, or `depth` (the pose fitted to the depth
     /// camera's image). Overrides the config's `perception.source`. With `depth`, `eval`
@@ -67,7 +65,6 @@ impl PolicyArgs {
 
 /// Apply a `--perception` flag to the config.
 pub fn set_perception(cfg: &mut Config, flag: Option<&str>) {
-    use brickgrasp::config::PerceptionSource;
     match flag {
         Some("depth") => cfg.perception.source = PerceptionSource::Depth,
         Some("truth") => cfg.perception.source = PerceptionSource::Truth,
@@ -75,53 +72,96 @@ pub fn set_perception(cfg: &mut Config, flag: Option<&str>) {
     }
 }
 
-/// Load the policy named by the flags, with the config its episodes run under.
-pub fn load_policy(
-    policy: Option<&str>,
-    run: Option<&std::path::Path>,
-    config: Option<&std::path::Path>,
-) -> Result<(Config, Box<dyn Policy>, String)> {
-    if let Some(run) = run {
-        let (cfg, policy) = crate::cli::runs::load_trained(run)?;
-        return Ok((cfg, policy, run.display().to_string()));
-    }
-    let cfg = crate::cli::config::load(config)?;
-    match policy {
-        Some("ik") | None => {
-            let robot = Arc::new(Robot::from_config(&cfg.robot)?);
-            let ik = IkPolicy::new(robot, &cfg.task);
-            Ok((cfg, Box::new(ik), "ik".into()))
+/// A policy ready to play held-out episodes, with the config they run under.
+pub struct Player {
+    /// The run's config (or `--config`, or the defaults) with `--task` and
+    /// `--perception` applied.
+    pub cfg: Config,
+    pub policy: Box<dyn Policy>,
+    /// The run folder, or `ik` for the scripted reference.
+    pub name: String,
+    /// What plays, for reports: the name, and what the task adds to a policy trained on
+    /// another (`runs/r + scripted grasp`), and the depth camera where it is used.
+    pub label: String,
+    /// The evaluation folder's suffix: `-<task>` when the policy plays another task
+    /// than its own (the reference's own is the default task), `-depth` with the camera.
+    pub tag: String,
+}
+
+/// The policy the flags name (a run's, or the task's scripted reference), playing the
+/// task `--task` names.
+pub fn load_player(source: &PolicyArgs, run: Option<&Path>) -> Result<Player> {
+    let (mut cfg, trained, name) = match run {
+        Some(run) => {
+            let (cfg, policy) = crate::cli::runs::load_trained(run)?;
+            (cfg, Some(policy), run.display().to_string())
         }
-        Some(other) => bail!("unknown policy `{other}` (expected `ik`)"),
+        None => match source.policy.as_deref() {
+            Some("ik") | None => (
+                crate::cli::config::load(source.config.as_deref())?,
+                None,
+                "ik".to_string(),
+            ),
+            Some(other) => bail!("unknown policy `{other}` (expected `ik`)"),
+        },
+    };
+    // The reference policy's own task is the default one: its other tasks are tagged.
+    let own = if trained.is_some() {
+        cfg.task.kind
+    } else {
+        TaskKind::default()
+    };
+    if let Some(t) = &source.task {
+        cfg.task.kind = TaskKind::parse(t)?;
     }
+    set_perception(&mut cfg, source.perception.as_deref());
+    let kind = cfg.task.kind;
+    let policy = match trained {
+        Some(p) => task::policy_for(&cfg, own, p)?,
+        None => task::reference_policy(&cfg)?,
+    };
+    let depth = cfg.perception.source == PerceptionSource::Depth;
+    let mut label = name.clone();
+    let mut tag = String::new();
+    if kind != own {
+        label += &format!(" + scripted {}", kind.name());
+        tag += &format!("-{}", kind.name());
+    }
+    if depth {
+        label += " (depth camera)";
+        tag += "-depth";
+    }
+    Ok(Player {
+        cfg,
+        policy,
+        name,
+        label,
+        tag,
+    })
 }
 
 pub fn run(args: &EvalArgs) -> Result<()> {
     if args.episodes == 0 {
         bail!("--episodes must be at least 1");
     }
-    let (mut cfg, policy, name) = load_policy(
-        args.source.policy.as_deref(),
-        args.source.run.as_deref(),
-        args.source.config.as_deref(),
-    )?;
-    set_perception(&mut cfg, args.source.perception.as_deref());
-    if crate::cli::grasp::wants_grasp(args.source.task.as_deref(), &mut cfg) {
-        return crate::cli::grasp::eval(args, &cfg, policy, &name);
-    }
-    let mut policy = policy;
+    let Player {
+        cfg,
+        mut policy,
+        name,
+        label,
+        tag,
+    } = load_player(&args.source, args.source.run.as_deref())?;
     let seed = args.source.eval_seed(&cfg);
-    let make = brickgrasp::task::env_factory(&cfg)?;
+    let make = task::env_factory(&cfg)?;
     let outcomes = in_batches(args, "eval", |range| {
         Ok(eval::run_episodes(policy.as_mut(), &make, seed, range)?)
     })?;
-    let summary = EvalSummary::from_outcomes(&name, seed, &outcomes);
-    // Estimated poses write beside, not over, the true-pose evaluation.
-    let depth = cfg.perception.source == brickgrasp::config::PerceptionSource::Depth;
-    let out = out_dir(args, &name, if depth { "-depth" } else { "" });
+    let summary = EvalSummary::from_outcomes(&label, seed, &outcomes);
+    // Another task or estimated poses write beside, not over, the run's own evaluation.
+    let out = out_dir(args, &name, &tag);
     eval::write_outcomes_csv(&out.join("eval.csv"), &outcomes)?;
     let mut lines = vec![summary.to_text()];
-    if depth {
+    if cfg.perception.source == PerceptionSource::Depth {
         let seen = crate::cli::perception::measure(&cfg, seed, args.episodes, &out)?;
         lines.push(seen.to_text());
     }

@@ -5,7 +5,6 @@ pub mod config;
 pub mod curves;
 pub mod eval;
 pub mod experiment;
-pub mod grasp;
 pub mod perception;
 pub mod plot;
 pub mod render;

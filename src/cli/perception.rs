@@ -6,7 +6,7 @@ use brickgrasp::config::{Config, PerceptionSource};
 use brickgrasp::env::Env;
 use brickgrasp::fsutil::write_atomic;
 use brickgrasp::perception::{visual, DepthSensor, Located};
-use brickgrasp::task::{self, PerceptionSummary};
+use brickgrasp::task::{self, PerceptionSummary, Task};
 use std::path::Path;
 
 /// The depth camera's pose errors on held-out episodes `0..episodes`, written to
@@ -45,8 +45,11 @@ pub fn seen(cfg: &Config, seed: u64, episode: usize, out: &Path) -> Result<()> {
     let mut truth_cfg = cfg.clone();
     truth_cfg.perception.source = PerceptionSource::Truth;
     let make = task::env_factory(&truth_cfg)?;
-    let mut env = make(brickgrasp::eval::episode_seed(seed, episode))?.reach()?;
+    let mut env = make(brickgrasp::seed::episode_seed(seed, episode))?;
     env.reset();
+    let Some(truth) = env.target().copied() else {
+        anyhow::bail!("the {} task has no brick to look at", cfg.task.kind.name());
+    };
     let (bodies, frame) = (env.visual_bodies(), env.frame(false));
     let obs = sensor.observe(&bodies, &frame)?;
     let rgb = sensor.rgb(&bodies, &frame)?;
@@ -60,12 +63,10 @@ pub fn seen(cfg: &Config, seed: u64, episode: usize, out: &Path) -> Result<()> {
         img.width(),
         img.height()
     );
-    let truth = env.target();
     match &obs.located {
         Located::Found(est) => {
-            let offset = nalgebra::Vector3::from(cfg.task.grasp_offset_mm) / 1000.0;
-            let grasp =
-                est.brick * nalgebra::Isometry3::from_parts(offset.into(), task::grasp_rotation());
+            // The task's aim on the estimated brick, as it is on the true one.
+            let grasp = est.brick * (truth.brick.inverse() * truth.grasp);
             println!(
                 "  episode {episode}: brick found ({} points, silhouette overlap {:.2}, {:.1} ms wall, {:.1} ms on the CPU); target off by {:.2} mm and {:.2} deg",
                 est.fit.points,

@@ -118,12 +118,13 @@ pub fn run(args: &RenderArgs) -> Result<()> {
         (None, Some(_), _) | (None, None, Some(_)) => None,
         (None, None, None) => Some(latest_run(Path::new("runs"))?),
     };
-    let (mut cfg, mut policy, name) = crate::cli::eval::load_policy(
-        args.source.policy.as_deref(),
-        run.as_deref(),
-        args.source.config.as_deref(),
-    )?;
-    crate::cli::eval::set_perception(&mut cfg, args.source.perception.as_deref());
+    let crate::cli::eval::Player {
+        cfg,
+        mut policy,
+        name,
+        label: playing,
+        ..
+    } = crate::cli::eval::load_player(&args.source, run.as_deref())?;
     // Without --eye/--look-at the view fits the task's region (a smaller arm's work
     // cell is drawn as large as the KR 50's).
     let opts = RenderOptions {
@@ -153,12 +154,8 @@ pub fn run(args: &RenderArgs) -> Result<()> {
     }
 
     let seed = args.source.eval_seed(&cfg);
-    let traj = if crate::cli::grasp::wants_grasp(args.source.task.as_deref(), &mut cfg) {
-        crate::cli::grasp::record(&cfg, policy, run.is_some(), seed, args.episode)
-    } else {
-        task::record_episode(&cfg, policy.as_mut(), seed, args.episode).map_err(Into::into)
-    }
-    .with_context(|| format!("recording episode {} with {name}", args.episode))?;
+    let traj = task::record_episode(&cfg, policy.as_mut(), seed, args.episode)
+        .with_context(|| format!("recording episode {} with {playing}", args.episode))?;
     let bar = ProgressBar::new(0);
     bar.set_style(
         ProgressStyle::with_template("render {bar:30} {pos}/{len} frames  {per_sec}  eta {eta}")
@@ -199,7 +196,7 @@ pub fn run(args: &RenderArgs) -> Result<()> {
         ),
     }
     println!(
-        "  episode {} with {name} ({} steps): {}",
+        "  episode {} with {playing} ({} steps): {}",
         args.episode,
         traj.frames.len().saturating_sub(1),
         caption.trim_end()

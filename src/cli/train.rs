@@ -4,31 +4,13 @@
 use anyhow::{bail, Context, Result};
 use brickgrasp::agent::Algo;
 use brickgrasp::config::{Config, TaskKind};
-use brickgrasp::env::Env;
+use brickgrasp::task::Task;
 use brickgrasp::train::{self, Metric, MetricsRow, Observer, Progress, Start};
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
-
-/// Which environment to train on (`task.kind`).
-#[derive(Clone, Copy, Debug, PartialEq, Eq, clap::ValueEnum)]
-pub enum Task {
-    /// The study's reach task (KR 50 R2500, 6-d action).
-    Reach,
-    /// A 2-D point-reaching toy task (seconds to learn; for smoke tests).
-    Point,
-}
-
-impl Task {
-    fn kind(self) -> TaskKind {
-        match self {
-            Task::Reach => TaskKind::Reach,
-            Task::Point => TaskKind::Point,
-        }
-    }
-}
 
 #[derive(clap::Args)]
 pub struct TrainArgs {
@@ -58,10 +40,11 @@ pub struct TrainArgs {
     /// Continue the run in this folder (same metrics file and counters).
     #[arg(long)]
     pub resume: Option<PathBuf>,
-    /// Environment (default: the config's `task.kind`, "reach"). Saved in the run's
-    /// config, so `eval`, `render` and `--resume` use the same task.
-    #[arg(long, value_enum)]
-    pub task: Option<Task>,
+    /// Task (default: the config's `task.kind`, "reach"): `reach` (the study's), `grasp`
+    /// (the whole pick, 7 actions), `point` (a 2-D toy for smoke tests). Saved in the
+    /// run's config, so `eval`, `render` and `--resume` use the same task.
+    #[arg(long, value_parser = TaskKind::NAMES)]
+    pub task: Option<String>,
 }
 
 /// Resolve the config and the run folder from the flags.
@@ -78,12 +61,15 @@ fn resolve(args: &TrainArgs) -> Result<(Config, PathBuf, Start)> {
         }
         let mut cfg = train::load_run_config(dir)?;
         // The task is part of the run's config; naming it again is allowed, changing it not.
-        if let Some(task) = args.task.filter(|t| t.kind() != cfg.task.kind) {
-            bail!(
-                "--task {:?} cannot be combined with --resume: this run trains on {:?}",
-                task.kind(),
-                cfg.task.kind
-            );
+        if let Some(task) = args.task.as_deref() {
+            let kind = TaskKind::parse(task)?;
+            if kind != cfg.task.kind {
+                bail!(
+                    "--task {} cannot be combined with --resume: this run trains on {}",
+                    kind.name(),
+                    cfg.task.kind.name()
+                );
+            }
         }
         apply_budget_and_threads(&mut cfg, args)?;
         cfg.validate()?;
@@ -96,8 +82,8 @@ fn resolve(args: &TrainArgs) -> Result<(Config, PathBuf, Start)> {
     if let Some(s) = args.seed {
         cfg.seed = s;
     }
-    if let Some(task) = args.task {
-        cfg.task.kind = task.kind();
+    if let Some(task) = args.task.as_deref() {
+        cfg.task.kind = TaskKind::parse(task)?;
     }
     apply_budget_and_threads(&mut cfg, args)?;
     cfg.validate()?;
@@ -217,7 +203,7 @@ impl Observer for Bar {
     }
 }
 
-fn train_on<E: Env + 'static>(
+fn train_on<E: Task + 'static>(
     cfg: &Config,
     make_env: &dyn Fn(u64) -> brickgrasp::Result<E>,
     run_dir: &Path,

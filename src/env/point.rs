@@ -21,6 +21,11 @@ impl PointReach {
     /// Success radius.
     pub const RADIUS: f32 = 0.05;
 
+    /// Episode length limit, steps.
+    pub fn max_steps(&self) -> usize {
+        self.max_steps
+    }
+
     pub fn new(dim: usize, max_steps: usize, rng: Rng) -> Self {
         PointReach {
             dim,

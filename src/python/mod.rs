@@ -14,7 +14,7 @@ use crate::env::{Env, StepInfo};
 use crate::error::Error;
 use crate::render::{Camera, Overlays, Renderer};
 use crate::task::bounds::Bounds;
-use crate::task::{env_factory, TaskEnv, GOAL_DIM};
+use crate::task::{env_factory, Task, TaskEnv, GOAL_DIM};
 use numpy::ndarray::Array2;
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::exceptions::{PyOSError, PyRuntimeError, PyValueError};
@@ -65,45 +65,33 @@ pub(crate) fn world_maker(
         Some(text) => Config::from_toml_str(text, origin).map_err(py_err)?,
         None => Config::default(),
     };
-    let named = format!("{:?}", cfg.task.kind).to_lowercase();
-    match (kind, cfg.task.kind) {
-        ("reach", TaskKind::Reach) | ("grasp", TaskKind::Grasp) => {}
-        ("grasp", TaskKind::Reach) => cfg.task.kind = TaskKind::Grasp,
-        ("reach", TaskKind::Grasp) => {
-            return Err(PyValueError::new_err(format!(
-                "config {origin}: task.kind = \"grasp\": use brickgrasp.GraspEnv or VecGraspEnv (\"brickgrasp/Grasp-v0\")"
-            )))
-        }
-        ("reach" | "grasp", _) => {
-            return Err(PyValueError::new_err(format!(
-                "config {origin}: task.kind = {named:?}: the Python envs run the reach and grasp tasks only"
-            )))
-        }
-        _ => {
-            return Err(PyValueError::new_err(format!(
-                "kind {kind:?}: expected \"reach\" or \"grasp\""
-            )))
-        }
+    let wanted = TaskKind::parse(kind).map_err(py_err)?;
+    // A config that names no other task runs this env's; one that does is refused.
+    if cfg.task.kind == TaskKind::default() {
+        cfg.task.kind = wanted;
+    } else if cfg.task.kind != wanted {
+        return Err(PyValueError::new_err(format!(
+            "config {origin}: task.kind = {:?}: this is the {} task's env; use the {} task's env",
+            cfg.task.kind.name(),
+            wanted.name(),
+            cfg.task.kind.name()
+        )));
     }
     let make = env_factory(&cfg).map_err(py_err)?;
+    // The Python envs need the bounds of their spaces, which only the brick tasks have.
+    if make(0).map_err(py_err)?.space_bounds().is_none() {
+        return Err(PyValueError::new_err(format!(
+            "config {origin}: task.kind = {:?}: that task has no Python env (no bounded spaces)",
+            cfg.task.kind.name()
+        )));
+    }
     Ok((cfg, Box::new(make)))
 }
 
 /// The bounds of a world's observation and goals.
 pub(crate) fn space_bounds(env: &TaskEnv) -> PyResult<crate::task::bounds::SpaceBounds> {
-    match env {
-        TaskEnv::Reach(e) => Ok(e.space_bounds()),
-        TaskEnv::Grasp(e) => Ok(e.space_bounds()),
-        TaskEnv::Point(_) => Err(PyValueError::new_err("the point task has no Python env")),
-    }
-}
-
-/// The episode length limit of `cfg`'s task, control steps.
-fn episode_limit(cfg: &Config) -> usize {
-    match cfg.task.kind {
-        TaskKind::Grasp => cfg.grasp.max_steps,
-        _ => cfg.task.max_steps,
-    }
+    env.space_bounds()
+        .ok_or_else(|| PyValueError::new_err("this task has no bounded spaces"))
 }
 
 /// The seed of world `index` of an env seeded with `seed` (the training worlds' rule).
@@ -260,7 +248,7 @@ impl ReachCore {
             obs_dim: env.obs_dim(),
             act_dim: env.act_dim(),
             goal_dim: env.goal_dim(),
-            max_steps: episode_limit(&cfg),
+            max_steps: env.max_steps(),
             control_period_s: cfg.task.control_period_s,
             cfg,
             env,
@@ -294,7 +282,7 @@ impl ReachCore {
     /// Start held-out evaluation episode `episode`: the world `brickgrasp eval` builds
     /// for its episode of that index (seeded from `train.eval_seed`), reset once.
     fn reset_eval<'py>(&mut self, py: Python<'py>, episode: usize) -> PyResult<Array1Py<'py, f32>> {
-        let seed = crate::eval::episode_seed(self.cfg.train.eval_seed, episode);
+        let seed = crate::seed::episode_seed(self.cfg.train.eval_seed, episode);
         self.env = (self.make)(seed).map_err(py_err)?;
         self.reset(py, None)
     }
@@ -385,11 +373,13 @@ impl ReachCore {
         {
             self.renderer = Some(Renderer::new(width, height).map_err(py_err)?);
         }
-        let (bodies, frame) = match &self.env {
-            TaskEnv::Reach(e) => (e.visual_bodies(), e.frame(self.last_collision)),
-            TaskEnv::Grasp(e) => (e.visual_bodies(), e.frame(self.last_collision)),
-            TaskEnv::Point(_) => return Err(PyValueError::new_err("the point task has no view")),
-        };
+        let (bodies, frame) = (
+            self.env.visual_bodies(),
+            self.env.frame(self.last_collision),
+        );
+        if bodies.is_empty() {
+            return Err(PyValueError::new_err("this task has nothing to draw"));
+        }
         let renderer = self
             .renderer
             .as_mut()

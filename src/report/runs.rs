@@ -281,6 +281,8 @@ pub fn parse_outcomes_csv(path: &Path, text: &str) -> Result<Vec<EpisodeOutcome>
             rotation_deg: num(5)?,
             collided: parse_flag(path, line, COLS[6], fields[pos[6]])?,
             unstable: parse_flag(path, line, COLS[7], fields[pos[7]])?,
+            // The report reads the common columns; a task's own are for `eval`'s reader.
+            task: Default::default(),
         });
     }
     Ok(out)

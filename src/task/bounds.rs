@@ -125,23 +125,23 @@ fn push_quaternion(b: &mut Bounds) {
 impl ReachEnv {
     /// Bounds that every observation and goal of this world lies within.
     pub fn space_bounds(&self) -> SpaceBounds {
-        self.space_bounds_for(target_box(&self.cfg.task))
+        self.space_bounds_for(target_box(&self.config().task))
     }
 
     /// The same with `target` (lower and upper corner, m) as the box holding every target
     /// position the observation is taken towards.
     pub(crate) fn space_bounds_for(&self, target: ([f64; 3], [f64; 3])) -> SpaceBounds {
-        let task = &self.cfg.task;
+        let task = &self.config().task;
         let empty = || Bounds {
             low: Vec::new(),
             high: Vec::new(),
         };
         let mut obs = empty();
-        for (lo, hi) in self.robot.arm_limits() {
+        for (lo, hi) in self.robot().arm_limits() {
             obs.push(lo - JOINT_RANGE_SLACK, hi + JOINT_RANGE_SLACK);
         }
         let (t_lo, t_hi) = target;
-        let (p_lo, p_hi) = tcp_box(&self.robot);
+        let (p_lo, p_hi) = tcp_box(self.robot());
         match task.observation {
             ObservationMode::Study => {
                 for i in 0..3 {

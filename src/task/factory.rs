@@ -1,15 +1,19 @@
-//! The environment a config asks for (`task.kind`), built in one place so that `train`,
-//! `eval`, `render` and `bench` of a run all use the task it was trained on. A new task
-//! (the grasp task) adds a [`TaskKind`] and a [`TaskEnv`] variant here.
+//! The one place that knows every task: the world a config asks for (`task.kind`), its
+//! scripted reference policy, and how a trained policy plays it. `train`, `eval`,
+//! `render`, `experiment`, `bench` and the Python envs go through here and the [`Task`]
+//! trait, so a run is trained, evaluated and drawn on the task it names. A new task adds
+//! a [`TaskKind`], a [`TaskEnv`] variant and its arms in the matches below.
 
-use super::grasp::GraspEnv;
-use super::ReachEnv;
+use super::grasp::{GraspEnv, GraspPolicy};
+use super::{IkPolicy, Perceived, ReachEnv, Target, Task, TaskOutcome};
 use crate::config::{Config, PerceptionSource, TaskKind};
 use crate::env::point::PointReach;
 use crate::env::{Env, Step, StepInfo};
 use crate::error::{Error, Result};
 use crate::perception::DepthSensor;
+use crate::policy::Policy;
 use crate::robot::Robot;
+use crate::trajectory::{BodyVisual, Frame};
 use std::sync::Arc;
 
 /// Dimension of the point task's space.
@@ -43,18 +47,11 @@ impl TaskEnv {
         }
     }
 
-    /// The reach world, for what only it can do (recording frames for the renderer).
-    pub fn reach(self) -> Result<ReachEnv> {
+    fn task(&self) -> &dyn Task {
         match self {
-            TaskEnv::Reach(e) => Ok(e),
-            TaskEnv::Point(_) => Err(Error::config(
-                "task.kind",
-                "this needs the reach task; the run uses \"point\"",
-            )),
-            TaskEnv::Grasp(_) => Err(Error::config(
-                "task.kind",
-                "this needs the reach task; the run uses \"grasp\" (record it with task::grasp)",
-            )),
+            TaskEnv::Reach(e) => e,
+            TaskEnv::Point(e) => e,
+            TaskEnv::Grasp(e) => e,
         }
     }
 }
@@ -90,6 +87,81 @@ impl Env for TaskEnv {
     fn set_success_threshold(&mut self, distance_mm: f64, rotation_deg: f64) {
         self.inner_mut()
             .set_success_threshold(distance_mm, rotation_deg)
+    }
+}
+
+impl Task for TaskEnv {
+    fn outcome(&self) -> TaskOutcome {
+        self.task().outcome()
+    }
+    fn visual_bodies(&self) -> Vec<BodyVisual> {
+        self.task().visual_bodies()
+    }
+    fn frame(&self, collision: bool) -> Frame {
+        self.task().frame(collision)
+    }
+    fn perceived(&self) -> Option<&Perceived> {
+        self.task().perceived()
+    }
+    fn target(&self) -> Option<&Target> {
+        self.task().target()
+    }
+    fn brick_half_extents_m(&self) -> Option<[f64; 3]> {
+        self.task().brick_half_extents_m()
+    }
+    fn space_bounds(&self) -> Option<super::bounds::SpaceBounds> {
+        self.task().space_bounds()
+    }
+    fn max_steps(&self) -> usize {
+        self.task().max_steps()
+    }
+}
+
+/// The point task draws nothing and adds nothing to the outcome record.
+impl Task for PointReach {
+    fn max_steps(&self) -> usize {
+        PointReach::max_steps(self)
+    }
+}
+
+/// The scripted reference policy of `cfg`'s task: the IK for the reach, the IK's reach
+/// and the scripted grasp for the pick.
+pub fn reference_policy(cfg: &Config) -> Result<Box<dyn Policy>> {
+    let robot = || Robot::from_config(&cfg.robot).map(Arc::new);
+    Ok(match cfg.task.kind {
+        TaskKind::Reach => Box::new(IkPolicy::new(robot()?, &cfg.task)),
+        TaskKind::Grasp => Box::new(GraspPolicy::new(robot()?, cfg, None)),
+        TaskKind::Point => {
+            return Err(Error::config(
+                "task.kind",
+                "the point task has no scripted reference policy",
+            ))
+        }
+    })
+}
+
+/// `policy`, trained on `trained_on`, as a player of `cfg`'s task. A policy plays the
+/// task it was trained on as it is; a reach policy plays the pick's reach, the scripted
+/// grasp doing the rest; anything else is refused by name.
+pub fn policy_for(
+    cfg: &Config,
+    trained_on: TaskKind,
+    policy: Box<dyn Policy>,
+) -> Result<Box<dyn Policy>> {
+    match (trained_on, cfg.task.kind) {
+        (a, b) if a == b => Ok(policy),
+        (TaskKind::Reach, TaskKind::Grasp) => {
+            let robot = Arc::new(Robot::from_config(&cfg.robot)?);
+            Ok(Box::new(GraspPolicy::new(robot, cfg, Some(policy))))
+        }
+        (a, b) => Err(Error::config(
+            "task.kind",
+            format!(
+                "a policy trained on the {} task cannot play the {} task",
+                a.name(),
+                b.name()
+            ),
+        )),
     }
 }
 

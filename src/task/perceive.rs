@@ -1,12 +1,61 @@
 //! How well the depth camera sees the held-out targets: the pose error of each
 //! episode's estimate against the true brick, without running a policy.
 
-use super::{rotation_error, ReachEnv};
+use super::{grasp_rotation, rotation_error, Task};
 use crate::config::{Config, PerceptionSource, RotationMetric};
+use crate::distribution::Distribution;
+use crate::env::Env;
 use crate::error::Result;
-use crate::eval::{episode_seed, Distribution};
-use crate::perception::{symmetry, Located};
+use crate::perception::{symmetry, DepthSensor, Located};
+use crate::seed::episode_seed;
+use crate::trajectory::{BodyVisual, Frame};
+use nalgebra::{Isometry3, Translation3, Vector3};
 use serde::{Deserialize, Serialize};
+
+/// What the depth camera found at the start of an episode, and the pose the task aims
+/// the tool at because of it.
+#[derive(Clone, Debug)]
+pub struct Perceived {
+    pub located: Located,
+    /// The target pose the policy observes: the grasp offset on the estimated brick, or
+    /// (brick not found) the tool's own pose, so no episode aims at a made-up pose.
+    pub observed: Isometry3<f64>,
+    /// Wall time of the estimate, s (rendering excluded).
+    pub seconds: f64,
+    /// Time the estimating thread ran on its core, s.
+    pub cpu_seconds: f64,
+}
+
+impl Perceived {
+    pub fn found(&self) -> bool {
+        matches!(self.located, Located::Found(_))
+    }
+}
+
+/// The one depth-camera reader of every task: `sensor` looks at `bodies` posed as in
+/// `frame`; the target is `offset` (m, brick frame) on the brick it found, turned as the
+/// grasp frame is, else `blind` (the tool's pose).
+pub(crate) fn perceive(
+    sensor: &DepthSensor,
+    bodies: &[BodyVisual],
+    frame: &Frame,
+    offset: &Vector3<f64>,
+    blind: Isometry3<f64>,
+) -> Perceived {
+    let (located, seconds, cpu_seconds) = sensor.locate(bodies, frame);
+    let observed = match &located {
+        Located::Found(est) => {
+            est.brick * Isometry3::from_parts(Translation3::from(*offset), grasp_rotation())
+        }
+        Located::NotFound(_) => blind,
+    };
+    Perceived {
+        located,
+        observed,
+        seconds,
+        cpu_seconds,
+    }
+}
 
 /// The estimate of one held-out episode against the truth.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -31,9 +80,12 @@ pub struct PerceptionOutcome {
 
 impl PerceptionOutcome {
     /// From an env that has just been reset with a sensor attached (`None` without one).
-    pub fn of(env: &ReachEnv, episode: usize) -> Option<PerceptionOutcome> {
-        let (located, seconds, cpu_seconds) = env.perceived()?;
-        let truth = env.target();
+    pub fn of(env: &dyn Task, episode: usize) -> Option<PerceptionOutcome> {
+        let perceived = env.perceived()?;
+        let (located, seconds, cpu_seconds) =
+            (&perceived.located, perceived.seconds, perceived.cpu_seconds);
+        let truth = env.target()?;
+        let half_extents = env.brick_half_extents_m()?;
         let nan = f64::NAN;
         Some(match located {
             Located::NotFound(why) => PerceptionOutcome {
@@ -48,8 +100,8 @@ impl PerceptionOutcome {
                 estimate_cpu_ms: cpu_seconds * 1e3,
             },
             Located::Found(est) => {
-                let grasp = env.observed_grasp.unwrap_or(truth.grasp);
-                let half = nalgebra::Vector3::from(env.config().task.brick_half_extents_m());
+                let grasp = perceived.observed;
+                let half = Vector3::from(half_extents);
                 let true_centre = truth.brick * nalgebra::Point3::from(half);
                 PerceptionOutcome {
                     episode,
@@ -145,8 +197,8 @@ pub fn measure_perception(
     let make = super::env_factory(&cfg)?;
     let mut out = Vec::with_capacity(episodes.len());
     for k in episodes {
-        let mut env = make(episode_seed(eval_seed, k))?.reach()?;
-        crate::env::Env::reset(&mut env);
+        let mut env = make(episode_seed(eval_seed, k))?;
+        env.reset();
         if let Some(o) = PerceptionOutcome::of(&env, k) {
             out.push(o);
         }

@@ -1,6 +1,11 @@
 use super::*;
+use crate::config::{CollisionResponse, Config, ObservationMode, RotationMetric, TaskConfig};
 use crate::env::VecEnv;
+use crate::env::{Env, Step, StepInfo};
 use crate::eval;
+use crate::robot::Robot;
+use nalgebra::{UnitQuaternion, Vector3};
+use std::sync::Arc;
 
 fn cfg() -> Config {
     Config::default()
@@ -299,7 +304,8 @@ fn ik_reference_policy_reaches_sampled_targets() {
     let robot = Arc::new(Robot::load_default().expect("robot"));
     let mut ik = IkPolicy::new(robot.clone(), &c.task);
     let make = |seed: u64| ReachEnv::new(robot.clone(), &c, seed);
-    let outcomes = eval::run_episodes(&mut ik, &make, eval::DEFAULT_EVAL_SEED, 0..8).expect("eval");
+    let outcomes =
+        eval::run_episodes(&mut ik, &make, crate::config::DEFAULT_EVAL_SEED, 0..8).expect("eval");
     let ok = outcomes.iter().filter(|o| o.success).count();
     assert_eq!(ok, 8, "IK reached {ok}/8: {outcomes:?}");
 }
@@ -527,6 +533,7 @@ fn ik_reaches_four_held_out_targets(c: &Config) {
     let robot = Arc::new(Robot::load_default().expect("robot"));
     let mut ik = IkPolicy::new(robot.clone(), &c.task);
     let make = |seed: u64| ReachEnv::new(robot.clone(), c, seed);
-    let outcomes = eval::run_episodes(&mut ik, &make, eval::DEFAULT_EVAL_SEED, 0..4).expect("eval");
+    let outcomes =
+        eval::run_episodes(&mut ik, &make, crate::config::DEFAULT_EVAL_SEED, 0..4).expect("eval");
     assert!(outcomes.iter().all(|o| o.success), "{outcomes:?}");
 }

@@ -38,12 +38,13 @@ pub use state::{load_policy, Checkpoint, Counters, Meta, ResumeState, SuccessWin
 use crate::agent::replay::Restored;
 use crate::agent::{ActorPolicy, Normalizer, ReplayBuffer, Sac, UpdateStats};
 use crate::config::Config;
-use crate::env::{Env, VecEnv};
+use crate::env::VecEnv;
 use crate::error::{Error, Result};
 use crate::eval::{self, EvalSummary};
 use crate::fsutil::write_atomic;
 use crate::run_dir;
 use crate::seed;
+use crate::task::Task;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
@@ -157,7 +158,10 @@ fn mean(sum: f64, n: u64) -> Option<f64> {
 }
 
 /// Everything the loop mutates, so that each phase is a short method.
-struct Trainer<'a, E: Env> {
+struct Trainer<'a, E: Task> {
+    /// The task's scripted reference, acting in the first `train.demo_worlds` worlds
+    /// while `demonstrating` says so.
+    demonstrator: Option<Box<dyn crate::policy::Policy>>,
     cfg: Config,
     make_env: &'a dyn Fn(u64) -> Result<E>,
     run_dir: PathBuf,
@@ -203,7 +207,7 @@ struct PendingEval {
 /// Train (or continue training) in `run_dir`. See the module docs for seeds, resume
 /// and threads. On `Start::Resume`, `cfg` must agree with the checkpoint on `seed` and
 /// `[agent]`; the budget (`[train]`) and thread counts may differ.
-pub fn run<E: Env + 'static>(
+pub fn run<E: Task + 'static>(
     cfg: &Config,
     make_env: &dyn Fn(u64) -> Result<E>,
     run_dir: &Path,
@@ -211,6 +215,18 @@ pub fn run<E: Env + 'static>(
     observer: &mut dyn Observer,
 ) -> Result<Outcome> {
     cfg.validate()?;
+    // Unset relabelling takes the task's default; the saved config names what was used.
+    let resolved;
+    let cfg = match cfg.agent.her_k {
+        Some(_) => cfg,
+        None => {
+            let goal_dim = make_env(seed::derive(cfg.seed, "relabel", 0))?.goal_dim();
+            let mut c = cfg.clone();
+            c.agent.her_k = Some(cfg.agent.her_k_for(goal_dim));
+            resolved = c;
+            &resolved
+        }
+    };
     let mut t = Trainer::open(cfg, make_env, run_dir, start)?;
     t.train(observer)
 }
@@ -255,7 +271,7 @@ fn lock_run(run_dir: &Path) -> Result<crate::fsutil::Lock> {
     crate::fsutil::lock_or_else(&run_dir.join(run_dir::LOCK), busy)
 }
 
-impl<'a, E: Env + 'static> Trainer<'a, E> {
+impl<'a, E: Task + 'static> Trainer<'a, E> {
     fn open(
         cfg: &Config,
         make_env: &'a dyn Fn(u64) -> Result<E>,
@@ -327,7 +343,7 @@ impl<'a, E: Env + 'static> Trainer<'a, E> {
         let (obs_dim, act_dim) = (worlds.obs_dim(), worlds.act_dim());
         let a = &cfg.agent;
         let mut replay =
-            match (a.her_k, worlds.goal_dim()) {
+            match (a.her_k_for(worlds.goal_dim()), worlds.goal_dim()) {
                 (0, _) => ReplayBuffer::new(a.buffer_size, obs_dim, act_dim),
                 (_, 0) => return Err(Error::config(
                     "agent.her_k",
@@ -386,11 +402,25 @@ impl<'a, E: Env + 'static> Trainer<'a, E> {
                 (!written).then_some(row)
             }
         };
-        let goal_env = match cfg.agent.her_k {
+        let goal_env = match cfg.agent.her_k_for(worlds.goal_dim()) {
             0 => None,
             _ => Some(make_env(seed::derive(cfg.seed, "relabel", 0))?),
         };
+        let demonstrator = match cfg.train.demo_worlds {
+            0 => None,
+            k if k >= cfg.env.worlds => {
+                return Err(Error::config(
+                    "train.demo_worlds",
+                    format!(
+                        "{k} must be fewer than env.worlds ({}): the actor needs worlds of its own",
+                        cfg.env.worlds
+                    ),
+                ))
+            }
+            _ => Some(crate::task::reference_policy(&cfg)?),
+        };
         let mut t = Trainer {
+            demonstrator,
             goal_env,
             make_env,
             run_dir: run_dir.to_path_buf(),
@@ -607,12 +637,18 @@ impl<'a, E: Env + 'static> Trainer<'a, E> {
         let t0 = Instant::now();
         let n = self.worlds.num_envs();
         let obs = self.worlds.observations().to_vec();
-        let actions = if self.counters.env_steps < self.cfg.train.learning_starts {
+        let mut actions = if self.counters.env_steps < self.cfg.train.learning_starts {
             self.sac.random_actions(n)
         } else {
             self.norm.normalize_into(&obs, &mut self.obs_buf);
             self.sac.act(&self.obs_buf, n, false)?
         };
+        let demos = self.demonstrating();
+        if let Some(policy) = self.demonstrator.as_mut().filter(|_| demos > 0) {
+            let (obs_dim, act_dim) = (self.worlds.obs_dim(), self.worlds.act_dim());
+            let shown = policy.act(&obs[..demos * obs_dim], demos, true)?;
+            actions[..demos * act_dim].copy_from_slice(&shown);
+        }
         let lr = learning_rate(&self.cfg, self.counters.schedule_progress(&self.cfg.train));
         let Trainer {
             worlds,
@@ -676,8 +712,12 @@ impl<'a, E: Env + 'static> Trainer<'a, E> {
         self.replay.push_step(&obs, &actions, &step)?;
         self.norm.update(&step.obs)?;
         self.counters.env_steps += n as u64;
-        for ep in step.finished.iter().flatten() {
+        for (i, ep) in step.finished.iter().enumerate() {
+            let Some(ep) = ep else { continue };
             self.counters.episodes += 1;
+            if i < demos {
+                continue;
+            }
             let p = &mut self.period;
             p.episodes += 1;
             p.return_sum += f64::from(ep.episode_return);
@@ -688,6 +728,18 @@ impl<'a, E: Env + 'static> Trainer<'a, E> {
         }
         self.advance_curriculum(observer);
         Ok(())
+    }
+
+    /// How many worlds (the first ones) the demonstrator drives this step.
+    fn demonstrating(&self) -> usize {
+        let t = &self.cfg.train;
+        let on = self.demonstrator.is_some()
+            && (t.demo_steps == 0 || self.counters.env_steps < t.demo_steps);
+        if on {
+            t.demo_worlds
+        } else {
+            0
+        }
     }
 
     /// A failed update: on divergence save the state if it is still finite, and say so.
@@ -765,7 +817,7 @@ impl<'a, E: Env + 'static> Trainer<'a, E> {
         }
         let seed = self.cfg.train.validation_seed();
         let envs = (0..k)
-            .map(|i| (self.make_env)(eval::episode_seed(seed, i)))
+            .map(|i| (self.make_env)(seed::episode_seed(seed, i)))
             .collect::<Result<Vec<_>>>()?;
         let mut pol = ActorPolicy::new(
             self.sac.evaluation_actor().deep_copy()?,

@@ -32,21 +32,26 @@
 //! references are scripted; the reward is there for a learned whole pick.
 
 mod bounds;
-mod eval;
 mod policy;
 mod record;
+mod summary;
 
-pub use eval::{outcomes_csv, run_grasp_episodes, GraspSummary};
 pub use policy::GraspPolicy;
-pub use record::{record_grasp_episode, support_visual};
+pub use record::support_visual;
+pub use summary::GraspSummary;
 
-use super::{goal_observation, reward, rotation_error, ReachEnv, Target, ACT_DIM};
+use super::perceive::{perceive, Perceived};
+use super::reach::Drive;
+use super::{
+    goal_observation, reward, rotation_error, ReachEnv, Target, Task, TaskOutcome, ACT_DIM,
+};
 use crate::config::{Config, TaskKind};
 use crate::env::{Env, Step};
 use crate::error::Result;
-use crate::perception::{DepthSensor, Located};
+use crate::perception::DepthSensor;
 use crate::robot::Robot;
 use crate::sim::{GraspContacts, GripperCommand, World};
+use crate::trajectory::{BodyVisual, Frame};
 use nalgebra::{Isometry3, Point3, Vector3};
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
@@ -156,9 +161,9 @@ pub struct GraspEnv {
     /// The depth camera whose estimate sets the phase targets instead of the true brick
     /// (`perception.source = "depth"`); see [`GraspEnv::set_sensor`].
     sensor: Option<Arc<DepthSensor>>,
-    /// What the sensor found at the start of this episode, with the estimate's wall
-    /// time (s, rendering excluded).
-    perceived: Option<(Located, f64, f64)>,
+    /// What the sensor found at the start of this episode (its `observed` pose is the
+    /// pre-grasp pose the episode aims at).
+    perceived: Option<Perceived>,
 }
 
 /// The config a grasp env's inner reach env runs: the pre-grasp pose as its target, the
@@ -201,7 +206,7 @@ impl GraspEnv {
     /// Start an episode at a given brick pose (the target's grasp offset is replaced by
     /// the pre-grasp pose).
     pub fn reset_to(&mut self, target: &Target) -> Result<Vec<f32>> {
-        let g = &self.reach.cfg.task.grasp_offset_mm;
+        let g = &self.reach.config().task.grasp_offset_mm;
         let t = Target::new(
             target.brick.translation.vector,
             target.angles[2],
@@ -219,9 +224,8 @@ impl GraspEnv {
         self.sensor = Some(sensor);
     }
 
-    /// What the sensor found at the start of this episode and how long the estimate
-    /// took (s); `None` without a sensor.
-    pub fn perceived(&self) -> Option<&(Located, f64, f64)> {
+    /// What the sensor found at the start of this episode; `None` without a sensor.
+    pub fn perceived(&self) -> Option<&Perceived> {
         self.perceived.as_ref()
     }
 
@@ -229,31 +233,29 @@ impl GraspEnv {
     /// sensor found. A brick not found gives the TCP's own pose and no phase ever
     /// completes (see [`GraspEnv::advance`]): no grasp at a made-up pose.
     fn look(&mut self) -> Isometry3<f64> {
-        let Some(sensor) = self.sensor.clone() else {
-            self.perceived = None;
-            return self.reach.target.grasp;
-        };
-        let (located, seconds, cpu_seconds) =
-            sensor.locate(&self.visual_bodies(), &self.frame(false));
-        let pregrasp = match &located {
-            Located::Found(est) => {
-                let g = Vector3::from(self.reach.cfg.task.grasp_offset_mm) / 1000.0;
-                est.brick * Isometry3::from_parts(g.into(), crate::task::grasp_rotation())
-            }
-            Located::NotFound(_) => self.reach.tcp_pose(),
-        };
-        self.perceived = Some((located, seconds, cpu_seconds));
-        pregrasp
+        self.perceived = self.sensor.clone().map(|sensor| {
+            let offset = Vector3::from(self.reach.config().task.grasp_offset_mm) / 1000.0;
+            perceive(
+                &sensor,
+                &self.visual_bodies(),
+                &self.frame(false),
+                &offset,
+                self.reach.tcp_pose(),
+            )
+        });
+        self.perceived
+            .as_ref()
+            .map_or(self.reach.target().grasp, |p| p.observed)
     }
 
     /// The sensor looked and found nothing this episode.
     fn blind(&self) -> bool {
-        matches!(self.perceived, Some((Located::NotFound(_), _, _)))
+        self.perceived.as_ref().is_some_and(|p| !p.found())
     }
 
     fn start_episode(&mut self) {
         self.pregrasp = self.look();
-        let cfg = &self.reach.cfg;
+        let cfg = self.reach.config();
         let depth = (cfg.grasp.pregrasp_height_mm - cfg.task.brick_size_mm[2]
             + cfg.grasp.grasp_depth_mm)
             / 1000.0;
@@ -261,12 +263,12 @@ impl GraspEnv {
         self.grasp_frame = self.pregrasp * Isometry3::translation(0.0, 0.0, depth);
         self.lift_pose =
             Isometry3::translation(0.0, 0.0, cfg.grasp.lift_mm / 1000.0) * self.grasp_frame;
-        self.brick_start = self.reach.world.brick_centre();
+        self.brick_start = self.reach.world().brick_centre();
         self.phase = Phase::Reach;
         self.hold_steps = 0;
         self.grip_ref = None;
         self.hold_ref = None;
-        self.contacts = self.reach.world.grasp_contacts();
+        self.contacts = self.reach.world().grasp_contacts();
         self.episode = GraspEpisode::default();
         self.last_obs = self.observe();
     }
@@ -313,7 +315,7 @@ impl GraspEnv {
         (
             (tcp.translation.vector - t.translation.vector).norm(),
             rotation_error(
-                self.reach.cfg.task.rotation_metric,
+                self.reach.config().task.rotation_metric,
                 &tcp.rotation,
                 &t.rotation,
             ),
@@ -327,14 +329,14 @@ impl GraspEnv {
     }
 
     fn brick_in_tcp(&self) -> Vector3<f64> {
-        (self.reach.tcp_pose().inverse() * Point3::from(self.reach.world.brick_centre())).coords
+        (self.reach.tcp_pose().inverse() * Point3::from(self.reach.world().brick_centre())).coords
     }
 
     fn observe(&self) -> Vec<f32> {
-        let cfg = &self.reach.cfg;
-        let q = self.reach.world.joint_angles();
+        let cfg = self.reach.config();
+        let q = self.reach.world().joint_angles();
         // The true brick angles only when the targets are the true ones.
-        let angles = self.sensor.is_none().then_some(self.reach.target.angles);
+        let angles = self.sensor.is_none().then_some(self.reach.target().angles);
         let tail = goal_observation(
             &cfg.task,
             &self.reach.tcp_pose(),
@@ -345,10 +347,10 @@ impl GraspEnv {
         if let Some(x) = one_hot.get_mut(self.phase.index()) {
             *x = 1.0;
         }
-        let stroke = self.reach.world.finger_stroke().max(1e-9);
-        let fingers = self.reach.world.finger_positions();
+        let stroke = self.reach.world().finger_stroke().max(1e-9);
+        let fingers = self.reach.world().finger_positions();
         let closed = fingers.iter().sum::<f64>() / fingers.len().max(1) as f64 / stroke;
-        let grip = self.grip_force() / self.reach.world.grip_force().max(1e-9);
+        let grip = self.grip_force() / self.reach.world().grip_force().max(1e-9);
         q.iter()
             .chain(tail.iter())
             .chain(one_hot.iter())
@@ -362,8 +364,8 @@ impl GraspEnv {
         if self.blind() {
             return false;
         }
-        let g = &self.reach.cfg.grasp;
-        let t = &self.reach.cfg.task;
+        let g = &self.reach.config().grasp;
+        let t = &self.reach.config().task;
         let (d, theta) = self.errors();
         let (d_mm, deg) = (d * 1000.0, theta.to_degrees());
         let done = match self.phase {
@@ -389,7 +391,7 @@ impl GraspEnv {
     }
 
     fn finish(&mut self) {
-        let g = &self.reach.cfg.grasp;
+        let g = &self.reach.config().grasp;
         self.episode.phase = self.phase;
         self.episode.success = self.phase == Phase::Done
             && self.episode.rise_mm >= g.success_lift_mm
@@ -399,7 +401,7 @@ impl GraspEnv {
 
 impl Env for GraspEnv {
     fn obs_dim(&self) -> usize {
-        self.reach.cfg.task.observation.dim() + GRASP_EXTRA_OBS
+        self.reach.config().task.observation.dim() + GRASP_EXTRA_OBS
     }
     fn act_dim(&self) -> usize {
         GRASP_ACT_DIM
@@ -413,17 +415,18 @@ impl Env for GraspEnv {
 
     fn step(&mut self, action: &[f32]) -> Step {
         let (d_prev, _) = self.errors();
-        let (targets, joint_limit) = self.reach.joint_targets_for(action, d_prev);
         let close = action.get(ACT_DIM).is_some_and(|a| *a > 0.0);
-        self.reach.world.set_gripper(if close {
+        let gripper = if close {
             GripperCommand::Close
         } else {
             GripperCommand::Open
-        });
-        let report = self.reach.world.step(&targets, self.reach.substeps);
-        self.reach.steps += 1;
-        self.episode.steps = self.reach.steps;
-        self.contacts = self.reach.world.grasp_contacts();
+        };
+        let Drive {
+            report,
+            joint_limit,
+        } = self.reach.drive(action, d_prev, Some(gripper));
+        self.episode.steps = self.reach.steps();
+        self.contacts = self.reach.world().grasp_contacts();
         let c = &report.contacts;
         let collision = c.ground || c.self_collision || self.contacts.arm_contact;
         self.episode.collided |= collision;
@@ -438,11 +441,11 @@ impl Env for GraspEnv {
                 ..self.reach.unstable_step(collision, joint_limit)
             };
         }
-        self.reach.last_errors = (d, theta);
+        self.reach.keep_errors((d, theta));
         let grip = self.grip_force();
         let in_tcp = self.brick_in_tcp();
         let e = &mut self.episode;
-        e.rise_mm = (self.reach.world.brick_centre().z - self.brick_start.z) * 1000.0;
+        e.rise_mm = (self.reach.world().brick_centre().z - self.brick_start.z) * 1000.0;
         e.max_penetration_mm = e
             .max_penetration_mm
             .max(self.contacts.pad_penetration_m * 1000.0);
@@ -457,7 +460,7 @@ impl Env for GraspEnv {
             }
         }
         let advanced = self.advance();
-        let task = &self.reach.cfg.task;
+        let task = &self.reach.config().task;
         let (cost_d, cost_r) = reward::cost_parts(task, d, theta);
         let mut reward = -cost_d - cost_r - reward::penalties(task, joint_limit, collision)
             + if advanced { task.success_reward } else { 0.0 };
@@ -466,11 +469,11 @@ impl Env for GraspEnv {
         let collision_ends =
             collision && task.collision == crate::config::CollisionResponse::Terminate;
         let terminated = self.phase == Phase::Done || collision_ends;
-        let truncated = !terminated && self.reach.steps >= self.reach.cfg.grasp.max_steps;
+        let truncated = !terminated && self.reach.steps() >= self.reach.config().grasp.max_steps;
         if terminated || truncated {
             self.finish();
             if self.episode.success {
-                reward += self.reach.cfg.task.success_reward;
+                reward += self.reach.config().task.success_reward;
             }
         }
         // The observation after the phase change, so the policy sees the new target.
@@ -488,6 +491,33 @@ impl Env for GraspEnv {
                 joint_limit,
             ),
         }
+    }
+}
+
+impl Task for GraspEnv {
+    fn outcome(&self) -> TaskOutcome {
+        TaskOutcome::Grasp(self.episode)
+    }
+    fn visual_bodies(&self) -> Vec<BodyVisual> {
+        GraspEnv::visual_bodies(self)
+    }
+    fn frame(&self, collision: bool) -> Frame {
+        GraspEnv::frame(self, collision)
+    }
+    fn perceived(&self) -> Option<&Perceived> {
+        self.perceived.as_ref()
+    }
+    fn target(&self) -> Option<&Target> {
+        Some(self.reach.target())
+    }
+    fn brick_half_extents_m(&self) -> Option<[f64; 3]> {
+        Some(self.reach.config().task.brick_half_extents_m())
+    }
+    fn space_bounds(&self) -> Option<crate::task::bounds::SpaceBounds> {
+        Some(GraspEnv::space_bounds(self))
+    }
+    fn max_steps(&self) -> usize {
+        self.reach.config().grasp.max_steps
     }
 }
 

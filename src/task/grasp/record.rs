@@ -1,13 +1,8 @@
-//! Record a grasp episode as a [`Trajectory`]: the robot, the brick and its support, the
-//! phase target as the target triad, and the phase and grip force in the caption.
+//! What the pick draws: the robot, the brick and its support, the phase target as the
+//! target triad, and the phase and grip force in the caption.
 
 use super::{GraspEnv, Phase};
-use crate::config::Config;
-use crate::error::Result;
-use crate::policy::Policy;
-use crate::robot::Robot;
-use crate::trajectory::{BodyKind, BodyVisual, Frame, Geometry, Pose, Trajectory, VisualShape};
-use std::sync::Arc;
+use crate::trajectory::{BodyKind, BodyVisual, Frame, Geometry, Pose, VisualShape};
 
 /// Support colour (linear RGB): blued steel.
 const SUPPORT_COLOR: [f32; 3] = [0.18, 0.22, 0.3];
@@ -41,7 +36,7 @@ impl GraspEnv {
     /// Geometry of every body this env draws: the robot's, the brick, the support.
     pub fn visual_bodies(&self) -> Vec<BodyVisual> {
         let mut bodies = self.reach.visual_bodies();
-        let (_, boxes) = self.reach.world.support();
+        let (_, boxes) = self.reach.world().support();
         bodies.push(support_visual(&boxes));
         bodies
     }
@@ -51,7 +46,7 @@ impl GraspEnv {
         let mut frame = self.reach.frame(collision);
         frame
             .body_poses
-            .push(Pose::from_isometry(&self.reach.world.support().0));
+            .push(Pose::from_isometry(&self.reach.world().support().0));
         let (d, theta) = self.errors();
         frame.target = Pose::from_isometry(&self.phase_target());
         frame.distance_mm = (d * 1000.0) as f32;
@@ -64,22 +59,4 @@ impl GraspEnv {
         );
         frame
     }
-}
-
-/// Run held-out episode `episode` of the grasp task (the brick pose of `eval`'s episode
-/// of that index) with `policy`, recording every control step.
-pub fn record_grasp_episode(
-    cfg: &Config,
-    policy: &mut dyn Policy,
-    eval_seed: u64,
-    episode: usize,
-) -> Result<Trajectory> {
-    let robot = Arc::new(Robot::from_config(&cfg.robot)?);
-    let mut env = GraspEnv::new(robot, cfg, crate::eval::episode_seed(eval_seed, episode))?;
-    let frames = crate::task::record::record_frames(&mut env, policy, GraspEnv::frame)?;
-    Ok(Trajectory {
-        frame_dt: cfg.task.control_period_s as f32,
-        bodies: env.visual_bodies(),
-        frames,
-    })
 }

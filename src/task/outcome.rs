@@ -1,0 +1,63 @@
+//! A task's part of an episode's outcome record: the fields it adds to the common ones
+//! of [`crate::eval::EpisodeOutcome`], their columns in `eval.csv` / `final_eval.csv`,
+//! and their summary in `eval.json`.
+
+use super::grasp::{GraspEpisode, GraspSummary};
+use serde::{Deserialize, Serialize};
+
+/// The fields a task adds to an episode's outcome.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Serialize, Deserialize)]
+#[serde(tag = "task", rename_all = "kebab-case")]
+pub enum TaskOutcome {
+    /// Nothing beyond the common fields (the reach and the point task).
+    #[default]
+    None,
+    /// The whole pick: the phase reached, the brick's rise and slip, the grip.
+    Grasp(GraspEpisode),
+}
+
+impl TaskOutcome {
+    /// The columns this outcome adds to an outcome CSV, after the common ones.
+    pub fn columns(&self) -> &'static [&'static str] {
+        match self {
+            TaskOutcome::None => &[],
+            TaskOutcome::Grasp(_) => GraspEpisode::COLUMNS,
+        }
+    }
+
+    /// The values of [`TaskOutcome::columns`], formatted for CSV.
+    pub fn values(&self) -> Vec<String> {
+        match self {
+            TaskOutcome::None => Vec::new(),
+            TaskOutcome::Grasp(e) => e.csv_values(),
+        }
+    }
+}
+
+/// What a task adds to the summary of an evaluation.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum TaskSummary {
+    Grasp(GraspSummary),
+}
+
+impl TaskSummary {
+    /// The summary of the task's outcomes (`None` for a task that adds nothing).
+    pub fn of(outcomes: &[TaskOutcome]) -> Option<TaskSummary> {
+        let grasp: Vec<GraspEpisode> = outcomes
+            .iter()
+            .filter_map(|o| match o {
+                TaskOutcome::Grasp(e) => Some(*e),
+                TaskOutcome::None => None,
+            })
+            .collect();
+        (!grasp.is_empty()).then(|| TaskSummary::Grasp(GraspSummary::of(&grasp)))
+    }
+
+    /// A few human-readable lines.
+    pub fn to_text(&self) -> String {
+        match self {
+            TaskSummary::Grasp(s) => s.to_text(),
+        }
+    }
+}
