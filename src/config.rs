@@ -986,8 +986,9 @@ pub struct TrainConfig {
     /// stays at `agent.lr_start`. Default 10: the default recipe's held-out success
     /// passes 95 % within it on the 2-core development machine (README).
     pub minutes: f64,
-    /// Uniform random actions, and no updates, for the first this many environment
-    /// steps. Default 10000.
+    /// No updates, and uniform random actions, for the first this many environment
+    /// steps (an agent started from a trained one, `init_from`, acts with its own
+    /// policy instead: random actions would only undo what it knows). Default 10000.
     pub learning_starts: u64,
     /// Gradient updates per environment transition (UTD ratio); fractions accumulate.
     /// Default 0.25 (README: 0.5 and 1 learn from fewer env steps but lose on the clock
@@ -1032,6 +1033,12 @@ pub struct TrainConfig {
     /// Env steps (all worlds) after which the demonstration worlds hand over to the
     /// actor; 0 = demonstrate for the whole run. Default 0.
     pub demo_steps: u64,
+    /// A run folder whose trained agent starts this one (`train --init-from RUN`): the
+    /// same robot and observation layout, and its task the same or one this task builds
+    /// on (a reach agent starts the pick). Read when the run starts, not on resume.
+    /// Unset by default.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub init_from: Option<std::path::PathBuf>,
 }
 
 /// A curriculum on the success threshold (`[train.curriculum]`): the training worlds
@@ -1117,6 +1124,7 @@ impl Default for TrainConfig {
             curriculum: CurriculumConfig::default(),
             demo_worlds: 0,
             demo_steps: 0,
+            init_from: None,
         }
     }
 }

@@ -1,4 +1,4 @@
-//! `brickgrasp train` end to end on the point task: files, resume, refusals.
+//! `brickgrasp train` end to end on the point task and the pick: files, resume, refusals.
 
 mod common;
 
@@ -200,4 +200,122 @@ fn regression_eval_of_a_run_uses_the_run_s_own_held_out_set() {
         read(&other.join("eval.csv")),
         read(&run.join("final_eval.csv"))
     );
+}
+
+#[test]
+fn a_run_trained_on_the_pick_is_evaluated_as_a_pick() {
+    // `train --task grasp` was refused, and a pick trained through a config failed in
+    // `eval --run R --task grasp` (the grasp evaluation took every run for a reach
+    // policy: "expected 500, got 360"); its final_eval.csv had no phase column.
+    let tmp = tempfile::tempdir().expect("tmp");
+    let run = tmp.path().join("pick");
+    let run_s = run.display().to_string();
+    let o = train_small(
+        &run,
+        &[
+            "--task",
+            "grasp",
+            "--steps",
+            "300",
+            "--worlds",
+            "2",
+            "--threads",
+            "1",
+        ],
+    );
+    let stdout = common::success_stdout(&o);
+    assert!(stdout.contains("pick: failures by phase"), "{stdout}");
+    let saved = std::fs::read_to_string(run.join("config.toml")).expect("config");
+    assert!(saved.contains("kind = \"grasp\""), "{saved}");
+    // Unset relabelling resolves to off on a task without goals, and says so.
+    assert!(saved.contains("her_k = 0"), "{saved}");
+    let header = |p: &Path| {
+        std::fs::read_to_string(p)
+            .expect("csv")
+            .lines()
+            .next()
+            .map(str::to_string)
+            .unwrap_or_default()
+    };
+    let final_header = header(&run.join("final_eval.csv"));
+    assert!(
+        final_header
+            .ends_with(",phase,rise_mm,hold_slip_mm,grip_slip_mm,max_penetration_mm,max_grip_n"),
+        "{final_header}"
+    );
+    for flags in [&[][..], &["--task", "grasp"]] {
+        let mut args = vec!["eval", "--run", &run_s, "--episodes", "2", "--json"];
+        args.extend_from_slice(flags);
+        let o = bin(&args);
+        let json = common::success_stdout(&o);
+        assert!(json.contains("\"failures_by_phase\""), "{json}");
+    }
+    assert_eq!(header(&run.join("eval/eval.csv")), final_header);
+    // A pick's policy cannot play the reach: refused by name, on one line.
+    let o = bin(&[
+        "eval",
+        "--run",
+        &run_s,
+        "--task",
+        "reach",
+        "--episodes",
+        "1",
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    let e = stderr(&o);
+    assert!(
+        e.contains("trained on the grasp task cannot play the reach task"),
+        "{e}"
+    );
+    assert_eq!(e.trim_end().lines().count(), 1, "{e}");
+    // Nor start a reach agent, and a folder without a run is named.
+    let reach = tmp.path().join("reach").display().to_string();
+    for (from, says) in [
+        (
+            run_s.as_str(),
+            "learnt the grasp task, which the reach task does not build on",
+        ),
+        ("/no/such/run", "no such run folder"),
+    ] {
+        let o = bin(&[
+            "train",
+            "--task",
+            "reach",
+            "--init-from",
+            from,
+            "--steps",
+            "10",
+            "--out",
+            &reach,
+        ]);
+        assert_eq!(o.status.code(), Some(1));
+        let e = stderr(&o);
+        assert!(e.contains("train.init_from") && e.contains(says), "{e}");
+        assert_eq!(e.trim_end().lines().count(), 1, "{e}");
+    }
+}
+
+#[test]
+fn demonstration_worlds_must_leave_the_actor_a_world() {
+    let tmp = tempfile::tempdir().expect("tmp");
+    let cfg = tmp.path().join("demo.toml");
+    std::fs::write(&cfg, "[task]\nkind = \"grasp\"\n[train]\ndemo_worlds = 2\n").expect("write");
+    let o = bin(&[
+        "train",
+        "--config",
+        &cfg.display().to_string(),
+        "--worlds",
+        "2",
+        "--steps",
+        "10",
+        "--out",
+        &tmp.path().join("run").display().to_string(),
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    let e = stderr(&o);
+    assert!(
+        e.contains("train.demo_worlds") && e.contains("fewer than env.worlds"),
+        "{e}"
+    );
+    assert_eq!(e.trim_end().lines().count(), 1, "{e}");
 }

@@ -415,3 +415,96 @@ fn missing_or_corrupt_checkpoints_give_clear_errors() {
     std::fs::write(ck.join(run_dir::CHECKPOINT_META), &meta).expect("write");
     assert!(load_policy(dir.path()).is_ok());
 }
+
+#[test]
+fn an_agent_embedded_in_a_larger_task_acts_and_values_as_its_source() {
+    // `train --init-from`: a reach agent (obs 5, act 2 here) starts a pick-like agent
+    // whose observation and action extend it (obs 8, act 3).
+    use brickgrasp::agent::checkpoint::AgentTensors;
+    use brickgrasp::agent::nets::Grad;
+    use brickgrasp::agent::transfer::{embed, SourceDims};
+    for algo in [Algo::Sac, Algo::SacMedian] {
+        let cfg = small(algo);
+        let src = Sac::new(&cfg, 5, 2, 3).expect("source");
+        let mut src_norm = Normalizer::new(5, Some(10.0));
+        src_norm.mean = vec![0.1, 0.2, 0.3, 0.4, 0.5];
+        src_norm.var = vec![2.0; 5];
+        src_norm.count = 77.0;
+        let stored = AgentTensors {
+            path: "source".into(),
+            header: Default::default(),
+            tensors: state_tensors(&src, &src_norm)
+                .expect("tensors")
+                .into_iter()
+                .collect(),
+        };
+        let dst = Sac::new(&cfg, 8, 3, 9).expect("target");
+        let mut norm = Normalizer::new(8, Some(10.0));
+        embed(&dst, &mut norm, &stored, SourceDims { obs: 5, act: 2 }).expect("embed");
+        assert_eq!(&norm.mean[..5], &src_norm.mean[..]);
+        assert_eq!(&norm.mean[5..], &[0.0; 3]);
+        assert_eq!(norm.count, 77.0);
+        let obs = [0.3f32, -0.2, 0.9, 1.0, -0.5];
+        let extra = [0.7f32, -1.1, 0.4];
+        let small_obs = Tensor::new(&[obs], &Device::Cpu).expect("obs");
+        let big: Vec<f32> = obs.iter().chain(&extra).copied().collect();
+        let big_obs = Tensor::new(big.as_slice(), &Device::Cpu)
+            .and_then(|t| t.reshape((1, 8)))
+            .expect("obs");
+        let (m0, s0) = src
+            .actor
+            .forward(&small_obs, Grad::Frozen)
+            .expect("source actor");
+        let (m1, s1) = dst.actor.forward(&big_obs, Grad::Frozen).expect("actor");
+        let (m0, s0, m1, s1) = (col(&m0), col(&s0), col(&m1), col(&s1));
+        for k in 0..2 {
+            assert!((m0[k] - m1[k]).abs() < 1e-6, "mean {k}: {m0:?} vs {m1:?}");
+            assert!((s0[k] - s1[k]).abs() < 1e-6, "log std {k}");
+        }
+        assert_eq!(m1[2], 0.0, "the new action starts at zero");
+        let act = [0.2f32, -0.6];
+        let sa0: Vec<f32> = obs.iter().chain(&act).copied().collect();
+        let sa1: Vec<f32> = big.iter().chain(&act).chain(&[0.9f32]).copied().collect();
+        let q = |sac: &Sac, sa: &[f32]| {
+            let t = Tensor::new(sa, &Device::Cpu)
+                .and_then(|t| t.reshape((1, sa.len())))
+                .expect("sa");
+            col(&sac.critics.forward(&t, Grad::Frozen).expect("q"))
+        };
+        let (q0, q1) = (q(&src, &sa0), q(&dst, &sa1));
+        assert_eq!(q0.len(), q1.len());
+        for (a, b) in q0.iter().zip(&q1) {
+            assert!((a - b).abs() < 1e-5, "{q0:?} vs {q1:?}");
+        }
+        // A larger agent does not fit a smaller one; other widths are refused by name.
+        let err = embed(
+            &src,
+            &mut src_norm.clone(),
+            &stored,
+            SourceDims { obs: 8, act: 3 },
+        )
+        .expect_err("larger");
+        assert!(
+            err.to_string().contains("only a smaller task's agent"),
+            "{err}"
+        );
+        let wide = Sac::new(
+            &AgentConfig {
+                hidden: vec![16, 16],
+                ..cfg.clone()
+            },
+            8,
+            3,
+            9,
+        )
+        .expect("wide");
+        let err = embed(
+            &wide,
+            &mut Normalizer::new(8, None),
+            &stored,
+            SourceDims { obs: 5, act: 2 },
+        )
+        .expect_err("hidden");
+        assert!(err.to_string().contains("the networks differ"), "{err}");
+    }
+}

@@ -51,6 +51,9 @@ fn config(seed: u64, episodes: u64) -> Config {
         overlap: true,
         background_eval: true,
         curriculum: Default::default(),
+        demo_worlds: 0,
+        demo_steps: 0,
+        init_from: None,
     };
     cfg
 }

@@ -286,3 +286,51 @@ fn the_ik_policy_reaches_the_estimated_target() {
         assert!(o.success, "{o:?}");
     }
 }
+
+#[test]
+fn regression_a_recorded_pick_with_the_depth_camera_aims_at_the_estimated_brick() {
+    // The grasp task's recorder built its world without the sensor, so `render --task
+    // grasp --perception depth` played the true pose: it now goes through the factory.
+    use brickgrasp::config::TaskKind;
+    use brickgrasp::env::Env;
+    use brickgrasp::task::Task;
+    let mut cfg = Config::default();
+    cfg.task.kind = TaskKind::Grasp;
+    cfg.perception.source = PerceptionSource::Depth;
+    let make = match brickgrasp::task::env_factory(&cfg) {
+        Ok(m) => m,
+        Err(e) => return no_adapter(&e),
+    };
+    let episode = 3;
+    let seed = brickgrasp::seed::episode_seed(cfg.train.eval_seed, episode);
+    let mut env = make(seed).expect("env");
+    env.reset();
+    let perceived = env.perceived().expect("a sensor is attached").clone();
+    assert!(perceived.found(), "{:?}", perceived.located);
+    let truth = env.target().expect("a brick").grasp;
+    let mut policy = brickgrasp::task::reference_policy(&cfg).expect("scripted pick");
+    let seen =
+        brickgrasp::task::record_episode(&cfg, policy.as_mut(), cfg.train.eval_seed, episode)
+            .expect("record");
+    let aim = &seen.frames[0].target;
+    let observed = brickgrasp::trajectory::Pose::from_isometry(&perceived.observed);
+    assert_eq!(
+        aim, &observed,
+        "the first frame aims at the estimated pre-grasp pose"
+    );
+    let off_mm = (perceived.observed.translation.vector - truth.translation.vector).norm() * 1e3;
+    assert!(
+        off_mm > 0.0 && off_mm < 10.0,
+        "estimate {off_mm} mm from the truth"
+    );
+    // The same episode with the true pose aims at the truth.
+    cfg.perception.source = PerceptionSource::Truth;
+    let mut policy = brickgrasp::task::reference_policy(&cfg).expect("scripted pick");
+    let true_run =
+        brickgrasp::task::record_episode(&cfg, policy.as_mut(), cfg.train.eval_seed, episode)
+            .expect("record");
+    assert_eq!(
+        true_run.frames[0].target,
+        brickgrasp::trajectory::Pose::from_isometry(&truth)
+    );
+}

@@ -41,6 +41,7 @@ pub mod policy;
 pub mod reduce;
 pub mod replay;
 pub mod sac;
+pub mod transfer;
 
 pub use normalizer::Normalizer;
 pub use policy::ActorPolicy;

@@ -40,6 +40,10 @@ pub struct TrainArgs {
     /// Continue the run in this folder (same metrics file and counters).
     #[arg(long)]
     pub resume: Option<PathBuf>,
+    /// Start the agent from a trained run's (`train.init_from`): the same robot and
+    /// observation layout; a reach run starts the pick (`--task grasp`).
+    #[arg(long, value_name = "RUN", conflicts_with = "resume")]
+    pub init_from: Option<PathBuf>,
     /// Task (default: the config's `task.kind`, "reach"): `reach` (the study's), `grasp`
     /// (the whole pick, 7 actions), `point` (a 2-D toy for smoke tests). Saved in the
     /// run's config, so `eval`, `render` and `--resume` use the same task.
@@ -84,6 +88,9 @@ fn resolve(args: &TrainArgs) -> Result<(Config, PathBuf, Start)> {
     }
     if let Some(task) = args.task.as_deref() {
         cfg.task.kind = TaskKind::parse(task)?;
+    }
+    if let Some(run) = &args.init_from {
+        cfg.train.init_from = Some(run.clone());
     }
     apply_budget_and_threads(&mut cfg, args)?;
     cfg.validate()?;

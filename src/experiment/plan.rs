@@ -117,8 +117,8 @@ pub struct RunBudget {
     #[arg(long)]
     #[serde(default)]
     pub worlds: Option<usize>,
-    /// Environment handed to `train --task` (default: the study's reach task).
-    #[arg(long, value_parser = ["reach", "point"])]
+    /// Task handed to `train --task` (default: the config's, the study's reach task).
+    #[arg(long, value_parser = crate::config::TaskKind::NAMES)]
     #[serde(default)]
     pub task: Option<String>,
 }

@@ -140,6 +140,12 @@ pub fn reference_policy(cfg: &Config) -> Result<Box<dyn Policy>> {
     })
 }
 
+/// Whether what an agent learnt on `from` carries over to `to` as its start: the same
+/// task, or the reach into the pick (whose observation and action extend the reach's).
+pub fn builds_on(from: TaskKind, to: TaskKind) -> bool {
+    from == to || (from, to) == (TaskKind::Reach, TaskKind::Grasp)
+}
+
 /// `policy`, trained on `trained_on`, as a player of `cfg`'s task. A policy plays the
 /// task it was trained on as it is; a reach policy plays the pick's reach, the scripted
 /// grasp doing the rest; anything else is refused by name.

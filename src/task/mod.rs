@@ -39,7 +39,9 @@ pub mod scenes;
 mod target;
 
 pub use action::{action_scale, shape_action, unshape_action};
-pub use factory::{env_factory, policy_for, reference_policy, TaskEnv, POINT_DIM, POINT_MAX_STEPS};
+pub use factory::{
+    builds_on, env_factory, policy_for, reference_policy, TaskEnv, POINT_DIM, POINT_MAX_STEPS,
+};
 pub use goal::{goal_to_pose, pose_to_goal, GOAL_DIM};
 pub use ik::IkPolicy;
 pub(crate) use observation::goal_observation;

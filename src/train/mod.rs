@@ -259,6 +259,53 @@ fn restore_replay(replay: &mut ReplayBuffer, run_dir: &Path, counters: Counters)
     })
 }
 
+/// Start `sac` and `norm` from the agent of the run folder `from` (`train.init_from`),
+/// and say what was loaded.
+fn init_from(cfg: &Config, from: &Path, sac: &mut Sac, norm: &mut Normalizer) -> Result<String> {
+    let refuse =
+        |reason: String| Error::config("train.init_from", format!("{}: {reason}", from.display()));
+    if !from.is_dir() {
+        return Err(refuse("no such run folder".into()));
+    }
+    let ck = Checkpoint::load(from)?;
+    let source = &ck.meta.config;
+    if !crate::task::builds_on(source.task.kind, cfg.task.kind) {
+        return Err(refuse(format!(
+            "its agent learnt the {} task, which the {} task does not build on",
+            source.task.kind.name(),
+            cfg.task.kind.name()
+        )));
+    }
+    if source.robot != cfg.robot {
+        return Err(refuse(
+            "its agent was trained on another robot ([robot] differs)".into(),
+        ));
+    }
+    if source.task.observation != cfg.task.observation {
+        return Err(refuse(format!(
+            "its agent observes the {:?} layout, this task the {:?} one",
+            source.task.observation, cfg.task.observation
+        )));
+    }
+    let dims = crate::agent::transfer::SourceDims {
+        obs: ck.meta.agent.obs_dim,
+        act: ck.meta.agent.act_dim,
+    };
+    crate::agent::transfer::embed(sac, norm, &ck.tensors, dims)?;
+    sac.log_alpha = crate::agent::transfer::log_alpha(&ck.tensors)?;
+    Ok(format!(
+        "started from the agent of {} ({} task, {} episodes, {} env steps): observation {} -> {}, action {} -> {}",
+        from.display(),
+        source.task.kind.name(),
+        ck.meta.counters.episodes,
+        ck.meta.counters.env_steps,
+        dims.obs,
+        sac.obs_dim,
+        dims.act,
+        sac.act_dim
+    ))
+}
+
 /// Lock the run folder `run_dir` (which exists) for this training, or say who has it.
 fn lock_run(run_dir: &Path) -> Result<crate::fsutil::Lock> {
     let busy = || Error::Run {
@@ -359,7 +406,7 @@ impl<'a, E: Task + 'static> Trainer<'a, E> {
             }
             _ => None,
         };
-        let (sac, norm, counters) = match &ck {
+        let (mut sac, mut norm, counters) = match &ck {
             None => (
                 Sac::new(a, obs_dim, act_dim, cfg.seed)?,
                 Normalizer::new(obs_dim, a.normalize_obs.then_some(a.obs_clip)),
@@ -370,6 +417,10 @@ impl<'a, E: Task + 'static> Trainer<'a, E> {
                 ck.restore_agent(&mut sac)?;
                 (sac, ck.normalizer()?, ck.meta.counters)
             }
+        };
+        let init_note = match (&ck, &cfg.train.init_from) {
+            (None, Some(from)) => Some(init_from(&cfg, from, &mut sac, &mut norm)?),
+            _ => None,
         };
         // Everything is checked; only now touch the folder.
         std::fs::create_dir_all(run_dir).map_err(|e| Error::io("create folder", run_dir, e))?;
@@ -444,7 +495,7 @@ impl<'a, E: Task + 'static> Trainer<'a, E> {
             timing: Timing::default(),
             obs_buf: Vec::new(),
             pending_eval: None,
-            replay_note,
+            replay_note: replay_note.or(init_note),
             lost_eval_row,
             cfg,
         };
@@ -637,7 +688,8 @@ impl<'a, E: Task + 'static> Trainer<'a, E> {
         let t0 = Instant::now();
         let n = self.worlds.num_envs();
         let obs = self.worlds.observations().to_vec();
-        let mut actions = if self.counters.env_steps < self.cfg.train.learning_starts {
+        let warming_up = self.counters.env_steps < self.cfg.train.learning_starts;
+        let mut actions = if warming_up && self.cfg.train.init_from.is_none() {
             self.sac.random_actions(n)
         } else {
             self.norm.normalize_into(&obs, &mut self.obs_buf);
