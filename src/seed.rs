@@ -44,6 +44,12 @@ pub fn rng(root: u64, name: &str, index: u64) -> Rng {
     Rng::seed_from_u64(derive(root, name, index))
 }
 
+/// The seed of held-out evaluation episode `k` of the set rooted at `eval_seed`: the same
+/// brick pose for `eval`, `render` and the evaluations during training.
+pub fn episode_seed(eval_seed: u64, k: usize) -> u64 {
+    derive(eval_seed, stream::EVAL, k as u64)
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -55,10 +61,4 @@ mod tests {
         assert_ne!(derive(7, "world", 3), derive(7, "eval", 3));
         assert_ne!(derive(7, "world", 3), derive(8, "world", 3));
     }
-}
-
-/// The seed of held-out evaluation episode `k` of the set rooted at `eval_seed`: the same
-/// brick pose for `eval`, `render` and the evaluations during training.
-pub fn episode_seed(eval_seed: u64, k: usize) -> u64 {
-    derive(eval_seed, stream::EVAL, k as u64)
 }
