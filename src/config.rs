@@ -986,9 +986,8 @@ pub struct TrainConfig {
     /// stays at `agent.lr_start`. Default 10: the default recipe's held-out success
     /// passes 95 % within it on the 2-core development machine (README).
     pub minutes: f64,
-    /// No updates, and uniform random actions, for the first this many environment
-    /// steps (an agent started from a trained one, `init_from`, acts with its own
-    /// policy instead: random actions would only undo what it knows). Default 10000.
+    /// Uniform random actions, and no updates, for the first this many environment
+    /// steps. Default 10000.
     pub learning_starts: u64,
     /// Gradient updates per environment transition (UTD ratio); fractions accumulate.
     /// Default 0.25 (README: 0.5 and 1 learn from fewer env steps but lose on the clock
@@ -1039,6 +1038,9 @@ pub struct TrainConfig {
     /// Unset by default.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub init_from: Option<std::path::PathBuf>,
+    /// With `init_from`: the critics learn this many updates before the actor takes a
+    /// step, so the started policy is not steered by values of the old task. Default 0.
+    pub init_critic_updates: u64,
 }
 
 /// A curriculum on the success threshold (`[train.curriculum]`): the training worlds
@@ -1125,6 +1127,7 @@ impl Default for TrainConfig {
             demo_worlds: 0,
             demo_steps: 0,
             init_from: None,
+            init_critic_updates: 0,
         }
     }
 }
@@ -1265,6 +1268,24 @@ pub mod limits {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn unset_relabelling_is_on_for_goal_tasks_only() {
+        let a = AgentConfig::default();
+        assert_eq!(a.her_k, None);
+        assert_eq!(a.her_k_for(7), 4);
+        assert_eq!(a.her_k_for(0), 0);
+        let n_step = AgentConfig {
+            n_step: 3,
+            ..a.clone()
+        };
+        assert_eq!(n_step.her_k_for(7), 0);
+        let set = AgentConfig {
+            her_k: Some(2),
+            ..a
+        };
+        assert_eq!((set.her_k_for(7), set.her_k_for(0)), (2, 2));
+    }
 
     #[test]
     fn regression_a_camera_pose_written_out_by_an_older_build_is_the_same_config() {

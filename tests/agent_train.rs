@@ -54,6 +54,7 @@ fn config(seed: u64, episodes: u64) -> Config {
         demo_worlds: 0,
         demo_steps: 0,
         init_from: None,
+        init_critic_updates: 0,
     };
     cfg
 }

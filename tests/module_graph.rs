@@ -1,6 +1,7 @@
-//! The library's top-level modules form no import cycle: each file's `crate::` paths
-//! (outside its tests) are edges from its top-level module, and the graph must be
-//! acyclic, so every layer can be read and tested on its own.
+//! The library's top-level modules and the command line's files form no import cycle:
+//! each file's `crate::` paths (outside its test items, wherever they stand in the file)
+//! are edges from its module, and the graph must be acyclic, so every layer can be read
+//! and tested on its own.
 
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::Path;
@@ -16,47 +17,102 @@ fn rust_files(dir: &Path, out: &mut Vec<std::path::PathBuf>) {
     }
 }
 
-/// Top-level module -> the top-level modules its code names through `crate::`.
+/// `text` without its test items: each `#[cfg(test)]` item (a `mod tests;`, a
+/// `mod tests { ... }` block, a helper) is cut, everything after it is kept.
+fn without_tests(text: &str) -> String {
+    let mut out = String::new();
+    let mut rest = text;
+    while let Some(i) = rest.find("#[cfg(test)]") {
+        out.push_str(&rest[..i]);
+        let item = &rest[i + "#[cfg(test)]".len()..];
+        // The item ends at its first `;` before any `{`, else at the brace closing it.
+        let end = match (item.find(';'), item.find('{')) {
+            (Some(semi), brace) if brace.is_none_or(|b| semi < b) => semi + 1,
+            (_, Some(open)) => {
+                let mut depth = 0usize;
+                let mut end = item.len();
+                for (k, c) in item[open..].char_indices() {
+                    match c {
+                        '{' => depth += 1,
+                        '}' => {
+                            depth -= 1;
+                            if depth == 0 {
+                                end = open + k + 1;
+                                break;
+                            }
+                        }
+                        _ => {}
+                    }
+                }
+                end
+            }
+            _ => item.len(),
+        };
+        rest = &item[end..];
+    }
+    out.push_str(rest);
+    out
+}
+
+/// Module -> the modules its code names: the library's top-level modules through
+/// `crate::` (and `brickgrasp::` from the binary), the command line's own files as
+/// `cli::NAME` through `crate::cli::NAME`.
 fn graph(src: &Path) -> BTreeMap<String, BTreeSet<String>> {
-    let top = |p: &Path| -> String {
+    let node = |p: &Path| -> String {
         let rel = p.strip_prefix(src).expect("under src");
-        let first = rel.components().next().expect("component");
-        let name = first.as_os_str().to_string_lossy();
-        name.trim_end_matches(".rs").to_string()
+        let parts: Vec<String> = rel
+            .components()
+            .map(|c| {
+                c.as_os_str()
+                    .to_string_lossy()
+                    .trim_end_matches(".rs")
+                    .to_string()
+            })
+            .collect();
+        match parts.as_slice() {
+            [cli, file, ..] if cli == "cli" && file != "mod" => format!("cli::{file}"),
+            [first, ..] => first.clone(),
+            [] => String::new(),
+        }
     };
     let mut files = Vec::new();
     rust_files(src, &mut files);
     let modules: BTreeSet<String> = files
         .iter()
-        .map(|f| top(f))
-        .filter(|m| !["lib", "main", "cli"].contains(&m.as_str()))
+        .map(|f| node(f))
+        .filter(|m| !["lib", "main", "build"].contains(&m.as_str()))
         .collect();
     let mut g: BTreeMap<String, BTreeSet<String>> = modules
         .iter()
         .map(|m| (m.clone(), BTreeSet::new()))
         .collect();
     for f in &files {
-        let from = top(f);
+        let from = node(f);
         if !modules.contains(&from) || f.file_name().is_some_and(|n| n == "tests.rs") {
             continue;
         }
         let text = std::fs::read_to_string(f).expect("read");
         // Code only: doc links name other modules without importing them.
-        let code: String = text
-            .split("#[cfg(test)]")
-            .next()
-            .unwrap_or("")
+        let code: String = without_tests(&text)
             .lines()
             .filter(|l| !l.trim_start().starts_with("//"))
             .collect::<Vec<_>>()
             .join("\n");
-        for (i, _) in code.match_indices("crate::") {
-            let name: String = code[i + 7..]
-                .chars()
+        let ident = |at: &str| -> String {
+            at.chars()
                 .take_while(|c| c.is_alphanumeric() || *c == '_')
-                .collect();
-            if name != from && modules.contains(&name) {
-                g.get_mut(&from).expect("module").insert(name);
+                .collect()
+        };
+        for prefix in ["crate::", "brickgrasp::"] {
+            for (i, _) in code.match_indices(prefix) {
+                let after = &code[i + prefix.len()..];
+                let mut name = ident(after);
+                if name == "cli" {
+                    name = format!("cli::{}", ident(after.trim_start_matches("cli::")));
+                }
+                if name != from && modules.contains(&name) {
+                    g.get_mut(&from).expect("module").insert(name);
+                }
             }
         }
     }
@@ -99,9 +155,38 @@ fn top_level_modules_import_no_cycle() {
     let src = Path::new(env!("CARGO_MANIFEST_DIR")).join("src");
     let g = graph(&src);
     assert!(g.contains_key("config") && g.contains_key("train"), "{g:?}");
+    assert!(
+        g.contains_key("cli::eval") && g.contains_key("cli::render"),
+        "{g:?}"
+    );
     assert_eq!(cycle(&g), None, "{g:#?}");
     // Config is plain data: it names no layer above it.
     for upper in ["agent", "train", "env", "task", "eval", "report"] {
         assert!(!g["config"].contains(upper), "config imports {upper}");
     }
+}
+
+#[test]
+fn test_items_are_cut_and_what_follows_them_is_kept() {
+    let text = "use crate::a;\n#[cfg(test)]\nmod tests {\n fn f() { crate::b::x(); }\n}\nuse crate::c;\n#[cfg(test)]\nmod more;\nuse crate::d;";
+    let kept = without_tests(text);
+    assert!(kept.contains("crate::a") && kept.contains("crate::c") && kept.contains("crate::d"));
+    assert!(
+        !kept.contains("crate::b") && !kept.contains("more"),
+        "{kept}"
+    );
+}
+
+#[test]
+fn a_cycle_through_the_command_line_is_found() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let cli = dir.path().join("cli");
+    std::fs::create_dir_all(&cli).expect("mkdir");
+    std::fs::write(cli.join("a.rs"), "use crate::cli::b::x;").expect("a");
+    std::fs::write(cli.join("b.rs"), "fn y() { crate::cli::a::z(); }").expect("b");
+    let c = cycle(&graph(dir.path())).expect("a cycle");
+    assert!(
+        c.contains(&"cli::a".to_string()) && c.contains(&"cli::b".to_string()),
+        "{c:?}"
+    );
 }

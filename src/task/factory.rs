@@ -32,11 +32,7 @@ pub enum TaskEnv {
 
 impl TaskEnv {
     fn inner(&self) -> &dyn Env {
-        match self {
-            TaskEnv::Reach(e) => e,
-            TaskEnv::Point(e) => e,
-            TaskEnv::Grasp(e) => e,
-        }
+        self.task()
     }
 
     fn inner_mut(&mut self) -> &mut dyn Env {

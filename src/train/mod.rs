@@ -418,6 +418,9 @@ impl<'a, E: Task + 'static> Trainer<'a, E> {
                 (sac, ck.normalizer()?, ck.meta.counters)
             }
         };
+        if cfg.train.init_from.is_some() {
+            sac.hold_actor_until = cfg.train.init_critic_updates;
+        }
         let init_note = match (&ck, &cfg.train.init_from) {
             (None, Some(from)) => Some(init_from(&cfg, from, &mut sac, &mut norm)?),
             _ => None,
@@ -688,8 +691,7 @@ impl<'a, E: Task + 'static> Trainer<'a, E> {
         let t0 = Instant::now();
         let n = self.worlds.num_envs();
         let obs = self.worlds.observations().to_vec();
-        let warming_up = self.counters.env_steps < self.cfg.train.learning_starts;
-        let mut actions = if warming_up && self.cfg.train.init_from.is_none() {
+        let mut actions = if self.counters.env_steps < self.cfg.train.learning_starts {
             self.sac.random_actions(n)
         } else {
             self.norm.normalize_into(&obs, &mut self.obs_buf);

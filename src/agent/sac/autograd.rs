@@ -91,7 +91,9 @@ impl Sac {
             actor_loss.to_scalar::<f32>()?,
         )?;
         let grads = actor_loss.backward()?;
-        self.actor_opt.step(&grads, lr)?;
+        if self.updates >= self.hold_actor_until {
+            self.actor_opt.step(&grads, lr)?;
+        }
 
         // Phase 7, temperature (the update above used the old alpha, as SB3).
         self.log_alpha = self

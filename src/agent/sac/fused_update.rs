@@ -220,9 +220,11 @@ impl Sac {
             &mut w.actor_now,
             pool,
         )?;
-        let mut grads = self.actor_opt.grads();
-        grads.put(&self.actor_slots, w.actor_now.grads())?;
-        self.actor_opt.step_with(&grads, lr, pool)?;
+        if self.updates >= self.hold_actor_until {
+            let mut grads = self.actor_opt.grads();
+            grads.put(&self.actor_slots, w.actor_now.grads())?;
+            self.actor_opt.step_with(&grads, lr, pool)?;
+        }
 
         // Phase 7, temperature (the update above used the old alpha, as SB3).
         self.log_alpha = self

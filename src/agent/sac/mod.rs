@@ -195,6 +195,10 @@ pub struct Sac {
     pub value: Option<ValueNets>,
     /// Adam state of the actor's variables.
     pub actor_opt: Adam,
+    /// The actor takes no step before this many updates (the critics learn a new task's
+    /// values first when an agent starts from another's, `train.init_critic_updates`).
+    /// 0 by default.
+    pub hold_actor_until: u64,
     /// Adam state of the critics' (and V's) variables.
     pub critic_opt: Adam,
     /// Log of the entropy temperature (learned, so it stays positive).
@@ -323,6 +327,7 @@ impl Sac {
             obs_dim,
             act_dim,
             actor_opt,
+            hold_actor_until: 0,
             critic_opt,
             vars,
             actor,
