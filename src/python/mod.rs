@@ -66,16 +66,10 @@ pub(crate) fn world_maker(
         None => Config::default(),
     };
     let wanted = TaskKind::parse(kind).map_err(py_err)?;
-    // A config that names no other task runs this env's; one that does is refused.
+    // A config that names no other task runs this env's; one that names another task is
+    // sent to that task's classes (`brickgrasp.<Kind>Env`), where it has them.
     if cfg.task.kind == TaskKind::default() {
         cfg.task.kind = wanted;
-    } else if cfg.task.kind != wanted {
-        return Err(PyValueError::new_err(format!(
-            "config {origin}: task.kind = {:?}: this is the {} task's env; use the {} task's env",
-            cfg.task.kind.name(),
-            wanted.name(),
-            cfg.task.kind.name()
-        )));
     }
     let make = env_factory(&cfg).map_err(py_err)?;
     // The Python envs need the bounds of their spaces, which only the brick tasks have.
@@ -83,6 +77,14 @@ pub(crate) fn world_maker(
         return Err(PyValueError::new_err(format!(
             "config {origin}: task.kind = {:?}: that task has no Python env (no bounded spaces)",
             cfg.task.kind.name()
+        )));
+    }
+    if cfg.task.kind != wanted {
+        let name = cfg.task.kind.name();
+        let class = name[..1].to_uppercase() + &name[1..];
+        return Err(PyValueError::new_err(format!(
+            "config {origin}: task.kind = {name:?}: use brickgrasp.{class}Env or Vec{class}Env (\"brickgrasp/{class}-v0\"), not the {} task's env",
+            wanted.name()
         )));
     }
     Ok((cfg, Box::new(make)))

@@ -103,7 +103,7 @@ def test_config_from_a_file_a_string_and_bad_input(tmp_path):
         ReachEnv(config="[task]\nkind = 'point'\n")
     with pytest.raises(ValueError, match="has no Python env"):
         GraspEnv(config="[task]\nkind = 'point'\n")
-    with pytest.raises(ValueError, match="grasp task.s env"):
+    with pytest.raises(ValueError, match="GraspEnv"):
         ReachEnv(config="[task]\nkind = 'grasp'\n")
     # The grasp env reads [grasp]; its episode length is grasp.max_steps.
     assert GraspEnv(config="[task]\nkind = 'grasp'\n[grasp]\nmax_steps = 11\n").max_steps == 11
