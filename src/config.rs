@@ -208,17 +208,27 @@ impl TaskKind {
 
     /// Parse a command-line name.
     pub fn parse(s: &str) -> Result<Self> {
-        TaskKind::ALL
-            .into_iter()
-            .find(|k| k.name() == s)
-            .ok_or_else(|| Error::InvalidArgument {
-                name: "task",
-                reason: format!(
-                    "unknown task `{s}` (expected one of {})",
-                    Self::NAMES.join(", ")
-                ),
-            })
+        parse_named(&TaskKind::ALL, TaskKind::name, s, "task")
     }
+}
+
+/// The one of `all` whose `name` is `s`, or an error naming `flag` and every choice.
+fn parse_named<T: Copy>(
+    all: &[T],
+    name: fn(T) -> &'static str,
+    s: &str,
+    flag: &'static str,
+) -> Result<T> {
+    all.iter()
+        .copied()
+        .find(|v| name(*v) == s)
+        .ok_or_else(|| Error::InvalidArgument {
+            name: flag,
+            reason: format!(
+                "`{s}` is not one of {}",
+                all.iter().map(|v| name(*v)).collect::<Vec<_>>().join(", ")
+            ),
+        })
 }
 
 /// The study's reach task. Angles in degrees, lengths in millimetres.
@@ -703,13 +713,7 @@ impl Algo {
 
     /// Parse a command-line name.
     pub fn parse(s: &str) -> Result<Self> {
-        Algo::ALL
-            .into_iter()
-            .find(|a| a.name() == s)
-            .ok_or_else(|| Error::InvalidArgument {
-                name: "algo",
-                reason: format!("`{s}` is not one of sac, sac-mean, sac-median"),
-            })
+        parse_named(&Algo::ALL, Algo::name, s, "algo")
     }
 
     /// Critic count of the preset.

@@ -7,8 +7,9 @@ use brickgrasp::config::TrainConfig;
 use brickgrasp::env::point::PointReach;
 use brickgrasp::env::{Env, Step};
 use brickgrasp::policy::Policy;
+use brickgrasp::run_dir as files;
 use brickgrasp::train::Checkpoint;
-use brickgrasp::train::{self, files, Observer, Progress, Silent, Start};
+use brickgrasp::train::{self, Observer, Progress, Silent, Start};
 use brickgrasp::Error;
 use rand::SeedableRng;
 

@@ -10,9 +10,8 @@ use brickgrasp::experiment::{
     RunStatus,
 };
 use brickgrasp::report::plot::{Size, PALETTE};
-use brickgrasp::report::runs::metrics_header;
 use brickgrasp::report::{build_report, ReportOptions};
-use brickgrasp::run_dir::{self, Done, Metric, MetricsRow};
+use brickgrasp::run_dir::{self, metrics_header, Done, Metric, MetricsRow};
 use brickgrasp::train::MetricsLog;
 use brickgrasp::{Error, Result};
 use std::path::{Path, PathBuf};

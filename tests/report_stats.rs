@@ -2,8 +2,9 @@
 //! aggregated over seeds of different lengths.
 
 use brickgrasp::report::aggregate::{algo_result, curve};
-use brickgrasp::report::runs::{Metric, MetricsRow, RunData};
+use brickgrasp::report::runs::RunData;
 use brickgrasp::report::stats::{mean_ci, median, smooth_trailing, t_cdf, t_quantile};
+use brickgrasp::run_dir::{Metric, MetricsRow};
 
 fn close(a: f64, b: f64, tol: f64) -> bool {
     (a - b).abs() <= tol

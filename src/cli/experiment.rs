@@ -5,10 +5,11 @@
 use anyhow::{bail, Context, Result};
 use brickgrasp::experiment::{
     self, emit_jobs, parse_algos, parse_seeds, run_experiment, Event, ExperimentPlan, JobsFormat,
-    ProcessLauncher, RunBudget, RunState, RunStatus, DEFAULT_ALGOS,
+    ProcessLauncher, RunBudget, RunStatus, DEFAULT_ALGOS,
 };
 use brickgrasp::report::runs::last_episode;
 use brickgrasp::report::ReportOptions;
+use brickgrasp::run_dir::RunState;
 use indicatif::{ProgressBar, ProgressStyle};
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicBool, Ordering};

@@ -239,7 +239,7 @@ pub(super) fn new_manifest(
         budget: plan.budget.clone(),
         config_path: plan.config.as_ref().map(|p| p.display().to_string()),
         config_toml,
-        code_version: code_version(),
+        code_version: crate::version::code_version(),
         crate_version: env!("CARGO_PKG_VERSION").to_string(),
         launcher: launcher.to_string(),
         program,

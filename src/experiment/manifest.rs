@@ -73,7 +73,7 @@ pub struct Manifest {
     pub config_path: Option<String>,
     /// The config as TOML text (the file's text, or the defaults).
     pub config_toml: String,
-    /// The source the experiment's binary was built from ([`code_version`]).
+    /// The source the experiment's binary was built from ([`crate::version::code_version`]).
     pub code_version: String,
     /// The crate's version (Cargo.toml).
     pub crate_version: String,
@@ -124,9 +124,7 @@ impl Manifest {
     }
 }
 
-pub use crate::version::code_version;
-
-pub use crate::civil_time::utc_rfc3339;
+use crate::civil_time::utc_rfc3339;
 
 pub(super) fn now() -> String {
     utc_rfc3339(SystemTime::now())

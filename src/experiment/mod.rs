@@ -12,7 +12,6 @@ mod launch;
 mod manifest;
 mod plan;
 
-pub use crate::run_dir::RunState;
 pub use jobs::*;
 pub use launch::*;
 pub use manifest::*;
@@ -56,7 +55,8 @@ mod tests {
 
     #[test]
     fn rfc3339_of_known_instants() {
-        let t = |s: u64| utc_rfc3339(UNIX_EPOCH + std::time::Duration::from_secs(s));
+        let t =
+            |s: u64| crate::civil_time::utc_rfc3339(UNIX_EPOCH + std::time::Duration::from_secs(s));
         assert_eq!(t(0), "1970-01-01T00:00:00Z");
         assert_eq!(t(951_782_400), "2000-02-29T00:00:00Z");
         assert_eq!(t(1_717_243_199), "2024-06-01T11:59:59Z");

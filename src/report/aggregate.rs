@@ -9,9 +9,10 @@
 //! reached it, so late points of an unfinished comparison rest on fewer seeds; every
 //! point carries its own `n`, and the interval uses that `n`.
 
-use super::runs::{Metric, RunData, RunSet, Skipped};
+use super::runs::{RunData, RunSet, Skipped};
 use super::stats::{self, MeanCi};
 use crate::error::Result;
+use crate::run_dir::Metric;
 use std::collections::BTreeMap;
 
 /// Confidence level of every interval in the report.

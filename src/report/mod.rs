@@ -14,9 +14,9 @@ pub mod table;
 
 use crate::error::Result;
 use crate::fsutil::write_atomic;
+use crate::run_dir::Metric;
 use aggregate::{Aggregate, CI_LEVEL};
 use plot::{BandSeries, HistogramPlot, LegendAt, LinePlot, Size};
-use runs::Metric;
 use std::path::{Path, PathBuf};
 
 /// How to build a report.

@@ -7,7 +7,7 @@ use crate::eval::EpisodeOutcome;
 use crate::run_dir;
 use std::path::{Path, PathBuf};
 
-pub use crate::run_dir::{metrics_header, Done as DoneInfo, Metric, MetricsRow};
+use crate::run_dir::{metrics_header, parse_run_name, Done, Metric, MetricsRow};
 
 impl Metric {
     /// Axis label with the unit.
@@ -62,7 +62,7 @@ pub struct RunData {
     pub eval_every: u64,
     /// Outcomes of the final deterministic evaluation, when the run got that far.
     pub final_eval: Option<Vec<EpisodeOutcome>>,
-    pub done: Option<DoneInfo>,
+    pub done: Option<Done>,
 }
 
 /// The study's evaluation period, episodes.
@@ -123,8 +123,6 @@ pub struct RunSet {
     /// Problems that did not exclude a run (e.g. an unreadable final_eval.csv).
     pub warnings: Vec<String>,
 }
-
-pub use crate::run_dir::{parse_run_name, run_name};
 
 fn bad(path: &Path, line: usize, reason: impl std::fmt::Display) -> Error {
     Error::Run {
@@ -295,8 +293,8 @@ pub fn read_outcomes_csv(path: &Path) -> Result<Vec<EpisodeOutcome>> {
 }
 
 /// Read `done.json`, `None` when absent.
-pub fn read_done(dir: &Path) -> Result<Option<DoneInfo>> {
-    DoneInfo::read(dir)
+pub fn read_done(dir: &Path) -> Result<Option<Done>> {
+    Done::read(dir)
 }
 
 /// The keys the report reads of a run's `config.toml`, read loosely (only these) so the
@@ -494,6 +492,7 @@ pub fn last_episode(dir: &Path) -> Option<u64> {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::run_dir::run_name;
 
     #[test]
     fn run_names_round_trip() {

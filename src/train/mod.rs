@@ -48,11 +48,6 @@ use crate::task::Task;
 use std::path::{Path, PathBuf};
 use std::time::Instant;
 
-/// File names inside a run folder (kept for callers; [`crate::run_dir`] is the home).
-pub mod files {
-    pub use crate::run_dir::{CONFIG, DONE, FINAL_EVAL_CSV, FINAL_EVAL_JSON, METRICS};
-}
-
 /// The learning rate at budget fraction `progress`: linear from `lr_start` to `lr_end`.
 pub fn learning_rate(cfg: &Config, progress: f64) -> f64 {
     let a = &cfg.agent;
@@ -131,7 +126,7 @@ pub fn load_run_config(run_dir: &Path) -> Result<Config> {
     if !p.is_file() {
         return Err(Error::Run {
             path: run_dir.to_path_buf(),
-            reason: format!("no {} (not a training run folder?)", files::CONFIG),
+            reason: format!("no {} (not a training run folder?)", run_dir::CONFIG),
         });
     }
     let text = std::fs::read_to_string(&p).map_err(|e| Error::io("read config", &p, e))?;
