@@ -254,7 +254,7 @@ impl AgentTensors {
         Ok(t)
     }
 
-    fn scalar(&self, name: &str) -> Result<f64> {
+    pub(crate) fn scalar(&self, name: &str) -> Result<f64> {
         Ok(self.get(name, &[1], DType::F64)?.to_vec1::<f64>()?[0])
     }
 

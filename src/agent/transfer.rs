@@ -65,9 +65,9 @@ fn axis_map(from: usize, to: usize, src: SourceDims, obs: usize, act: usize) -> 
     None
 }
 
-/// Copy every network tensor of `from` (an agent of dimensions `src`) into `sac`, with
-/// the source's temperature, and the source's observation statistics into the first
-/// dimensions of `norm`. The optimiser states start fresh.
+/// Copy every network tensor of `from` (an agent of dimensions `src`) into `sac`, and
+/// the source's observation statistics into the first dimensions of `norm`; the
+/// temperature is [`log_alpha`]'s to take. The optimiser states start fresh.
 pub fn embed(sac: &Sac, norm: &mut Normalizer, from: &AgentTensors, src: SourceDims) -> Result<()> {
     let (obs, act) = (sac.obs_dim, sac.act_dim);
     let refuse = |reason: String| Error::Checkpoint {
@@ -137,46 +137,15 @@ pub fn embed(sac: &Sac, norm: &mut Normalizer, from: &AgentTensors, src: SourceD
         var.set(&t)?;
     }
     drop(data);
-    let stats = |key: &str| -> Result<Vec<f64>> {
-        let v = from
-            .tensors
-            .get(key)
-            .ok_or_else(|| refuse(format!("tensor `{key}` is missing")))?
-            .to_dtype(DType::F64)?
-            .to_vec1::<f64>()?;
-        if v.len() != src.obs {
-            return Err(refuse(format!(
-                "`{key}` has {} values, not {}",
-                v.len(),
-                src.obs
-            )));
-        }
-        Ok(v)
-    };
-    let (mean, var) = (stats("normalizer.mean")?, stats("normalizer.var")?);
-    norm.mean[..src.obs].copy_from_slice(&mean);
-    norm.var[..src.obs].copy_from_slice(&var);
-    norm.count = first_value(from, "normalizer.count")?;
+    // The stored statistics, read as a checkpoint's are (the clip is this agent's).
+    let stored = from.normalizer(src.obs, &sac.cfg)?;
+    norm.mean[..src.obs].copy_from_slice(&stored.mean);
+    norm.var[..src.obs].copy_from_slice(&stored.var);
+    norm.count = stored.count;
     Ok(())
 }
 
 /// The temperature stored in `from` (`log_alpha`).
 pub fn log_alpha(from: &AgentTensors) -> Result<f64> {
-    first_value(from, "log_alpha")
-}
-
-fn first_value(from: &AgentTensors, key: &str) -> Result<f64> {
-    let missing = |what: &str| Error::Checkpoint {
-        path: from.path.clone(),
-        reason: format!("tensor `{key}` is {what}"),
-    };
-    from.tensors
-        .get(key)
-        .ok_or_else(|| missing("missing"))?
-        .to_dtype(DType::F64)?
-        .flatten_all()?
-        .to_vec1::<f64>()?
-        .first()
-        .copied()
-        .ok_or_else(|| missing("empty"))
+    from.scalar("log_alpha")
 }

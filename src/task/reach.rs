@@ -234,11 +234,6 @@ impl ReachEnv {
         self.sensor = Some(sensor);
     }
 
-    /// What the sensor found at the start of this episode; `None` without a sensor.
-    pub fn perceived(&self) -> Option<&Perceived> {
-        self.perceived.as_ref()
-    }
-
     /// Look at the new episode's brick (with a sensor attached).
     fn perceive(&mut self) {
         self.perceived = self.sensor.clone().map(|sensor| {

@@ -224,11 +224,6 @@ impl GraspEnv {
         self.sensor = Some(sensor);
     }
 
-    /// What the sensor found at the start of this episode; `None` without a sensor.
-    pub fn perceived(&self) -> Option<&Perceived> {
-        self.perceived.as_ref()
-    }
-
     /// The pre-grasp pose the episode aims at: the true one, or the one of the brick the
     /// sensor found. A brick not found gives the TCP's own pose and no phase ever
     /// completes (see [`GraspEnv::advance`]): no grasp at a made-up pose.
