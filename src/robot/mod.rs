@@ -12,16 +12,40 @@
 
 mod kinematics;
 pub mod mesh;
+mod mount;
 mod urdf;
 
 pub use kinematics::{ArmKinematics, Jacobian6};
+pub use mount::Mount;
 
 use crate::trajectory::{BodyKind, BodyVisual, Geometry, Pose, VisualShape};
 use mesh::{MeshCache, MeshPaths};
 use nalgebra::{Isometry3, Matrix3, Unit, Vector3};
 
-/// The bundled URDF: KUKA KR 50 R2500 with a 2FGP20-like gripper.
-pub const DEFAULT_URDF: &str = include_str!("../../assets/kr50_r2500_2fgp20.urdf");
+/// The bundled arm: the KUKA KR 50 R2500, its flange frame `tool0`.
+pub const DEFAULT_ARM_URDF: &str = include_str!("../../assets/kr50_r2500.urdf");
+/// The bundled gripper: a 2FGP20-like parallel gripper, a URDF fragment whose root
+/// link mounts on a flange and whose TCP link is `tcp`.
+pub const DEFAULT_GRIPPER_URDF: &str = include_str!("../../assets/grippers/onrobot_2fgp20.urdf");
+/// The link of the bundled arm the gripper mounts on by default.
+pub const DEFAULT_MOUNT_LINK: &str = "tool0";
+
+/// Read and parse the URDF file at `path`; also its folder (relative mesh paths start
+/// there).
+fn read_urdf(
+    path: &std::path::Path,
+) -> crate::Result<(urdf_rs::Robot, Option<std::path::PathBuf>)> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| crate::Error::io("read URDF", path.display().to_string(), e))?;
+    let dir = path.parent().map(|d| {
+        if d.as_os_str().is_empty() {
+            std::path::PathBuf::from(".")
+        } else {
+            d.to_path_buf()
+        }
+    });
+    Ok((urdf::parse(&text)?, dir))
+}
 
 /// A collision or visual shape placed in its body's frame.
 #[derive(Clone, Debug, PartialEq)]
@@ -151,12 +175,39 @@ impl Robot {
         paths: MeshPaths,
         mode: crate::config::MeshCollision,
     ) -> crate::Result<Self> {
+        let parsed = urdf::parse(text)?;
+        Self::build(&parsed, tcp_link, paths, mode)
+    }
+
+    /// An arm's URDF text with a gripper's URDF text mounted on it (see [`Mount`]).
+    pub fn from_urdf_parts(
+        arm: &str,
+        gripper: &str,
+        mount: &Mount,
+        tcp_link: &str,
+    ) -> crate::Result<Self> {
+        let mut parsed = urdf::parse(arm)?;
+        mount::mount_gripper(&mut parsed, urdf::parse(gripper)?, None, mount)?;
+        Self::build(
+            &parsed,
+            tcp_link,
+            MeshPaths::new(None, &[]),
+            crate::config::MeshCollision::default(),
+        )
+    }
+
+    fn build(
+        parsed: &urdf_rs::Robot,
+        tcp_link: &str,
+        paths: MeshPaths,
+        mode: crate::config::MeshCollision,
+    ) -> crate::Result<Self> {
         let mut meshes = urdf::MeshContext {
             paths,
             mode,
             cache: MeshCache::default(),
         };
-        urdf::build(text, tcp_link, &mut meshes)
+        urdf::build(parsed, tcp_link, &mut meshes)
     }
 
     /// Read the URDF file at `path` (meshes relative to its folder, `package://` through
@@ -167,19 +218,8 @@ impl Robot {
         package_paths: &[String],
         mode: crate::config::MeshCollision,
     ) -> crate::Result<Self> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|e| crate::Error::io("read URDF", path.display().to_string(), e))?;
-        let dir = path
-            .parent()
-            .map(|d| {
-                if d.as_os_str().is_empty() {
-                    std::path::Path::new(".")
-                } else {
-                    d
-                }
-            })
-            .map(std::path::Path::to_path_buf);
-        Self::from_urdf_str_with(&text, tcp_link, MeshPaths::new(dir, package_paths), mode)
+        let (parsed, dir) = read_urdf(path)?;
+        Self::build(&parsed, tcp_link, MeshPaths::new(dir, package_paths), mode)
     }
 
     /// Mark the named link pairs as never colliding; a name that is no link is an error.
@@ -204,28 +244,33 @@ impl Robot {
         Ok(())
     }
 
-    /// The bundled KR 50 R2500 + gripper.
+    /// The bundled KR 50 R2500 with the bundled gripper on its flange.
     pub fn load_default() -> crate::Result<Self> {
-        Self::from_urdf_str(DEFAULT_URDF, "tcp")
+        Self::from_config(&crate::config::RobotConfig::default())
     }
 
-    /// Load the URDF named by `cfg` (empty path = bundled).
+    /// Load the arm `cfg` names (empty path = bundled) with the gripper it mounts.
     pub fn from_config(cfg: &crate::config::RobotConfig) -> crate::Result<Self> {
-        let mut robot = if cfg.urdf.is_empty() {
-            Self::from_urdf_str_with(
-                DEFAULT_URDF,
-                &cfg.tcp_link,
-                MeshPaths::new(None, &cfg.package_paths),
-                cfg.mesh_collision,
-            )?
+        let (mut parsed, dir) = if cfg.urdf.is_empty() {
+            (urdf::parse(DEFAULT_ARM_URDF)?, None)
         } else {
-            Self::from_urdf_file(
-                std::path::Path::new(&cfg.urdf),
-                &cfg.tcp_link,
-                &cfg.package_paths,
-                cfg.mesh_collision,
-            )?
+            read_urdf(std::path::Path::new(&cfg.urdf))?
         };
+        if let Some(link) = cfg.gripper.mount_link(cfg.urdf.is_empty()) {
+            let (gripper, gripper_dir) = if cfg.gripper.urdf.is_empty() {
+                (urdf::parse(DEFAULT_GRIPPER_URDF)?, None)
+            } else {
+                read_urdf(std::path::Path::new(&cfg.gripper.urdf))?
+            };
+            let mount = Mount {
+                link,
+                xyz_m: cfg.gripper.xyz_mm.map(|v| v / 1000.0),
+                rpy_rad: cfg.gripper.rpy_deg.map(f64::to_radians),
+            };
+            mount::mount_gripper(&mut parsed, gripper, gripper_dir.as_deref(), &mount)?;
+        }
+        let paths = MeshPaths::new(dir, &cfg.package_paths);
+        let mut robot = Self::build(&parsed, &cfg.tcp_link, paths, cfg.mesh_collision)?;
         robot.ignore_collisions(&cfg.ignore_collision_pairs)?;
         Ok(robot)
     }

@@ -405,3 +405,146 @@ fn a_mimic_that_cannot_be_followed_is_refused_by_name() {
     }
     Robot::from_urdf_str(&second_follower("j1"), "l2").expect("two followers of one leader");
 }
+
+/// MINIMAL with a hand below `l2`: a palm, two fingers closed at 0 (the Panda's kind)
+/// and a grasp frame, all of which a mounted gripper replaces.
+fn arm_with_hand() -> String {
+    MINIMAL.replace(
+        "</robot>",
+        r#"<link name="palm"><inertial><mass value="0.5"/>
+    <inertia ixx="1e-3" ixy="0" ixz="0" iyy="1e-3" iyz="0" izz="1e-3"/></inertial></link>
+  <link name="left"/><link name="right"/><link name="grasp_frame"/>
+  <joint name="palm_fixed" type="fixed"><parent link="l2"/><child link="palm"/></joint>
+  <joint name="left_finger" type="prismatic"><parent link="palm"/><child link="left"/>
+    <axis xyz="0 1 0"/><limit lower="0" upper="0.04" effort="20" velocity="0.2"/></joint>
+  <joint name="right_finger" type="prismatic"><parent link="palm"/><child link="right"/>
+    <axis xyz="0 -1 0"/><limit lower="0" upper="0.04" effort="20" velocity="0.2"/></joint>
+  <joint name="grasp_fixed" type="fixed"><parent link="palm"/><child link="grasp_frame"/>
+    <origin xyz="0 0 0.1"/></joint>
+</robot>"#,
+    )
+}
+
+fn mount_at(link: &str, z_m: f64) -> Mount<'_> {
+    Mount {
+        link,
+        xyz_m: [0.0, 0.0, z_m],
+        rpy_rad: [0.0; 3],
+    }
+}
+
+#[test]
+fn a_mounted_gripper_replaces_the_arms_own_hand() {
+    let arm = arm_with_hand();
+    let hand = Robot::from_urdf_str(&arm, "grasp_frame").expect("the arm with its hand");
+    assert!(hand.check_parallel_gripper(0.04).is_err(), "closed at 0");
+    let r = Robot::from_urdf_parts(&arm, DEFAULT_GRIPPER_URDF, &mount_at("l2", 0.02), "tcp")
+        .expect("mounts");
+    let links: Vec<&str> = r
+        .bodies
+        .iter()
+        .flat_map(|b| b.merged_links.iter().map(String::as_str))
+        .collect();
+    for gone in ["palm", "left", "right", "grasp_frame"] {
+        assert!(!links.contains(&gone), "{gone} is still there: {links:?}");
+    }
+    let fingers: Vec<&str> = r
+        .finger_joints()
+        .iter()
+        .map(|&j| r.joints[j].name.as_str())
+        .collect();
+    assert_eq!(fingers, ["finger_left_joint", "finger_right_joint"]);
+    r.check_parallel_gripper(0.04)
+        .expect("the 2FGP20 closes with positive travel");
+    assert_eq!(r.dof(), 2, "the gripper adds no arm joint");
+    // l2 is 0.5 m up at zero angles; the mount adds 20 mm and the gripper's TCP 150 mm.
+    let tcp = r.tcp_pose(&[0.0, 0.0]).translation.vector;
+    assert!(close(tcp.z, 0.5 + 0.02 + 0.15, 1e-12), "{tcp}");
+    // The mass moved with the hand: the palm's 0.5 kg is gone, the gripper's 2.8 kg came.
+    let mass: f64 = r.bodies.iter().map(|b| b.mass).sum();
+    assert!(close(mass, 2.8, 1e-9), "{mass}");
+}
+
+#[test]
+fn a_gripper_that_cannot_be_mounted_is_refused_by_name() {
+    let arm = arm_with_hand();
+    let refused =
+        |gripper: &str, mount: Mount| match Robot::from_urdf_parts(&arm, gripper, &mount, "tcp") {
+            Ok(_) => panic!("mounted, but must be refused"),
+            Err(e) => e.to_string(),
+        };
+    let e = refused(DEFAULT_GRIPPER_URDF, mount_at("flange", 0.0));
+    assert!(
+        e.contains("robot.gripper.mount") && e.contains("`flange`") && e.contains("l2"),
+        "{e}"
+    );
+    let e = refused(DEFAULT_GRIPPER_URDF, mount_at("l2", f64::NAN));
+    assert!(e.contains("finite"), "{e}");
+    // A gripper link named as one of the arm's.
+    let clash = DEFAULT_GRIPPER_URDF.replace("\"finger_left\"", "\"l1\"");
+    let e = refused(&clash, mount_at("l2", 0.0));
+    assert!(e.contains("`l1` is also a link of the arm"), "{e}");
+    // Two roots: a gripper that does not hang together.
+    let loose = DEFAULT_GRIPPER_URDF.replace("</robot>", "<link name=\"spare\"/></robot>");
+    let e = refused(&loose, mount_at("l2", 0.0));
+    assert!(e.contains("one root link") && e.contains("spare"), "{e}");
+}
+
+#[test]
+fn a_gripper_of_its_own_file_finds_its_meshes_beside_it() {
+    let dir = std::env::temp_dir().join(format!("brickgrasp-mount-{}", std::process::id()));
+    std::fs::create_dir_all(dir.join("meshes")).expect("dir");
+    // A unit tetrahedron as the palm's collision mesh, beside the gripper's file.
+    std::fs::write(
+        dir.join("meshes/palm.obj"),
+        "v 0 0 0\nv 0.05 0 0\nv 0 0.05 0\nv 0 0 0.05\nf 1 3 2\nf 1 2 4\nf 1 4 3\nf 2 3 4\n",
+    )
+    .expect("mesh");
+    let gripper = DEFAULT_GRIPPER_URDF.replace(
+        "<collision>\n      <origin xyz=\"0 0 0.045\" rpy=\"0 0 0\"/>\n      <geometry><box size=\"0.1 0.16 0.09\"/></geometry>",
+        "<collision>\n      <origin xyz=\"0 0 0.045\" rpy=\"0 0 0\"/>\n      <geometry><mesh filename=\"meshes/palm.obj\"/></geometry>",
+    );
+    assert_ne!(gripper, DEFAULT_GRIPPER_URDF, "the palm's collision box");
+    std::fs::write(dir.join("gripper.urdf"), &gripper).expect("gripper");
+    let cfg = crate::config::RobotConfig {
+        gripper: crate::config::GripperMountConfig {
+            urdf: dir.join("gripper.urdf").display().to_string(),
+            ..Default::default()
+        },
+        ..Default::default()
+    };
+    // Run from another folder: the mesh path is relative to the gripper's file.
+    let r = Robot::from_config(&cfg).expect("the mesh resolves from the gripper's folder");
+    let palm = r
+        .bodies
+        .iter()
+        .find(|b| b.merged_links.iter().any(|l| l == "gripper_body"))
+        .expect("palm");
+    assert!(palm
+        .shapes
+        .iter()
+        .any(|s| matches!(s.geometry, Geometry::Mesh { .. })));
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn the_bundled_arm_carries_the_gripper_on_its_flange_unless_told_otherwise() {
+    let with = robot();
+    assert_eq!(with.finger_joints().len(), 2);
+    assert_eq!(with.name, "kuka_kr50_r2500+onrobot_2fgp20");
+    let bare = Robot::from_config(&crate::config::RobotConfig {
+        tcp_link: "tool0".into(),
+        gripper: crate::config::GripperMountConfig {
+            mount: Some(String::new()),
+            ..Default::default()
+        },
+        ..Default::default()
+    })
+    .expect("the arm alone");
+    assert!(bare.finger_joints().is_empty());
+    let q = [0.1, -0.7, 0.9, 0.2, 0.6, -0.3];
+    // The TCP is 150 mm out along the flange's z.
+    let (flange, tcp) = (bare.tcp_pose(&q), with.tcp_pose(&q));
+    let expected = flange * Isometry3::translation(0.0, 0.0, 0.15);
+    assert!((tcp.translation.vector - expected.translation.vector).norm() < 1e-12);
+}

@@ -291,13 +291,19 @@ fn kind_of(name: &str, on_arm_path: bool, is_root: bool) -> BodyKind {
     }
 }
 
-pub(super) fn build(text: &str, tcp_link: &str, meshes: &mut MeshContext) -> Result<Robot> {
+/// Parse URDF text (urdf-rs), refusing a robot without links.
+pub(super) fn parse(text: &str) -> Result<urdf_rs::Robot> {
     let parsed = urdf_rs::read_from_string(text)
         .map_err(|e| err("robot", format!("malformed URDF: {e}")))?;
     if parsed.links.is_empty() {
         return Err(err("robot", "no <link> elements"));
     }
-    let colors: HashMap<String, [f32; 3]> = parsed
+    Ok(parsed)
+}
+
+/// The colours of the robot-level `<material>` elements, by name.
+fn material_colors(parsed: &urdf_rs::Robot) -> HashMap<String, [f32; 3]> {
+    parsed
         .materials
         .iter()
         .filter_map(|m| {
@@ -308,14 +314,84 @@ pub(super) fn build(text: &str, tcp_link: &str, meshes: &mut MeshContext) -> Res
                 )
             })
         })
-        .collect();
-    let mut link_index = HashMap::new();
-    for (i, l) in parsed.links.iter().enumerate() {
-        if link_index.insert(l.name.clone(), i).is_some() {
-            return Err(err(format!("link `{}`", l.name), "defined twice"));
+        .collect()
+}
+
+/// The link tree of a URDF, checked: one parent per link, one root, the TCP reached
+/// from the root.
+struct Tree {
+    link_index: HashMap<String, usize>,
+    /// The joint (index into the URDF's joints) whose child each link is.
+    parent_joint: Vec<Option<usize>>,
+    root: usize,
+    tcp: usize,
+    /// The links from the TCP up to the root.
+    path_links: Vec<usize>,
+    on_path: Vec<bool>,
+}
+
+impl Tree {
+    fn check(parsed: &urdf_rs::Robot, tcp_link: &str) -> Result<Tree> {
+        let mut link_index = HashMap::new();
+        for (i, l) in parsed.links.iter().enumerate() {
+            if link_index.insert(l.name.clone(), i).is_some() {
+                return Err(err(format!("link `{}`", l.name), "defined twice"));
+            }
         }
+        let parent_joint = parent_joints(parsed, &link_index)?;
+        let roots: Vec<usize> = (0..parsed.links.len())
+            .filter(|&i| parent_joint[i].is_none())
+            .collect();
+        if roots.len() != 1 {
+            let names: Vec<&str> = roots
+                .iter()
+                .map(|&i| parsed.links[i].name.as_str())
+                .collect();
+            return Err(err(
+                "robot",
+                format!("expected one root link, found {}: {names:?}", roots.len()),
+            ));
+        }
+        let root = roots[0];
+        let tcp = *link_index
+            .get(tcp_link)
+            .ok_or_else(|| err(format!("link `{tcp_link}`"), "the TCP link does not exist"))?;
+        // Path root -> tcp (detects cycles: a walk longer than the link count).
+        let mut path_links = vec![tcp];
+        let mut cur = tcp;
+        while let Some(j) = parent_joint[cur] {
+            cur = link_index[&parsed.joints[j].parent.link];
+            path_links.push(cur);
+            if path_links.len() > parsed.links.len() {
+                return Err(err("robot", "the joints form a cycle"));
+            }
+        }
+        if cur != root {
+            return Err(err(
+                format!("link `{tcp_link}`"),
+                "not connected to the root",
+            ));
+        }
+        let on_path = (0..parsed.links.len())
+            .map(|i| path_links.contains(&i))
+            .collect();
+        Ok(Tree {
+            link_index,
+            parent_joint,
+            root,
+            tcp,
+            path_links,
+            on_path,
+        })
     }
-    // Tree structure: one parent per link, exactly one root.
+}
+
+/// For each link, the joint whose child it is; a joint naming a missing link, a link
+/// with two parents or a joint defined twice is an error.
+fn parent_joints(
+    parsed: &urdf_rs::Robot,
+    link_index: &HashMap<String, usize>,
+) -> Result<Vec<Option<usize>>> {
     let mut parent_joint: Vec<Option<usize>> = vec![None; parsed.links.len()];
     let mut joint_names = std::collections::HashSet::new();
     for (j, joint) in parsed.joints.iter().enumerate() {
@@ -351,171 +427,195 @@ pub(super) fn build(text: &str, tcp_link: &str, meshes: &mut MeshContext) -> Res
             &[joint.origin.xyz.0, joint.origin.rpy.0].concat(),
         )?;
     }
-    let roots: Vec<usize> = (0..parsed.links.len())
-        .filter(|&i| parent_joint[i].is_none())
-        .collect();
-    if roots.len() != 1 {
-        let names: Vec<&str> = roots
-            .iter()
-            .map(|&i| parsed.links[i].name.as_str())
-            .collect();
-        return Err(err(
-            "robot",
-            format!("expected one root link, found {}: {names:?}", roots.len()),
-        ));
-    }
-    let root = roots[0];
-    let tcp = *link_index
-        .get(tcp_link)
-        .ok_or_else(|| err(format!("link `{tcp_link}`"), "the TCP link does not exist"))?;
-    // Path root -> tcp (detects cycles: a walk longer than the link count).
-    let mut path_links = vec![tcp];
-    let mut cur = tcp;
-    while let Some(j) = parent_joint[cur] {
-        cur = link_index[&parsed.joints[j].parent.link];
-        path_links.push(cur);
-        if path_links.len() > parsed.links.len() {
-            return Err(err("robot", "the joints form a cycle"));
-        }
-    }
-    if cur != root {
-        return Err(err(
-            format!("link `{tcp_link}`"),
-            "not connected to the root",
-        ));
-    }
-    let on_path: Vec<bool> = (0..parsed.links.len())
-        .map(|i| path_links.contains(&i))
-        .collect();
+    Ok(parent_joint)
+}
 
-    // Breadth-first from the root, merging fixed children into their parent's body.
-    let mut children: Vec<Vec<usize>> = vec![Vec::new(); parsed.links.len()];
-    for (j, joint) in parsed.joints.iter().enumerate() {
-        children[link_index[&joint.parent.link]].push(j);
-    }
-    // body_of[link] = (body index, link frame in the body frame)
-    let mut body_of: Vec<Option<(usize, Isometry3<f64>)>> = vec![None; parsed.links.len()];
-    let mut bodies: Vec<Body> = Vec::new();
-    let mut joints: Vec<Joint> = Vec::new();
-    let mut joint_of_urdf: Vec<Option<usize>> = vec![None; parsed.joints.len()];
-    let new_body =
-        |link: usize, bodies: &mut Vec<Body>, meshes: &mut MeshContext| -> Result<usize> {
-            let l = &parsed.links[link];
-            let data = link_data(l, &colors, meshes)?;
-            let mut b = Body {
-                name: l.name.clone(),
-                merged_links: vec![l.name.clone()],
-                mass: 0.0,
-                com: Vector3::zeros(),
-                inertia: Matrix3::zeros(),
-                shapes: data.shapes.clone(),
-                visuals: data.visuals.clone(),
-                kind: kind_of(&l.name, on_path[link], link == root),
-            };
-            merge_mass(&mut b, &data, &Isometry3::identity());
-            bodies.push(b);
-            Ok(bodies.len() - 1)
+/// The walk from the root that makes the bodies (a link plus the links fixed to it) and
+/// the moving joints between them.
+struct BodyWalk<'a> {
+    parsed: &'a urdf_rs::Robot,
+    tree: &'a Tree,
+    colors: HashMap<String, [f32; 3]>,
+    bodies: Vec<Body>,
+    joints: Vec<Joint>,
+    /// body_of[link] = (body index, link frame in the body frame)
+    body_of: Vec<Option<(usize, Isometry3<f64>)>>,
+    /// The index into `joints` of each URDF joint that moves.
+    joint_of_urdf: Vec<Option<usize>>,
+}
+
+impl<'a> BodyWalk<'a> {
+    fn run(parsed: &'a urdf_rs::Robot, tree: &'a Tree, meshes: &mut MeshContext) -> Result<Self> {
+        let mut walk = BodyWalk {
+            parsed,
+            tree,
+            colors: material_colors(parsed),
+            bodies: Vec::new(),
+            joints: Vec::new(),
+            body_of: vec![None; parsed.links.len()],
+            joint_of_urdf: vec![None; parsed.joints.len()],
         };
-    body_of[root] = Some((new_body(root, &mut bodies, meshes)?, Isometry3::identity()));
-    let mut queue = std::collections::VecDeque::from([root]);
-    while let Some(link) = queue.pop_front() {
-        let (body, link_in_body) =
-            body_of[link].ok_or_else(|| err("robot", "internal: unvisited link"))?;
-        for &j in &children[link] {
-            let joint = &parsed.joints[j];
-            let el = format!("joint `{}`", joint.name);
-            let child = link_index[&joint.child.link];
-            let origin = link_in_body * pose(&joint.origin);
-            match joint.joint_type {
-                urdf_rs::JointType::Fixed => {
-                    let data = link_data(&parsed.links[child], &colors, meshes)?;
-                    let b = &mut bodies[body];
-                    b.merged_links.push(parsed.links[child].name.clone());
-                    let moved = |s: &LinkShape| LinkShape {
-                        local: origin * s.local,
-                        ..s.clone()
-                    };
-                    b.shapes.extend(data.shapes.iter().map(moved));
-                    b.visuals.extend(data.visuals.iter().map(moved));
-                    merge_mass(b, &data, &origin);
-                    body_of[child] = Some((body, origin));
-                }
-                urdf_rs::JointType::Revolute
-                | urdf_rs::JointType::Continuous
-                | urdf_rs::JointType::Prismatic => {
-                    let axis_v = Vector3::from(joint.axis.xyz.0);
-                    finite(&el, "axis", axis_v.as_slice())?;
-                    let axis = Unit::try_new(axis_v, 1e-9)
-                        .ok_or_else(|| err(&el, "axis has zero length"))?;
-                    let kind = if joint.joint_type == urdf_rs::JointType::Prismatic {
-                        JointKind::Prismatic
-                    } else {
-                        JointKind::Revolute
-                    };
-                    let (lower, upper) = if joint.joint_type == urdf_rs::JointType::Continuous {
-                        (f64::NEG_INFINITY, f64::INFINITY)
-                    } else {
-                        (joint.limit.lower, joint.limit.upper)
-                    };
-                    if lower.is_nan() || upper.is_nan() || lower > upper {
-                        return Err(err(&el, format!("limit lower {lower} > upper {upper}")));
-                    }
-                    // What a revolute or prismatic joint without `<limit>` reads as: a joint
-                    // that would count as moving but never move.
-                    if lower == upper {
-                        return Err(err(
-                            &el,
-                            format!("has no range of motion (lower = upper = {lower}; a joint without <limit> reads so before URDF 1.2): give it its limits, or make it a fixed joint"),
-                        ));
-                    }
-                    if kind == JointKind::Prismatic && on_path[child] {
-                        return Err(err(&el, "prismatic joints between the root and the TCP are not supported (arms must be revolute chains)"));
-                    }
-                    let positive_or_inf = |v: f64| {
-                        if v.is_finite() && v > 0.0 {
-                            v
-                        } else {
-                            f64::INFINITY
-                        }
-                    };
-                    let child_body = new_body(child, &mut bodies, meshes)?;
-                    body_of[child] = Some((child_body, Isometry3::identity()));
-                    joint_of_urdf[j] = Some(joints.len());
-                    joints.push(Joint {
-                        name: joint.name.clone(),
-                        kind,
-                        parent: body,
-                        child: child_body,
-                        origin,
-                        axis,
-                        lower,
-                        upper,
-                        max_velocity: positive_or_inf(joint.limit.velocity),
-                        max_effort: positive_or_inf(joint.limit.effort),
-                        // Set below, once every joint has its index.
-                        mimic: None,
-                    });
-                }
-                ref other => {
-                    return Err(err(&el, format!("joint type {other:?} is not supported")))
-                }
-            }
-            queue.push_back(child);
+        let mut children: Vec<Vec<usize>> = vec![Vec::new(); parsed.links.len()];
+        for (j, joint) in parsed.joints.iter().enumerate() {
+            children[tree.link_index[&joint.parent.link]].push(j);
         }
+        let root = tree.root;
+        walk.body_of[root] = Some((walk.new_body(root, meshes)?, Isometry3::identity()));
+        // Breadth-first from the root, merging fixed children into their parent's body.
+        let mut queue = std::collections::VecDeque::from([root]);
+        while let Some(link) = queue.pop_front() {
+            let (body, link_in_body) =
+                walk.body_of[link].ok_or_else(|| err("robot", "internal: unvisited link"))?;
+            for &j in &children[link] {
+                let joint = &parsed.joints[j];
+                let child = tree.link_index[&joint.child.link];
+                let origin = link_in_body * pose(&joint.origin);
+                if joint.joint_type == urdf_rs::JointType::Fixed {
+                    walk.merge_fixed(body, child, origin, meshes)?;
+                } else {
+                    walk.add_moving(j, body, child, origin, meshes)?;
+                }
+                queue.push_back(child);
+            }
+        }
+        // With one root and one parent per link, a link the walk from the root never
+        // reached sits on a cycle of joints (off the TCP's path, checked before).
+        if let Some(lost) = (0..parsed.links.len()).find(|&i| walk.body_of[i].is_none()) {
+            return Err(err(
+                format!("link `{}`", parsed.links[lost].name),
+                "not reached from the root: its joints form a cycle",
+            ));
+        }
+        Ok(walk)
     }
-    // With one root and one parent per link, a link the walk from the root never reached
-    // sits on a cycle of joints (off the TCP's path, which was checked above).
-    if let Some(lost) = (0..parsed.links.len()).find(|&i| body_of[i].is_none()) {
-        return Err(err(
-            format!("link `{}`", parsed.links[lost].name),
-            "not reached from the root: its joints form a cycle",
-        ));
+
+    /// A new body headed by `link`.
+    fn new_body(&mut self, link: usize, meshes: &mut MeshContext) -> Result<usize> {
+        let l = &self.parsed.links[link];
+        let data = link_data(l, &self.colors, meshes)?;
+        let mut b = Body {
+            name: l.name.clone(),
+            merged_links: vec![l.name.clone()],
+            mass: 0.0,
+            com: Vector3::zeros(),
+            inertia: Matrix3::zeros(),
+            shapes: data.shapes.clone(),
+            visuals: data.visuals.clone(),
+            kind: kind_of(&l.name, self.tree.on_path[link], link == self.tree.root),
+        };
+        merge_mass(&mut b, &data, &Isometry3::identity());
+        self.bodies.push(b);
+        Ok(self.bodies.len() - 1)
     }
+
+    /// The link `child`, fixed at `origin` in body `body`, joins that body.
+    fn merge_fixed(
+        &mut self,
+        body: usize,
+        child: usize,
+        origin: Isometry3<f64>,
+        meshes: &mut MeshContext,
+    ) -> Result<()> {
+        let data = link_data(&self.parsed.links[child], &self.colors, meshes)?;
+        let b = &mut self.bodies[body];
+        b.merged_links.push(self.parsed.links[child].name.clone());
+        let moved = |s: &LinkShape| LinkShape {
+            local: origin * s.local,
+            ..s.clone()
+        };
+        b.shapes.extend(data.shapes.iter().map(moved));
+        b.visuals.extend(data.visuals.iter().map(moved));
+        merge_mass(b, &data, &origin);
+        self.body_of[child] = Some((body, origin));
+        Ok(())
+    }
+
+    /// The URDF joint `j` moves `child` (a new body) relative to body `body`.
+    fn add_moving(
+        &mut self,
+        j: usize,
+        body: usize,
+        child: usize,
+        origin: Isometry3<f64>,
+        meshes: &mut MeshContext,
+    ) -> Result<()> {
+        let joint = &self.parsed.joints[j];
+        let el = format!("joint `{}`", joint.name);
+        let kind = match joint.joint_type {
+            urdf_rs::JointType::Revolute | urdf_rs::JointType::Continuous => JointKind::Revolute,
+            urdf_rs::JointType::Prismatic => JointKind::Prismatic,
+            ref other => return Err(err(&el, format!("joint type {other:?} is not supported"))),
+        };
+        let axis_v = Vector3::from(joint.axis.xyz.0);
+        finite(&el, "axis", axis_v.as_slice())?;
+        let axis = Unit::try_new(axis_v, 1e-9).ok_or_else(|| err(&el, "axis has zero length"))?;
+        let (lower, upper) = if joint.joint_type == urdf_rs::JointType::Continuous {
+            (f64::NEG_INFINITY, f64::INFINITY)
+        } else {
+            (joint.limit.lower, joint.limit.upper)
+        };
+        if lower.is_nan() || upper.is_nan() || lower > upper {
+            return Err(err(&el, format!("limit lower {lower} > upper {upper}")));
+        }
+        // What a revolute or prismatic joint without `<limit>` reads as: a joint that
+        // would count as moving but never move.
+        if lower == upper {
+            return Err(err(
+                &el,
+                format!("has no range of motion (lower = upper = {lower}; a joint without <limit> reads so before URDF 1.2): give it its limits, or make it a fixed joint"),
+            ));
+        }
+        if kind == JointKind::Prismatic && self.tree.on_path[child] {
+            return Err(err(&el, "prismatic joints between the root and the TCP are not supported (arms must be revolute chains)"));
+        }
+        let positive_or_inf = |v: f64| {
+            if v.is_finite() && v > 0.0 {
+                v
+            } else {
+                f64::INFINITY
+            }
+        };
+        let child_body = self.new_body(child, meshes)?;
+        self.body_of[child] = Some((child_body, Isometry3::identity()));
+        self.joint_of_urdf[j] = Some(self.joints.len());
+        self.joints.push(Joint {
+            name: joint.name.clone(),
+            kind,
+            parent: body,
+            child: child_body,
+            origin,
+            axis,
+            lower,
+            upper,
+            max_velocity: positive_or_inf(joint.limit.velocity),
+            max_effort: positive_or_inf(joint.limit.effort),
+            // Set once every joint has its index.
+            mimic: None,
+        });
+        Ok(())
+    }
+}
+
+/// A parsed URDF -> [`Robot`], with `tcp_link` as the tool centre point.
+pub(super) fn build(
+    parsed: &urdf_rs::Robot,
+    tcp_link: &str,
+    meshes: &mut MeshContext,
+) -> Result<Robot> {
+    let tree = Tree::check(parsed, tcp_link)?;
+    let BodyWalk {
+        bodies,
+        mut joints,
+        body_of,
+        joint_of_urdf,
+        ..
+    } = BodyWalk::run(parsed, &tree, meshes)?;
     // Arm joints: moving joints on the root -> tcp path, root first.
-    let mut arm_joints: Vec<usize> = path_links
+    let mut arm_joints: Vec<usize> = tree
+        .path_links
         .iter()
         .rev()
-        .filter_map(|&l| parent_joint[l].and_then(|j| joint_of_urdf[j]))
+        .filter_map(|&l| tree.parent_joint[l].and_then(|j| joint_of_urdf[j]))
         .collect();
     arm_joints.dedup();
     if arm_joints.is_empty() {
@@ -526,7 +626,7 @@ pub(super) fn build(text: &str, tcp_link: &str, meshes: &mut MeshContext) -> Res
     }
     resolve_mimics(&parsed.joints, &joint_of_urdf, &arm_joints, &mut joints)?;
     let (tcp_body, tcp_offset) =
-        body_of[tcp].ok_or_else(|| err("robot", "internal: TCP not visited"))?;
+        body_of[tree.tcp].ok_or_else(|| err("robot", "internal: TCP not visited"))?;
     let kinematics = ArmKinematics::new(&joints, &arm_joints, tcp_body, tcp_offset)?;
     Ok(Robot {
         ignored_pairs: Vec::new(),

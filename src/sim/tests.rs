@@ -115,26 +115,30 @@ fn same_inputs_give_bitwise_identical_states() {
 fn robot_with_followers(mimic: &str, finger_mimic: &str) -> (Robot, usize) {
     let right = "<limit lower=\"0\" upper=\"0.04\" effort=\"140\" velocity=\"0.1\"/>\n  </joint>\n  <joint name=\"gripper_tcp\"";
     assert!(
-        crate::robot::DEFAULT_URDF.contains(right),
+        crate::robot::DEFAULT_GRIPPER_URDF.contains(right),
         "the right finger's limit"
     );
-    let text = crate::robot::DEFAULT_URDF
-        .replace(
-            right,
-            &right.replace("/>\n  </joint>", &format!("/>{finger_mimic}\n  </joint>")),
-        )
-        .replace(
-            "</robot>",
-            &format!(
-                r#"<link name="pointer"><inertial><mass value="0.5"/>
+    let gripper = crate::robot::DEFAULT_GRIPPER_URDF.replace(
+        right,
+        &right.replace("/>\n  </joint>", &format!("/>{finger_mimic}\n  </joint>")),
+    );
+    let arm = crate::robot::DEFAULT_ARM_URDF.replace(
+        "</robot>",
+        &format!(
+            r#"<link name="pointer"><inertial><mass value="0.5"/>
     <inertia ixx="1e-3" ixy="0" ixz="0" iyy="1e-3" iyz="0" izz="1e-3"/></inertial></link>
   <joint name="pointer_joint" type="revolute"><parent link="link_1"/><child link="pointer"/>
     <origin xyz="0 0 0.3"/><axis xyz="0 0 1"/><limit lower="-3" upper="3" effort="100" velocity="2"/>
     {mimic}</joint>
 </robot>"#
-            ),
-        );
-    let robot = Robot::from_urdf_str(&text, "tcp").expect("robot");
+        ),
+    );
+    let mount = crate::robot::Mount {
+        link: crate::robot::DEFAULT_MOUNT_LINK,
+        xyz_m: [0.0; 3],
+        rpy_rad: [0.0; 3],
+    };
+    let robot = Robot::from_urdf_parts(&arm, &gripper, &mount, "tcp").expect("robot");
     let p = (robot.joints.iter().position(|j| j.name == "pointer_joint")).expect("pointer");
     (robot, p)
 }

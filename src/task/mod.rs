@@ -58,10 +58,5 @@ pub use rotation::{relative_error, rotation_error};
 pub(crate) use target::{check_reachable, wrap_angle};
 pub use target::{grasp_rotation, Target};
 
-/// Observation length of the study's layout for the KR 50 (other arms: the DoF + 6).
-pub const OBS_DIM: usize = 12;
-/// Action length for the KR 50 (other arms: one per arm joint).
-pub const ACT_DIM: usize = 6;
-
 #[cfg(test)]
 mod tests;

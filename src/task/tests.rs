@@ -156,7 +156,11 @@ fn study_objective_pays_hovering_more_than_success_and_cost_does_not() {
 #[test]
 fn observation_holds_angles_target_position_and_rotation() {
     let (c, env, obs) = first_observation(ObservationMode::Study, 5);
-    assert_eq!(obs.len(), OBS_DIM);
+    assert_eq!(
+        obs.len(),
+        12,
+        "the study's layout on the KR 50: 6 angles, 6 goal values"
+    );
     for (o, d) in obs[..6].iter().zip(c.task.initial_joints_deg) {
         assert!((f64::from(*o) - d.to_radians()).abs() < 1e-4);
     }

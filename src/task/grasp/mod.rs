@@ -19,7 +19,8 @@
 //! `task.observation` towards the *current phase's target*), then the phase one-hot
 //! (5), how far the fingers have closed (fraction of the stroke) and the mean pad force
 //! (fraction of the grip force). A policy trained on the reach task reads the first
-//! block unchanged during phase 1. Action (7): the reach task's six joint actions and
+//! block unchanged during phase 1. Action (the arm's joints + 1): the reach task's joint
+//! actions, one per arm joint (7 on the bundled arm: six joints and the gripper), then
 //! the gripper (> 0 closes, else opens).
 //!
 //! Reward: the reach task's terms ([`crate::task::reward`]) towards the *current phase's
@@ -42,9 +43,7 @@ pub use summary::GraspSummary;
 
 use super::perceive::{perceive, Perceived};
 use super::reach::Drive;
-use super::{
-    goal_observation, reward, rotation_error, ReachEnv, Target, Task, TaskOutcome, ACT_DIM,
-};
+use super::{goal_observation, reward, rotation_error, ReachEnv, Target, Task, TaskOutcome};
 use crate::config::{Config, TaskKind};
 use crate::env::{Env, Step};
 use crate::error::Result;
@@ -56,8 +55,6 @@ use nalgebra::{Isometry3, Point3, Vector3};
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 
-/// Action length of the grasp task: six joints and the gripper.
-pub const GRASP_ACT_DIM: usize = ACT_DIM + 1;
 /// Length of the grasp task's observation after the reach block.
 pub const GRASP_EXTRA_OBS: usize = Phase::COUNT + 2;
 
@@ -396,10 +393,10 @@ impl GraspEnv {
 
 impl Env for GraspEnv {
     fn obs_dim(&self) -> usize {
-        self.reach.config().task.observation.dim() + GRASP_EXTRA_OBS
+        self.reach.obs_dim() + GRASP_EXTRA_OBS
     }
     fn act_dim(&self) -> usize {
-        GRASP_ACT_DIM
+        self.reach.act_dim() + 1
     }
 
     fn reset(&mut self) -> Vec<f32> {
@@ -410,7 +407,8 @@ impl Env for GraspEnv {
 
     fn step(&mut self, action: &[f32]) -> Step {
         let (d_prev, _) = self.errors();
-        let close = action.get(ACT_DIM).is_some_and(|a| *a > 0.0);
+        // The gripper's action follows the arm's, one per joint.
+        let close = action.get(self.reach.act_dim()).is_some_and(|a| *a > 0.0);
         let gripper = if close {
             GripperCommand::Close
         } else {

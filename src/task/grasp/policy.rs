@@ -5,12 +5,12 @@
 //! It reads nothing but the observation: the phase one-hot says what to do, the goal
 //! block says where the phase's target is.
 
-use super::{Phase, GRASP_ACT_DIM};
+use super::Phase;
 use crate::config::{Config, ObservationMode, TaskConfig};
 use crate::error::{Error, Result};
 use crate::policy::Policy;
 use crate::robot::Robot;
-use crate::task::{goal_observation, IkPolicy, Target, ACT_DIM};
+use crate::task::{goal_observation, IkPolicy, Target};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use std::sync::Arc;
 
@@ -88,7 +88,10 @@ impl GraspPolicy {
 
 impl Policy for GraspPolicy {
     fn act(&mut self, obs: &[f32], n: usize, deterministic: bool) -> Result<Vec<f32>> {
-        let reach_dim = self.task.observation.dim();
+        // The arm's joint actions, then the gripper's.
+        let dof = self.robot.dof();
+        let act_dim = dof + 1;
+        let reach_dim = self.task.observation.dim_for(dof);
         let dim = reach_dim + super::GRASP_EXTRA_OBS;
         if obs.len() != n * dim {
             return Err(Error::Shape {
@@ -97,16 +100,13 @@ impl Policy for GraspPolicy {
                 got: obs.len(),
             });
         }
-        let mut out = vec![0.0f32; n * GRASP_ACT_DIM];
+        let mut out = vec![0.0f32; n * act_dim];
         // Phase-1 rows of a learned reach go through it as one batch.
         let mut learned_rows = Vec::new();
         for (i, o) in obs.chunks_exact(dim).enumerate() {
             let phase = Phase::from_one_hot(&o[reach_dim..]);
-            let q: Vec<f64> = o[..ACT_DIM].iter().map(|v| f64::from(*v)).collect();
-            let goal: Vec<f64> = o[ACT_DIM..reach_dim]
-                .iter()
-                .map(|v| f64::from(*v))
-                .collect();
+            let q: Vec<f64> = o[..dof].iter().map(|v| f64::from(*v)).collect();
+            let goal: Vec<f64> = o[dof..reach_dim].iter().map(|v| f64::from(*v)).collect();
             let target = self.target(&q, &goal);
             let tcp = self.robot.tcp_pose(&q).translation.vector;
             let (joints, close) = match phase {
@@ -127,9 +127,9 @@ impl Policy for GraspPolicy {
                 }
                 Phase::Hold | Phase::Done => (self.ik_towards(&q, &target)?, true),
             };
-            let row = &mut out[i * GRASP_ACT_DIM..(i + 1) * GRASP_ACT_DIM];
-            row[..ACT_DIM].copy_from_slice(&joints[..ACT_DIM]);
-            row[ACT_DIM] = if close { 1.0 } else { -1.0 };
+            let row = &mut out[i * act_dim..(i + 1) * act_dim];
+            row[..dof].copy_from_slice(&joints[..dof]);
+            row[dof] = if close { 1.0 } else { -1.0 };
         }
         if let Some(reach) = self.reach.as_mut() {
             if !learned_rows.is_empty() {
@@ -138,17 +138,17 @@ impl Policy for GraspPolicy {
                     .flat_map(|&i| obs[i * dim..i * dim + reach_dim].iter().copied())
                     .collect();
                 let actions = reach.act(&batch, learned_rows.len(), deterministic)?;
-                if actions.len() != learned_rows.len() * ACT_DIM {
+                if actions.len() != learned_rows.len() * dof {
                     return Err(Error::Shape {
                         context: "reach policy actions in the grasp task",
-                        expected: learned_rows.len() * ACT_DIM,
+                        expected: learned_rows.len() * dof,
                         got: actions.len(),
                     });
                 }
                 for (k, &i) in learned_rows.iter().enumerate() {
-                    let row = &mut out[i * GRASP_ACT_DIM..(i + 1) * GRASP_ACT_DIM];
-                    row[..ACT_DIM].copy_from_slice(&actions[k * ACT_DIM..(k + 1) * ACT_DIM]);
-                    row[ACT_DIM] = -1.0;
+                    let row = &mut out[i * act_dim..(i + 1) * act_dim];
+                    row[..dof].copy_from_slice(&actions[k * dof..(k + 1) * dof]);
+                    row[dof] = -1.0;
                 }
             }
         }

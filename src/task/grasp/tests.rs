@@ -58,7 +58,7 @@ fn grasp_frame_is_on_the_tool_axis_of_the_pregrasp_at_the_configured_depth() {
 fn the_reward_is_the_reach_tasks_cost_towards_the_phase_target() {
     let (cfg, robot) = grasp_setup();
     let mut env = GraspEnv::new(robot, &cfg, 11).expect("env");
-    let step = env.step(&[0.0; GRASP_ACT_DIM]);
+    let step = env.step(&vec![0.0; env.act_dim()]);
     assert_eq!(env.phase(), Phase::Reach);
     let (d, theta) = env.errors();
     let (cd, cr) = reward::cost_parts(&cfg.task, d, theta);

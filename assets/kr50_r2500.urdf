@@ -1,21 +1,18 @@
 <?xml version="1.0"?>
-<!-- brickgrasp: KUKA KR 50 R2500 with a 2FGP20-like parallel gripper.
+<!-- brickgrasp: KUKA KR 50 R2500, the arm alone; the gripper is a description of its own
+     (assets/grippers/onrobot_2fgp20.urdf), mounted on `tool0` by `[robot.gripper]`.
      Kinematics from the public KR 50 R2500 description (metres, radians in the file; degrees below):
      base to A2 575 mm, A1-A2 offset 175 mm, A2-A3 1290 mm, A3-A4 offset 50 mm, A3 to wrist centre 1035 mm,
      wrist centre to flange 185 mm. At all-zero joints the wrist centre is at (2500, 0, 625) mm.
      Axes follow KUKA signs: A1 about -z, A2/A3/A5 about +y, A4/A6 about -x.
      Ranges (deg): A1 +-185, A2 -175..60, A3 -120..170, A4 +-180, A5 +-125, A6 +-350.
      Speeds (deg/s): 175, 158, 175, 250, 250, 360. Masses: arm 538 kg (links 1-6 418 kg on a 120 kg base).
-     Collision/visual shapes are primitives that envelope the real links.
-     Gripper (2FGP20-like, dimensions chosen here): body 100 x 160 x 90 mm on the flange (tool0 z out of
-     the flange), two 30 x 15 x 80 mm fingers moving along tool y, open at 0 (inner faces 130 mm apart),
-     closing by up to 40 mm each; the TCP sits between the fingertips, 150 mm from the flange. -->
-<robot name="kuka_kr50_r2500_2fgp20">
+     Collision/visual shapes are primitives that envelope the real links. tool0 is the flange
+     frame: z out of the flange. -->
+<robot name="kuka_kr50_r2500">
   <material name="kuka_orange"><color rgba="0.96 0.45 0.05 1"/></material>
   <material name="kuka_black"><color rgba="0.12 0.12 0.13 1"/></material>
   <material name="kuka_silver"><color rgba="0.7 0.7 0.72 1"/></material>
-  <material name="gripper_grey"><color rgba="0.55 0.57 0.6 1"/></material>
-  <material name="gripper_dark"><color rgba="0.2 0.22 0.25 1"/></material>
   <link name="base_link">
     <inertial>
       <origin xyz="0 0 0.1" rpy="0 0 0"/>
@@ -156,59 +153,6 @@
   <link name="tool0">
   </link>
 
-  <link name="gripper_body">
-    <inertial>
-      <origin xyz="0 0 0.045" rpy="0 0 0"/>
-      <mass value="2.5"/>
-      <inertia ixx="0.00702083" ixy="0" ixz="0" iyy="0.00377083" iyz="0" izz="0.00741667"/>
-    </inertial>
-    <visual>
-      <origin xyz="0 0 0.045" rpy="0 0 0"/>
-      <geometry><box size="0.1 0.16 0.09"/></geometry>
-      <material name="gripper_grey"/>
-    </visual>
-    <collision>
-      <origin xyz="0 0 0.045" rpy="0 0 0"/>
-      <geometry><box size="0.1 0.16 0.09"/></geometry>
-    </collision>
-  </link>
-
-  <link name="finger_left">
-    <inertial>
-      <origin xyz="0 0 0.04" rpy="0 0 0"/>
-      <mass value="0.15"/>
-      <inertia ixx="8.28125e-05" ixy="0" ixz="0" iyy="9.125e-05" iyz="0" izz="1.40625e-05"/>
-    </inertial>
-    <visual>
-      <origin xyz="0 0 0.04" rpy="0 0 0"/>
-      <geometry><box size="0.03 0.015 0.08"/></geometry>
-      <material name="gripper_dark"/>
-    </visual>
-    <collision>
-      <origin xyz="0 0 0.04" rpy="0 0 0"/>
-      <geometry><box size="0.03 0.015 0.08"/></geometry>
-    </collision>
-  </link>
-
-  <link name="finger_right">
-    <inertial>
-      <origin xyz="0 0 0.04" rpy="0 0 0"/>
-      <mass value="0.15"/>
-      <inertia ixx="8.28125e-05" ixy="0" ixz="0" iyy="9.125e-05" iyz="0" izz="1.40625e-05"/>
-    </inertial>
-    <visual>
-      <origin xyz="0 0 0.04" rpy="0 0 0"/>
-      <geometry><box size="0.03 0.015 0.08"/></geometry>
-      <material name="gripper_dark"/>
-    </visual>
-    <collision>
-      <origin xyz="0 0 0.04" rpy="0 0 0"/>
-      <geometry><box size="0.03 0.015 0.08"/></geometry>
-    </collision>
-  </link>
-
-  <link name="tcp">
-  </link>
 
   <joint name="joint_a1" type="revolute">
     <parent link="base_link"/>
@@ -256,29 +200,5 @@
     <parent link="link_6"/>
     <child link="tool0"/>
     <origin xyz="0 0 0" rpy="0 1.5707963267948966 0"/>
-  </joint>
-  <joint name="tool0_gripper" type="fixed">
-    <parent link="tool0"/>
-    <child link="gripper_body"/>
-    <origin xyz="0 0 0" rpy="0 0 0"/>
-  </joint>
-  <joint name="finger_left_joint" type="prismatic">
-    <parent link="gripper_body"/>
-    <child link="finger_left"/>
-    <origin xyz="0 0.0725 0.09" rpy="0 0 0"/>
-    <axis xyz="0 -1 0"/>
-    <limit lower="0" upper="0.04" effort="140" velocity="0.1"/>
-  </joint>
-  <joint name="finger_right_joint" type="prismatic">
-    <parent link="gripper_body"/>
-    <child link="finger_right"/>
-    <origin xyz="0 -0.0725 0.09" rpy="0 0 0"/>
-    <axis xyz="0 1 0"/>
-    <limit lower="0" upper="0.04" effort="140" velocity="0.1"/>
-  </joint>
-  <joint name="gripper_tcp" type="fixed">
-    <parent link="gripper_body"/>
-    <child link="tcp"/>
-    <origin xyz="0 0 0.15" rpy="0 0 0"/>
   </joint>
 </robot>
