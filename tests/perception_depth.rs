@@ -5,7 +5,7 @@
 
 use brickgrasp::config::{Config, PerceptionConfig, PerceptionSource};
 use brickgrasp::perception::{symmetry, DepthSensor, Located};
-use brickgrasp::render::{Camera, DepthRenderer};
+use brickgrasp::render::{Camera, DepthRenderer, Overlays, Quality, Renderer};
 use brickgrasp::task::{make_env, ReachEnv, Target};
 use brickgrasp::trajectory::{BodyKind, BodyVisual, Frame, Geometry, Pose, VisualShape};
 use nalgebra::Vector3;
@@ -333,4 +333,48 @@ fn regression_a_recorded_pick_with_the_depth_camera_aims_at_the_estimated_brick(
         true_run.frames[0].target,
         brickgrasp::trajectory::Pose::from_isometry(&truth)
     );
+}
+
+#[test]
+fn depth_and_colour_renderers_share_one_context_and_draw_as_alone() {
+    let context = match brickgrasp::render::GpuContext::new() {
+        Ok(c) => std::sync::Arc::new(c),
+        Err(e) => return no_adapter(&e),
+    };
+    let (w, h) = (96, 72);
+    let mut depth = DepthRenderer::with_context(context.clone(), w, h).expect("depth camera");
+    let mut colour = Renderer::with_context(context.clone(), w, h, Quality::Fast).expect("colour");
+    assert!(std::sync::Arc::ptr_eq(depth.context(), colour.context()));
+    assert_eq!(depth.adapter(), colour.adapter());
+    let bodies = vec![slab("block", [0.1, 0.1, 0.1])];
+    let frame = Frame {
+        body_poses: vec![Pose {
+            translation: [0.7, 0.6, 0.1],
+            rotation: [0.0, 0.0, 0.0, 1.0],
+        }],
+        ..Frame::empty(0)
+    };
+    let cam = Camera {
+        eye: [0.7, -0.4, 1.5],
+        look_at: [0.7, 0.6, 0.0],
+        fov_y_deg: 45.0,
+    };
+    let shared = depth
+        .render_depth(&bodies, &frame, &cam, 0.3, 6.0)
+        .expect("depth");
+    let shared_rgb = colour
+        .render(&bodies, &frame, &cam, Overlays::None)
+        .expect("colour");
+    // A renderer on its own device draws the same pixels.
+    let alone = DepthRenderer::new(w, h)
+        .expect("depth alone")
+        .render_depth(&bodies, &frame, &cam, 0.3, 6.0)
+        .expect("depth alone");
+    let alone_rgb = Renderer::with_quality(w, h, Quality::Fast)
+        .expect("colour alone")
+        .render(&bodies, &frame, &cam, Overlays::None)
+        .expect("colour alone");
+    assert_eq!(shared, alone);
+    assert_eq!(shared_rgb, alone_rgb);
+    assert!(shared.depth_m.iter().any(|z| *z > 0.0));
 }

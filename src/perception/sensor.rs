@@ -7,10 +7,10 @@ use super::segment::{segment, Segment};
 use super::{noise, symmetry};
 use crate::config::{DepthNoiseConfig, PerceptionConfig, TaskConfig};
 use crate::error::{Error, Result};
-use crate::render::{DepthImage, DepthRenderer, Overlays};
+use crate::render::{DepthImage, DepthRenderer, GpuContext, Overlays, Quality, Renderer};
 use crate::trajectory::{BodyKind, BodyVisual, Frame, Geometry, Pose};
 use nalgebra::{Isometry3, Point3, Vector3};
-use std::sync::Mutex;
+use std::sync::{Arc, Mutex};
 
 /// Fewest brick pixels worth fitting.
 const MIN_PIXELS: usize = 40;
@@ -74,6 +74,23 @@ struct Background {
     depth: DepthImage,
 }
 
+/// The camera's depth and colour renderers, on one device.
+struct SensorRenderers {
+    depth: DepthRenderer,
+    /// The aligned colour image: the same size and view, single-sampled.
+    colour: Renderer,
+}
+
+impl SensorRenderers {
+    fn new(width: u32, height: u32) -> Result<SensorRenderers> {
+        let context = Arc::new(GpuContext::new()?);
+        Ok(SensorRenderers {
+            depth: DepthRenderer::with_context(context.clone(), width, height)?,
+            colour: Renderer::with_context(context, width, height, Quality::Fast)?,
+        })
+    }
+}
+
 /// The workcell's depth camera and pose estimator. Shared by every world of a run: the
 /// renderer sits behind a lock.
 pub struct DepthSensor {
@@ -81,7 +98,7 @@ pub struct DepthSensor {
     noise: DepthNoiseConfig,
     azimuth_deg: [f64; 2],
     altitude_deg: [f64; 2],
-    renderer: Mutex<DepthRenderer>,
+    renderer: Mutex<SensorRenderers>,
     background: Mutex<Option<Background>>,
 }
 
@@ -91,7 +108,7 @@ impl DepthSensor {
     pub fn new(cfg: &PerceptionConfig, task: &TaskConfig) -> Result<DepthSensor> {
         cfg.validate(task)?;
         let camera = DepthCamera::new(&cfg.camera, task);
-        let renderer = DepthRenderer::new(camera.width, camera.height).map_err(|e| {
+        let renderer = SensorRenderers::new(camera.width, camera.height).map_err(|e| {
             Error::Render(format!(
                 "perception.source = \"depth\" needs a renderer: {e}"
             ))
@@ -110,7 +127,7 @@ impl DepthSensor {
         &self.camera
     }
 
-    fn renderer(&self) -> Result<std::sync::MutexGuard<'_, DepthRenderer>> {
+    fn renderer(&self) -> Result<std::sync::MutexGuard<'_, SensorRenderers>> {
         self.renderer
             .lock()
             .map_err(|_| Error::Render("the depth renderer's lock was poisoned".into()))
@@ -120,6 +137,7 @@ impl DepthSensor {
     pub fn exact_depth(&self, bodies: &[BodyVisual], frame: &Frame) -> Result<DepthImage> {
         let c = &self.camera;
         self.renderer()?
+            .depth
             .render_depth(bodies, frame, &c.view, c.near_m as f32, c.far_m as f32)
     }
 
@@ -127,7 +145,7 @@ impl DepthSensor {
     pub fn rgb(&self, bodies: &[BodyVisual], frame: &Frame) -> Result<image::RgbaImage> {
         let view = &self.camera.view;
         self.renderer()?
-            .colour()
+            .colour
             .render(bodies, frame, view, Overlays::None)
     }
 

@@ -27,6 +27,7 @@
 
 mod bench;
 mod camera;
+mod context;
 mod encode;
 mod font;
 mod gpu;
@@ -34,10 +35,9 @@ mod mesh;
 
 pub use bench::{bench, RenderBench};
 pub use camera::Camera;
+pub use context::{AdapterSummary, GpuContext};
 pub use encode::{write_png, EncodeSummary, Mp4Encoder};
-pub use gpu::{
-    camera_basis, AdapterSummary, DepthImage, DepthRenderer, Overlays, Quality, Renderer,
-};
+pub use gpu::{camera_basis, DepthImage, DepthRenderer, Overlays, Quality, Renderer};
 
 use crate::error::{Error, Result};
 use crate::trajectory::Trajectory;
@@ -187,19 +187,15 @@ fn check_writable(out: &Path) -> Result<()> {
     Ok(())
 }
 
-/// Render `traj` to `out`: a `.png` still (frame `frame`, or the last one) or an `.mp4`
-/// clip of every frame. `progress(done, total)` is called after each image.
-pub fn render_to_file(
+/// The clip's frame rate (0 for a still) and the trajectory frame shown by each image:
+/// frame `frame` (or the last one) for a `.png`, every frame for an `.mp4`.
+fn frames_to_draw(
     traj: &Trajectory,
     opts: &RenderOptions,
-    out: &Path,
+    kind: OutputKind,
     frame: Option<usize>,
-    progress: &mut dyn FnMut(usize, usize),
-) -> Result<RenderReport> {
-    let kind = OutputKind::from_path(out)?;
-    check_trajectory(traj)?;
-    opts.camera.validate()?;
-    let (fps, picks) = match kind {
+) -> Result<(f64, Vec<usize>)> {
+    match kind {
         OutputKind::Png => {
             let n = traj.frames.len();
             let f = frame.unwrap_or(n - 1);
@@ -212,7 +208,7 @@ pub fn render_to_file(
                     ),
                 });
             }
-            (0.0, vec![f])
+            Ok((0.0, vec![f]))
         }
         OutputKind::Mp4 => {
             if frame.is_some() {
@@ -230,9 +226,24 @@ pub fn render_to_file(
                     ),
                 });
             }
-            clip_frames(traj, opts.fps)?
+            clip_frames(traj, opts.fps)
         }
-    };
+    }
+}
+
+/// Render `traj` to `out`: a `.png` still (frame `frame`, or the last one) or an `.mp4`
+/// clip of every frame. `progress(done, total)` is called after each image.
+pub fn render_to_file(
+    traj: &Trajectory,
+    opts: &RenderOptions,
+    out: &Path,
+    frame: Option<usize>,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<RenderReport> {
+    let kind = OutputKind::from_path(out)?;
+    check_trajectory(traj)?;
+    opts.camera.validate()?;
+    let (fps, picks) = frames_to_draw(traj, opts, kind, frame)?;
     check_writable(out)?;
     let mut renderer = Renderer::new(opts.width, opts.height)?;
     let total = picks.len();
