@@ -259,17 +259,17 @@ pub(super) fn new_manifest(
 /// such a full write-out (a key missing from it is one its build did not have yet).
 fn config_difference(before: &str, before_is_defaults: bool, now: &str) -> Option<String> {
     use crate::config::Config;
+    let origin = "manifest.json config_toml";
     let parsed = (
-        Config::from_toml_str(before, "manifest.json config_toml"),
+        if before_is_defaults {
+            Config::from_saved_toml(before, origin)
+        } else {
+            Config::from_toml_str(before, origin)
+        },
         Config::from_toml_str(now, "the config"),
     );
     let (Ok(before_cfg), Ok(now_cfg)) = parsed else {
         return Some("its text differs".into());
-    };
-    let before_cfg = if before_is_defaults {
-        before_cfg.as_saved_by_an_older_build(before)
-    } else {
-        before_cfg
     };
     now_cfg
         .difference(&before_cfg)

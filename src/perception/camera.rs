@@ -26,7 +26,7 @@ pub struct DepthCamera {
 
 impl DepthCamera {
     /// The camera of `cfg`, posed where `cfg` says or framed to `task`'s region
-    /// ([`DepthCameraConfig::pose`]).
+    /// ([`crate::config::framing::framed_pose`]).
     pub fn new(cfg: &DepthCameraConfig, task: &TaskConfig) -> DepthCamera {
         let (eye, look_at) = cfg.pose(task);
         let view = Camera {
@@ -131,7 +131,7 @@ mod tests {
 #[cfg(test)]
 mod coverage {
     use super::*;
-    use crate::config::{Config, TaskConfig};
+    use crate::config::{framing, Config, TaskConfig};
     use nalgebra::{Isometry3, Point3, Translation3, UnitQuaternion};
 
     /// Where the bricks `task` can sample land in `cam`'s image: the eight corners of
@@ -194,10 +194,7 @@ mod coverage {
         let cfg = DepthCameraConfig::default();
         assert_eq!(
             cfg.pose(&t),
-            (
-                DepthCameraConfig::STUDY_EYE,
-                DepthCameraConfig::STUDY_LOOK_AT
-            ),
+            (framing::STUDY_EYE, framing::STUDY_LOOK_AT),
             "the study's task keeps the study's pose exactly"
         );
         let cam = DepthCamera::new(&cfg, &t);

@@ -130,7 +130,7 @@ pub fn load_run_config(run_dir: &Path) -> Result<Config> {
         });
     }
     let text = std::fs::read_to_string(&p).map_err(|e| Error::io("read config", &p, e))?;
-    Ok(Config::from_toml_str(&text, &p.display().to_string())?.as_saved_by_an_older_build(&text))
+    Config::from_saved_toml(&text, &p.display().to_string())
 }
 
 /// Means over one evaluation period.

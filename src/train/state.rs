@@ -7,7 +7,7 @@
 
 use crate::agent::checkpoint::{write_tensors, AgentMeta, AgentTensors};
 use crate::agent::{ActorPolicy, Normalizer, Sac};
-use crate::config::{Config, TrainConfig};
+use crate::config::{Config, Layout, TrainConfig};
 use crate::error::{Error, Result};
 use crate::fsutil::write_atomic;
 use crate::policy::Policy;
@@ -106,6 +106,12 @@ pub struct Meta {
     pub resume: ResumeState,
     #[serde(flatten)]
     pub agent: AgentMeta,
+}
+
+/// The layout of the config a `meta.json` stores ([`Meta::config`]).
+#[derive(Deserialize)]
+struct StoredConfigLayout {
+    config: Layout,
 }
 
 /// What the trainer holds beyond its counters that a resumed run needs to go on as
@@ -289,11 +295,17 @@ impl Checkpoint {
             }
         }
         let meta_text = std::fs::read(&meta_path).map_err(|e| Error::io("read", &meta_path, e))?;
-        let mut meta: Meta = serde_json::from_slice(&meta_text)
-            .map_err(|e| err(&meta_path, format!("not a valid checkpoint meta file: {e}")))?;
-        meta.config = meta
-            .config
-            .as_saved_by_an_older_build(&String::from_utf8_lossy(&meta_text));
+        let not_meta = |e: serde_json::Error| {
+            err(&meta_path, format!("not a valid checkpoint meta file: {e}"))
+        };
+        // The stored config's layout first: a later build's may hold keys this one lacks.
+        let layout = serde_json::from_slice::<StoredConfigLayout>(&meta_text)
+            .map_err(not_meta)?
+            .config;
+        let origin = meta_path.display().to_string();
+        layout.check(&origin)?;
+        let mut meta: Meta = serde_json::from_slice(&meta_text).map_err(not_meta)?;
+        meta.config = meta.config.as_saved(&layout, &origin)?;
         if meta.format_version != FORMAT_VERSION {
             return Err(err(
                 &meta_path,
