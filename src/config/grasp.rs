@@ -32,8 +32,8 @@ pub struct GraspConfig {
     /// drive for both fingers keeps them symmetric. 0 = independent fingers. Default 10.
     pub finger_sync_n_per_mm: f64,
     /// Natural frequency of the contact constraints of the grasp world, Hz (Rapier's
-    /// default is 30; contacts with fixed bodies get twice it): 240 keeps a 400 N grip
-    /// under 1 mm deep. Default 240.
+    /// default is 30; contacts with fixed bodies get twice it). Default 240 (docs/grasp.md,
+    /// the contact stiffness).
     pub contact_frequency_hz: f64,
     /// Friction coefficient, finger pad (polyurethane) on brick. Default 0.8.
     pub pad_brick_friction: f64,

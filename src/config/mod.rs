@@ -46,18 +46,26 @@ pub struct Config {
     /// Layout version of the file: every saved config carries this build's
     /// ([`CONFIG_VERSION`]); absent = 0, a file from before the key. A version newer than
     /// this build's is refused. A loaded config holds this build's version whatever its
-    /// file said (older layouts are migrated as they load). Default [`CONFIG_VERSION`].
+    /// file said (a run's saved config in an older layout is migrated as it loads,
+    /// [`Config::from_saved_toml`]). Default [`CONFIG_VERSION`].
     pub config_version: u32,
     /// Root seed: every random stream of a run derives from it. Default 0.
     pub seed: u64,
+    /// `[robot]`: the arm and its collision meshes.
     pub robot: RobotConfig,
+    /// `[sim]`: the physics.
     pub sim: SimConfig,
+    /// `[task]`: which task, its target region, objective and observation.
     pub task: TaskConfig,
+    /// `[env]`: the parallel worlds.
     pub env: EnvConfig,
+    /// `[agent]`: the SAC agent's hyperparameters.
     pub agent: AgentConfig,
+    /// `[train]`: the training schedule and budget.
     pub train: TrainConfig,
-    /// The whole pick (`task.kind = "grasp"`); other tasks read none of it.
+    /// `[grasp]`: the whole pick (`task.kind = "grasp"`); other tasks read none of it.
     pub grasp: GraspConfig,
+    /// `[perception]`: where the target pose comes from, the depth camera and its noise.
     pub perception: PerceptionConfig,
 }
 

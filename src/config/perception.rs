@@ -28,7 +28,9 @@ pub enum PerceptionSource {
 pub struct PerceptionConfig {
     /// "truth" | "depth". Default "truth".
     pub source: PerceptionSource,
+    /// `[perception.camera]`: the depth camera.
     pub camera: DepthCameraConfig,
+    /// `[perception.noise]`: the depth sensor's errors.
     pub noise: DepthNoiseConfig,
 }
 

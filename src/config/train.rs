@@ -51,7 +51,7 @@ pub struct TrainConfig {
     pub eval_seed: u64,
     /// Threads of the tensor kernels in the update (`RAYON_NUM_THREADS` /
     /// `CANDLE_NUM_THREADS`, set by the command line before any tensor work); 0 = all
-    /// cores. Default 1 (docs/figures.md, the update's kernel threads).
+    /// cores. Default 1 (docs/figures.md, the update's tensor kernels on 2 threads).
     pub update_threads: usize,
     /// Step the worlds on their own threads while the gradient updates run (the results
     /// are bitwise the same either way). Default true.
