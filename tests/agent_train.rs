@@ -817,8 +817,9 @@ fn a_run_with_an_averaged_actor_is_evaluated_and_reloaded_with_that_actor() {
 
 #[test]
 fn a_run_saved_before_the_averaged_actor_still_loads_and_resumes_without_one() {
-    // Regression: its config has no `actor_average_rate`, whose default is now on; the run
-    // must load as it ran (no averaged actor in its checkpoint), not ask for one.
+    // Regression: its config has no `actor_average_rate`, whose default is now on, nor the
+    // `config_version` that came later; the run must load as it ran (no averaged actor in
+    // its checkpoint), not ask for one.
     let dir = tempfile::tempdir().expect("tmp");
     let mut cfg = config(6, 30);
     cfg.agent.actor_average_rate = 0.0;
@@ -828,7 +829,7 @@ fn a_run_saved_before_the_averaged_actor_still_loads_and_resumes_without_one() {
         let text = std::fs::read_to_string(&path).expect("read");
         let kept: Vec<&str> = text
             .lines()
-            .filter(|l| !l.contains("actor_average_rate"))
+            .filter(|l| !l.contains("actor_average_rate") && !l.starts_with("config_version"))
             .collect();
         std::fs::write(&path, kept.join("\n")).expect("write");
     };
@@ -840,6 +841,10 @@ fn a_run_saved_before_the_averaged_actor_still_loads_and_resumes_without_one() {
         .as_object_mut()
         .and_then(|agent| agent.remove("actor_average_rate"));
     assert!(removed.is_some(), "{meta}");
+    let unversioned = meta["config"]
+        .as_object_mut()
+        .and_then(|config| config.remove("config_version"));
+    assert!(unversioned.is_some(), "{meta}");
     std::fs::write(&meta_path, meta.to_string()).expect("write meta");
     let (saved, _) = train::load_policy(dir.path()).expect("loads without an average");
     assert_eq!(saved.agent.actor_average_rate, 0.0);
