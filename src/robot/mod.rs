@@ -27,8 +27,6 @@ pub const DEFAULT_ARM_URDF: &str = include_str!("../../assets/kr50_r2500.urdf");
 /// The bundled gripper: a 2FGP20-like parallel gripper, a URDF fragment whose root
 /// link mounts on a flange and whose TCP link is `tcp`.
 pub const DEFAULT_GRIPPER_URDF: &str = include_str!("../../assets/grippers/onrobot_2fgp20.urdf");
-/// The link of the bundled arm the gripper mounts on by default.
-pub const DEFAULT_MOUNT_LINK: &str = "tool0";
 
 /// Read and parse the URDF file at `path`; also its folder (relative mesh paths start
 /// there).

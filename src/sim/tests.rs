@@ -134,7 +134,7 @@ fn robot_with_followers(mimic: &str, finger_mimic: &str) -> (Robot, usize) {
         ),
     );
     let mount = crate::robot::Mount {
-        link: crate::robot::DEFAULT_MOUNT_LINK,
+        link: crate::config::DEFAULT_MOUNT_LINK,
         xyz_m: [0.0; 3],
         rpy_rad: [0.0; 3],
     };

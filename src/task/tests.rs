@@ -358,7 +358,7 @@ fn vec_env_is_deterministic_and_equals_single_envs() {
         per_world.push(t);
     }
     // Re-interleave the single-env traces in VecEnv order.
-    let d = c.task.observation.dim();
+    let d = c.task.observation.dim_for(6);
     for w in &per_world {
         single.extend_from_slice(&w[..d]);
     }
@@ -412,7 +412,7 @@ fn an_exploding_world_is_flagged_and_cut_without_touching_its_neighbours() {
     let mut alone = ReachEnv::new(robot, &good, 1).expect("env");
     alone.reset();
     let a = alone.step(&[0.5; 6]);
-    let d = good.task.observation.dim();
+    let d = good.task.observation.dim_for(6);
     assert_eq!(a.obs, s.next_obs[d..2 * d].to_vec());
 }
 
