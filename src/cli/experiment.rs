@@ -5,7 +5,7 @@
 use anyhow::{bail, Context, Result};
 use brickgrasp::experiment::{
     self, emit_jobs, parse_algos, parse_seeds, run_experiment, Event, ExperimentPlan, JobsFormat,
-    ProcessLauncher, RunBudget, RunStatus, DEFAULT_ALGOS,
+    Manifest, ProcessLauncher, RunBudget, RunStatus, DEFAULT_ALGOS,
 };
 use brickgrasp::report::runs::last_episode;
 use brickgrasp::report::ReportOptions;
@@ -120,125 +120,9 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
     let plan = plan(args)?;
     let launcher = launcher(args)?;
     if let Some(kind) = args.emit_jobs {
-        let format = match kind {
-            EmitJobs::Slurm => JobsFormat::Slurm,
-            EmitJobs::Parallel => JobsFormat::Parallel,
-        };
-        let emitted = emit_jobs(&plan, format, &launcher.program)?;
-        println!(
-            "wrote {} ({} training{}) and {}",
-            emitted.path.display(),
-            emitted.runs,
-            if emitted.runs == 1 { "" } else { "s" },
-            plan.out.join(experiment::MANIFEST).display()
-        );
-        println!("{}", emitted.instructions);
-        return Ok(());
+        return write_job_file(&plan, &launcher, kind);
     }
-
-    let specs = plan.specs();
-    let todo: Vec<_> = specs.iter().filter(|s| s.state != RunState::Done).collect();
-    println!(
-        "experiment {}: {} algorithms x {} seeds = {} trainings ({} already done), {} at a time, {} threads each",
-        plan.out.display(),
-        plan.algos.len(),
-        plan.seeds.len(),
-        specs.len(),
-        specs.len() - todo.len(),
-        plan.jobs,
-        plan.threads_per_job
-    );
-
-    let stop = Arc::new(AtomicBool::new(false));
-    {
-        let stop = stop.clone();
-        // Start nothing new, and tell the running trainings to checkpoint and end (they
-        // are in process groups of their own: this is the one signal they get).
-        ctrlc::set_handler(move || {
-            if stop.swap(true, Ordering::SeqCst) {
-                // The trainings were told already and checkpoint on their own.
-                eprintln!(
-                    "second interrupt: exiting; the trainings are finishing their checkpoints"
-                );
-                std::process::exit(130);
-            }
-            eprintln!(
-                "interrupt: the trainings write their checkpoints and stop (again to exit at once)"
-            );
-        })
-        .context("installing the Ctrl-C handler")?;
-    }
-
-    // Progress in episodes when the budget is known, else in trainings.
-    let per_run = plan.budget.limits.episode_limit();
-    let bar = match per_run {
-        Some(n) => ProgressBar::new(n * todo.len() as u64).with_style(
-            ProgressStyle::with_template(
-                "{elapsed_precise} [{bar:30}] {pos}/{len} episodes  {per_sec}  ETA {eta}  {msg}",
-            )?
-            .progress_chars("=> "),
-        ),
-        None => ProgressBar::new(todo.len() as u64).with_style(
-            ProgressStyle::with_template(
-                "{elapsed_precise} [{bar:30}] {pos}/{len} trainings  {msg}",
-            )?
-            .progress_chars("=> "),
-        ),
-    };
-    let finished = AtomicBool::new(false);
-    let manifest = std::thread::scope(|scope| {
-        if let Some(n) = per_run {
-            let (todo, bar, finished) = (&todo, &bar, &finished);
-            scope.spawn(move || {
-                while !finished.load(Ordering::SeqCst) {
-                    let done: u64 = todo
-                        .iter()
-                        .map(|s| last_episode(&s.dir).unwrap_or(0).min(n))
-                        .sum();
-                    bar.set_position(done);
-                    std::thread::sleep(Duration::from_millis(500));
-                }
-            });
-        }
-        let on_event = |e: Event<'_>| match e {
-            Event::Skipped(s) => bar.println(format!("{}: already done, skipped", s.name())),
-            Event::Started(s) => {
-                let how = match s.state {
-                    RunState::Unfinished => "resuming",
-                    RunState::NoCheckpoint => {
-                        "restarting (no checkpoint to resume; old folder moved to stale/)"
-                    }
-                    _ => "starting",
-                };
-                bar.set_message(s.name());
-                bar.println(format!(
-                    "{}: {how} (log {})",
-                    s.name(),
-                    plan.log_path(s).display()
-                ));
-            }
-            Event::Finished(s, rec) => {
-                if per_run.is_none() {
-                    bar.inc(1);
-                }
-                let what = match rec.status {
-                    RunStatus::Done => "done".to_string(),
-                    _ => format!("{:?}: {}", rec.status, rec.message.as_deref().unwrap_or(""))
-                        .to_lowercase(),
-                };
-                bar.println(format!(
-                    "{}: {what} after {:.0} s",
-                    s.name(),
-                    rec.wall_s.unwrap_or(0.0)
-                ));
-            }
-        };
-        let r = run_experiment(&plan, &launcher, &stop, &on_event);
-        finished.store(true, Ordering::SeqCst);
-        r
-    })?;
-    bar.finish_and_clear();
-
+    let manifest = train_all(&plan, &launcher)?;
     let failed = manifest.count(RunStatus::Failed);
     let interrupted = manifest.count(RunStatus::Interrupted) + manifest.count(RunStatus::Pending);
     println!(
@@ -262,4 +146,142 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
         );
     }
     Ok(())
+}
+
+/// `--emit-jobs`: write the scheduler's job file (and the manifest) instead of training.
+fn write_job_file(plan: &ExperimentPlan, launcher: &ProcessLauncher, kind: EmitJobs) -> Result<()> {
+    let format = match kind {
+        EmitJobs::Slurm => JobsFormat::Slurm,
+        EmitJobs::Parallel => JobsFormat::Parallel,
+    };
+    let emitted = emit_jobs(plan, format, &launcher.program)?;
+    println!(
+        "wrote {} ({} training{}) and {}",
+        emitted.path.display(),
+        emitted.runs,
+        if emitted.runs == 1 { "" } else { "s" },
+        plan.out.join(experiment::MANIFEST).display()
+    );
+    println!("{}", emitted.instructions);
+    Ok(())
+}
+
+/// Train every unfinished run of `plan` on this machine, with a progress bar, and return
+/// the manifest the trainings left.
+fn train_all(plan: &ExperimentPlan, launcher: &ProcessLauncher) -> Result<Manifest> {
+    let specs = plan.specs();
+    let todo: Vec<_> = specs.iter().filter(|s| s.state != RunState::Done).collect();
+    println!(
+        "experiment {}: {} algorithms x {} seeds = {} trainings ({} already done), {} at a time, {} threads each",
+        plan.out.display(),
+        plan.algos.len(),
+        plan.seeds.len(),
+        specs.len(),
+        specs.len() - todo.len(),
+        plan.jobs,
+        plan.threads_per_job
+    );
+    let stop = stop_on_interrupt()?;
+    // Progress in episodes when the budget is known, else in trainings.
+    let per_run = plan.budget.limits.episode_limit();
+    let bar = progress_bar(per_run, todo.len() as u64)?;
+    let finished = AtomicBool::new(false);
+    let manifest = std::thread::scope(|scope| {
+        if let Some(n) = per_run {
+            let (todo, bar, finished) = (&todo, &bar, &finished);
+            scope.spawn(move || {
+                while !finished.load(Ordering::SeqCst) {
+                    let done: u64 = todo
+                        .iter()
+                        .map(|s| last_episode(&s.dir).unwrap_or(0).min(n))
+                        .sum();
+                    bar.set_position(done);
+                    std::thread::sleep(Duration::from_millis(500));
+                }
+            });
+        }
+        let on_event = |e: Event<'_>| show_event(e, &bar, plan, per_run.is_none());
+        let r = run_experiment(plan, launcher, &stop, &on_event);
+        finished.store(true, Ordering::SeqCst);
+        r
+    })?;
+    bar.finish_and_clear();
+    Ok(manifest)
+}
+
+/// The flag Ctrl-C raises: start nothing new, and tell the running trainings to
+/// checkpoint and end (they are in process groups of their own: this is the one signal
+/// they get). A second Ctrl-C exits at once.
+fn stop_on_interrupt() -> Result<Arc<AtomicBool>> {
+    let stop = Arc::new(AtomicBool::new(false));
+    let raised = stop.clone();
+    ctrlc::set_handler(move || {
+        if raised.swap(true, Ordering::SeqCst) {
+            // The trainings were told already and checkpoint on their own.
+            eprintln!("second interrupt: exiting; the trainings are finishing their checkpoints");
+            std::process::exit(130);
+        }
+        eprintln!(
+            "interrupt: the trainings write their checkpoints and stop (again to exit at once)"
+        );
+    })
+    .context("installing the Ctrl-C handler")?;
+    Ok(stop)
+}
+
+/// The bar over `trainings` trainings: in episodes when each has a known `per_run`
+/// episode budget, else in trainings.
+fn progress_bar(per_run: Option<u64>, trainings: u64) -> Result<ProgressBar> {
+    Ok(match per_run {
+        Some(n) => ProgressBar::new(n * trainings).with_style(
+            ProgressStyle::with_template(
+                "{elapsed_precise} [{bar:30}] {pos}/{len} episodes  {per_sec}  ETA {eta}  {msg}",
+            )?
+            .progress_chars("=> "),
+        ),
+        None => ProgressBar::new(trainings).with_style(
+            ProgressStyle::with_template(
+                "{elapsed_precise} [{bar:30}] {pos}/{len} trainings  {msg}",
+            )?
+            .progress_chars("=> "),
+        ),
+    })
+}
+
+/// Tell one training's event above `bar`; `counts_trainings`: the bar advances per
+/// finished training (else it follows the episodes).
+fn show_event(e: Event<'_>, bar: &ProgressBar, plan: &ExperimentPlan, counts_trainings: bool) {
+    match e {
+        Event::Skipped(s) => bar.println(format!("{}: already done, skipped", s.name())),
+        Event::Started(s) => {
+            let how = match s.state {
+                RunState::Unfinished => "resuming",
+                RunState::NoCheckpoint => {
+                    "restarting (no checkpoint to resume; old folder moved to stale/)"
+                }
+                _ => "starting",
+            };
+            bar.set_message(s.name());
+            bar.println(format!(
+                "{}: {how} (log {})",
+                s.name(),
+                plan.log_path(s).display()
+            ));
+        }
+        Event::Finished(s, rec) => {
+            if counts_trainings {
+                bar.inc(1);
+            }
+            let what = match rec.status {
+                RunStatus::Done => "done".to_string(),
+                _ => format!("{:?}: {}", rec.status, rec.message.as_deref().unwrap_or(""))
+                    .to_lowercase(),
+            };
+            bar.println(format!(
+                "{}: {what} after {:.0} s",
+                s.name(),
+                rec.wall_s.unwrap_or(0.0)
+            ));
+        }
+    }
 }

@@ -91,97 +91,9 @@ pub fn emit_jobs(plan: &ExperimentPlan, format: JobsFormat, program: &Path) -> R
     }
     let n = specs.len();
     let t = plan.threads_per_job;
-    let outq = sq(&out.display().to_string());
     let (path, text, instructions) = match format {
-        JobsFormat::Slurm => {
-            let mut s = String::from("#!/bin/bash\n");
-            s.push_str(&format!(
-                "#SBATCH --job-name=brickgrasp-experiment\n#SBATCH --array=0-{}\n#SBATCH --cpus-per-task={t}\n#SBATCH --output={}/logs/slurm-%A_%a.log\n",
-                n - 1,
-                out.display()
-            ));
-            s.push_str(&format!(
-                "# {n} trainings of the experiment in {}: one array task per (algorithm, seed).\n\
-                 # A task does nothing for a finished run (done.json) and resumes an unfinished\n\
-                 # one, so the array can be resubmitted after a time limit or preemption.\n\
-                 set -euo pipefail\n\
-                 STALE={outq}/stale\n\
-                 BRICKGRASP=\"${{BRICKGRASP:-{}}}\"\n\
-                 THREADS=\"${{SLURM_CPUS_PER_TASK:-{t}}}\"\n\
-                 case \"${{SLURM_ARRAY_TASK_ID:?submit with sbatch}}\" in\n",
-                out.display(),
-                program
-            ));
-            for (i, spec) in specs.iter().enumerate() {
-                let (fresh, resume) = resumable_command("$BRICKGRASP", spec, THREADS_VAR);
-                s.push_str(&format!(
-                    "  {i}) DIR={}\n     FRESH=({})\n     RESUME=({}) ;;\n",
-                    sq(&spec.dir.display().to_string()),
-                    fresh[1..].join(" "),
-                    resume[1..].join(" ")
-                ));
-            }
-            s.push_str(
-                &                "  *) echo \"no run for array index $SLURM_ARRAY_TASK_ID\" >&2; exit 2 ;;\nesac\n\
-                 if [ -f \"$DIR/{done}\" ]; then echo \"$DIR is done\"; exit 0; fi\n\
-                 if [ -f \"$DIR/{marker}\" ]; then exec \"$BRICKGRASP\" \"${RESUME[@]}\"; fi\n\
-                 # Died before its first checkpoint: keep it aside, start over.\n\
-                 if [ -e \"$DIR\" ]; then\n\
-                   # A training still writing to it (its first checkpoint to come) holds its lock.\n\
-                   if [ -f \"$DIR/{lock}\" ] && command -v flock >/dev/null && ! flock -n \"$DIR/{lock}\" true; then\n\
-                     echo \"$DIR: a training is writing to it (it holds {lock}); not started again\" >&2; exit 1\n\
-                   fi\n\
-                   mkdir -p \"$STALE\"; mv \"$DIR\" \"$STALE/$(basename \"$DIR\")-$(date +%s)\"\n\
-                 fi\n\
-                 exec \"$BRICKGRASP\" \"${FRESH[@]}\"\n"
-                .replace("{done}", run_dir::DONE)
-                .replace("{lock}", run_dir::LOCK)
-                .replace(
-                    "{marker}",
-                    &format!("{}/{}", run_dir::CHECKPOINT_DIR, run_dir::CHECKPOINT_META),
-                ),
-            );
-            let path = out.join("jobs.slurm");
-            let how = format!(
-                "submit:   sbatch {}\nafterwards: {} experiment --aggregate-only --out {outq}",
-                sq(&path.display().to_string()),
-                sq(&program)
-            );
-            (path, s, how)
-        }
-        JobsFormat::Parallel => {
-            let mut s = String::new();
-            for spec in &specs {
-                let t = t.to_string();
-                let (fresh, resume) = resumable_command(&program, spec, &t);
-                let dir = sq(&spec.dir.display().to_string());
-                let done = sq(&spec.dir.join(run_dir::DONE).display().to_string());
-                let ck = sq(&run_dir::checkpoint_meta(&spec.dir).display().to_string());
-                let stale = sq(&out.join("stale").display().to_string());
-                let aside = sq(&out.join("stale").join(spec.name()).display().to_string());
-                let lock = sq(&spec.dir.join(run_dir::LOCK).display().to_string());
-                // A folder whose training still writes to it (its lock held) is left alone.
-                let busy = format!(
-                    "[ -f {lock} ] && command -v flock >/dev/null && ! flock -n {lock} true"
-                );
-                s.push_str(&format!(
-                    "if [ -f {done} ]; then echo {dir} is done; elif [ -f {ck} ]; then {}; elif {busy}; then echo {dir}: a training is writing to it >&2; exit 1; else if [ -e {dir} ]; then mkdir -p {stale} && mv {dir} {aside}-$(date +%s); fi; {}; fi\n",
-                    resume.join(" "),
-                    fresh.join(" ")
-                ));
-            }
-            let path = out.join("jobs.txt");
-            let how = format!(
-                "run:      parallel --jobs {} --joblog {}/logs/parallel.joblog < {}\n\
-                 (several machines sharing this folder: add --sshloginfile HOSTS)\n\
-                 afterwards: {} experiment --aggregate-only --out {outq}",
-                plan.jobs,
-                out.display(),
-                sq(&path.display().to_string()),
-                sq(&program)
-            );
-            (path, s, how)
-        }
+        JobsFormat::Slurm => slurm_script(&specs, &out, &program, t),
+        JobsFormat::Parallel => parallel_list(&specs, &out, &program, t, plan.jobs),
     };
     write_atomic(&path, text.as_bytes())?;
     #[cfg(unix)]
@@ -198,4 +110,115 @@ pub fn emit_jobs(plan: &ExperimentPlan, format: JobsFormat, program: &Path) -> R
         runs: n,
         instructions,
     })
+}
+
+/// The Slurm array script of `specs` (one array task each, `threads` CPUs per task) in
+/// the experiment folder `out`, training with `program`: its path, its text, and how to
+/// submit it.
+fn slurm_script(
+    specs: &[RunSpec],
+    out: &Path,
+    program: &str,
+    threads: usize,
+) -> (PathBuf, String, String) {
+    let (n, t) = (specs.len(), threads);
+    let outq = sq(&out.display().to_string());
+    let mut s = String::from("#!/bin/bash\n");
+    s.push_str(&format!(
+        "#SBATCH --job-name=brickgrasp-experiment\n#SBATCH --array=0-{}\n#SBATCH --cpus-per-task={t}\n#SBATCH --output={}/logs/slurm-%A_%a.log\n",
+        n - 1,
+        out.display()
+    ));
+    s.push_str(&format!(
+        "# {n} trainings of the experiment in {}: one array task per (algorithm, seed).\n\
+         # A task does nothing for a finished run (done.json) and resumes an unfinished\n\
+         # one, so the array can be resubmitted after a time limit or preemption.\n\
+         set -euo pipefail\n\
+         STALE={outq}/stale\n\
+         BRICKGRASP=\"${{BRICKGRASP:-{}}}\"\n\
+         THREADS=\"${{SLURM_CPUS_PER_TASK:-{t}}}\"\n\
+         case \"${{SLURM_ARRAY_TASK_ID:?submit with sbatch}}\" in\n",
+        out.display(),
+        program
+    ));
+    for (i, spec) in specs.iter().enumerate() {
+        let (fresh, resume) = resumable_command("$BRICKGRASP", spec, THREADS_VAR);
+        s.push_str(&format!(
+            "  {i}) DIR={}\n     FRESH=({})\n     RESUME=({}) ;;\n",
+            sq(&spec.dir.display().to_string()),
+            fresh[1..].join(" "),
+            resume[1..].join(" ")
+        ));
+    }
+    s.push_str(
+        &                "  *) echo \"no run for array index $SLURM_ARRAY_TASK_ID\" >&2; exit 2 ;;\nesac\n\
+         if [ -f \"$DIR/{done}\" ]; then echo \"$DIR is done\"; exit 0; fi\n\
+         if [ -f \"$DIR/{marker}\" ]; then exec \"$BRICKGRASP\" \"${RESUME[@]}\"; fi\n\
+         # Died before its first checkpoint: keep it aside, start over.\n\
+         if [ -e \"$DIR\" ]; then\n\
+           # A training still writing to it (its first checkpoint to come) holds its lock.\n\
+           if [ -f \"$DIR/{lock}\" ] && command -v flock >/dev/null && ! flock -n \"$DIR/{lock}\" true; then\n\
+             echo \"$DIR: a training is writing to it (it holds {lock}); not started again\" >&2; exit 1\n\
+           fi\n\
+           mkdir -p \"$STALE\"; mv \"$DIR\" \"$STALE/$(basename \"$DIR\")-$(date +%s)\"\n\
+         fi\n\
+         exec \"$BRICKGRASP\" \"${FRESH[@]}\"\n"
+        .replace("{done}", run_dir::DONE)
+        .replace("{lock}", run_dir::LOCK)
+        .replace(
+            "{marker}",
+            &format!("{}/{}", run_dir::CHECKPOINT_DIR, run_dir::CHECKPOINT_META),
+        ),
+    );
+    let path = out.join("jobs.slurm");
+    let how = format!(
+        "submit:   sbatch {}\nafterwards: {} experiment --aggregate-only --out {outq}",
+        sq(&path.display().to_string()),
+        sq(program)
+    );
+    (path, s, how)
+}
+
+/// The GNU parallel job list of `specs` (`threads` threads per training, `jobs` at once)
+/// in the experiment folder `out`, training with `program`: its path, its text, and how
+/// to run it.
+fn parallel_list(
+    specs: &[RunSpec],
+    out: &Path,
+    program: &str,
+    threads: usize,
+    jobs: usize,
+) -> (PathBuf, String, String) {
+    let t = threads;
+    let outq = sq(&out.display().to_string());
+    let mut s = String::new();
+    for spec in specs {
+        let t = t.to_string();
+        let (fresh, resume) = resumable_command(program, spec, &t);
+        let dir = sq(&spec.dir.display().to_string());
+        let done = sq(&spec.dir.join(run_dir::DONE).display().to_string());
+        let ck = sq(&run_dir::checkpoint_meta(&spec.dir).display().to_string());
+        let stale = sq(&out.join("stale").display().to_string());
+        let aside = sq(&out.join("stale").join(spec.name()).display().to_string());
+        let lock = sq(&spec.dir.join(run_dir::LOCK).display().to_string());
+        // A folder whose training still writes to it (its lock held) is left alone.
+        let busy =
+            format!("[ -f {lock} ] && command -v flock >/dev/null && ! flock -n {lock} true");
+        s.push_str(&format!(
+            "if [ -f {done} ]; then echo {dir} is done; elif [ -f {ck} ]; then {}; elif {busy}; then echo {dir}: a training is writing to it >&2; exit 1; else if [ -e {dir} ]; then mkdir -p {stale} && mv {dir} {aside}-$(date +%s); fi; {}; fi\n",
+            resume.join(" "),
+            fresh.join(" ")
+        ));
+    }
+    let path = out.join("jobs.txt");
+    let how = format!(
+        "run:      parallel --jobs {} --joblog {}/logs/parallel.joblog < {}\n\
+         (several machines sharing this folder: add --sshloginfile HOSTS)\n\
+         afterwards: {} experiment --aggregate-only --out {outq}",
+        jobs,
+        out.display(),
+        sq(&path.display().to_string()),
+        sq(program)
+    );
+    (path, s, how)
 }

@@ -78,6 +78,75 @@ fn band_note(agg: &Aggregate) -> String {
     )
 }
 
+/// The curve figures: metric, file, against env steps (else episodes), legend corner.
+const CURVE_FIGURES: [(Metric, &str, bool, LegendAt); 9] = [
+    (
+        Metric::EvalReturn,
+        "eval_return.png",
+        false,
+        LegendAt::LowerRight,
+    ),
+    (
+        Metric::EvalSteps,
+        "eval_steps.png",
+        false,
+        LegendAt::UpperRight,
+    ),
+    (
+        Metric::EvalSuccess,
+        "eval_success.png",
+        false,
+        LegendAt::UpperLeft,
+    ),
+    (
+        Metric::TrainReturn,
+        "train_return.png",
+        false,
+        LegendAt::LowerRight,
+    ),
+    (
+        Metric::TrainLength,
+        "train_length.png",
+        false,
+        LegendAt::UpperRight,
+    ),
+    (
+        Metric::TrainSuccess,
+        "train_success.png",
+        false,
+        LegendAt::UpperLeft,
+    ),
+    (
+        Metric::ActorLoss,
+        "actor_loss.png",
+        true,
+        LegendAt::UpperRight,
+    ),
+    (
+        Metric::QfLoss,
+        "critic_loss.png",
+        true,
+        LegendAt::UpperRight,
+    ),
+    (Metric::Alpha, "alpha.png", true, LegendAt::UpperRight),
+];
+
+/// The report folder being written, and every file written to it so far.
+struct ReportFiles<'a> {
+    dir: &'a Path,
+    files: Vec<PathBuf>,
+}
+
+impl ReportFiles<'_> {
+    /// Write `bytes` as `name` in the report folder.
+    fn put(&mut self, name: &str, bytes: &[u8]) -> Result<()> {
+        let p = self.dir.join(name);
+        write_atomic(&p, bytes)?;
+        self.files.push(p);
+        Ok(())
+    }
+}
+
 /// Build the report for the run folders under `runs_dir` into `out_dir`.
 pub fn build_report(runs_dir: &Path, out_dir: &Path, opts: &ReportOptions) -> Result<ReportOutput> {
     let set = runs::load_runs(runs_dir)?;
@@ -99,19 +168,26 @@ pub fn build_report(runs_dir: &Path, out_dir: &Path, opts: &ReportOptions) -> Re
         budget.push_str(&format!(" (planned {p})"));
     }
 
-    let mut files = Vec::new();
-    let mut put = |name: &str, bytes: &[u8]| -> Result<()> {
-        let p = out_dir.join(name);
-        write_atomic(&p, bytes)?;
-        files.push(p);
-        Ok(())
+    let mut out = ReportFiles {
+        dir: out_dir,
+        files: Vec::new(),
     };
-    put("results.md", table::markdown(&agg).as_bytes())?;
-    put("results.csv", table::results_csv(&agg).as_bytes())?;
-    put("curves.csv", table::curves_csv(&agg).as_bytes())?;
+    out.put("results.md", table::markdown(&agg).as_bytes())?;
+    out.put("results.csv", table::results_csv(&agg).as_bytes())?;
+    out.put("curves.csv", table::curves_csv(&agg).as_bytes())?;
+    let empty_metrics = write_curve_figures(&agg, &budget, &period_note(&set), opts, &mut out)?;
+    write_histograms(&agg, &budget, opts, &mut out)?;
+    Ok(ReportOutput {
+        dir: out_dir.to_path_buf(),
+        files: out.files,
+        empty_metrics,
+        aggregate: agg,
+    })
+}
 
-    let periods = eval_periods(&set);
-    let period = match periods.as_slice() {
+/// How often the runs evaluated, for the episode axis: empty when no run says.
+fn period_note(set: &runs::RunSet) -> String {
+    match eval_periods(set).as_slice() {
         [] => String::new(),
         [p] => format!(" (evaluation every {p})"),
         ps => format!(
@@ -121,91 +197,22 @@ pub fn build_report(runs_dir: &Path, out_dir: &Path, opts: &ReportOptions) -> Re
                 .collect::<Vec<_>>()
                 .join(" or ")
         ),
-    };
-    let note = band_note(&agg);
+    }
+}
+
+/// One line plot per [`CURVE_FIGURES`] entry with data, titled with `budget`; the
+/// episode axes name `period`. Returns the metrics no run has data for (no figure).
+fn write_curve_figures(
+    agg: &Aggregate,
+    budget: &str,
+    period: &str,
+    opts: &ReportOptions,
+    out: &mut ReportFiles,
+) -> Result<Vec<Metric>> {
+    let note = band_note(agg);
     let mut empty_metrics = Vec::new();
-    let figures: [(Metric, &str, bool, LegendAt); 9] = [
-        (
-            Metric::EvalReturn,
-            "eval_return.png",
-            false,
-            LegendAt::LowerRight,
-        ),
-        (
-            Metric::EvalSteps,
-            "eval_steps.png",
-            false,
-            LegendAt::UpperRight,
-        ),
-        (
-            Metric::EvalSuccess,
-            "eval_success.png",
-            false,
-            LegendAt::UpperLeft,
-        ),
-        (
-            Metric::TrainReturn,
-            "train_return.png",
-            false,
-            LegendAt::LowerRight,
-        ),
-        (
-            Metric::TrainLength,
-            "train_length.png",
-            false,
-            LegendAt::UpperRight,
-        ),
-        (
-            Metric::TrainSuccess,
-            "train_success.png",
-            false,
-            LegendAt::UpperLeft,
-        ),
-        (
-            Metric::ActorLoss,
-            "actor_loss.png",
-            true,
-            LegendAt::UpperRight,
-        ),
-        (
-            Metric::QfLoss,
-            "critic_loss.png",
-            true,
-            LegendAt::UpperRight,
-        ),
-        (Metric::Alpha, "alpha.png", true, LegendAt::UpperRight),
-    ];
-    for (metric, name, vs_steps, legend) in figures {
-        let scale = if metric.is_rate() { 100.0 } else { 1.0 };
-        let series: Vec<BandSeries> = agg
-            .algos
-            .iter()
-            .enumerate()
-            .filter_map(|(i, algo)| {
-                let c = agg.curve(algo, metric)?;
-                if c.points.is_empty() {
-                    return None;
-                }
-                let points = c
-                    .points
-                    .iter()
-                    .map(|p| {
-                        let x = if vs_steps {
-                            p.env_steps
-                        } else {
-                            p.episode as f64
-                        };
-                        let s = p.stats;
-                        (x, scale * s.mean, scale * s.lo(), scale * s.hi())
-                    })
-                    .collect();
-                Some(BandSeries {
-                    label: algo.clone(),
-                    color: plot::color(i),
-                    points,
-                })
-            })
-            .collect();
+    for (metric, name, vs_steps, legend) in CURVE_FIGURES {
+        let series = curve_series(agg, metric, vs_steps);
         if series.is_empty() {
             empty_metrics.push(metric);
             continue;
@@ -224,11 +231,55 @@ pub fn build_report(runs_dir: &Path, out_dir: &Path, opts: &ReportOptions) -> Re
             legend,
             series,
         };
-        let path = out_dir.join(name);
+        let path = out.dir.join(name);
         let png = plot::render_lines(&lp, opts.size, &path)?;
-        put(name, &png)?;
+        out.put(name, &png)?;
     }
+    Ok(empty_metrics)
+}
 
+/// The band of every algorithm with points of `metric`, against env steps
+/// (`vs_steps`) or episodes; rates in percent.
+fn curve_series(agg: &Aggregate, metric: Metric, vs_steps: bool) -> Vec<BandSeries> {
+    let scale = if metric.is_rate() { 100.0 } else { 1.0 };
+    agg.algos
+        .iter()
+        .enumerate()
+        .filter_map(|(i, algo)| {
+            let c = agg.curve(algo, metric)?;
+            if c.points.is_empty() {
+                return None;
+            }
+            let points = c
+                .points
+                .iter()
+                .map(|p| {
+                    let x = if vs_steps {
+                        p.env_steps
+                    } else {
+                        p.episode as f64
+                    };
+                    let s = p.stats;
+                    (x, scale * s.mean, scale * s.lo(), scale * s.hi())
+                })
+                .collect();
+            Some(BandSeries {
+                label: algo.clone(),
+                color: plot::color(i),
+                points,
+            })
+        })
+        .collect()
+}
+
+/// The histograms of the final distance and rotation of the successful test rollouts,
+/// titled with `budget`.
+fn write_histograms(
+    agg: &Aggregate,
+    budget: &str,
+    opts: &ReportOptions,
+    out: &mut ReportFiles,
+) -> Result<()> {
     for (name, what, unit, pick) in [
         (
             "final_distance.png",
@@ -268,15 +319,10 @@ pub fn build_report(runs_dir: &Path, out_dir: &Path, opts: &ReportOptions) -> Re
             bins: opts.bins,
             groups,
         };
-        let path = out_dir.join(name);
+        let path = out.dir.join(name);
         let png = plot::render_histogram(&hp, opts.size, &path)?;
-        put(name, &png)?;
+        out.put(name, &png)?;
     }
 
-    Ok(ReportOutput {
-        dir: out_dir.to_path_buf(),
-        files,
-        empty_metrics,
-        aggregate: agg,
-    })
+    Ok(())
 }

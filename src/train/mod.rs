@@ -313,7 +313,164 @@ fn lock_run(run_dir: &Path) -> Result<crate::fsutil::Lock> {
     crate::fsutil::lock_or_else(&run_dir.join(run_dir::LOCK), busy)
 }
 
+/// The checkpoint a `start` resumes from (`None` for a new run), refused where resuming
+/// would change the run: another seed or agent, another problem, or a run already
+/// trained to its budget. A new run is refused where the folder already holds one.
+fn checkpoint_to_resume(cfg: &Config, run_dir: &Path, start: Start) -> Result<Option<Checkpoint>> {
+    let run_err = |reason: String| Error::Run {
+        path: run_dir.to_path_buf(),
+        reason,
+    };
+    match start {
+        Start::New => {
+            // A folder without a checkpoint cannot be resumed: starting over is safe.
+            if run_dir::checkpoint_dir(run_dir).exists() {
+                return Err(run_err(
+                    "already holds a run: resume it (--resume) or choose another --out".into(),
+                ));
+            }
+            Ok(None)
+        }
+        Start::Resume => {
+            let ck = Checkpoint::load(run_dir)?;
+            let stored = &ck.meta.config;
+            if stored.seed != cfg.seed || stored.agent.resolved() != cfg.agent {
+                return Err(run_err(
+                    "the seed or [agent] section differs from the checkpoint's; a resumed run keeps them".into(),
+                ));
+            }
+            // An edited config.toml would change the task halfway through the run.
+            if let Some((key, now, saved)) = cfg.problem_difference(stored) {
+                return Err(run_err(format!(
+                    "`{key}` is {now} here but {saved} in the checkpoint: a resumed run keeps its task, physics and perception (change [train], the worlds or threads instead)"
+                )));
+            }
+            // A run stopped after its budget but before `done.json` (killed during
+            // the final evaluation) resumes straight into that evaluation.
+            let done = run_dir::RunState::of(run_dir) == run_dir::RunState::Done;
+            if done && ck.meta.counters.finished(&cfg.train) {
+                return Err(run_err(format!(
+                    "already trained to its budget ({} episodes, {} steps, {:.1} min); raise --episodes or --steps (or --minutes) to continue",
+                    ck.meta.counters.episodes,
+                    ck.meta.counters.env_steps,
+                    ck.meta.counters.wall_time_s / 60.0
+                )));
+            }
+            Ok(Some(ck))
+        }
+    }
+}
+
+/// An empty replay buffer for the task's goal length `goal_dim`: with hindsight
+/// relabelling where the config asks for it (which needs goals).
+fn new_replay(
+    cfg: &Config,
+    goal_dim: usize,
+    obs_dim: usize,
+    act_dim: usize,
+) -> Result<ReplayBuffer> {
+    let a = &cfg.agent;
+    match (a.her_k_for(goal_dim), goal_dim) {
+        (0, _) => ReplayBuffer::new(a.buffer_size, obs_dim, act_dim),
+        (_, 0) => return Err(Error::config(
+            "agent.her_k",
+            "hindsight relabelling (on by default) needs a goal-conditioned task; this one has no goals: set agent.her_k = 0",
+        )),
+        (k, g) => ReplayBuffer::with_hindsight(a.buffer_size, obs_dim, act_dim, g, k),
+    }
+    .with_n_step(a.n_step, a.gamma)
+}
+
+/// The agent, its normaliser and the counters: fresh, restored from the checkpoint `ck`,
+/// or (a new run with `train.init_from`) started from another run's agent, which the
+/// returned note describes.
+fn open_agent(
+    cfg: &Config,
+    ck: Option<&Checkpoint>,
+    obs_dim: usize,
+    act_dim: usize,
+) -> Result<(Sac, Normalizer, Counters, Option<String>)> {
+    let a = &cfg.agent;
+    let (mut sac, mut norm, counters) = match ck {
+        None => (
+            Sac::new(a, obs_dim, act_dim, cfg.seed)?,
+            Normalizer::new(obs_dim, a.normalize_obs.then_some(a.obs_clip)),
+            Counters::start(&cfg.train),
+        ),
+        Some(ck) => {
+            let mut sac = Sac::new(a, obs_dim, act_dim, cfg.seed)?;
+            ck.restore_agent(&mut sac)?;
+            (sac, ck.normalizer()?, ck.meta.counters)
+        }
+    };
+    if cfg.train.init_from.is_some() {
+        sac.hold_actor_until = cfg.train.init_critic_updates;
+    }
+    let init_note = match (ck, &cfg.train.init_from) {
+        (None, Some(from)) => Some(init_from(cfg, from, &mut sac, &mut norm)?),
+        _ => None,
+    };
+    Ok((sac, norm, counters, init_note))
+}
+
+/// Create and lock `run_dir` (unless `run_lock` already holds it), write the config the
+/// run trains with, and remove a `done.json` the run is about to outdate.
+fn claim_folder(
+    cfg: &Config,
+    run_dir: &Path,
+    run_lock: Option<crate::fsutil::Lock>,
+) -> Result<crate::fsutil::Lock> {
+    std::fs::create_dir_all(run_dir).map_err(|e| Error::io("create folder", run_dir, e))?;
+    let run_lock = match run_lock {
+        Some(lock) => lock,
+        None => lock_run(run_dir)?,
+    };
+    write_atomic(&run_dir.join(run_dir::CONFIG), cfg.to_toml()?.as_bytes())?;
+    let done = run_dir.join(run_dir::DONE);
+    if done.exists() {
+        std::fs::remove_file(&done).map_err(|e| Error::io("remove", &done, e))?;
+    }
+    Ok(run_lock)
+}
+
+/// The periodic evaluation a resume's checkpoint recorded as pending whose row is not in
+/// `metrics` (it was lost with the stop), to run again before training goes on.
+fn lost_eval_row(
+    run_dir: &Path,
+    resume_state: &ResumeState,
+    metrics: &MetricsLog,
+) -> Result<Option<MetricsRow>> {
+    let Some(line) = resume_state.pending_eval_row.as_deref() else {
+        return Ok(None);
+    };
+    let row = MetricsRow::from_csv(line).ok_or_else(|| Error::Checkpoint {
+        path: run_dir::checkpoint_meta(run_dir),
+        reason: format!("pending_eval_row `{line}` is not a metrics.csv row"),
+    })?;
+    let written = metrics.history().iter().any(|r| r.episode == row.episode);
+    Ok((!written).then_some(row))
+}
+
+/// The task's scripted reference for the first `train.demo_worlds` worlds, if any; the
+/// actor keeps at least one world of its own.
+fn demonstrator(cfg: &Config) -> Result<Option<Box<dyn crate::policy::Policy>>> {
+    match cfg.train.demo_worlds {
+        0 => Ok(None),
+        k if k >= cfg.env.worlds => Err(Error::config(
+            "train.demo_worlds",
+            format!(
+                "{k} must be fewer than env.worlds ({}): the actor needs worlds of its own",
+                cfg.env.worlds
+            ),
+        )),
+        _ => Ok(Some(crate::task::reference_policy(cfg)?)),
+    }
+}
+
 impl<'a, E: Task + 'static> Trainer<'a, E> {
+    /// Open `run_dir` for a training from `start`: check a resume against its checkpoint,
+    /// build the worlds, the replay buffer and the agent (restored where the run is
+    /// resumed), and only then claim the folder.
     fn open(
         cfg: &Config,
         make_env: &'a dyn Fn(u64) -> Result<E>,
@@ -322,10 +479,6 @@ impl<'a, E: Task + 'static> Trainer<'a, E> {
     ) -> Result<Self> {
         let mut cfg = cfg.clone();
         cfg.agent = cfg.agent.resolved();
-        let run_err = |reason: String| Error::Run {
-            path: run_dir.to_path_buf(),
-            reason,
-        };
         // A folder that exists is locked before anything in it is read: a checkpoint read
         // while another training writes the next one would be resumed from and overwritten.
         let run_lock = if run_dir.is_dir() {
@@ -333,67 +486,9 @@ impl<'a, E: Task + 'static> Trainer<'a, E> {
         } else {
             None
         };
-        let ck = match start {
-            Start::New => {
-                // A folder without a checkpoint cannot be resumed: starting over is safe.
-                if run_dir::checkpoint_dir(run_dir).exists() {
-                    return Err(run_err(
-                        "already holds a run: resume it (--resume) or choose another --out".into(),
-                    ));
-                }
-                None
-            }
-            Start::Resume => {
-                let ck = Checkpoint::load(run_dir)?;
-                let stored = &ck.meta.config;
-                if stored.seed != cfg.seed || stored.agent.resolved() != cfg.agent {
-                    return Err(run_err(
-                        "the seed or [agent] section differs from the checkpoint's; a resumed run keeps them".into(),
-                    ));
-                }
-                // An edited config.toml would change the task halfway through the run.
-                if let Some((key, now, saved)) = cfg.problem_difference(stored) {
-                    return Err(run_err(format!(
-                        "`{key}` is {now} here but {saved} in the checkpoint: a resumed run keeps its task, physics and perception (change [train], the worlds or threads instead)"
-                    )));
-                }
-                // A run stopped after its budget but before `done.json` (killed during
-                // the final evaluation) resumes straight into that evaluation.
-                let done = run_dir::RunState::of(run_dir) == run_dir::RunState::Done;
-                if done && ck.meta.counters.finished(&cfg.train) {
-                    return Err(run_err(format!(
-                        "already trained to its budget ({} episodes, {} steps, {:.1} min); raise --episodes or --steps (or --minutes) to continue",
-                        ck.meta.counters.episodes,
-                        ck.meta.counters.env_steps,
-                        ck.meta.counters.wall_time_s / 60.0
-                    )));
-                }
-                Some(ck)
-            }
-        };
-        let resumed_at = ck.as_ref().map(|c| c.meta.counters);
-        let envs = (0..cfg.env.worlds as u64)
-            .map(|i| {
-                let s = seed::derive(cfg.seed, seed::stream::WORLD, i);
-                make_env(match resumed_at {
-                    None => s,
-                    Some(c) => seed::derive(s, "resume", c.env_steps),
-                })
-            })
-            .collect::<Result<Vec<_>>>()?;
-        let worlds = VecEnv::new(envs, cfg.env.threads)?;
-        let (obs_dim, act_dim) = (worlds.obs_dim(), worlds.act_dim());
-        let a = &cfg.agent;
-        let mut replay =
-            match (a.her_k_for(worlds.goal_dim()), worlds.goal_dim()) {
-                (0, _) => ReplayBuffer::new(a.buffer_size, obs_dim, act_dim),
-                (_, 0) => return Err(Error::config(
-                    "agent.her_k",
-                    "hindsight relabelling (on by default) needs a goal-conditioned task; this one has no goals: set agent.her_k = 0",
-                )),
-                (k, g) => ReplayBuffer::with_hindsight(a.buffer_size, obs_dim, act_dim, g, k),
-            }
-            .with_n_step(a.n_step, a.gamma)?;
+        let ck = checkpoint_to_resume(&cfg, run_dir, start)?;
+        let worlds = Self::open_worlds(&cfg, make_env, ck.as_ref().map(|c| c.meta.counters))?;
+        let mut replay = new_replay(&cfg, worlds.goal_dim(), worlds.obs_dim(), worlds.act_dim())?;
         let replay_note = match &ck {
             // A run that only has its final evaluation left needs no data.
             Some(ck) if cfg.train.checkpoint_replay && !ck.meta.counters.finished(&cfg.train) => {
@@ -401,36 +496,10 @@ impl<'a, E: Task + 'static> Trainer<'a, E> {
             }
             _ => None,
         };
-        let (mut sac, mut norm, counters) = match &ck {
-            None => (
-                Sac::new(a, obs_dim, act_dim, cfg.seed)?,
-                Normalizer::new(obs_dim, a.normalize_obs.then_some(a.obs_clip)),
-                Counters::start(&cfg.train),
-            ),
-            Some(ck) => {
-                let mut sac = Sac::new(a, obs_dim, act_dim, cfg.seed)?;
-                ck.restore_agent(&mut sac)?;
-                (sac, ck.normalizer()?, ck.meta.counters)
-            }
-        };
-        if cfg.train.init_from.is_some() {
-            sac.hold_actor_until = cfg.train.init_critic_updates;
-        }
-        let init_note = match (&ck, &cfg.train.init_from) {
-            (None, Some(from)) => Some(init_from(&cfg, from, &mut sac, &mut norm)?),
-            _ => None,
-        };
+        let (sac, norm, counters, init_note) =
+            open_agent(&cfg, ck.as_ref(), worlds.obs_dim(), worlds.act_dim())?;
         // Everything is checked; only now touch the folder.
-        std::fs::create_dir_all(run_dir).map_err(|e| Error::io("create folder", run_dir, e))?;
-        let run_lock = match run_lock {
-            Some(lock) => lock,
-            None => lock_run(run_dir)?,
-        };
-        write_atomic(&run_dir.join(run_dir::CONFIG), cfg.to_toml()?.as_bytes())?;
-        let done = run_dir.join(run_dir::DONE);
-        if done.exists() {
-            std::fs::remove_file(&done).map_err(|e| Error::io("remove", &done, e))?;
-        }
+        let run_lock = claim_folder(&cfg, run_dir, run_lock)?;
         let metrics_path = run_dir.join(run_dir::METRICS);
         let metrics = match &ck {
             None => MetricsLog::create(&metrics_path)?,
@@ -440,34 +509,12 @@ impl<'a, E: Task + 'static> Trainer<'a, E> {
             .as_ref()
             .map(|c| c.meta.resume.clone())
             .unwrap_or_default();
-        let lost_eval_row = match resume_state.pending_eval_row.as_deref() {
-            None => None,
-            Some(line) => {
-                let row = MetricsRow::from_csv(line).ok_or_else(|| Error::Checkpoint {
-                    path: run_dir::checkpoint_meta(run_dir),
-                    reason: format!("pending_eval_row `{line}` is not a metrics.csv row"),
-                })?;
-                let written = metrics.history().iter().any(|r| r.episode == row.episode);
-                (!written).then_some(row)
-            }
-        };
+        let lost_eval_row = lost_eval_row(run_dir, &resume_state, &metrics)?;
         let goal_env = match cfg.agent.her_k_for(worlds.goal_dim()) {
             0 => None,
             _ => Some(make_env(seed::derive(cfg.seed, "relabel", 0))?),
         };
-        let demonstrator = match cfg.train.demo_worlds {
-            0 => None,
-            k if k >= cfg.env.worlds => {
-                return Err(Error::config(
-                    "train.demo_worlds",
-                    format!(
-                        "{k} must be fewer than env.worlds ({}): the actor needs worlds of its own",
-                        cfg.env.worlds
-                    ),
-                ))
-            }
-            _ => Some(crate::task::reference_policy(&cfg)?),
-        };
+        let demonstrator = demonstrator(&cfg)?;
         let mut t = Trainer {
             demonstrator,
             goal_env,
@@ -501,6 +548,25 @@ impl<'a, E: Task + 'static> Trainer<'a, E> {
             t.apply_curriculum_level();
         }
         Ok(t)
+    }
+
+    /// The training worlds; a resumed run (at `resumed_at`) re-seeds them from the step
+    /// counter, so they do not replay the first session's targets.
+    fn open_worlds(
+        cfg: &Config,
+        make_env: &dyn Fn(u64) -> Result<E>,
+        resumed_at: Option<Counters>,
+    ) -> Result<VecEnv<E>> {
+        let envs = (0..cfg.env.worlds as u64)
+            .map(|i| {
+                let s = seed::derive(cfg.seed, seed::stream::WORLD, i);
+                make_env(match resumed_at {
+                    None => s,
+                    Some(c) => seed::derive(s, "resume", c.env_steps),
+                })
+            })
+            .collect::<Result<Vec<_>>>()?;
+        VecEnv::new(envs, cfg.env.threads)
     }
 
     /// The success threshold of the current curriculum level, (mm, deg).

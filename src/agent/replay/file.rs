@@ -245,44 +245,7 @@ impl ReplayBuffer {
         let discount = f32s(column("discount", Dtype::F32, &[n, 1])?);
         let hindsight = match &self.hindsight {
             None => None,
-            Some(h) => {
-                let g = h.goal_dim;
-                let written = number("written")?;
-                let inserted = u64s(column("inserted", Dtype::U64, &[n, 1])?);
-                let episode_end = u64s(column("episode_end", Dtype::U64, &[n, 1])?);
-                // Relabelling draws from `inserted..episode_end`: a bad pair would index
-                // past the episode, so check every slot.
-                let cap = self.capacity as u64;
-                let bad = (0..n).find(|&i| {
-                    let (from, end) = (inserted[i], episode_end[i]);
-                    from % cap != i as u64 || end <= from || end > written
-                });
-                if let Some(i) = bad {
-                    return Err(err(format!(
-                        "slot {i}: episode bounds {}..{} do not fit {written} insertions",
-                        inserted[i], episode_end[i]
-                    )));
-                }
-                let flags = column("info_flags", Dtype::U8, &[n, 4])?;
-                let errors = f32s(column("info_errors", Dtype::F32, &[n, 2])?);
-                Some(Hindsight {
-                    goal_dim: g,
-                    k: h.k,
-                    achieved_before: f32s(column("achieved_before", Dtype::F32, &[n, g])?),
-                    achieved_after: f32s(column("achieved_after", Dtype::F32, &[n, g])?),
-                    desired: f32s(column("desired", Dtype::F32, &[n, g])?),
-                    infos: flags
-                        .chunks_exact(4)
-                        .zip(errors.chunks_exact(2))
-                        .map(|(f, e)| step_info(f, e))
-                        .collect(),
-                    inserted,
-                    episode_end,
-                    written,
-                    staging: Vec::new(),
-                    scratch_goal: Vec::new(),
-                })
-            }
+            Some(h) => Some(read_hindsight(h, n, self.capacity, &number, &column, &err)?),
         };
         // Everything is read and checked: only now replace the contents.
         self.obs = obs;
@@ -300,6 +263,58 @@ impl ReplayBuffer {
         }
         Ok(Restored::Loaded(n))
     }
+}
+
+/// Reads a saved column by name, checking its dtype and shape.
+type ColumnReader<'a> = dyn Fn(&str, Dtype, &[usize]) -> Result<&'a [u8]> + 'a;
+
+/// The hindsight columns of a saved buffer of `n` transitions in a ring of `capacity`,
+/// for the buffer whose relabelling settings are `h`; `number` reads a header entry,
+/// `column` a checked column, `err` names the file in an error.
+fn read_hindsight<'a>(
+    h: &Hindsight,
+    n: usize,
+    capacity: usize,
+    number: &dyn Fn(&str) -> Result<u64>,
+    column: &ColumnReader<'a>,
+    err: &dyn Fn(String) -> Error,
+) -> Result<Hindsight> {
+    let g = h.goal_dim;
+    let written = number("written")?;
+    let inserted = u64s(column("inserted", Dtype::U64, &[n, 1])?);
+    let episode_end = u64s(column("episode_end", Dtype::U64, &[n, 1])?);
+    // Relabelling draws from `inserted..episode_end`: a bad pair would index
+    // past the episode, so check every slot.
+    let cap = capacity as u64;
+    let bad = (0..n).find(|&i| {
+        let (from, end) = (inserted[i], episode_end[i]);
+        from % cap != i as u64 || end <= from || end > written
+    });
+    if let Some(i) = bad {
+        return Err(err(format!(
+            "slot {i}: episode bounds {}..{} do not fit {written} insertions",
+            inserted[i], episode_end[i]
+        )));
+    }
+    let flags = column("info_flags", Dtype::U8, &[n, 4])?;
+    let errors = f32s(column("info_errors", Dtype::F32, &[n, 2])?);
+    Ok(Hindsight {
+        goal_dim: g,
+        k: h.k,
+        achieved_before: f32s(column("achieved_before", Dtype::F32, &[n, g])?),
+        achieved_after: f32s(column("achieved_after", Dtype::F32, &[n, g])?),
+        desired: f32s(column("desired", Dtype::F32, &[n, g])?),
+        infos: flags
+            .chunks_exact(4)
+            .zip(errors.chunks_exact(2))
+            .map(|(f, e)| step_info(f, e))
+            .collect(),
+        inserted,
+        episode_end,
+        written,
+        staging: Vec::new(),
+        scratch_goal: Vec::new(),
+    })
 }
 
 #[cfg(test)]

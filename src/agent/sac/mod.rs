@@ -3,8 +3,9 @@
 //! value step, actor, temperature, polyak): [`Sac::update`] in `fused_update.rs` and
 //! [`Sac::update_autograd`] in `autograd.rs`.
 //!
-//! The update runs on fused kernels ([`super::fused`], [`super::passes`]): hand-written
-//! forward and backward passes over `gemm`, computing only the gradients in use.
+//! The update runs on fused kernels (the crate's own `agent::fused` and `agent::passes`):
+//! hand-written forward and backward passes over `gemm`, computing only the gradients in
+//! use.
 //! [`Sac::update_autograd`] is the same update through Candle's autograd, kept as the
 //! reference the fused one is tested against.
 //!
@@ -175,6 +176,42 @@ pub struct ValueNets {
     slots: LayerSlots,
 }
 
+impl ValueNets {
+    /// V and its target (a copy of it) under [`names::VALUE`] and [`names::VALUE_TARGET`]
+    /// in `vars`, weights from the stream `init`, with V's optimiser.
+    fn new(
+        vars: &VarMap,
+        cfg: &AgentConfig,
+        obs_dim: usize,
+        init: u64,
+        hp: AdamParams,
+    ) -> Result<Self> {
+        let vb = builder(vars);
+        let ln = cfg.critic_layer_norm;
+        let mut dims = vec![obs_dim];
+        dims.extend_from_slice(&cfg.hidden);
+        dims.push(1);
+        let new_value = |prefix: &str| {
+            Mlp::new(vars, &vb.pp(prefix), &dims, false, init).map(|m| m.with_layer_norm(ln))
+        };
+        let online = new_value(names::VALUE)?;
+        let target = new_value(names::VALUE_TARGET)?;
+        copy_vars(vars, names::VALUE, names::VALUE_TARGET)?;
+        let online_vars = vars_under(vars, names::VALUE)?;
+        let target_vars = vars_under(vars, names::VALUE_TARGET)?;
+        let opt = Adam::new(online_vars.clone(), hp);
+        let slots = opt.slots_of(&online.layers)?;
+        Ok(ValueNets {
+            online,
+            target,
+            opt,
+            online_vars,
+            target_vars,
+            slots,
+        })
+    }
+}
+
 /// A Soft Actor-Critic agent with `n` critics.
 pub struct Sac {
     pub cfg: AgentConfig,
@@ -275,27 +312,7 @@ impl Sac {
             eps: cfg.adam_eps,
         };
         let value = if cfg.value_network {
-            let mut dims = vec![obs_dim];
-            dims.extend_from_slice(&cfg.hidden);
-            dims.push(1);
-            let new_value = |prefix: &str| {
-                Mlp::new(&vars, &vb.pp(prefix), &dims, false, init).map(|m| m.with_layer_norm(ln))
-            };
-            let online = new_value(names::VALUE)?;
-            let target = new_value(names::VALUE_TARGET)?;
-            copy_vars(&vars, names::VALUE, names::VALUE_TARGET)?;
-            let online_vars = vars_under(&vars, names::VALUE)?;
-            let target_vars = vars_under(&vars, names::VALUE_TARGET)?;
-            let opt = Adam::new(online_vars.clone(), hp);
-            let slots = opt.slots_of(&online.layers)?;
-            Some(ValueNets {
-                online,
-                target,
-                opt,
-                online_vars,
-                target_vars,
-                slots,
-            })
+            Some(ValueNets::new(&vars, &cfg, obs_dim, init, hp)?)
         } else {
             None
         };
