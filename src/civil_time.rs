@@ -24,7 +24,7 @@ fn civil(t: SystemTime) -> (i64, i64, i64, u64) {
 }
 
 /// UTC time as RFC 3339, e.g. `2024-06-01T12:00:00Z`.
-pub fn utc_rfc3339(t: SystemTime) -> String {
+pub(crate) fn utc_rfc3339(t: SystemTime) -> String {
     let (y, m, d, rem) = civil(t);
     format!(
         "{y:04}-{m:02}-{d:02}T{:02}:{:02}:{:02}Z",

@@ -65,7 +65,7 @@ pub fn lock(path: &Path) -> Result<Lock> {
 }
 
 /// [`lock`], with `busy()` as the error when someone else holds it.
-pub fn lock_or_else(path: &Path, busy: impl FnOnce() -> Error) -> Result<Lock> {
+pub(crate) fn lock_or_else(path: &Path, busy: impl FnOnce() -> Error) -> Result<Lock> {
     match lock(path)? {
         Lock::Busy => Err(busy()),
         lock => Ok(lock),

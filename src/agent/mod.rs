@@ -6,7 +6,7 @@
 //! * [`adam`]: Adam with state that can be checkpointed, and the polyak update.
 //! * [`replay`]: the replay buffer. [`normalizer`]: running observation statistics.
 //! * [`sac`]: the agent and its update (all of the update lives in [`sac::Sac::update`]).
-//! * [`fused`] (kernels, tensor storage access, the update's thread pool) and [`passes`]
+//! * `fused` (kernels, tensor storage access, the update's thread pool) and `passes`
 //!   (dense layers, one MLP trunk under the scalar or the Gaussian head): the
 //!   hand-written forward and backward passes the update runs on (matrix products
 //!   through `gemm`, only the gradients in use);
@@ -33,10 +33,10 @@
 pub mod adam;
 pub mod bench;
 pub mod checkpoint;
-pub mod fused;
+pub(crate) mod fused;
 pub mod nets;
 pub mod normalizer;
-pub mod passes;
+pub(crate) mod passes;
 pub mod policy;
 pub mod reduce;
 pub mod replay;
