@@ -43,7 +43,10 @@ fn grasp_frame_is_on_the_tool_axis_of_the_pregrasp_at_the_configured_depth() {
     // The lift pose is the grasp frame 100 mm higher in the world.
     let lift = env.lift_pose.translation.vector - env.grasp_frame.translation.vector;
     assert!((lift - Vector3::new(0.0, 0.0, 0.1)).norm() < 1e-9);
-    assert_eq!(env.obs_dim(), cfg.task.observation.dim_for(6) + GRASP_EXTRA_OBS);
+    assert_eq!(
+        env.obs_dim(),
+        cfg.task.observation.dim_for(6) + GRASP_EXTRA_OBS
+    );
     assert_eq!(env.act_dim(), 7);
     // The brick is dynamic and weighs what the density says.
     let mass = env.world().brick_mass();
@@ -70,4 +73,61 @@ fn the_reward_is_the_reach_tasks_cost_towards_the_phase_target() {
     );
     // Far from the pre-grasp pose the cost is well below zero.
     assert!(step.reward < -0.5, "{}", step.reward);
+}
+
+#[test]
+fn regression_the_pick_reads_the_arms_dof_from_the_robot_not_six() {
+    // The bundled arm with a seventh joint: the flange turns about its own axis (a
+    // redundant roll, as a 7-joint arm has one to spare), the gripper mounted after it.
+    let flange = r#"<joint name="flange_tool0" type="fixed">
+    <parent link="link_6"/>
+    <child link="tool0"/>
+    <origin xyz="0 0 0" rpy="0 1.5707963267948966 0"/>
+  </joint>"#;
+    assert!(crate::robot::DEFAULT_ARM_URDF.contains(flange));
+    let arm = crate::robot::DEFAULT_ARM_URDF.replace(
+        flange,
+        &flange
+            .replace("type=\"fixed\"", "type=\"revolute\"")
+            .replace(
+                "</joint>",
+                "<axis xyz=\"0 0 1\"/><limit lower=\"-3\" upper=\"3\" effort=\"100\" velocity=\"6\"/></joint>",
+            ),
+    );
+    let mount = crate::robot::Mount {
+        link: crate::config::DEFAULT_MOUNT_LINK,
+        xyz_m: [0.0; 3],
+        rpy_rad: [0.0; 3],
+    };
+    let robot = Arc::new(
+        Robot::from_urdf_parts(&arm, crate::robot::DEFAULT_GRIPPER_URDF, &mount, "tcp")
+            .expect("seven joints"),
+    );
+    assert_eq!(robot.dof(), 7);
+    let (mut cfg, _) = grasp_setup();
+    cfg.task.initial_joints_deg.push(0.0);
+    let mut env = GraspEnv::new(robot.clone(), &cfg, 3).expect("env");
+    // It used to take six joint actions and read the seventh joint as the gripper.
+    assert_eq!(env.act_dim(), 8);
+    assert_eq!(
+        env.obs_dim(),
+        cfg.task.observation.dim_for(7) + GRASP_EXTRA_OBS
+    );
+    use crate::policy::Policy;
+    let mut policy = GraspPolicy::new(robot, &cfg, None);
+    let mut obs = env.reset();
+    for _ in 0..cfg.grasp.max_steps {
+        let action = policy.act(&obs, 1, true).expect("act");
+        assert_eq!(action.len(), 8);
+        let step = env.step(&action);
+        obs = step.obs;
+        if step.terminated || step.truncated {
+            break;
+        }
+    }
+    assert!(
+        env.episode().success,
+        "the scripted pick on seven joints: {:?}",
+        env.episode()
+    );
 }
