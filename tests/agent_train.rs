@@ -46,6 +46,8 @@ fn config(seed: u64, episodes: u64) -> Config {
         eval_episodes: 10,
         final_eval_episodes: 100,
         checkpoint_every_episodes: 50,
+        // Episode checkpoints only, so each test knows where its checkpoints fall.
+        checkpoint_minutes: 0.0,
         checkpoint_replay: true,
         eval_seed: 99,
         update_threads: 1,
@@ -853,4 +855,113 @@ fn a_run_saved_before_the_averaged_actor_still_loads_and_resumes_without_one() {
     cfg2.train.episodes = 40;
     let out = train::run(&cfg2, &point, dir.path(), Start::Resume, &mut Silent).expect("resume");
     assert!(out.completed && out.counters.episodes >= 40);
+}
+
+/// Sleeps once, past `train.checkpoint_minutes`, when `pause_at` episodes are done, and
+/// panics, standing in for a kill, once `kill_at` are.
+struct PauseThenKill {
+    pause_at: u64,
+    kill_at: u64,
+    paused: bool,
+}
+impl Observer for PauseThenKill {
+    fn on_progress(&mut self, p: &Progress) {
+        if p.counters.episodes >= self.pause_at && !self.paused {
+            self.paused = true;
+            std::thread::sleep(std::time::Duration::from_millis(150));
+        }
+        assert!(p.counters.episodes < self.kill_at, "killed");
+    }
+}
+
+#[test]
+fn a_time_checkpoint_comes_before_the_first_episode_checkpoint_and_resumes() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let mut cfg = config(10, 60);
+    cfg.train.checkpoint_every_episodes = 1000;
+    // 60 ms: due at the step after the pause, and many times besides.
+    cfg.train.checkpoint_minutes = 0.001;
+    cfg.train.final_eval_episodes = 2;
+    let mut kill = PauseThenKill {
+        pause_at: 10,
+        kill_at: 20,
+        paused: false,
+    };
+    let run = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        train::run(&cfg, &point, dir.path(), Start::New, &mut kill)
+    }));
+    assert!(run.is_err(), "the stand-in kill");
+    let ck = Checkpoint::load(dir.path()).expect("a time checkpoint");
+    let at = ck.meta.counters;
+    assert!(at.episodes >= 10 && at.episodes < 20, "{at:?}");
+    assert_eq!(at.next_checkpoint_episode, 1000, "no episode checkpoint yet");
+    let replay = dir.path().join("checkpoint/replay.safetensors");
+    assert!(replay.is_file(), "written with it, as an episode checkpoint writes it");
+    assert!(!dir.path().join("checkpoint/agent.previous.safetensors").exists());
+    let mut said = Messages::default();
+    let out = train::run(&cfg, &point, dir.path(), Start::Resume, &mut said).expect("resume");
+    assert!(out.completed && out.counters.episodes >= 60);
+    assert!(out.counters.env_steps > at.env_steps);
+    assert!(
+        said.0.iter().any(|m| m.starts_with("replay buffer restored")),
+        "{:?}",
+        said.0
+    );
+}
+
+/// Records the losses of every update, and the episode count at the first progress
+/// report that finds a checkpoint in `dir`.
+struct LossesAndFirstCheckpoint {
+    losses: Losses,
+    dir: std::path::PathBuf,
+    first_checkpoint: Option<u64>,
+}
+impl Observer for LossesAndFirstCheckpoint {
+    fn on_update(&mut self, s: &UpdateStats) {
+        self.losses.on_update(s);
+    }
+    fn on_progress(&mut self, p: &Progress) {
+        if self.first_checkpoint.is_none() && dir_has_checkpoint(&self.dir) {
+            self.first_checkpoint = Some(p.counters.episodes);
+        }
+    }
+}
+
+fn dir_has_checkpoint(dir: &std::path::Path) -> bool {
+    dir.join("checkpoint/meta.json").is_file()
+}
+
+#[test]
+fn time_checkpoints_leave_the_run_bitwise_the_same() {
+    let mut runs = Vec::new();
+    for minutes in [0.0, 1e-5] {
+        let dir = tempfile::tempdir().expect("tmp");
+        let mut cfg = config(3, 40);
+        cfg.agent.hidden = vec![32, 32];
+        cfg.train.checkpoint_every_episodes = 1000;
+        // 0.6 ms: a checkpoint after nearly every step of the worlds.
+        cfg.train.checkpoint_minutes = minutes;
+        cfg.train.final_eval_episodes = 5;
+        let mut obs = LossesAndFirstCheckpoint {
+            losses: Losses::default(),
+            dir: dir.path().to_path_buf(),
+            first_checkpoint: None,
+        };
+        train::run(&cfg, &point, dir.path(), Start::New, &mut obs).expect("train");
+        let final_eval =
+            std::fs::read_to_string(dir.path().join(files::FINAL_EVAL_CSV)).expect("final eval");
+        runs.push((
+            obs.first_checkpoint,
+            obs.losses.0,
+            metrics_without_timing(dir.path()),
+            final_eval,
+        ));
+    }
+    let (without, with) = (&runs[0], &runs[1]);
+    assert_eq!(without.0, None, "no checkpoint before the end");
+    assert!(with.0.is_some_and(|e| e < 40), "{:?}", with.0);
+    assert!(without.1.len() > 100, "{} updates", without.1.len());
+    assert_eq!(without.1, with.1, "the updates");
+    assert_eq!(without.2, with.2, "metrics.csv");
+    assert_eq!(without.3, with.3, "final_eval.csv");
 }

@@ -41,6 +41,13 @@ pub struct TrainConfig {
     pub final_eval_episodes: usize,
     /// Checkpoint period, training episodes. Default 100.
     pub checkpoint_every_episodes: u64,
+    /// Also write a checkpoint once this many minutes of wall time have passed since the
+    /// last one (or since the session started), so that a kill loses at most that much
+    /// work however slow the episodes are; a checkpoint is written when either period
+    /// is due. It only decides when the state is saved, never what the run computes:
+    /// the same seed and config give the same run whatever the timing. 0 = episode
+    /// checkpoints only. Default 2.
+    pub checkpoint_minutes: f64,
     /// Also write the replay buffer's stored transitions with each checkpoint
     /// (`checkpoint/replay.safetensors`), so that `--resume` goes on learning from them
     /// instead of re-warming an empty buffer. Costs disk: 292 bytes per
@@ -158,6 +165,7 @@ impl Default for TrainConfig {
             eval_episodes: 20,
             final_eval_episodes: 100,
             checkpoint_every_episodes: 100,
+            checkpoint_minutes: 2.0,
             checkpoint_replay: true,
             eval_seed: DEFAULT_EVAL_SEED,
             update_threads: 1,
@@ -192,6 +200,7 @@ impl TrainConfig {
             self.checkpoint_every_episodes,
             1,
         )?;
+        check_non_negative("train.checkpoint_minutes", self.checkpoint_minutes)?;
         self.curriculum.validate()?;
         // Updates start once the buffer holds learning_starts transitions: a smaller
         // buffer never gets there and the run would train without a single update.
@@ -229,5 +238,22 @@ mod tests {
         );
         let ok = "[agent]\nbuffer_size = 10000\n[train]\nlearning_starts = 10000\n";
         Config::from_toml_str(ok, "t.toml").expect("as large as learning_starts");
+    }
+
+    #[test]
+    fn a_negative_or_non_finite_checkpoint_period_in_minutes_is_refused_by_name() {
+        for bad in ["-1.0", "nan", "inf"] {
+            let text = format!("[train]\ncheckpoint_minutes = {bad}\n");
+            let err = Config::from_toml_str(&text, "t.toml").expect_err(bad);
+            let msg = err.to_string();
+            assert!(
+                msg.contains("train.checkpoint_minutes") && !msg.contains('\n'),
+                "{bad}: {msg}"
+            );
+        }
+        for good in ["0.0", "0.5", "2"] {
+            let text = format!("[train]\ncheckpoint_minutes = {good}\n");
+            Config::from_toml_str(&text, "t.toml").expect(good);
+        }
     }
 }

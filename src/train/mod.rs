@@ -11,6 +11,10 @@
 //! `0..final_eval_episodes` of the held-out set `train.eval_seed` that `eval` and `render`
 //! use too.
 //!
+//! Checkpoints: every `train.checkpoint_every_episodes` episodes and every
+//! `train.checkpoint_minutes` of wall time, whichever is due; the clock only decides when
+//! the state is written (a save reads it, never changes it), so the run is the same.
+//!
 //! Resume: the checkpoint holds networks, targets, optimisers, temperature, normaliser,
 //! counters and the agent's RNG, and (`train.checkpoint_replay`, on by default) the
 //! replay buffer's stored transitions, so updates go on at once from the same data.
@@ -176,6 +180,10 @@ struct Trainer<'a, E: Task> {
     resume_state: ResumeState,
     eval_success: Option<f64>,
     session_start: Instant,
+    /// When this session last wrote a checkpoint (its start before the first): the
+    /// clock of `train.checkpoint_minutes`, kept out of the counters so that it never
+    /// reaches what the run computes.
+    last_checkpoint: Instant,
     wall_base: f64,
     steps_at_start: u64,
     timing: Timing,
@@ -537,6 +545,7 @@ impl<'a, E: Task + 'static> Trainer<'a, E> {
             resume_state,
             eval_success: None,
             session_start: Instant::now(),
+            last_checkpoint: Instant::now(),
             timing: Timing::default(),
             obs_buf: Vec::new(),
             pending_eval: None,
@@ -615,6 +624,23 @@ impl<'a, E: Task + 'static> Trainer<'a, E> {
         self.wall_base + self.session_start.elapsed().as_secs_f64()
     }
 
+    /// Whether a periodic checkpoint is due: the episode period
+    /// (`train.checkpoint_every_episodes`, whose next mark this moves on) or the wall-clock
+    /// one (`train.checkpoint_minutes`). Either way the checkpoint only reads the state.
+    fn checkpoint_due(&mut self) -> bool {
+        let episodes_due = self.counters.episodes >= self.counters.next_checkpoint_episode;
+        if episodes_due {
+            let every = self.cfg.train.checkpoint_every_episodes;
+            while self.counters.next_checkpoint_episode <= self.counters.episodes {
+                self.counters.next_checkpoint_episode += every;
+            }
+        }
+        let minutes = self.cfg.train.checkpoint_minutes;
+        let time_due =
+            minutes > 0.0 && self.last_checkpoint.elapsed().as_secs_f64() >= minutes * 60.0;
+        episodes_due || time_due
+    }
+
     fn save(&mut self, observer: &mut dyn Observer) -> Result<()> {
         // A periodic evaluation still running: one started at this very step evaluates
         // the agent being saved, so the checkpoint records its row and a resume after a
@@ -644,6 +670,8 @@ impl<'a, E: Task + 'static> Trainer<'a, E> {
                 &self.counters.stamp(),
             )?;
         }
+        // From the end of the save: a slow save does not eat the next period.
+        self.last_checkpoint = Instant::now();
         Ok(())
     }
 
@@ -704,11 +732,7 @@ impl<'a, E: Task + 'static> Trainer<'a, E> {
             if self.counters.episodes >= self.counters.next_eval_episode {
                 self.evaluate_period(observer)?;
             }
-            if self.counters.episodes >= self.counters.next_checkpoint_episode {
-                let every = self.cfg.train.checkpoint_every_episodes;
-                while self.counters.next_checkpoint_episode <= self.counters.episodes {
-                    self.counters.next_checkpoint_episode += every;
-                }
+            if self.checkpoint_due() {
                 self.save(observer)?;
             }
         }
