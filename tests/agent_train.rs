@@ -894,16 +894,27 @@ fn a_time_checkpoint_comes_before_the_first_episode_checkpoint_and_resumes() {
     let ck = Checkpoint::load(dir.path()).expect("a time checkpoint");
     let at = ck.meta.counters;
     assert!(at.episodes >= 10 && at.episodes < 20, "{at:?}");
-    assert_eq!(at.next_checkpoint_episode, 1000, "no episode checkpoint yet");
+    assert_eq!(
+        at.next_checkpoint_episode, 1000,
+        "no episode checkpoint yet"
+    );
     let replay = dir.path().join("checkpoint/replay.safetensors");
-    assert!(replay.is_file(), "written with it, as an episode checkpoint writes it");
-    assert!(!dir.path().join("checkpoint/agent.previous.safetensors").exists());
+    assert!(
+        replay.is_file(),
+        "written with it, as an episode checkpoint writes it"
+    );
+    assert!(!dir
+        .path()
+        .join("checkpoint/agent.previous.safetensors")
+        .exists());
     let mut said = Messages::default();
     let out = train::run(&cfg, &point, dir.path(), Start::Resume, &mut said).expect("resume");
     assert!(out.completed && out.counters.episodes >= 60);
     assert!(out.counters.env_steps > at.env_steps);
     assert!(
-        said.0.iter().any(|m| m.starts_with("replay buffer restored")),
+        said.0
+            .iter()
+            .any(|m| m.starts_with("replay buffer restored")),
         "{:?}",
         said.0
     );
@@ -964,4 +975,123 @@ fn time_checkpoints_leave_the_run_bitwise_the_same() {
     assert_eq!(without.1, with.1, "the updates");
     assert_eq!(without.2, with.2, "metrics.csv");
     assert_eq!(without.3, with.3, "final_eval.csv");
+}
+
+/// A metrics.csv row (timing aside) as its episode and fields.
+fn metric_rows(dir: &std::path::Path) -> Vec<(u64, Vec<String>)> {
+    metrics_without_timing(dir)
+        .into_iter()
+        .skip(1)
+        .map(|l| {
+            let f: Vec<String> = l.split(',').map(str::to_string).collect();
+            (f[0].parse().expect("episode"), f)
+        })
+        .collect()
+}
+
+#[test]
+fn a_run_resumed_from_a_checkpoint_matches_the_uninterrupted_one_up_to_it_and_how_far_after() {
+    let mut cfg = config(6, 150);
+    cfg.train.final_eval_episodes = 100;
+    let whole = tempfile::tempdir().expect("tmp");
+    let uninterrupted =
+        train::run(&cfg, &point, whole.path(), Start::New, &mut Silent).expect("train");
+    let killed = tempfile::tempdir().expect("tmp");
+    let mut kill = KillAfterCheckpoint {
+        checkpoint: cfg.train.checkpoint_every_episodes,
+        reports: 0,
+    };
+    let run = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        train::run(&cfg, &point, killed.path(), Start::New, &mut kill)
+    }));
+    assert!(run.is_err(), "the stand-in kill");
+    let at = Checkpoint::load(killed.path())
+        .expect("checkpoint")
+        .meta
+        .counters;
+    let resumed =
+        train::run(&cfg, &point, killed.path(), Start::Resume, &mut Silent).expect("resume");
+    let (a, b) = (metric_rows(whole.path()), metric_rows(killed.path()));
+    assert_eq!(a.len(), b.len(), "{a:?} {b:?}");
+    let (before, after): (Vec<_>, Vec<_>) = a.iter().zip(&b).partition(|(x, _)| x.0 <= at.episodes);
+    // Up to the checkpoint the two runs are one.
+    for (x, y) in &before {
+        assert_eq!(x, y);
+    }
+    // After it they part: the resumed worlds start new episodes, re-seeded from the step
+    // counter, and the steps of the episodes cut off were never stored.
+    let column = metrics_without_timing(whole.path())[0]
+        .split(',')
+        .position(|c| c == "eval/success_rate")
+        .expect("eval/success_rate");
+    let eval_success = |r: &(u64, Vec<String>)| -> f64 { r.1[column].parse().expect("a rate") };
+    for (x, y) in &after {
+        eprintln!(
+            "episode {}: eval success {} uninterrupted, {} resumed; rows {}",
+            x.0,
+            eval_success(x),
+            eval_success(y),
+            if x == y { "equal" } else { "differ" }
+        );
+    }
+    let (u, r) = (
+        uninterrupted
+            .final_eval
+            .as_ref()
+            .expect("final")
+            .success_rate,
+        resumed.final_eval.as_ref().expect("final").success_rate,
+    );
+    eprintln!(
+        "checkpoint at {} episodes; final success {u} uninterrupted, {r} resumed; env steps {} vs {}, updates {} vs {}",
+        at.episodes,
+        uninterrupted.counters.env_steps,
+        resumed.counters.env_steps,
+        uninterrupted.counters.updates,
+        resumed.counters.updates
+    );
+    // Measured on the development machine: 0.98 both; 3776 env steps resumed against
+    // 3832 (the four episodes running at the kill started over), 1588 updates against
+    // 1616, and periodic evaluations 0.7 / 1.0 / 1.0 / 1.0 against 0.9 / 0.9 / 1.0 / 1.0.
+    assert!((u - r).abs() <= 0.1, "final success {u} vs {r}");
+    let steps = |o: &train::Outcome| o.counters.env_steps as f64;
+    assert!(
+        (steps(&uninterrupted) - steps(&resumed)).abs() <= 0.05 * steps(&uninterrupted),
+        "{:?} vs {:?}",
+        uninterrupted.counters,
+        resumed.counters
+    );
+}
+
+#[test]
+fn a_checkpoint_inside_an_evaluation_period_carries_its_sums_to_the_resumed_run() {
+    // A resume used to start the period over, so the row of the period a checkpoint fell
+    // in (time checkpoints and Ctrl-C fall anywhere) lost the episodes before the stop.
+    let dir = tempfile::tempdir().expect("tmp");
+    let mut cfg = config(11, 100);
+    cfg.train.final_eval_episodes = 1;
+    train::run(&cfg, &point, dir.path(), Start::New, &mut StopAt::at(60)).expect("first");
+    let meta = Checkpoint::load(dir.path()).expect("checkpoint").meta;
+    let period = meta.resume.period.clone().expect("the period's sums");
+    let (last_row, _) = metric_rows(dir.path()).pop().expect("a row");
+    assert_eq!(period.episodes, meta.counters.episodes - last_row);
+    assert!(period.episodes > 0 && period.updates > 0, "{period:?}");
+    // Stopped again at once, the resumed run saves the same sums: carried on, not begun anew.
+    train::run(&cfg, &point, dir.path(), Start::Resume, &mut StopAt::at(0)).expect("second");
+    let again = Checkpoint::load(dir.path())
+        .expect("checkpoint")
+        .meta
+        .resume
+        .period
+        .expect("the period's sums");
+    let counts = |p: &train::Period| (p.episodes, p.successes, p.updates, p.start_steps);
+    assert_eq!(counts(&again), counts(&period));
+    let sums = |p: &train::Period| [p.return_sum, p.length_sum, p.actor_loss_sum, p.start_wall];
+    for (a, b) in sums(&again).iter().zip(sums(&period)) {
+        // As read back from meta.json's decimal text.
+        assert!(
+            (a - b).abs() <= 1e-12 * b.abs().max(1.0),
+            "{again:?} vs {period:?}"
+        );
+    }
 }

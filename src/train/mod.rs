@@ -16,7 +16,8 @@
 //! the state is written (a save reads it, never changes it), so the run is the same.
 //!
 //! Resume: the checkpoint holds networks, targets, optimisers, temperature, normaliser,
-//! counters and the agent's RNG, and (`train.checkpoint_replay`, on by default) the
+//! counters, the agent's RNG and the sums of the evaluation period under way, and
+//! (`train.checkpoint_replay`, on by default) the
 //! replay buffer's stored transitions, so updates go on at once from the same data.
 //! Without that file (or with one from another save) a resumed run re-warms an empty
 //! buffer with `learning_starts` transitions collected by the current (stochastic)
@@ -37,7 +38,7 @@ pub mod state;
 pub use crate::run_dir::{milestones, Done, Metric, MetricsRow, Milestone, MILESTONES};
 pub use budget::Budget;
 pub use metrics::MetricsLog;
-pub use state::{load_policy, Checkpoint, Counters, Meta, ResumeState, SuccessWindow};
+pub use state::{load_policy, Checkpoint, Counters, Meta, Period, ResumeState, SuccessWindow};
 
 use crate::agent::replay::Restored;
 use crate::agent::{ActorPolicy, Normalizer, ReplayBuffer, Sac, UpdateStats};
@@ -135,21 +136,6 @@ pub fn load_run_config(run_dir: &Path) -> Result<Config> {
     }
     let text = std::fs::read_to_string(&p).map_err(|e| Error::io("read config", &p, e))?;
     Config::from_saved_toml(&text, &p.display().to_string())
-}
-
-/// Means over one evaluation period.
-#[derive(Default)]
-struct Period {
-    episodes: u64,
-    return_sum: f64,
-    length_sum: f64,
-    successes: u64,
-    updates: u64,
-    actor_loss_sum: f64,
-    qf_loss_sum: f64,
-    alpha_sum: f64,
-    start_wall: f64,
-    start_steps: u64,
 }
 
 fn mean(sum: f64, n: u64) -> Option<f64> {
@@ -533,11 +519,13 @@ impl<'a, E: Task + 'static> Trainer<'a, E> {
             worlds,
             sac,
             norm,
-            period: Period {
+            // A checkpoint inside a period carries its sums on, so that period's row
+            // still covers the episodes before the stop.
+            period: resume_state.period.clone().unwrap_or(Period {
                 start_wall: counters.wall_time_s,
                 start_steps: counters.env_steps,
                 ..Period::default()
-            },
+            }),
             wall_base: counters.wall_time_s,
             steps_at_start: counters.env_steps,
             counters,
@@ -653,6 +641,7 @@ impl<'a, E: Task + 'static> Trainer<'a, E> {
             self.finish_pending_eval(observer)?;
         }
         self.resume_state.pending_eval_row = self.pending_eval.as_ref().map(|p| p.row.to_csv());
+        self.resume_state.period = Some(self.period.clone());
         self.counters.wall_time_s = self.wall();
         state::save(
             &self.run_dir,

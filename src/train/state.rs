@@ -126,6 +126,10 @@ pub struct ResumeState {
     /// episodes, the same row.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub pending_eval_row: Option<String>,
+    /// The sums of the evaluation period the checkpoint fell in, so far: a resume adds to
+    /// them, and that period's row still covers its episodes from before the stop.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub period: Option<Period>,
     /// Outcomes of the run's last training episodes (the progress line's success rate).
     #[serde(default)]
     pub recent_successes: SuccessWindow,
@@ -133,6 +137,24 @@ pub struct ResumeState {
     /// window that decides the next promotion.
     #[serde(default)]
     pub level_successes: SuccessWindow,
+}
+
+/// Sums over one evaluation period, whose means make its `metrics.csv` row.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct Period {
+    /// Training episodes finished (those of the demonstration worlds aside).
+    pub episodes: u64,
+    pub return_sum: f64,
+    pub length_sum: f64,
+    pub successes: u64,
+    /// Gradient updates.
+    pub updates: u64,
+    pub actor_loss_sum: f64,
+    pub qf_loss_sum: f64,
+    pub alpha_sum: f64,
+    /// Training wall time (summed over sessions, s) and env steps when the period began.
+    pub start_wall: f64,
+    pub start_steps: u64,
 }
 
 /// The outcomes of the last (at most [`SuccessWindow::LEN`]) training episodes, oldest
