@@ -11,8 +11,13 @@
 //! `0..final_eval_episodes` of the held-out set `train.eval_seed` that `eval` and `render`
 //! use too.
 //!
+//! Checkpoints: every `train.checkpoint_every_episodes` episodes and every
+//! `train.checkpoint_minutes` of wall time, whichever is due; the clock only decides when
+//! the state is written (a save reads it, never changes it), so the run is the same.
+//!
 //! Resume: the checkpoint holds networks, targets, optimisers, temperature, normaliser,
-//! counters and the agent's RNG, and (`train.checkpoint_replay`, on by default) the
+//! counters, the agent's RNG and the sums of the evaluation period under way, and
+//! (`train.checkpoint_replay`, on by default) the
 //! replay buffer's stored transitions, so updates go on at once from the same data.
 //! Without that file (or with one from another save) a resumed run re-warms an empty
 //! buffer with `learning_starts` transitions collected by the current (stochastic)
@@ -33,7 +38,7 @@ pub mod state;
 pub use crate::run_dir::{milestones, Done, Metric, MetricsRow, Milestone, MILESTONES};
 pub use budget::Budget;
 pub use metrics::MetricsLog;
-pub use state::{load_policy, Checkpoint, Counters, Meta, ResumeState, SuccessWindow};
+pub use state::{load_policy, Checkpoint, Counters, Meta, Period, ResumeState, SuccessWindow};
 
 use crate::agent::replay::Restored;
 use crate::agent::{ActorPolicy, Normalizer, ReplayBuffer, Sac, UpdateStats};
@@ -133,21 +138,6 @@ pub fn load_run_config(run_dir: &Path) -> Result<Config> {
     Config::from_saved_toml(&text, &p.display().to_string())
 }
 
-/// Means over one evaluation period.
-#[derive(Default)]
-struct Period {
-    episodes: u64,
-    return_sum: f64,
-    length_sum: f64,
-    successes: u64,
-    updates: u64,
-    actor_loss_sum: f64,
-    qf_loss_sum: f64,
-    alpha_sum: f64,
-    start_wall: f64,
-    start_steps: u64,
-}
-
 fn mean(sum: f64, n: u64) -> Option<f64> {
     (n > 0).then(|| sum / n as f64)
 }
@@ -176,6 +166,10 @@ struct Trainer<'a, E: Task> {
     resume_state: ResumeState,
     eval_success: Option<f64>,
     session_start: Instant,
+    /// When this session last wrote a checkpoint (its start before the first): the
+    /// clock of `train.checkpoint_minutes`, kept out of the counters so that it never
+    /// reaches what the run computes.
+    last_checkpoint: Instant,
     wall_base: f64,
     steps_at_start: u64,
     timing: Timing,
@@ -525,11 +519,13 @@ impl<'a, E: Task + 'static> Trainer<'a, E> {
             worlds,
             sac,
             norm,
-            period: Period {
+            // A checkpoint inside a period carries its sums on, so that period's row
+            // still covers the episodes before the stop.
+            period: resume_state.period.clone().unwrap_or(Period {
                 start_wall: counters.wall_time_s,
                 start_steps: counters.env_steps,
                 ..Period::default()
-            },
+            }),
             wall_base: counters.wall_time_s,
             steps_at_start: counters.env_steps,
             counters,
@@ -537,6 +533,7 @@ impl<'a, E: Task + 'static> Trainer<'a, E> {
             resume_state,
             eval_success: None,
             session_start: Instant::now(),
+            last_checkpoint: Instant::now(),
             timing: Timing::default(),
             obs_buf: Vec::new(),
             pending_eval: None,
@@ -615,6 +612,23 @@ impl<'a, E: Task + 'static> Trainer<'a, E> {
         self.wall_base + self.session_start.elapsed().as_secs_f64()
     }
 
+    /// Whether a periodic checkpoint is due: the episode period
+    /// (`train.checkpoint_every_episodes`, whose next mark this moves on) or the wall-clock
+    /// one (`train.checkpoint_minutes`). Either way the checkpoint only reads the state.
+    fn checkpoint_due(&mut self) -> bool {
+        let episodes_due = self.counters.episodes >= self.counters.next_checkpoint_episode;
+        if episodes_due {
+            let every = self.cfg.train.checkpoint_every_episodes;
+            while self.counters.next_checkpoint_episode <= self.counters.episodes {
+                self.counters.next_checkpoint_episode += every;
+            }
+        }
+        let minutes = self.cfg.train.checkpoint_minutes;
+        let time_due =
+            minutes > 0.0 && self.last_checkpoint.elapsed().as_secs_f64() >= minutes * 60.0;
+        episodes_due || time_due
+    }
+
     fn save(&mut self, observer: &mut dyn Observer) -> Result<()> {
         // A periodic evaluation still running: one started at this very step evaluates
         // the agent being saved, so the checkpoint records its row and a resume after a
@@ -627,6 +641,7 @@ impl<'a, E: Task + 'static> Trainer<'a, E> {
             self.finish_pending_eval(observer)?;
         }
         self.resume_state.pending_eval_row = self.pending_eval.as_ref().map(|p| p.row.to_csv());
+        self.resume_state.period = Some(self.period.clone());
         self.counters.wall_time_s = self.wall();
         state::save(
             &self.run_dir,
@@ -644,6 +659,8 @@ impl<'a, E: Task + 'static> Trainer<'a, E> {
                 &self.counters.stamp(),
             )?;
         }
+        // From the end of the save: a slow save does not eat the next period.
+        self.last_checkpoint = Instant::now();
         Ok(())
     }
 
@@ -704,11 +721,7 @@ impl<'a, E: Task + 'static> Trainer<'a, E> {
             if self.counters.episodes >= self.counters.next_eval_episode {
                 self.evaluate_period(observer)?;
             }
-            if self.counters.episodes >= self.counters.next_checkpoint_episode {
-                let every = self.cfg.train.checkpoint_every_episodes;
-                while self.counters.next_checkpoint_episode <= self.counters.episodes {
-                    self.counters.next_checkpoint_episode += every;
-                }
+            if self.checkpoint_due() {
                 self.save(observer)?;
             }
         }
