@@ -102,7 +102,8 @@ fn ik_eval_json_has_the_documented_fields() {
 }
 
 /// SIGTERM is what Slurm's time limit, `timeout`, `docker stop` and systemd send: the
-/// training must treat it like Ctrl-C (checkpoint, then stop), not die with its progress.
+/// training must treat it like Ctrl-C (checkpoint, then stop), not die with its progress,
+/// and exit 143 (128 + SIGTERM), so a scheduler sees the task unfinished.
 #[cfg(unix)]
 #[test]
 fn a_terminated_training_writes_its_checkpoint_and_resumes() {
@@ -136,7 +137,7 @@ fn a_terminated_training_writes_its_checkpoint_and_resumes() {
     assert_eq!(unsafe { libc::kill(pid, libc::SIGTERM) }, 0);
     let out = child.wait_with_output().expect("wait");
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(out.status.success(), "{:?}: {err}", out.status);
+    assert_eq!(out.status.code(), Some(143), "{:?}: {err}", out.status);
     assert!(run.join("checkpoint/meta.json").is_file(), "{err}");
     assert!(!run.join("done.json").exists());
     let resumed = brickgrasp()
@@ -290,4 +291,53 @@ fn regression_the_depth_camera_renders_on_gl() {
         .expect("render");
     let stdout = common::success_stdout(&seen);
     assert!(stdout.contains("brick found"), "{stdout}");
+}
+
+#[test]
+fn slurm_flags_are_checked_by_name_and_need_emit_jobs_slurm() {
+    let dir = tempfile::tempdir().expect("tempdir");
+    let out = dir.path().join("exp");
+    let out_s = out.to_str().expect("utf-8 path");
+    let slurm = |flags: &[&str]| {
+        let mut a = vec!["experiment", "--emit-jobs", "slurm", "--out", out_s];
+        a.extend_from_slice(flags);
+        run_fail(&a)
+    };
+    for (flags, needle) in [
+        (&["--time", "1h"][..], "--time"),
+        (&["--time", "1-24:00"][..], "--time"),
+        (&["--mem", "4GB"][..], "--mem"),
+        (&["--max-running", "0"][..], "--max-running"),
+        (&["--partition", "a b"][..], "--partition"),
+    ] {
+        let err = slurm(flags);
+        assert!(
+            err.contains(needle) && err.trim().lines().count() == 1,
+            "{flags:?}: {err}"
+        );
+    }
+    for cmd in [
+        &["experiment", "--time", "30", "--out", out_s][..],
+        &[
+            "experiment",
+            "--mem",
+            "4G",
+            "--emit-jobs",
+            "parallel",
+            "--out",
+            out_s,
+        ][..],
+        &[
+            "experiment",
+            "--account",
+            "a",
+            "--aggregate-only",
+            "--out",
+            out_s,
+        ][..],
+    ] {
+        let err = run_fail(cmd);
+        assert!(err.contains("only to --emit-jobs slurm"), "{cmd:?}: {err}");
+    }
+    assert!(!out.exists(), "nothing is written for refused flags");
 }

@@ -1171,3 +1171,263 @@ fn experiment_with_the_real_trainer_on_the_point_task() {
         .len();
     assert_eq!(log_len, again, "a finished run was launched again");
 }
+
+/// A Slurm array task without Slurm: `jobs.slurm` under bash with the array variables
+/// set and a stand-in `scontrol`. The SIGTERM that `--signal=B:TERM@120` sends to the
+/// batch shell reaches the real training, which checkpoints and exits 143; the task
+/// requeues itself, its second attempt resumes and finishes, and the report job closes
+/// the manifest.
+#[cfg(unix)]
+#[test]
+fn a_slurm_task_hands_sigterm_to_its_training_requeues_and_resumes() {
+    if !have("bash") {
+        eprintln!("skipped: no bash here");
+        return;
+    }
+    let bin = Path::new(env!("CARGO_BIN_EXE_brickgrasp"));
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let out = tmp.path().join("exp");
+    let stubs = tmp.path().join("bin");
+    std::fs::create_dir_all(&stubs).expect("mkdir");
+    let requeued = tmp.path().join("scontrol.txt");
+    script(
+        &stubs.join("scontrol"),
+        &format!("#!/bin/sh\necho \"$@\" >> '{}'\n", requeued.display()),
+    );
+    let one = ExperimentPlan {
+        algos: vec!["sac".into()],
+        seeds: vec![0],
+        budget: RunBudget {
+            limits: brickgrasp::train::Budget {
+                minutes: Some(0.15),
+                ..Default::default()
+            },
+            worlds: Some(2),
+            task: Some("point".into()),
+        },
+        jobs: 1,
+        ..plan(&out)
+    };
+    let opts = brickgrasp::experiment::SlurmOptions {
+        time: Some("10".into()),
+        max_running: Some(1),
+        ..Default::default()
+    };
+    let emitted =
+        brickgrasp::experiment::emit_jobs_with(&one, JobsFormat::Slurm, bin, &opts).expect("slurm");
+    let text = std::fs::read_to_string(&emitted.path).expect("script");
+    for line in [
+        "#SBATCH --array=0-0%1",
+        "#SBATCH --time=10",
+        "#SBATCH --signal=B:TERM@120",
+        "#SBATCH --requeue",
+        "#SBATCH --open-mode=append",
+    ] {
+        assert!(text.contains(line), "{line}:\n{text}");
+    }
+    let path = format!(
+        "{}:{}",
+        stubs.display(),
+        std::env::var("PATH").unwrap_or_default()
+    );
+    let task = || {
+        let mut c = std::process::Command::new("bash");
+        c.arg(&emitted.path)
+            .env("PATH", &path)
+            .env("SLURM_JOB_ID", "77")
+            .env("SLURM_ARRAY_JOB_ID", "76")
+            .env("SLURM_ARRAY_TASK_ID", "0")
+            .env("SLURM_CPUS_PER_TASK", "1")
+            .stdout(std::process::Stdio::piped())
+            .stderr(std::process::Stdio::piped());
+        c
+    };
+    let run = out.join("sac-s0");
+    let child = task().spawn().expect("bash");
+    let t0 = std::time::Instant::now();
+    while !run.join(run_dir::METRICS).is_file() {
+        assert!(t0.elapsed().as_secs() < 60, "training never started");
+        std::thread::sleep(std::time::Duration::from_millis(50));
+    }
+    std::thread::sleep(std::time::Duration::from_millis(500));
+    let pid = i32::try_from(child.id()).expect("pid");
+    // SAFETY: signals the batch shell this test started, as Slurm's B: signal does.
+    assert_eq!(unsafe { libc::kill(pid, libc::SIGTERM) }, 0);
+    let o = child.wait_with_output().expect("wait");
+    let log = format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert_eq!(o.status.code(), Some(143), "{log}");
+    assert!(run_dir::checkpoint_meta(&run).is_file(), "{log}");
+    assert!(!run.join(run_dir::DONE).exists(), "{log}");
+    let calls = std::fs::read_to_string(&requeued).expect("scontrol was called");
+    assert_eq!(calls.trim(), "requeue 76_0", "{log}");
+
+    // The requeued attempt resumes the checkpoint and finishes.
+    let o = task().output().expect("second attempt");
+    let log = format!(
+        "{}{}",
+        String::from_utf8_lossy(&o.stdout),
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert!(o.status.success(), "{log}");
+    assert!(
+        !out.join("stale").exists(),
+        "resumed, not started over: {log}"
+    );
+    assert!(run.join(run_dir::DONE).is_file(), "{log}");
+    assert_eq!(
+        std::fs::read_to_string(&requeued)
+            .expect("calls")
+            .lines()
+            .count(),
+        1
+    );
+    let m = Manifest::read(&out).expect("manifest");
+    assert_eq!(
+        m.status,
+        Some(brickgrasp::experiment::ExperimentStatus::Submitted)
+    );
+    assert!(m.finished_at.is_none());
+
+    // The report job: the report, and the manifest closed.
+    let report = out.join("report.slurm");
+    let o = std::process::Command::new("bash")
+        .arg(&report)
+        .output()
+        .expect("report job");
+    assert!(o.status.success(), "{o:?}");
+    assert!(out.join("report/results.md").is_file());
+    let m = Manifest::read(&out).expect("manifest");
+    assert_eq!(m.count(RunStatus::Done), 1, "{:?}", m.runs);
+    assert!(m.runs[0].finished_at.is_some() && m.finished_at.is_some());
+    assert_eq!(
+        m.status,
+        Some(brickgrasp::experiment::ExperimentStatus::Done)
+    );
+}
+
+/// `submit.sh` submits the array, then the report job depending on the whole array.
+#[cfg(unix)]
+#[test]
+fn submit_sh_makes_the_report_job_wait_for_the_whole_array() {
+    if !have("bash") {
+        eprintln!("skipped: no bash here");
+        return;
+    }
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let out = tmp.path().join("exp");
+    let stubs = tmp.path().join("bin");
+    std::fs::create_dir_all(&stubs).expect("mkdir");
+    let calls = tmp.path().join("sbatch.txt");
+    // The array gets id 4242 (with a cluster name, as --parsable prints on a federation).
+    script(
+        &stubs.join("sbatch"),
+        &format!(
+            "#!/bin/sh\necho \"$@\" >> '{}'\ncase \"$*\" in *jobs.slurm*) echo '4242;main' ;; *) echo 4243 ;; esac\n",
+            calls.display()
+        ),
+    );
+    let emitted = brickgrasp::experiment::emit_jobs_with(
+        &plan(&out),
+        JobsFormat::Slurm,
+        Path::new("/bin/true"),
+        &Default::default(),
+    )
+    .expect("slurm");
+    assert_eq!(
+        emitted.also,
+        [out.join("report.slurm"), out.join("submit.sh")]
+    );
+    assert!(emitted.instructions.contains("submit.sh"));
+    let o = std::process::Command::new("bash")
+        .arg(out.join("submit.sh"))
+        .arg("--qos=long")
+        .env(
+            "PATH",
+            format!(
+                "{}:{}",
+                stubs.display(),
+                std::env::var("PATH").unwrap_or_default()
+            ),
+        )
+        .output()
+        .expect("submit.sh");
+    assert!(o.status.success(), "{o:?}");
+    let text = std::fs::read_to_string(&calls).expect("calls");
+    let lines: Vec<&str> = text.lines().collect();
+    assert_eq!(lines.len(), 2, "{lines:?}");
+    assert!(lines[0].starts_with("--parsable --qos=long ") && lines[0].ends_with("jobs.slurm"));
+    assert!(
+        lines[1].contains("--dependency=afterany:4242 ") && lines[1].ends_with("report.slurm"),
+        "{lines:?}"
+    );
+    assert!(String::from_utf8_lossy(&o.stdout).contains("4243"));
+    let report = std::fs::read_to_string(out.join("report.slurm")).expect("report.slurm");
+    assert!(
+        report.contains("experiment --aggregate-only --out"),
+        "{report}"
+    );
+}
+
+/// The report job's manifest update: each run's end as its folder shows it.
+#[test]
+fn closing_the_manifest_records_how_each_run_ended() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let out = tmp.path().join("exp");
+    emit_jobs(&plan(&out), JobsFormat::Parallel, Path::new("/bin/true")).expect("emit");
+    write_run(&out.join("sac-s0"), 0, 2, 1, 2); // done
+    std::fs::create_dir_all(out.join("sac-s1/checkpoint")).expect("mkdir"); // interrupted
+    std::fs::write(out.join("sac-s1/checkpoint/meta.json"), "{}").expect("ck");
+    std::fs::create_dir_all(out.join("sac-mean-s0")).expect("mkdir"); // died early
+    let m = brickgrasp::experiment::close_manifest(&out)
+        .expect("close")
+        .expect("a manifest");
+    let status = |dir: &str| {
+        m.runs
+            .iter()
+            .find(|r| r.dir == dir)
+            .map(|r| r.status)
+            .expect(dir)
+    };
+    assert_eq!(status("sac-s0"), RunStatus::Done);
+    assert_eq!(status("sac-s1"), RunStatus::Interrupted);
+    assert_eq!(status("sac-mean-s0"), RunStatus::Failed);
+    assert_eq!(status("sac-mean-s1"), RunStatus::Failed, "never started");
+    assert!(m.finished_at.is_some());
+    assert_eq!(
+        m.status,
+        Some(brickgrasp::experiment::ExperimentStatus::Incomplete)
+    );
+    assert_eq!(Manifest::read(&out).expect("read"), m);
+    // No manifest: nothing to close.
+    assert!(brickgrasp::experiment::close_manifest(tmp.path())
+        .expect("none")
+        .is_none());
+}
+
+/// When nothing succeeded the median cells hold the medians of all rollouts, marked.
+#[test]
+fn without_successes_the_medians_are_of_all_rollouts_and_say_so() {
+    let tmp = tempfile::tempdir().expect("tempdir");
+    let root = tmp.path().join("exp");
+    for seed in 0..2 {
+        write_run(&root.join(format!("sac-s{seed}")), seed, 2, 0, 4);
+    }
+    let out = root.join("report");
+    build_report(&root, &out, &options(320, 200)).expect("report");
+    let md = std::fs::read_to_string(out.join("results.md")).expect("md");
+    assert!(
+        md.contains("| 80.00 (all rollouts) | 40.00 (all rollouts) | 0 / 8 |"),
+        "{md}"
+    );
+    assert!(
+        md.contains("where none succeeded, over all of them"),
+        "{md}"
+    );
+    let csv = std::fs::read_to_string(out.join("results.csv")).expect("csv");
+    assert_eq!(csv_field(&csv, "sac", "median_distance_mm"), "");
+    assert_eq!(csv_field(&csv, "sac", "median_distance_all_mm"), "80.0000");
+}

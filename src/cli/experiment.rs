@@ -4,8 +4,8 @@
 
 use anyhow::{bail, Context, Result};
 use brickgrasp::experiment::{
-    self, emit_jobs, parse_algos, parse_seeds, run_experiment, Event, ExperimentPlan, JobsFormat,
-    Manifest, ProcessLauncher, RunBudget, RunStatus, DEFAULT_ALGOS,
+    self, emit_jobs_with, parse_algos, parse_seeds, run_experiment, Event, ExperimentPlan,
+    JobsFormat, Manifest, ProcessLauncher, RunBudget, RunStatus, SlurmOptions, DEFAULT_ALGOS,
 };
 use brickgrasp::report::runs::last_episode;
 use brickgrasp::report::ReportOptions;
@@ -18,7 +18,8 @@ use std::time::Duration;
 
 #[derive(Clone, Copy, clap::ValueEnum)]
 pub enum EmitJobs {
-    /// A Slurm array script (jobs.slurm), one task per (algorithm, seed).
+    /// A Slurm array script (jobs.slurm), one task per (algorithm, seed), the report
+    /// as a job after it (report.slurm), and submit.sh, which submits both.
     Slurm,
     /// A GNU parallel job list (jobs.txt), one command per line.
     Parallel,
@@ -49,7 +50,11 @@ pub struct ExperimentArgs {
     /// Write a job file for a scheduler into the experiment folder instead of training.
     #[arg(long, value_enum, conflicts_with = "aggregate_only")]
     pub emit_jobs: Option<EmitJobs>,
-    /// Build the report from the run folders already there; train nothing.
+    /// What the Slurm jobs ask for (with --emit-jobs slurm only).
+    #[command(flatten)]
+    pub slurm: SlurmOptions,
+    /// Build the report from the run folders already there, and record in the manifest
+    /// how each run ended; train nothing.
     #[arg(long)]
     pub aggregate_only: bool,
     /// Trailing smoothing window of the curves, in evaluation points (1 = none).
@@ -104,23 +109,70 @@ fn launcher(args: &ExperimentArgs) -> Result<ProcessLauncher> {
     }
 }
 
+/// The Slurm flags given, if `--emit-jobs slurm` is not: they would be ignored.
+fn refuse_stray_slurm_flags(args: &ExperimentArgs) -> Result<()> {
+    if !args.slurm.any() || matches!(args.emit_jobs, Some(EmitJobs::Slurm)) {
+        return Ok(());
+    }
+    let o = &args.slurm;
+    let given: Vec<&str> = [
+        (o.time.is_some(), "--time"),
+        (o.mem.is_some(), "--mem"),
+        (o.partition.is_some(), "--partition"),
+        (o.account.is_some(), "--account"),
+        (o.max_running.is_some(), "--max-running"),
+    ]
+    .into_iter()
+    .filter_map(|(g, flag)| g.then_some(flag))
+    .collect();
+    bail!(
+        "{} {} only to --emit-jobs slurm (the Slurm jobs' resources)",
+        given.join(", "),
+        if given.len() == 1 { "applies" } else { "apply" }
+    )
+}
+
+/// `--aggregate-only`: record how each run ended in the manifest (the report job of
+/// `--emit-jobs slurm` runs this once the array has ended), then build the report.
+fn aggregate_only(
+    args: &ExperimentArgs,
+    report_dir: &std::path::Path,
+    opts: &ReportOptions,
+) -> Result<()> {
+    if !args.out.is_dir() {
+        bail!("--out {}: no experiment folder there", args.out.display());
+    }
+    match experiment::close_manifest(&args.out) {
+        Ok(Some(m)) => println!(
+            "manifest {}: {} of {} runs done, {} interrupted, {} failed",
+            args.out.join(experiment::MANIFEST).display(),
+            m.count(RunStatus::Done) + m.count(RunStatus::AlreadyDone),
+            m.runs.len(),
+            m.count(RunStatus::Interrupted),
+            m.count(RunStatus::Failed)
+        ),
+        Ok(None) => {}
+        // The report is still worth building from the folders.
+        Err(e) => eprintln!("warning: manifest not updated: {e}"),
+    }
+    super::plot::report(&args.out, report_dir, opts)?;
+    Ok(())
+}
+
 pub fn run(args: &ExperimentArgs) -> Result<()> {
+    refuse_stray_slurm_flags(args)?;
     let opts = ReportOptions {
         smooth: args.smooth.max(1),
         ..ReportOptions::default()
     };
     let report_dir = args.out.join("report");
     if args.aggregate_only {
-        if !args.out.is_dir() {
-            bail!("--out {}: no experiment folder there", args.out.display());
-        }
-        super::plot::report(&args.out, &report_dir, &opts)?;
-        return Ok(());
+        return aggregate_only(args, &report_dir, &opts);
     }
     let plan = plan(args)?;
     let launcher = launcher(args)?;
     if let Some(kind) = args.emit_jobs {
-        return write_job_file(&plan, &launcher, kind);
+        return write_job_file(&plan, &launcher, kind, &args.slurm);
     }
     let manifest = train_all(&plan, &launcher)?;
     let failed = manifest.count(RunStatus::Failed);
@@ -149,14 +201,24 @@ pub fn run(args: &ExperimentArgs) -> Result<()> {
 }
 
 /// `--emit-jobs`: write the scheduler's job file (and the manifest) instead of training.
-fn write_job_file(plan: &ExperimentPlan, launcher: &ProcessLauncher, kind: EmitJobs) -> Result<()> {
+fn write_job_file(
+    plan: &ExperimentPlan,
+    launcher: &ProcessLauncher,
+    kind: EmitJobs,
+    slurm: &SlurmOptions,
+) -> Result<()> {
     let format = match kind {
         EmitJobs::Slurm => JobsFormat::Slurm,
         EmitJobs::Parallel => JobsFormat::Parallel,
     };
-    let emitted = emit_jobs(plan, format, &launcher.program)?;
+    let emitted = emit_jobs_with(plan, format, &launcher.program, slurm)?;
+    let also: String = emitted
+        .also
+        .iter()
+        .map(|p| format!(", {}", p.display()))
+        .collect();
     println!(
-        "wrote {} ({} training{}) and {}",
+        "wrote {} ({} training{}){also} and {}",
         emitted.path.display(),
         emitted.runs,
         if emitted.runs == 1 { "" } else { "s" },

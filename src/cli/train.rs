@@ -1,5 +1,6 @@
-//! `brickgrasp train`: flags -> config -> `train::run` with a progress bar; Ctrl-C writes
-//! a checkpoint and exits cleanly (a second Ctrl-C exits at once).
+//! `brickgrasp train`: flags -> config -> `train::run` with a progress bar; Ctrl-C or
+//! SIGTERM writes a checkpoint and exits with 128 + the signal's number (130, 143), as
+//! a shell reports a process the signal stopped (a second Ctrl-C exits at once).
 
 use anyhow::{bail, Context, Result};
 use brickgrasp::agent::Algo;
@@ -107,6 +108,69 @@ fn resolve(args: &TrainArgs) -> Result<(Config, PathBuf, Start)> {
 
 /// A second interrupt this soon after the first is the same request, not "exit at once".
 const REPEAT_SIGNAL_WINDOW: std::time::Duration = std::time::Duration::from_secs(2);
+
+/// The first signal that asked the training to stop (0: none). The exit code of a
+/// training it stopped is 128 + its number (130 Ctrl-C, 143 SIGTERM, 129 SIGHUP), the
+/// shells' convention, so a scheduler sees the task unfinished.
+static STOP_SIGNAL: std::sync::atomic::AtomicI32 = std::sync::atomic::AtomicI32::new(0);
+
+/// Exit code of a training stopped by a signal (130 when the signal is unknown).
+fn stopped_exit_code() -> i32 {
+    match STOP_SIGNAL.load(Ordering::SeqCst) {
+        0 => 130,
+        sig => 128 + sig,
+    }
+}
+
+/// ctrlc hides which signal arrived: put a handler in front of the one it installed for
+/// each of its signals that notes the signal, then calls it.
+#[cfg(unix)]
+mod signal_note {
+    use super::STOP_SIGNAL;
+    use std::sync::atomic::{AtomicUsize, Ordering};
+
+    const SIGNALS: [libc::c_int; 3] = [libc::SIGINT, libc::SIGTERM, libc::SIGHUP];
+    /// The handler ctrlc installed for each of [`SIGNALS`] (0: none to call).
+    static FORWARD_TO: [AtomicUsize; 3] = [const { AtomicUsize::new(0) }; 3];
+
+    extern "C" fn note_then_forward(sig: libc::c_int) {
+        // Only atomics here: this runs in a signal handler.
+        let _ = STOP_SIGNAL.compare_exchange(0, sig, Ordering::SeqCst, Ordering::SeqCst);
+        let Some(k) = SIGNALS.iter().position(|&s| s == sig) else {
+            return;
+        };
+        let h = FORWARD_TO[k].load(Ordering::SeqCst);
+        if h != 0 {
+            // SAFETY: `h` is the plain (non-SA_SIGINFO) handler that sigaction reported
+            // for this signal when `install` ran: a function of this signature.
+            let f = unsafe { std::mem::transmute::<usize, extern "C" fn(libc::c_int)>(h) };
+            f(sig);
+        }
+    }
+
+    /// Call after `ctrlc::set_handler`.
+    pub fn install() {
+        for (k, &sig) in SIGNALS.iter().enumerate() {
+            // SAFETY: sigaction(2) reads and replaces this process's action for `sig`;
+            // the structs are zero-initialised C data.
+            unsafe {
+                let mut old: libc::sigaction = std::mem::zeroed();
+                if libc::sigaction(sig, std::ptr::null(), &mut old) != 0 {
+                    continue;
+                }
+                let plain = old.sa_flags & libc::SA_SIGINFO == 0;
+                if !plain || old.sa_sigaction == libc::SIG_DFL || old.sa_sigaction == libc::SIG_IGN
+                {
+                    continue;
+                }
+                FORWARD_TO[k].store(old.sa_sigaction, Ordering::SeqCst);
+                let mut new = old;
+                new.sa_sigaction = note_then_forward as extern "C" fn(libc::c_int) as usize;
+                libc::sigaction(sig, &new, std::ptr::null_mut());
+            }
+        }
+    }
+}
 
 /// The budget flags (the rule in [`train::Budget`]) and the thread flags.
 fn apply_budget_and_threads(cfg: &mut Config, args: &TrainArgs) -> Result<()> {
@@ -229,7 +293,7 @@ fn train_on<E: Task + 'static>(
                     return;
                 }
                 eprintln!("second interrupt: exiting without a checkpoint");
-                std::process::exit(130);
+                std::process::exit(stopped_exit_code());
             }
             *first = Some(std::time::Instant::now());
             // Ctrl-C, or SIGTERM / SIGHUP (a scheduler's time limit, `timeout`, a
@@ -237,6 +301,8 @@ fn train_on<E: Task + 'static>(
             eprintln!("interrupt: writing a checkpoint (Ctrl-C again to exit at once)");
         })
         .context("install the interrupt handler")?;
+        #[cfg(unix)]
+        signal_note::install();
     }
     let t = &cfg.train;
     let (unit, total, label) = if t.episodes > 0 {
@@ -305,10 +371,16 @@ fn train_on<E: Task + 'static>(
                 brickgrasp::run_dir::DONE
             );
         }
-        None => println!(
-            "stopped early; continue with: brickgrasp train --resume {}",
-            run_dir.display()
-        ),
+        None => {
+            let code = stopped_exit_code();
+            println!(
+                "stopped early (exit code {code}); continue with: brickgrasp train --resume {}",
+                run_dir.display()
+            );
+            // Non-zero, so a scheduler or script sees the budget unfinished; the
+            // checkpoint is written and every file closed (train::run has returned).
+            std::process::exit(code);
+        }
     }
     Ok(())
 }

@@ -24,6 +24,8 @@ pub struct EmittedJobs {
     pub runs: usize,
     /// How to submit it and then build the report, for the user.
     pub instructions: String,
+    /// The other files written beside it (Slurm: `report.slurm`, `submit.sh`).
+    pub also: Vec<PathBuf>,
 }
 
 /// Shell-quote a word unless it is plainly safe. `"$THREADS"` passes through.
@@ -41,14 +43,18 @@ pub(super) fn sq(s: &str) -> String {
     }
 }
 
-const THREADS_VAR: &str = "\"$THREADS\"";
+pub(super) const THREADS_VAR: &str = "\"$THREADS\"";
 
 fn absolute(p: &Path) -> Result<PathBuf> {
     std::path::absolute(p).map_err(|e| Error::io("resolve", p, e))
 }
 
 /// The fresh and the resume command of a run, quoted for the shell.
-fn resumable_command(program: &str, spec: &RunSpec, threads: &str) -> (Vec<String>, Vec<String>) {
+pub(super) fn resumable_command(
+    program: &str,
+    spec: &RunSpec,
+    threads: &str,
+) -> (Vec<String>, Vec<String>) {
     let mut fresh = spec.clone();
     fresh.state = RunState::Absent;
     let mut resume = spec.clone();
@@ -66,7 +72,20 @@ fn resumable_command(program: &str, spec: &RunSpec, threads: &str) -> (Vec<Strin
 /// system, plus the manifest. Every command skips a finished run and resumes an unfinished
 /// one, so the whole file can be resubmitted.
 pub fn emit_jobs(plan: &ExperimentPlan, format: JobsFormat, program: &Path) -> Result<EmittedJobs> {
+    emit_jobs_with(plan, format, program, &SlurmOptions::default())
+}
+
+/// [`emit_jobs`] with the resources the Slurm jobs ask for (`slurm`, checked first;
+/// ignored by the parallel list). Slurm also gets `report.slurm` (the report as a job
+/// depending on the whole array) and `submit.sh` (submits both).
+pub fn emit_jobs_with(
+    plan: &ExperimentPlan,
+    format: JobsFormat,
+    program: &Path,
+    slurm: &SlurmOptions,
+) -> Result<EmittedJobs> {
     plan.validate()?;
+    slurm.validate()?;
     let out = absolute(&plan.out)?;
     let program = absolute(program)?.display().to_string();
     let config = plan.config.as_deref().map(absolute).transpose()?;
@@ -91,92 +110,28 @@ pub fn emit_jobs(plan: &ExperimentPlan, format: JobsFormat, program: &Path) -> R
     }
     let n = specs.len();
     let t = plan.threads_per_job;
-    let (path, text, instructions) = match format {
-        JobsFormat::Slurm => slurm_script(&specs, &out, &program, t),
-        JobsFormat::Parallel => parallel_list(&specs, &out, &program, t, plan.jobs),
+    let (path, instructions, also) = match format {
+        JobsFormat::Slurm => {
+            let (files, how) = super::slurm::write_slurm(&specs, &out, &program, t, slurm)?;
+            (files.array, how, vec![files.report, files.submit])
+        }
+        JobsFormat::Parallel => {
+            let (path, text, how) = parallel_list(&specs, &out, &program, t, plan.jobs);
+            write_atomic(&path, text.as_bytes())?;
+            (path, how, Vec::new())
+        }
     };
-    write_atomic(&path, text.as_bytes())?;
-    #[cfg(unix)]
-    if format == JobsFormat::Slurm {
-        use std::os::unix::fs::PermissionsExt;
-        let _ = std::fs::set_permissions(&path, std::fs::Permissions::from_mode(0o755));
-    }
     for r in m.runs.iter_mut().filter(|r| r.status == RunStatus::Pending) {
         r.status = RunStatus::Emitted;
     }
+    m.status = Some(ExperimentStatus::Submitted);
     m.write(&out)?;
     Ok(EmittedJobs {
         path,
         runs: n,
         instructions,
+        also,
     })
-}
-
-/// The Slurm array script of `specs` (one array task each, `threads` CPUs per task) in
-/// the experiment folder `out`, training with `program`: its path, its text, and how to
-/// submit it.
-fn slurm_script(
-    specs: &[RunSpec],
-    out: &Path,
-    program: &str,
-    threads: usize,
-) -> (PathBuf, String, String) {
-    let (n, t) = (specs.len(), threads);
-    let outq = sq(&out.display().to_string());
-    let mut s = String::from("#!/bin/bash\n");
-    s.push_str(&format!(
-        "#SBATCH --job-name=brickgrasp-experiment\n#SBATCH --array=0-{}\n#SBATCH --cpus-per-task={t}\n#SBATCH --output={}/logs/slurm-%A_%a.log\n",
-        n - 1,
-        out.display()
-    ));
-    s.push_str(&format!(
-        "# {n} trainings of the experiment in {}: one array task per (algorithm, seed).\n\
-         # A task does nothing for a finished run (done.json) and resumes an unfinished\n\
-         # one, so the array can be resubmitted after a time limit or preemption.\n\
-         set -euo pipefail\n\
-         STALE={outq}/stale\n\
-         BRICKGRASP=\"${{BRICKGRASP:-{}}}\"\n\
-         THREADS=\"${{SLURM_CPUS_PER_TASK:-{t}}}\"\n\
-         case \"${{SLURM_ARRAY_TASK_ID:?submit with sbatch}}\" in\n",
-        out.display(),
-        program
-    ));
-    for (i, spec) in specs.iter().enumerate() {
-        let (fresh, resume) = resumable_command("$BRICKGRASP", spec, THREADS_VAR);
-        s.push_str(&format!(
-            "  {i}) DIR={}\n     FRESH=({})\n     RESUME=({}) ;;\n",
-            sq(&spec.dir.display().to_string()),
-            fresh[1..].join(" "),
-            resume[1..].join(" ")
-        ));
-    }
-    s.push_str(
-        &                "  *) echo \"no run for array index $SLURM_ARRAY_TASK_ID\" >&2; exit 2 ;;\nesac\n\
-         if [ -f \"$DIR/{done}\" ]; then echo \"$DIR is done\"; exit 0; fi\n\
-         if [ -f \"$DIR/{marker}\" ]; then exec \"$BRICKGRASP\" \"${RESUME[@]}\"; fi\n\
-         # Died before its first checkpoint: keep it aside, start over.\n\
-         if [ -e \"$DIR\" ]; then\n\
-           # A training still writing to it (its first checkpoint to come) holds its lock.\n\
-           if [ -f \"$DIR/{lock}\" ] && command -v flock >/dev/null && ! flock -n \"$DIR/{lock}\" true; then\n\
-             echo \"$DIR: a training is writing to it (it holds {lock}); not started again\" >&2; exit 1\n\
-           fi\n\
-           mkdir -p \"$STALE\"; mv \"$DIR\" \"$STALE/$(basename \"$DIR\")-$(date +%s)\"\n\
-         fi\n\
-         exec \"$BRICKGRASP\" \"${FRESH[@]}\"\n"
-        .replace("{done}", run_dir::DONE)
-        .replace("{lock}", run_dir::LOCK)
-        .replace(
-            "{marker}",
-            &format!("{}/{}", run_dir::CHECKPOINT_DIR, run_dir::CHECKPOINT_META),
-        ),
-    );
-    let path = out.join("jobs.slurm");
-    let how = format!(
-        "submit:   sbatch {}\nafterwards: {} experiment --aggregate-only --out {outq}",
-        sq(&path.display().to_string()),
-        sq(program)
-    );
-    (path, s, how)
 }
 
 /// The GNU parallel job list of `specs` (`threads` threads per training, `jobs` at once)

@@ -114,14 +114,23 @@ impl Launcher for ProcessLauncher {
             }
             std::thread::sleep(std::time::Duration::from_millis(100));
         };
+        // 128 + SIGHUP, SIGINT, SIGTERM: `train` stopped by that signal, checkpoint written.
+        let stopped = matches!(status.code(), Some(129 | 130 | EXIT_SIGTERM));
         if status.success() {
-            Ok(())
-        } else {
-            Err(Error::Run {
-                path: spec.dir.clone(),
-                reason: format!("training exited with {status}; see {}", log.display()),
-            })
+            return Ok(());
         }
+        let reason = if stopped {
+            format!(
+                "training stopped by a signal ({status}); resume from its checkpoint; see {}",
+                log.display()
+            )
+        } else {
+            format!("training exited with {status}; see {}", log.display())
+        };
+        Err(Error::Run {
+            path: spec.dir.clone(),
+            reason,
+        })
     }
 
     fn program(&self) -> String {
@@ -247,6 +256,7 @@ pub(super) fn new_manifest(
         threads_per_job: plan.threads_per_job,
         started_at: now(),
         finished_at: None,
+        status: None,
         runs,
         earlier_runs,
     })
@@ -316,7 +326,8 @@ pub fn run_experiment(
     plan.validate()?;
     let _lock = plan.lock()?;
     let mut specs = plan.specs();
-    let manifest = new_manifest(plan, &specs, "local", launcher.program())?;
+    let mut manifest = new_manifest(plan, &specs, "local", launcher.program())?;
+    manifest.status = Some(ExperimentStatus::Running);
     let config = plan.pin_config(&manifest.config_toml)?;
     for s in &mut specs {
         s.config.clone_from(&config);
@@ -380,8 +391,8 @@ pub fn run_experiment(
                     _ => launcher.launch(spec, &args, &plan.log_path(spec), stop),
                 }
                 .and_then(|()| {
-                    // `train` also exits cleanly when stopped early (checkpoint written):
-                    // only done.json says the run is complete.
+                    // A stand-in trainer may exit cleanly without finishing: only
+                    // done.json says the run is complete.
                     if run_state(&spec.dir) == RunState::Done {
                         Ok(())
                     } else {
@@ -417,6 +428,7 @@ pub fn run_experiment(
         return Err(e);
     }
     m.finished_at = Some(now());
+    m.status = Some(m.outcome());
     m.write(&plan.out)?;
     Ok(m)
 }

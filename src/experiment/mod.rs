@@ -5,17 +5,21 @@
 //! with neither (killed before its first checkpoint) is moved to `stale/` and restarted.
 //!
 //! Beyond one machine the same commands are written out as a Slurm array script or a
-//! GNU parallel job list ([`emit_jobs`]); scheduling is left to those tools.
+//! GNU parallel job list ([`emit_jobs`]); scheduling is left to those tools. For Slurm
+//! the report is a job of its own that waits for the whole array and then closes the
+//! manifest ([`close_manifest`]).
 
 mod jobs;
 mod launch;
 mod manifest;
 mod plan;
+mod slurm;
 
 pub use jobs::*;
 pub use launch::*;
 pub use manifest::*;
 pub use plan::*;
+pub use slurm::{check_mem, parse_time, SlurmOptions, EXIT_SIGTERM, SIGNAL_LEAD_S};
 
 #[cfg(test)]
 mod tests {

@@ -99,6 +99,10 @@ pub struct AlgoResult {
     pub success_distance_mm: Vec<f64>,
     /// Final rotation errors of successful test rollouts, all seeds pooled, deg.
     pub success_rotation_deg: Vec<f64>,
+    /// Final distances of every test rollout, successful or not, all seeds pooled, mm.
+    pub all_distance_mm: Vec<f64>,
+    /// Final rotation errors of every test rollout, all seeds pooled, deg.
+    pub all_rotation_deg: Vec<f64>,
     /// Test rollouts over all seeds.
     pub test_rollouts: usize,
     /// Env steps per run, across seeds.
@@ -117,6 +121,21 @@ impl AlgoResult {
     pub fn median_rotation_deg(&self) -> Option<f64> {
         stats::median(&self.success_rotation_deg)
     }
+
+    /// The medians the table shows, (mm, deg, over all rollouts): of the successful
+    /// rollouts, or of all of them where none succeeded (a blank says nothing about how
+    /// far off the failures ended).
+    pub fn shown_medians(&self) -> (Option<f64>, Option<f64>, bool) {
+        if self.success_distance_mm.is_empty() && !self.all_distance_mm.is_empty() {
+            (
+                stats::median(&self.all_distance_mm),
+                stats::median(&self.all_rotation_deg),
+                true,
+            )
+        } else {
+            (self.median_distance_mm(), self.median_rotation_deg(), false)
+        }
+    }
 }
 
 /// Final results of `runs` (one algorithm).
@@ -124,15 +143,21 @@ pub fn algo_result(algo: &str, runs: &[&RunData]) -> Result<AlgoResult> {
     let mut final_rates = Vec::new();
     let mut dist = Vec::new();
     let mut rot = Vec::new();
+    let (mut all_dist, mut all_rot) = (Vec::new(), Vec::new());
     let mut test_rollouts = 0;
     for run in runs {
         if let Some(outcomes) = run.final_eval.as_ref().filter(|o| !o.is_empty()) {
             let ok = outcomes.iter().filter(|o| o.success).count();
             final_rates.push(ok as f64 / outcomes.len() as f64);
             test_rollouts += outcomes.len();
-            for o in outcomes.iter().filter(|o| o.success) {
-                dist.push(f64::from(o.distance_mm));
-                rot.push(f64::from(o.rotation_deg));
+            for o in outcomes.iter() {
+                let (d, r) = (f64::from(o.distance_mm), f64::from(o.rotation_deg));
+                if o.success {
+                    dist.push(d);
+                    rot.push(r);
+                }
+                all_dist.push(d);
+                all_rot.push(r);
             }
         }
     }
@@ -157,6 +182,8 @@ pub fn algo_result(algo: &str, runs: &[&RunData]) -> Result<AlgoResult> {
         last_eval_success: stats::mean_ci(&last_eval, CI_LEVEL)?,
         success_distance_mm: dist,
         success_rotation_deg: rot,
+        all_distance_mm: all_dist,
+        all_rotation_deg: all_rot,
         test_rollouts,
         env_steps: stats::mean_ci(&steps, CI_LEVEL)?,
         wall_time_s: stats::mean_ci(&wall, CI_LEVEL)?,

@@ -162,6 +162,42 @@ pub fn tick_on_axis(v: f64, axis_max: f64) -> String {
     }
 }
 
+/// Tick label of `v` on an axis from `lo` to `hi`: [`tick_on_axis`]'s unit suffix, with
+/// as many decimals as the range needs for its ticks to read apart. Plotters puts at
+/// most about ten ticks on an axis, so they are at least a tenth of the range apart: one
+/// decimal beyond that step's first digit tells them apart (an evaluation return from
+/// -314.6 to -313.9 read "-314" on three ticks).
+pub fn tick_on_range(v: f64, lo: f64, hi: f64) -> String {
+    let axis_max = lo.abs().max(hi.abs());
+    let (scale, suffix, base_decimals) = if axis_max >= 1e6 {
+        (1e6, "M", 2)
+    } else if axis_max >= 1e4 {
+        (1e3, "k", 1)
+    } else if axis_max >= 100.0 {
+        (1.0, "", 0)
+    } else {
+        (1.0, "", 3)
+    };
+    let span = (hi - lo).abs() / scale;
+    let needed = if span.is_finite() && span > 0.0 {
+        ((10.0 / span).log10().ceil() + 1.0).clamp(0.0, 9.0) as usize
+    } else {
+        0
+    };
+    let decimals = needed.max(base_decimals);
+    if v == 0.0 {
+        return "0".into();
+    }
+    let mut text = format!("{:.decimals$}", v / scale);
+    if text.contains('.') {
+        text = text.trim_end_matches('0').trim_end_matches('.').to_string();
+    }
+    if text == "-0" {
+        text = "0".into();
+    }
+    format!("{text}{suffix}")
+}
+
 struct Fonts {
     title: u32,
     label: u32,
@@ -255,8 +291,8 @@ fn draw_lines(root: &Area<'_>, plot: &LinePlot, size: Size) -> DrawResult {
         .y_desc(plot.y_label.as_str())
         .axis_desc_style(("sans-serif", f.label))
         .label_style(("sans-serif", f.tick))
-        .x_label_formatter(&|v| tick_on_axis(*v, x0.abs().max(x1.abs())))
-        .y_label_formatter(&|v| tick_on_axis(*v, y0.abs().max(y1.abs())))
+        .x_label_formatter(&|v| tick_on_range(*v, x0, x1))
+        .y_label_formatter(&|v| tick_on_range(*v, y0, y1))
         .light_line_style(RGBColor(235, 235, 235))
         .bold_line_style(RGBColor(210, 210, 210))
         .draw()?;
@@ -367,8 +403,8 @@ fn draw_histogram(root: &Area<'_>, plot: &HistogramPlot, size: Size) -> DrawResu
             .x_label_area_size(if last { f.label * 3 } else { f.tick * 2 })
             .y_label_area_size(f.label * 4)
             .build_cartesian_2d(lo..hi, 0.0..ymax)?;
-        let xfmt = |v: &f64| tick_on_axis(*v, hi.abs());
-        let yfmt = |v: &f64| tick_on_axis(*v, ymax);
+        let xfmt = |v: &f64| tick_on_range(*v, lo, hi);
+        let yfmt = |v: &f64| tick_on_range(*v, 0.0, ymax);
         let mut mesh = chart.configure_mesh();
         mesh.y_desc("% of rollouts")
             .axis_desc_style(("sans-serif", f.label))
@@ -426,6 +462,37 @@ mod tests {
         assert_eq!(tick(0.25), "0.25");
         assert_eq!(tick(150.0), "150");
         assert_eq!(tick(0.0), "0");
+    }
+
+    #[test]
+    fn tick_labels_of_a_narrow_range_are_distinct() {
+        use plotters::coord::ranged1d::Ranged;
+        use plotters::coord::types::RangedCoordf64;
+        // The eval return of a run stuck near -314 (it read "-314" three times), a
+        // success rate near 1, step counts, and ordinary ranges.
+        for (lo, hi) in [
+            (-314.6, -313.9),
+            (-314.52, -314.47),
+            (0.9991, 0.9999),
+            (38_400.0, 38_410.0),
+            (5_760_000.0, 5_760_300.0),
+            (-340.0, -300.0),
+            (0.0, 1.0),
+            (0.0, 15_000.0),
+        ] {
+            let points = RangedCoordf64::from(lo..hi).key_points(10usize);
+            assert!(points.len() >= 2, "{lo}..{hi}: {points:?}");
+            let labels: Vec<String> = points.iter().map(|&v| tick_on_range(v, lo, hi)).collect();
+            let mut unique = labels.clone();
+            unique.dedup();
+            assert_eq!(unique, labels, "{lo}..{hi}");
+        }
+        // Wide ranges keep their short labels.
+        assert_eq!(tick_on_range(-320.0, -340.0, -300.0), "-320");
+        assert_eq!(tick_on_range(0.25, 0.0, 1.0), "0.25");
+        assert_eq!(tick_on_range(10_000.0, 0.0, 15_000.0), "10k");
+        assert_eq!(tick_on_range(-314.5, -314.6, -313.9), "-314.5");
+        assert_eq!(tick_on_range(-1e-12, -1.0, 1.0), "0");
     }
 
     #[test]

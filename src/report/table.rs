@@ -2,7 +2,7 @@
 //! as CSV.
 
 use super::aggregate::{Aggregate, AlgoResult, CI_LEVEL};
-use super::stats::MeanCi;
+use super::stats::{self, MeanCi};
 use crate::fsutil::csv_line;
 
 fn opt(v: Option<f64>, digits: usize) -> String {
@@ -67,6 +67,14 @@ pub fn markdown(agg: &Aggregate) -> String {
             r.algo.clone()
         };
         let successes = r.success_distance_mm.len();
+        let (median_mm, median_deg, of_all) = r.shown_medians();
+        let of_all = |v: String| {
+            if of_all && !v.is_empty() {
+                format!("{v} (all rollouts)")
+            } else {
+                v
+            }
+        };
         s.push_str(&format!(
             "| {name} | {} ({}) | {} | {} | {} | {} | {} | {successes} / {} | {} | {} |\n",
             r.seeds.len(),
@@ -82,8 +90,8 @@ pub fn markdown(agg: &Aggregate) -> String {
                 delta_pp(r, base)
             },
             pct_ci(r.last_eval_success.as_ref()),
-            opt(r.median_distance_mm(), 2),
-            opt(r.median_rotation_deg(), 2),
+            of_all(opt(median_mm, 2)),
+            of_all(opt(median_deg, 2)),
             r.test_rollouts,
             r.env_steps
                 .map(|m| format!("{:.0}", m.mean))
@@ -97,7 +105,7 @@ pub fn markdown(agg: &Aggregate) -> String {
         "\nHow to read it:\n\n\
          - Success rates: per run, the share of successful episodes of the final deterministic evaluation on the held-out set; then mean and {level} % Student-t interval across seeds (n - 1 degrees of freedom). \"vs baseline\" is the difference of means in percentage points.\n\
          - Last periodic eval success: the last evaluation during training of each run, across seeds.\n\
-         - Median distance and rotation: over the successful final-evaluation rollouts of all seeds pooled (the study reports successful rollouts only).\n\
+         - Median distance and rotation: over the successful final-evaluation rollouts of all seeds pooled (the study reports successful rollouts only); where none succeeded, over all of them, marked \"(all rollouts)\".\n\
          - Learning curves: each run's evaluations are placed on its evaluation-period grid (episode count floored to a multiple of the period: with several worlds a seed may evaluate at episode 32 where another does at 25), then each point is aggregated over the runs that reached it, so an unfinished run shortens nothing; `curves.csv` gives n per point.\n\
          - Smoothing of the curves: {}.\n",
         if agg.smooth <= 1 {
@@ -130,9 +138,10 @@ fn interval(m: Option<MeanCi>) -> Option<(f64, f64)> {
 }
 
 /// Header of [`results_csv`].
-pub const RESULTS_CSV_HEADER: &str = "algo,seeds,done_runs,episodes,final_runs,final_success_mean,final_success_ci_half,final_success_ci_lo,final_success_ci_hi,last_eval_success_mean,last_eval_success_ci_half,successful_rollouts,test_rollouts,median_distance_mm,median_rotation_deg,env_steps_mean,wall_time_s_mean";
+pub const RESULTS_CSV_HEADER: &str = "algo,seeds,done_runs,episodes,final_runs,final_success_mean,final_success_ci_half,final_success_ci_lo,final_success_ci_hi,last_eval_success_mean,last_eval_success_ci_half,successful_rollouts,test_rollouts,median_distance_mm,median_rotation_deg,env_steps_mean,wall_time_s_mean,median_distance_all_mm,median_rotation_all_deg";
 
 /// The results as CSV, one row per algorithm; rates as fractions; empty = not available.
+/// The medians are of the successful rollouts; the last two columns, of all of them.
 pub fn results_csv(agg: &Aggregate) -> String {
     let mut s = format!("{RESULTS_CSV_HEADER}\n");
     for r in &agg.results {
@@ -157,6 +166,8 @@ pub fn results_csv(agg: &Aggregate) -> String {
             &opt(r.median_rotation_deg(), 4),
             &opt(r.env_steps.map(|m| m.mean), 1),
             &opt(r.wall_time_s.map(|m| m.mean), 3),
+            &opt(stats::median(&r.all_distance_mm), 4),
+            &opt(stats::median(&r.all_rotation_deg), 4),
         ]));
     }
     s
