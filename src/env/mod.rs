@@ -124,6 +124,9 @@ struct Slot<E> {
     env: E,
     episode_return: f32,
     length: usize,
+    /// Cut the running episode (as a time-out) once `length` reaches this: an episode a
+    /// resumed run carries on ([`VecEnv::continue_episodes`]).
+    cut_at: Option<usize>,
 }
 
 /// N independent worlds stepped in parallel on a dedicated rayon pool.
@@ -166,6 +169,7 @@ impl<E: Env> VecEnv<E> {
                 env,
                 episode_return: 0.0,
                 length: 0,
+                cut_at: None,
             })
             .collect::<Vec<_>>();
         Ok(VecEnv {
@@ -235,6 +239,7 @@ impl<E: Env> VecEnv<E> {
         let all = self.run(|slot, _| {
             slot.episode_return = 0.0;
             slot.length = 0;
+            slot.cut_at = None;
             let obs = slot.env.reset();
             (obs, slot.env.achieved_goal())
         });
@@ -244,6 +249,24 @@ impl<E: Env> VecEnv<E> {
             self.achieved[i * g..(i + 1) * g].copy_from_slice(&a);
         }
         &self.obs
+    }
+
+    /// Steps each world's running episode has played.
+    pub fn episode_lengths(&self) -> Vec<usize> {
+        self.slots.iter().map(|s| s.length).collect()
+    }
+
+    /// Carry on the episodes a checkpoint interrupted (after [`VecEnv::reset`]): world
+    /// `i`'s new episode counts as the one that had played `played[i]` of `max_steps`
+    /// steps, so its length includes them and it is cut as a time-out after the rest.
+    /// The episodes then end at the same step counts as without the interruption.
+    pub fn continue_episodes(&mut self, played: &[usize], max_steps: usize) {
+        for (slot, &p) in self.slots.iter_mut().zip(played) {
+            if p > 0 && p < max_steps {
+                slot.length = p;
+                slot.cut_at = Some(max_steps);
+            }
+        }
     }
 
     /// Step every world with `actions` (`[num_envs * act_dim]`), resetting those whose
@@ -259,11 +282,14 @@ impl<E: Env> VecEnv<E> {
         }
         let (act_dim, goal_dim) = (self.act_dim, self.goal_dim);
         let results = self.run(|slot, i| {
-            let step = slot.env.step(&actions[i * act_dim..(i + 1) * act_dim]);
+            let mut step = slot.env.step(&actions[i * act_dim..(i + 1) * act_dim]);
             // The goals of this transition, read before an auto-reset replaces them.
             let goals = (goal_dim > 0).then(|| (slot.env.achieved_goal(), slot.env.desired_goal()));
             slot.episode_return += step.reward;
             slot.length += 1;
+            if slot.cut_at.is_some_and(|c| slot.length >= c) {
+                step.truncated |= !step.terminated;
+            }
             let mut finished = None;
             let mut reset_obs = None;
             if step.terminated || step.truncated {
@@ -275,6 +301,7 @@ impl<E: Env> VecEnv<E> {
                 });
                 slot.episode_return = 0.0;
                 slot.length = 0;
+                slot.cut_at = None;
                 reset_obs = Some(slot.env.reset());
             }
             let achieved_now = (goal_dim > 0).then(|| slot.env.achieved_goal());
@@ -312,5 +339,49 @@ impl<E: Env> VecEnv<E> {
         self.obs.copy_from_slice(&out.obs);
         self.achieved = achieved_now_all;
         Ok(out)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn continued_episodes_end_where_the_interrupted_ones_would_have() {
+        let world = |seed| point::PointReach::new(2, 5, crate::seed::rng(seed, "test", 0));
+        let mut first = VecEnv::new(vec![world(1), world(2)], 1).expect("worlds");
+        first.reset();
+        let still = vec![0.0; 4];
+        for _ in 0..3 {
+            first.step(&still).expect("step");
+        }
+        let played = first.episode_lengths();
+        assert_eq!(played, [3, 3]);
+        // The resumed run: other worlds, the same count.
+        let mut resumed = VecEnv::new(vec![world(3), world(4)], 1).expect("worlds");
+        resumed.reset();
+        resumed.continue_episodes(&played, 5);
+        assert!(resumed
+            .step(&still)
+            .expect("step")
+            .finished
+            .iter()
+            .all(Option::is_none));
+        let step = resumed.step(&still).expect("step");
+        for ended in &step.finished {
+            assert_eq!(ended.map(|e| e.length), Some(5));
+        }
+        assert!(step.truncated.iter().all(|&t| t));
+        // The next episodes are whole ones again.
+        assert_eq!(resumed.episode_lengths(), [0, 0]);
+        for _ in 0..4 {
+            resumed.step(&still).expect("step");
+        }
+        assert!(resumed
+            .step(&still)
+            .expect("step")
+            .finished
+            .iter()
+            .all(Option::is_some));
     }
 }

@@ -18,7 +18,10 @@
 //! buffer with `learning_starts` transitions collected by the current (stochastic)
 //! policy before updates continue. Either way the worlds start new episodes (the steps
 //! of the episodes that were running are not stored), so a resumed run is not bitwise
-//! identical to an uninterrupted one.
+//! identical to an uninterrupted one; each new episode carries on the count of the one
+//! its world was playing (`ResumeState::episode_steps`) and is cut where that one would
+//! have timed out, so an episode budget ends at the same env steps where episodes time
+//! out.
 //!
 //! Threads: worlds step on `env.threads` workers. Candle's CPU matmul (gemm) and
 //! element-wise kernels read `RAYON_NUM_THREADS` / `CANDLE_NUM_THREADS` (the element-wise
@@ -627,6 +630,7 @@ impl<'a, E: Task + 'static> Trainer<'a, E> {
             self.finish_pending_eval(observer)?;
         }
         self.resume_state.pending_eval_row = self.pending_eval.as_ref().map(|p| p.row.to_csv());
+        self.resume_state.episode_steps = self.worlds.episode_lengths();
         self.counters.wall_time_s = self.wall();
         state::save(
             &self.run_dir,
@@ -676,6 +680,12 @@ impl<'a, E: Task + 'static> Trainer<'a, E> {
         if trains {
             let obs = self.worlds.reset().to_vec();
             self.norm.update(&obs)?;
+            // The episodes running at the checkpoint go on, and are cut where they would
+            // have timed out: the budget's episodes end at the same step counts.
+            let played = std::mem::take(&mut self.resume_state.episode_steps);
+            if let Some(max_steps) = self.worlds.env(0).map(|e| e.max_steps()) {
+                self.worlds.continue_episodes(&played, max_steps);
+            }
         }
         let n = self.worlds.num_envs();
         let ready = self

@@ -133,6 +133,10 @@ pub struct ResumeState {
     /// window that decides the next promotion.
     #[serde(default)]
     pub level_successes: SuccessWindow,
+    /// Steps each training world's running episode had played: a resume carries those
+    /// episodes on, so an episode budget ends where it would have without the stop.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub episode_steps: Vec<usize>,
 }
 
 /// The outcomes of the last (at most [`SuccessWindow::LEN`]) training episodes, oldest
