@@ -46,7 +46,7 @@ if [ "$CODE" = {term} ] && [ -n "${SLURM_JOB_ID:-}" ]; then
   # Stopped with a checkpoint (time limit, preemption): back into the queue, to resume.
   TASK="${SLURM_ARRAY_JOB_ID:-$SLURM_JOB_ID}_$SLURM_ARRAY_TASK_ID"
   echo "stopped with a checkpoint; requeueing $TASK" >&2
-  scontrol requeue "$TASK" || echo "requeue refused: submit jobs.slurm again to resume" >&2
+  scontrol requeue "$TASK" || echo "requeue refused (a preemption requeues the task itself; else submit jobs.slurm again to resume)" >&2
 fi
 exit "$CODE"
 "#;
