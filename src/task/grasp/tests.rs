@@ -43,10 +43,7 @@ fn grasp_frame_is_on_the_tool_axis_of_the_pregrasp_at_the_configured_depth() {
     // The lift pose is the grasp frame 100 mm higher in the world.
     let lift = env.lift_pose.translation.vector - env.grasp_frame.translation.vector;
     assert!((lift - Vector3::new(0.0, 0.0, 0.1)).norm() < 1e-9);
-    assert_eq!(
-        env.obs_dim(),
-        cfg.task.observation.dim_for(6) + GRASP_EXTRA_OBS
-    );
+    assert_eq!(env.obs_dim(), cfg.task.observation.dim_for(6) + GRASP_EXTRA_OBS);
     assert_eq!(env.act_dim(), 7);
     // The brick is dynamic and weighs what the density says.
     let mass = env.world().brick_mass();
