@@ -1050,9 +1050,9 @@ fn a_run_resumed_from_a_checkpoint_matches_the_uninterrupted_one_up_to_it_and_ho
         uninterrupted.counters.updates,
         resumed.counters.updates
     );
-    // Measured on the development machine: 0.98 both; 3776 env steps resumed against
-    // 3832 (the four episodes running at the kill started over), 1588 updates against
-    // 1616, and periodic evaluations 0.7 / 1.0 / 1.0 / 1.0 against 0.9 / 0.9 / 1.0 / 1.0.
+    // Measured on the development machine: final success 1.0 resumed against 0.98; 3788
+    // env steps resumed against 3832, 1594 updates against 1616, and periodic evaluations
+    // 0.6 / 1.0 / 1.0 / 1.0 against 0.9 / 0.9 / 1.0 / 1.0.
     assert!((u - r).abs() <= 0.1, "final success {u} vs {r}");
     let steps = |o: &train::Outcome| o.counters.env_steps as f64;
     assert!(
