@@ -13,6 +13,9 @@ use brickgrasp::train::{self, Observer, Progress, Silent, Start};
 use brickgrasp::Error;
 use rand::SeedableRng;
 
+mod common;
+use common::training::{metrics_without_timing, Losses};
+
 fn point(seed: u64) -> brickgrasp::Result<PointReach> {
     Ok(PointReach::new(
         2,
@@ -285,33 +288,6 @@ fn milestones_are_the_first_evaluations_at_each_success_rate() {
     let at: Vec<(f64, u64)> = m.iter().map(|x| (x.success_rate, x.episode)).collect();
     assert_eq!(at, vec![(0.6, 75), (0.9, 75), (0.95, 75), (0.99, 125)]);
     assert_eq!(m[0].env_steps, 750);
-}
-
-/// Records the losses of every update.
-#[derive(Default)]
-struct Losses(Vec<[u32; 3]>);
-impl Observer for Losses {
-    fn on_update(&mut self, s: &UpdateStats) {
-        self.0.push([
-            s.actor_loss.to_bits(),
-            s.qf_loss.to_bits(),
-            s.alpha.to_bits(),
-        ]);
-    }
-}
-
-/// metrics.csv without the wall-time and SPS columns.
-fn metrics_without_timing(dir: &std::path::Path) -> Vec<String> {
-    std::fs::read_to_string(dir.join(files::METRICS))
-        .expect("metrics")
-        .lines()
-        .map(|l| {
-            let f: Vec<&str> = l.split(',').collect();
-            let mut keep: Vec<&str> = vec![f[0], f[1]];
-            keep.extend(&f[3..f.len() - 1]);
-            keep.join(",")
-        })
-        .collect()
 }
 
 #[test]

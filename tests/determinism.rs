@@ -7,12 +7,14 @@
 //! The depth-camera tests need a graphics adapter (lavapipe will do): without one they
 //! print a notice and pass, except under `CI=true`, where they fail.
 
-use brickgrasp::agent::UpdateStats;
 use brickgrasp::config::{Config, PerceptionSource, TaskKind};
 use brickgrasp::eval::EpisodeOutcome;
 use brickgrasp::run_dir as files;
 use brickgrasp::task::{PerceptionOutcome, TaskOutcome};
-use brickgrasp::train::{self, Observer, Start};
+use brickgrasp::train::{self, Start};
+
+mod common;
+use common::training::{metrics_without_timing, Losses};
 
 fn no_adapter(e: &dyn std::fmt::Display) {
     if std::env::var("CI").is_ok_and(|v| v == "true") {
@@ -47,33 +49,6 @@ fn tiny_training(kind: TaskKind, seed: u64) -> Config {
     t.checkpoint_every_episodes = 4;
     t.checkpoint_minutes = 0.0;
     cfg
-}
-
-/// Records the losses of every update, as bits.
-#[derive(Default)]
-struct Losses(Vec<[u32; 3]>);
-impl Observer for Losses {
-    fn on_update(&mut self, s: &UpdateStats) {
-        self.0.push([
-            s.actor_loss.to_bits(),
-            s.qf_loss.to_bits(),
-            s.alpha.to_bits(),
-        ]);
-    }
-}
-
-/// metrics.csv without the wall-time and SPS columns.
-fn metrics_without_timing(dir: &std::path::Path) -> Vec<String> {
-    std::fs::read_to_string(dir.join(files::METRICS))
-        .expect("metrics")
-        .lines()
-        .map(|l| {
-            let f: Vec<&str> = l.split(',').collect();
-            let mut keep: Vec<&str> = vec![f[0], f[1]];
-            keep.extend(&f[3..f.len() - 1]);
-            keep.join(",")
-        })
-        .collect()
 }
 
 /// What a training computes: the losses of every update, metrics.csv (timing aside) and

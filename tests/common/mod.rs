@@ -24,3 +24,4 @@ pub fn json_stdout(out: &Output) -> serde_json::Value {
     serde_json::from_str(&stdout)
         .unwrap_or_else(|e| panic!("stdout is not one JSON value ({e}): {stdout}"))
 }
+pub mod training;
