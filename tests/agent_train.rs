@@ -618,20 +618,8 @@ fn a_kill_after_a_checkpoint_does_not_lose_the_background_evaluation_s_row() {
     assert!(cfg.train.background_eval);
     let whole = tempfile::tempdir().expect("tmp");
     train::run(&cfg, &point, whole.path(), Start::New, &mut Silent).expect("train");
-    let killed = tempfile::tempdir().expect("tmp");
-    let mut kill = KillAfterCheckpoint {
-        checkpoint: cfg.train.checkpoint_every_episodes,
-        reports: 0,
-    };
-    let run = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        train::run(&cfg, &point, killed.path(), Start::New, &mut kill)
-    }));
-    assert!(run.is_err(), "the stand-in kill");
-    let at = Checkpoint::load(killed.path())
-        .expect("checkpoint")
-        .meta
-        .counters
-        .episodes;
+    let (killed, at) = killed_after_first_checkpoint(&cfg);
+    let at = at.episodes;
     let rows = |dir: &std::path::Path| -> Vec<String> {
         metrics_without_timing(dir)
             .into_iter()
@@ -965,6 +953,25 @@ fn metric_rows(dir: &std::path::Path) -> Vec<(u64, Vec<String>)> {
         .collect()
 }
 
+/// A run of `cfg` on the point task killed (a panic standing in) right after its first
+/// episode checkpoint: its folder and the counters that checkpoint saved.
+fn killed_after_first_checkpoint(cfg: &Config) -> (tempfile::TempDir, brickgrasp::train::Counters) {
+    let killed = tempfile::tempdir().expect("tmp");
+    let mut kill = KillAfterCheckpoint {
+        checkpoint: cfg.train.checkpoint_every_episodes,
+        reports: 0,
+    };
+    let run = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        train::run(cfg, &point, killed.path(), Start::New, &mut kill)
+    }));
+    assert!(run.is_err(), "the stand-in kill");
+    let at = Checkpoint::load(killed.path())
+        .expect("checkpoint")
+        .meta
+        .counters;
+    (killed, at)
+}
+
 #[test]
 fn a_run_resumed_from_a_checkpoint_matches_the_uninterrupted_one_up_to_it_and_how_far_after() {
     let mut cfg = config(6, 150);
@@ -972,19 +979,7 @@ fn a_run_resumed_from_a_checkpoint_matches_the_uninterrupted_one_up_to_it_and_ho
     let whole = tempfile::tempdir().expect("tmp");
     let uninterrupted =
         train::run(&cfg, &point, whole.path(), Start::New, &mut Silent).expect("train");
-    let killed = tempfile::tempdir().expect("tmp");
-    let mut kill = KillAfterCheckpoint {
-        checkpoint: cfg.train.checkpoint_every_episodes,
-        reports: 0,
-    };
-    let run = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        train::run(&cfg, &point, killed.path(), Start::New, &mut kill)
-    }));
-    assert!(run.is_err(), "the stand-in kill");
-    let at = Checkpoint::load(killed.path())
-        .expect("checkpoint")
-        .meta
-        .counters;
+    let (killed, at) = killed_after_first_checkpoint(&cfg);
     let resumed =
         train::run(&cfg, &point, killed.path(), Start::Resume, &mut Silent).expect("resume");
     let (a, b) = (metric_rows(whole.path()), metric_rows(killed.path()));
