@@ -64,11 +64,26 @@ pub fn lock(path: &Path) -> Result<Lock> {
     })
 }
 
-/// [`lock`], with `busy()` as the error when someone else holds it.
+/// How long [`lock_or_else`] keeps trying a busy lock before it reports it.
+///
+/// A lock is held by an open file description, and a process forked by any thread of
+/// this one (to spawn a training, a shell, ...) holds a copy of every descriptor until it
+/// execs. So a lock just released can stay busy for a few milliseconds after its owner
+/// dropped it; a real second owner holds it for far longer than this.
+pub const LOCK_GRACE: std::time::Duration = std::time::Duration::from_millis(1500);
+
+/// [`lock`], with `busy()` as the error when someone else still holds it after
+/// [`LOCK_GRACE`].
 pub(crate) fn lock_or_else(path: &Path, busy: impl FnOnce() -> Error) -> Result<Lock> {
-    match lock(path)? {
-        Lock::Busy => Err(busy()),
-        lock => Ok(lock),
+    let start = std::time::Instant::now();
+    loop {
+        match lock(path)? {
+            Lock::Busy if start.elapsed() < LOCK_GRACE => {
+                std::thread::sleep(std::time::Duration::from_millis(20));
+            }
+            Lock::Busy => return Err(busy()),
+            lock => return Ok(lock),
+        }
     }
 }
 
@@ -91,5 +106,40 @@ mod tests {
         write_atomic(&p, b"two").expect("write");
         assert_eq!(std::fs::read(&p).expect("read"), b"two");
         assert_eq!(std::fs::read_dir(dir.path()).expect("ls").count(), 1);
+    }
+
+    fn busy_error() -> Error {
+        Error::InvalidArgument {
+            name: "lock",
+            reason: "busy".into(),
+        }
+    }
+
+    #[test]
+    fn regression_a_lock_released_while_a_forked_child_still_holds_a_copy_is_taken() {
+        // CI once refused a second experiment on a folder whose first experiment had
+        // ended: a child forked by another test still held the lock's descriptor. A
+        // second descriptor released shortly after stands in for that child.
+        let dir = tempfile::tempdir().expect("tempdir");
+        let p = dir.path().join(".lock");
+        let held = lock(&p).expect("lock");
+        assert!(matches!(held, Lock::Held(_)));
+        let release = std::thread::spawn(move || {
+            std::thread::sleep(std::time::Duration::from_millis(200));
+            drop(held);
+        });
+        let second = lock_or_else(&p, busy_error).expect("taken once released");
+        assert!(matches!(second, Lock::Held(_)));
+        release.join().expect("join");
+    }
+
+    #[test]
+    fn a_lock_held_past_the_grace_is_refused() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        let p = dir.path().join(".lock");
+        let _held = lock(&p).expect("lock");
+        let start = std::time::Instant::now();
+        assert!(lock_or_else(&p, busy_error).is_err());
+        assert!(start.elapsed() >= LOCK_GRACE);
     }
 }
