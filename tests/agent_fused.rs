@@ -95,6 +95,20 @@ fn configs() -> Vec<(String, AgentConfig)> {
         },
     ));
     v.push((
+        "Q-filtered behaviour cloning".into(),
+        AgentConfig {
+            bc_weight: 0.5,
+            ..small(Algo::Sac)
+        },
+    ));
+    v.push((
+        "Q-filtered behaviour cloning, 5 critics, median".into(),
+        AgentConfig {
+            bc_weight: 2.0,
+            ..small(Algo::SacMedian)
+        },
+    ));
+    v.push((
         "value network, 3 hidden layers".into(),
         AgentConfig {
             value_network: true,
@@ -213,4 +227,27 @@ fn the_averaged_actor_follows_the_actor_at_its_rate_and_never_feeds_back() {
             .collect()
     };
     assert_eq!(trained(&with), trained(&without));
+}
+
+#[test]
+fn behaviour_cloning_changes_only_the_actor_s_step() {
+    // Guard against a term that is computed but never reaches the weights, or that
+    // leaks into the critics (it is a term of the actor's loss alone).
+    let off = small(Algo::Sac);
+    let on = AgentConfig {
+        bc_weight: 5.0,
+        ..off.clone()
+    };
+    let (s_off, p_off) = run(&off, 1, true, 1);
+    let (s_on, p_on) = run(&on, 1, true, 1);
+    assert!(s_on[0][0] > s_off[0][0], "the term adds to the actor's loss");
+    assert_eq!(s_on[0][1], s_off[0][1], "the critics' loss is the same");
+    for ((name, a), (_, b)) in p_off.iter().zip(&p_on) {
+        let changed = a.iter().zip(b).filter(|(x, y)| x != y).count();
+        if name.starts_with("actor.") {
+            assert!(changed > 0, "{name}: the term moved no weight");
+        } else if name.starts_with("critic.") {
+            assert_eq!(changed, 0, "{name}: the term moved a critic weight");
+        }
+    }
 }

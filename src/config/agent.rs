@@ -157,6 +157,14 @@ pub struct AgentConfig {
     /// of V, as in DroQ and CrossQ: it bounds the features the Q values are read from.
     /// Default false (docs/learning.md, recipe N).
     pub critic_layer_norm: bool,
+    /// Weight of the Q-filtered behaviour-cloning term in the actor's loss: the actor is
+    /// also pulled towards a batch transition's own action wherever the critics rate
+    /// that action above the actor's, `bc_weight * mean|Q(s, a_pi)| * |a_pi - a|^2` on
+    /// those rows (the `mean|Q|` factor makes the weight independent of the reward's
+    /// scale). It lets the scripted pick's transitions (`train.demo_worlds`) teach the
+    /// actor directly, not only through the critics, and stops where the actor does
+    /// better. 0 = off. Default 0 (docs/grasp.md).
+    pub bc_weight: f64,
 }
 
 impl Default for AgentConfig {
@@ -188,6 +196,7 @@ impl Default for AgentConfig {
             n_step: 1,
             actor_average_rate: 0.001,
             critic_layer_norm: false,
+            bc_weight: 0.0,
         }
     }
 }
@@ -312,6 +321,11 @@ impl AgentConfig {
             })?;
         }
         check_positive("agent.adam_eps", self.adam_eps)?;
+        check(
+            self.bc_weight.is_finite() && self.bc_weight >= 0.0,
+            "agent.bc_weight",
+            || format!("{} must be a finite weight >= 0", self.bc_weight),
+        )?;
         check_positive("agent.obs_clip", self.obs_clip)
     }
 }

@@ -84,7 +84,19 @@ impl Sac {
         let q_pi = self
             .actor_reducer
             .reduce(&self.critics.forward(&sa_pi, Grad::Frozen)?)?;
-        let actor_loss = ((logp_pi * alpha)? - q_pi)?.mean_all()?;
+        let mut actor_loss = ((logp_pi * alpha)? - &q_pi)?.mean_all()?;
+        if self.cfg.bc_weight > 0.0 {
+            // The Q-filtered behaviour cloning of the fused update's `behaviour_cloning`.
+            let q_pi = q_pi.detach();
+            let q_batch = self
+                .actor_reducer
+                .reduce(&self.critics.forward(&sa, Grad::Frozen)?)?;
+            let better = q_batch.gt(&q_pi)?.to_dtype(candle_core::DType::F32)?;
+            let c = self.cfg.bc_weight * f64::from(q_pi.abs()?.mean_all()?.to_scalar::<f32>()?);
+            let sq = (&a_pi - &batch.actions)?.sqr()?.sum_keepdim(1)?;
+            let bc = (sq.mul(&better)?.mean_all()? * c)?;
+            actor_loss = (actor_loss + bc)?;
+        }
         let al = finite_after_critic_step(
             self.updates + 1,
             "actor_loss",

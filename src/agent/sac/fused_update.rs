@@ -272,7 +272,20 @@ impl Sac {
     fn actor_action_grad(&mut self, input: &UpdateInput) -> Result<f32> {
         let (b, od, ad, inv_b) = (input.b, self.obs_dim, self.act_dim, input.inv_b);
         let n_critics = self.critics.len();
+        let bc_weight = self.cfg.bc_weight as f32;
         let (pool, critics, w) = (self.pool.as_ref(), &self.critics, &mut self.work);
+        if bc_weight > 0.0 {
+            // The batch's own actions on the updated critics, before `a_pi` takes the
+            // critics' caches for the input gradient.
+            let sa = &w.sa[..input.sa_len];
+            for_each(pool, &mut w.critics, |i, cw| {
+                ScalarNet::of(&critics.nets[i])?.forward(sa, b, cw)
+            })?;
+            gather_q(&mut w.q, &w.critics, b);
+            ensure_len(&mut w.q_batch, b);
+            self.actor_reducer
+                .reduce_rows(&w.q[..b * n_critics], n_critics, &mut w.q_batch[..b], None);
+        }
         let sapi = &w.sapi[..input.sa_len];
         for_each(pool, &mut w.critics, |i, cw| {
             ScalarNet::of(&critics.nets[i])?.forward(sapi, b, cw)
@@ -289,8 +302,12 @@ impl Sac {
         for r in 0..b {
             loss += f64::from(w.actor_now.logp[r] * input.alpha - w.red[r]);
         }
-        let loss =
-            finite_after_critic_step(input.update_no, "actor_loss", (loss / b as f64) as f32)?;
+        let bc_loss = behaviour_cloning(bc_weight, input, ad, w);
+        let loss = finite_after_critic_step(
+            input.update_no,
+            "actor_loss",
+            (loss / b as f64) as f32 + bc_loss,
+        )?;
         let weights = &w.weights[..b * n_critics];
         for_each(pool, &mut w.critics, |i, cw| {
             cw.sel.clear();
@@ -304,8 +321,7 @@ impl Sac {
             }
             ScalarNet::of(&critics.nets[i])?.input_grad(od, cw)
         })?;
-        w.da.clear();
-        w.da.resize(b * ad, 0.0);
+        // `behaviour_cloning` left its part of the gradient in `da`.
         for cw in &w.critics {
             for (j, &r) in cw.sel.iter().enumerate() {
                 let r = r as usize;
@@ -329,6 +345,34 @@ impl Sac {
         }
         self.average_actor(pool)
     }
+}
+
+/// The Q-filtered behaviour-cloning term of the actor's loss (`agent.bc_weight`):
+/// `c * mean_r(m_r |a_pi_r - a_r|^2)` with `c = bc_weight * mean_r |Q(s, a_pi)|` held
+/// constant and `m_r = 1` where the batch's action scores above the actor's
+/// (`work.q_batch` against `work.red`). Resets `work.da` to this term's gradient with
+/// respect to `a_pi` and returns the term (0, and a zero gradient, when off).
+fn behaviour_cloning(bc_weight: f32, input: &UpdateInput, ad: usize, w: &mut Workspace) -> f32 {
+    let b = input.b;
+    w.da.clear();
+    w.da.resize(b * ad, 0.0);
+    if bc_weight <= 0.0 {
+        return 0.0;
+    }
+    let mean_abs_q = w.red[..b].iter().map(|q| f64::from(q.abs())).sum::<f64>() / b as f64;
+    let c = bc_weight * mean_abs_q as f32;
+    let mut sum = 0.0f64;
+    for r in 0..b {
+        if w.q_batch[r] <= w.red[r] {
+            continue;
+        }
+        for k in r * ad..(r + 1) * ad {
+            let diff = w.actor_now.action[k] - input.actions[k];
+            sum += f64::from(diff * diff);
+            w.da[k] = 2.0 * c * diff * input.inv_b;
+        }
+    }
+    c * (sum / b as f64) as f32
 }
 
 /// The soft value `reduce_i(Q_i) - alpha logp` per row into `out`, from the outputs of

@@ -106,6 +106,8 @@ struct Workspace {
     y: Vec<f32>,
     v_target: Vec<f32>,
     da: Vec<f32>,
+    /// The reduced Q of the batch's own actions, for the behaviour-cloning filter.
+    q_batch: Vec<f32>,
 }
 
 /// Gather the outputs of the critics into `q` (`rows x n`).
