@@ -240,7 +240,10 @@ fn behaviour_cloning_changes_only_the_actor_s_step() {
     };
     let (s_off, p_off) = run(&off, 1, true, 1);
     let (s_on, p_on) = run(&on, 1, true, 1);
-    assert!(s_on[0][0] > s_off[0][0], "the term adds to the actor's loss");
+    assert!(
+        s_on[0][0] > s_off[0][0],
+        "the term adds to the actor's loss"
+    );
     assert_eq!(s_on[0][1], s_off[0][1], "the critics' loss is the same");
     for ((name, a), (_, b)) in p_off.iter().zip(&p_on) {
         let changed = a.iter().zip(b).filter(|(x, y)| x != y).count();

@@ -283,8 +283,12 @@ impl Sac {
             })?;
             gather_q(&mut w.q, &w.critics, b);
             ensure_len(&mut w.q_batch, b);
-            self.actor_reducer
-                .reduce_rows(&w.q[..b * n_critics], n_critics, &mut w.q_batch[..b], None);
+            self.actor_reducer.reduce_rows(
+                &w.q[..b * n_critics],
+                n_critics,
+                &mut w.q_batch[..b],
+                None,
+            );
         }
         let sapi = &w.sapi[..input.sa_len];
         for_each(pool, &mut w.critics, |i, cw| {

@@ -10,7 +10,9 @@
 //!    `approach_tolerance_mm` / `_deg`;
 //! 3. **close**: done when both fingers push with `closed_force_fraction` of the grip
 //!    force;
-//! 4. **lift** the grasp frame `lift_mm` along world z; done within `lift_tolerance_mm`;
+//! 4. **lift** the grasp frame `lift_mm` along world z; done when the *brick* is within
+//!    `lift_tolerance_mm` of where the grip holds it at that pose (from the lift on the
+//!    distance cost is the brick's too, so lifting without it earns nothing);
 //! 5. **hold** there for `hold_s`; then the episode ends: success when the brick's centre
 //!    is `success_lift_mm` above its start and moved less than `max_slip_mm` relative to
 //!    the fingers (the TCP frame) during the hold.
@@ -301,17 +303,37 @@ impl GraspEnv {
     }
 
     /// Distance (m) and rotation error (rad) of the TCP to the current phase target.
+    /// From the lift on, the distance is the brick's: from its centre to where the grip
+    /// would hold it at the lift pose ([`GraspEnv::lift_error`]), so a lift or hold with
+    /// the brick left behind is no closer to done than not lifting at all.
     pub fn errors(&self) -> (f64, f64) {
         let tcp = self.reach.tcp_pose();
         let t = self.phase_target();
+        let d = self
+            .lift_error()
+            .unwrap_or_else(|| (tcp.translation.vector - t.translation.vector).norm());
         (
-            (tcp.translation.vector - t.translation.vector).norm(),
+            d,
             rotation_error(
                 self.reach.config().task.rotation_metric,
                 &tcp.rotation,
                 &t.rotation,
             ),
         )
+    }
+
+    /// Once lifting (the phase is lift, hold or done), the distance (m) of the brick's
+    /// centre from the lift pose's hold of it: the brick where the grip held it when
+    /// the close ended, carried to the lift pose. With the brick fast in the fingers it
+    /// is the TCP's own error at that point; a slip adds to it, a drop keeps it near
+    /// the lift height. `None` before the lift.
+    pub fn lift_error(&self) -> Option<f64> {
+        let held = self.grip_ref?;
+        let lifting = matches!(self.phase, Phase::Lift | Phase::Hold | Phase::Done);
+        lifting.then(|| {
+            let goal = self.lift_pose * Point3::from(held);
+            (self.reach.world().brick_centre() - goal.coords).norm()
+        })
     }
 
     /// Mean pad force, N.

@@ -131,3 +131,42 @@ fn regression_the_pick_reads_the_arms_dof_from_the_robot_not_six() {
         env.episode()
     );
 }
+
+#[test]
+fn regression_a_lift_that_leaves_the_brick_behind_is_not_done() {
+    // The lift used to be judged on the TCP alone, so an arm that let go of the brick
+    // and rose to the lift pose completed the lift and the hold, and was paid for both.
+    use crate::policy::Policy;
+    let (cfg, robot) = grasp_setup();
+    let mut env = GraspEnv::new(robot.clone(), &cfg, 5).expect("env");
+    let mut policy = GraspPolicy::new(robot, &cfg, None);
+    let mut obs = env.reset();
+    let gripper = env.act_dim() - 1;
+    let (mut tcp_mm, mut brick_mm) = (f64::MAX, 0.0);
+    for _ in 0..cfg.grasp.max_steps {
+        let mut action = policy.act(&obs, 1, true).expect("act");
+        if env.phase() == Phase::Lift {
+            // The scripted arm goes on to the lift pose with the fingers open.
+            action[gripper] = -1.0;
+            let tcp = env.reach.tcp_pose().translation.vector;
+            tcp_mm = (tcp - env.lift_pose.translation.vector).norm() * 1000.0;
+            brick_mm = env.lift_error().expect("lifting") * 1000.0;
+        }
+        let step = env.step(&action);
+        obs = step.obs;
+        if step.terminated || step.truncated {
+            break;
+        }
+    }
+    assert!(
+        tcp_mm < cfg.grasp.lift_tolerance_mm,
+        "the TCP got there: {tcp_mm} mm"
+    );
+    // The fingers take a moment to open, so the brick rises a little and falls back.
+    assert!(
+        brick_mm > 4.0 * cfg.grasp.lift_tolerance_mm,
+        "the brick stayed behind: {brick_mm} mm"
+    );
+    assert_eq!(env.episode().phase, Phase::Lift, "{:?}", env.episode());
+    assert!(!env.episode().success);
+}
