@@ -22,6 +22,7 @@ pub mod distribution;
 pub mod eval;
 pub mod experiment;
 pub mod fsutil;
+pub mod onnx;
 pub mod perception;
 /// The Python extension (`brickgrasp._brickgrasp`), built by maturin with `--features python`.
 #[cfg(feature = "python")]
@@ -30,5 +31,6 @@ pub mod robot;
 pub mod run_dir;
 pub mod sim;
 pub mod task;
+pub mod tensorboard;
 pub mod train;
 pub mod version;

@@ -33,6 +33,8 @@ enum Command {
     Plot(cli::plot::PlotArgs),
     /// Held-out success against wall minutes and env steps, 95 % band over seeds.
     Curves(cli::curves::CurvesArgs),
+    /// Write a run's deterministic actor as an ONNX model for a robot controller.
+    Export(cli::export::ExportArgs),
     /// Render a held-out episode as an MP4 clip or a PNG still (no window needed).
     Render(cli::render::RenderArgs),
 }
@@ -73,6 +75,7 @@ fn main() {
         Command::Plot(args) => cli::plot::run(&args),
         Command::Curves(args) => cli::curves::run(&args),
         Command::Render(args) => cli::render::run(&args),
+        Command::Export(args) => cli::export::run(&args),
     };
     if let Err(err) = result {
         // One line, the whole cause chain: scripts can grep it, people can read it.

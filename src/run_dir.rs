@@ -4,6 +4,7 @@
 //! ```text
 //! config.toml                 the resolved configuration
 //! metrics.csv                 one row per evaluation period (the columns: `Metric`)
+//! events.out.tfevents.*       the same rows as TensorBoard scalars (`train.tensorboard`)
 //! checkpoint/agent.safetensors, checkpoint/meta.json
 //! checkpoint/agent.previous.safetensors   only while a save is under way (or was cut)
 //! checkpoint/replay.safetensors   the replay buffer's stored transitions (optional)

@@ -61,6 +61,7 @@ fn config(seed: u64, episodes: u64) -> Config {
         demo_steps: 0,
         init_from: None,
         init_critic_updates: 0,
+        tensorboard: true,
     };
     cfg
 }

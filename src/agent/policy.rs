@@ -69,6 +69,16 @@ impl ActorPolicy {
     pub fn act_dim(&self) -> usize {
         self.actor.act_dim()
     }
+
+    /// The actor (its deterministic action is `tanh` of its mean).
+    pub fn actor(&self) -> &Actor {
+        &self.actor
+    }
+
+    /// The frozen observation normaliser in front of the actor.
+    pub fn normalizer(&self) -> &Normalizer {
+        &self.norm
+    }
 }
 
 impl Policy for ActorPolicy {

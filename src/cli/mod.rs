@@ -5,6 +5,7 @@ pub mod config;
 pub mod curves;
 pub mod eval;
 pub mod experiment;
+pub mod export;
 pub mod perception;
 pub mod plot;
 pub mod render;

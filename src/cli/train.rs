@@ -50,6 +50,9 @@ pub struct TrainArgs {
     /// run's config, so `eval`, `render` and `--resume` use the same task.
     #[arg(long, value_parser = TaskKind::NAMES)]
     pub task: Option<String>,
+    /// Write no TensorBoard event files (`train.tensorboard = false`); also on --resume.
+    #[arg(long)]
+    pub no_tensorboard: bool,
 }
 
 /// Resolve the config and the run folder from the flags.
@@ -184,6 +187,9 @@ fn apply_budget_and_threads(cfg: &mut Config, args: &TrainArgs) -> Result<()> {
     }
     if let Some(t) = args.update_threads {
         cfg.train.update_threads = t;
+    }
+    if args.no_tensorboard {
+        cfg.train.tensorboard = false;
     }
     Ok(())
 }

@@ -88,6 +88,10 @@ pub struct TrainConfig {
     /// With `init_from`: the critics learn this many updates before the actor takes a
     /// step, so the started policy is not steered by values of the old task. Default 0.
     pub init_critic_updates: u64,
+    /// Also write the rows of `metrics.csv` as TensorBoard scalars into the run folder
+    /// (`events.out.tfevents.*`, flushed after each row: `tensorboard --logdir runs`
+    /// shows a training live). `train --no-tensorboard` turns it off. Default true.
+    pub tensorboard: bool,
 }
 
 /// A curriculum on the success threshold (`[train.curriculum]`): the training worlds
@@ -176,6 +180,7 @@ impl Default for TrainConfig {
             demo_steps: 0,
             init_from: None,
             init_critic_updates: 0,
+            tensorboard: true,
         }
     }
 }

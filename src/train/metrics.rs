@@ -3,14 +3,17 @@
 use crate::error::{Error, Result};
 use crate::fsutil::write_atomic;
 use crate::run_dir::{metrics_header_line, MetricsRow};
+use crate::tensorboard::ScalarLog;
 use std::path::{Path, PathBuf};
 
-/// The rows of a run's `metrics.csv`, rewritten atomically after each new row.
+/// The rows of a run's `metrics.csv`, rewritten atomically after each new row, and
+/// their TensorBoard mirror where it is on.
 pub struct MetricsLog {
     path: PathBuf,
     lines: Vec<String>,
     /// The rows as values (those of a resumed file parsed back).
     rows: Vec<MetricsRow>,
+    tensorboard: Option<ScalarLog>,
 }
 
 impl MetricsLog {
@@ -20,6 +23,7 @@ impl MetricsLog {
             path: path.to_path_buf(),
             lines: Vec::new(),
             rows: Vec::new(),
+            tensorboard: None,
         };
         log.write()?;
         Ok(log)
@@ -67,15 +71,27 @@ impl MetricsLog {
             path: path.to_path_buf(),
             lines,
             rows,
+            tensorboard: None,
         };
         log.write()?;
         Ok(log)
     }
 
+    /// Also write every row as TensorBoard scalars into `dir`: the rows so far at once
+    /// (replacing an earlier session's event files), then each new one.
+    pub fn with_tensorboard(mut self, dir: &Path) -> Result<Self> {
+        self.tensorboard = Some(ScalarLog::open(dir, &self.rows)?);
+        Ok(self)
+    }
+
     pub fn push(&mut self, row: &MetricsRow) -> Result<()> {
         self.lines.push(row.to_csv());
         self.rows.push(*row);
-        self.write()
+        self.write()?;
+        match &mut self.tensorboard {
+            Some(tb) => tb.push(row),
+            None => Ok(()),
+        }
     }
 
     pub fn rows(&self) -> usize {

@@ -502,6 +502,11 @@ impl<'a, E: Task + 'static> Trainer<'a, E> {
             None => MetricsLog::create(&metrics_path)?,
             Some(_) => MetricsLog::resume(&metrics_path, counters.episodes)?,
         };
+        let metrics = if cfg.train.tensorboard {
+            metrics.with_tensorboard(run_dir)?
+        } else {
+            metrics
+        };
         let resume_state = ck
             .as_ref()
             .map(|c| c.meta.resume.clone())
