@@ -32,7 +32,10 @@ fn main() -> anyhow::Result<()> {
     let bytes = std::fs::read(&args.obs)?;
     let d = policy.obs_dim();
     if bytes.len() % (4 * d) != 0 {
-        anyhow::bail!("{} is not a whole number of {d}-value observations", args.obs.display());
+        anyhow::bail!(
+            "{} is not a whole number of {d}-value observations",
+            args.obs.display()
+        );
     }
     let obs: Vec<f32> = bytes
         .chunks_exact(4)

@@ -181,8 +181,9 @@ fn interpret(graph: &GraphProto, feeds: &[(&str, Value)]) -> HashMap<String, Val
     env.extend(feeds.iter().map(|(k, v)| (k.to_string(), v.clone())));
     for node in &graph.node {
         let arg = |i: usize| -> &Value {
-            env.get(&node.input[i])
-                .unwrap_or_else(|| panic!("{} reads `{}` before it exists", node.name, node.input[i]))
+            env.get(&node.input[i]).unwrap_or_else(|| {
+                panic!("{} reads `{}` before it exists", node.name, node.input[i])
+            })
         };
         let out = match node.op_type.as_str() {
             "Cast" => {
@@ -210,7 +211,10 @@ fn interpret(graph: &GraphProto, feeds: &[(&str, Value)]) -> HashMap<String, Val
             "Abs" => unary(arg(0), f64::abs),
             "Sign" => unary(arg(0), |v| if v == 0.0 { 0.0 } else { v.signum() }),
             "Gemm" => {
-                assert!(node.attribute.is_empty(), "plain Gemm: alpha = beta = 1, no transpose");
+                assert!(
+                    node.attribute.is_empty(),
+                    "plain Gemm: alpha = beta = 1, no transpose"
+                );
                 let (x, w, b) = (arg(0), arg(1), arg(2));
                 let (n, k, o) = (x.shape[0], x.shape[1], w.shape[1]);
                 assert_eq!(w.shape[0], k, "{}: inner dimensions", node.name);
@@ -250,7 +254,11 @@ fn interpret(graph: &GraphProto, feeds: &[(&str, Value)]) -> HashMap<String, Val
 }
 
 fn shape_of(v: &ValueInfoProto) -> Vec<String> {
-    let t = v.r#type.as_ref().and_then(|t| t.tensor_type.as_ref()).expect("tensor type");
+    let t = v
+        .r#type
+        .as_ref()
+        .and_then(|t| t.tensor_type.as_ref())
+        .expect("tensor type");
     assert_eq!(t.elem_type, DATA_TYPE_FLOAT, "{}", v.name);
     t.shape
         .as_ref()
@@ -294,7 +302,10 @@ fn the_exported_graph_parses_back_and_acts_as_the_rust_policy() {
     assert_eq!(model.opset_import[0].domain, "");
     assert_eq!(model.opset_import[0].version, onnx::OPSET);
     assert_eq!(model.producer_name, "brickgrasp");
-    let task = model.metadata_props.iter().find(|p| p.key == "brickgrasp.task");
+    let task = model
+        .metadata_props
+        .iter()
+        .find(|p| p.key == "brickgrasp.task");
     assert_eq!(task.map(|p| p.value.as_str()), Some("reach"));
     let graph = model.graph.as_ref().expect("graph");
     let (cfg, mut policy) = ActorPolicy::from_run(&run).expect("policy");
@@ -302,9 +313,18 @@ fn the_exported_graph_parses_back_and_acts_as_the_rust_policy() {
     let names = |v: &[ValueInfoProto]| v.iter().map(|v| v.name.clone()).collect::<Vec<_>>();
     assert_eq!(names(&graph.input), vec!["observation"]);
     assert_eq!(names(&graph.output), vec!["action", "joint_target_delta"]);
-    assert_eq!(shape_of(&graph.input[0]), vec!["batch".to_string(), d.to_string()]);
-    assert_eq!(shape_of(&graph.output[0]), vec!["batch".to_string(), k.to_string()]);
-    assert_eq!(shape_of(&graph.output[1]), vec!["batch".to_string(), "6".to_string()]);
+    assert_eq!(
+        shape_of(&graph.input[0]),
+        vec!["batch".to_string(), d.to_string()]
+    );
+    assert_eq!(
+        shape_of(&graph.output[0]),
+        vec!["batch".to_string(), k.to_string()]
+    );
+    assert_eq!(
+        shape_of(&graph.output[1]),
+        vec!["batch".to_string(), "6".to_string()]
+    );
     let ops: Vec<&str> = graph.node.iter().map(|n| n.op_type.as_str()).collect();
     assert_eq!(
         ops,
@@ -328,7 +348,10 @@ fn the_exported_graph_parses_back_and_acts_as_the_rust_policy() {
         .zip(&rust)
         .map(|(a, b)| (a - f64::from(*b)).abs())
         .fold(0.0, f64::max);
-    assert!(worst < 1e-5, "largest difference from the Rust policy: {worst}");
+    assert!(
+        worst < 1e-5,
+        "largest difference from the Rust policy: {worst}"
+    );
     // Not a constant: the actions vary over the recorded states.
     assert!(rust.iter().any(|a| (a - rust[0]).abs() > 1e-3));
 
@@ -366,15 +389,18 @@ fn a_near_scale_an_exponent_and_a_gripper_column_map_as_the_env_maps_them(run: &
         exponent: task.action_exponent,
         max_delta: (0..dof).map(|j| 0.01 + 0.004 * j as f64).collect(),
     };
-    let model = onnx::policy_model(policy.actor(), policy.normalizer(), Some(&map), vec![])
-        .expect("model");
+    let model =
+        onnx::policy_model(policy.actor(), policy.normalizer(), Some(&map), vec![]).expect("model");
     let bytes = model.encode_to_vec();
     let graph = ModelProto::decode(bytes.as_slice())
         .expect("decode")
         .graph
         .expect("graph");
     assert_eq!(graph.input[1].name, onnx::INPUT_TCP_DISTANCE);
-    assert_eq!(shape_of(&graph.output[1]), vec!["batch".to_string(), dof.to_string()]);
+    assert_eq!(
+        shape_of(&graph.output[1]),
+        vec!["batch".to_string(), dof.to_string()]
+    );
     let (obs, d) = recorded_observations(run, 40);
     let n = obs.len() / d;
     let dist: Vec<f32> = (0..n).map(|i| i as f32 * 0.01).collect();
@@ -401,7 +427,10 @@ fn a_near_scale_an_exponent_and_a_gripper_column_map_as_the_env_maps_them(run: &
             let want = (brickgrasp::task::shape_action(f64::from(a), task.action_exponent) * scale)
                 .clamp(-map.max_delta[j], map.max_delta[j]);
             let got = delta.data[r * dof + j];
-            assert!((got - want).abs() < 1e-6, "row {r} joint {j}: {got} vs {want}");
+            assert!(
+                (got - want).abs() < 1e-6,
+                "row {r} joint {j}: {got} vs {want}"
+            );
         }
     }
 }
@@ -414,7 +443,10 @@ fn a_missing_or_damaged_run_is_refused_in_one_line() {
     let o = bin(&["export", "--run", &missing, "--out", &out]);
     assert_eq!(o.status.code(), Some(1));
     let e = String::from_utf8_lossy(&o.stderr).into_owned();
-    assert!(e.starts_with("error: run folder") && e.contains("nope"), "{e}");
+    assert!(
+        e.starts_with("error: run folder") && e.contains("nope"),
+        "{e}"
+    );
     assert_eq!(e.trim_end().lines().count(), 1, "{e}");
 
     let damaged = tmp.path().join("damaged");
@@ -422,10 +454,22 @@ fn a_missing_or_damaged_run_is_refused_in_one_line() {
     std::fs::write(damaged.join("config.toml"), "").expect("config");
     std::fs::write(damaged.join("checkpoint/meta.json"), "{ not json").expect("meta");
     std::fs::write(damaged.join("checkpoint/agent.safetensors"), b"garbage").expect("tensors");
-    let o = bin(&["export", "--run", &damaged.display().to_string(), "--out", &out]);
+    let o = bin(&[
+        "export",
+        "--run",
+        &damaged.display().to_string(),
+        "--out",
+        &out,
+    ]);
     assert_eq!(o.status.code(), Some(1));
     let e = String::from_utf8_lossy(&o.stderr).into_owned();
-    assert!(e.starts_with("error: export") && e.contains("damaged"), "{e}");
+    assert!(
+        e.starts_with("error: export") && e.contains("damaged"),
+        "{e}"
+    );
     assert_eq!(e.trim_end().lines().count(), 1, "{e}");
-    assert!(!Path::new(&out).exists(), "no file written for a refused run");
+    assert!(
+        !Path::new(&out).exists(),
+        "no file written for a refused run"
+    );
 }

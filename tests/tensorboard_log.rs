@@ -65,7 +65,12 @@ fn scalars(events: &[Event]) -> BTreeMap<i64, BTreeMap<String, f32>> {
                 let Some(SummaryValueKind::SimpleValue(x)) = v.value else {
                     panic!("{} is not a scalar", v.tag);
                 };
-                assert!(step.insert(v.tag.clone(), x).is_none(), "{} twice at {}", v.tag, e.step);
+                assert!(
+                    step.insert(v.tag.clone(), x).is_none(),
+                    "{} twice at {}",
+                    v.tag,
+                    e.step
+                );
             }
         }
     }
@@ -88,7 +93,9 @@ fn assert_mirrors_metrics(run: &Path) {
         events[0].what,
         Some(EventWhat::FileVersion(FILE_VERSION.to_string()))
     );
-    let summaries = events.iter().filter(|e| matches!(e.what, Some(EventWhat::Summary(_))));
+    let summaries = events
+        .iter()
+        .filter(|e| matches!(e.what, Some(EventWhat::Summary(_))));
     let rows = metrics_rows(run);
     assert_eq!(summaries.count(), rows.len(), "one event per row");
     let by_step = scalars(&events);
@@ -134,7 +141,11 @@ struct KillAtRow {
 }
 impl Observer for KillAtRow {
     fn on_eval(&mut self, row: &MetricsRow) {
-        assert!(row.episode < self.at, "killed after the row of episode {}", row.episode);
+        assert!(
+            row.episode < self.at,
+            "killed after the row of episode {}",
+            row.episode
+        );
     }
 }
 
@@ -145,7 +156,13 @@ fn a_resume_rewrites_the_event_file_to_the_rows_it_keeps() {
     // The checkpoint at episode 30 is the one resumed from; rows 40 and 50 are lost.
     cfg.train.background_eval = false;
     let killed = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        train::run(&cfg, &point, dir.path(), Start::New, &mut KillAtRow { at: 50 })
+        train::run(
+            &cfg,
+            &point,
+            dir.path(),
+            Start::New,
+            &mut KillAtRow { at: 50 },
+        )
     }));
     assert!(killed.is_err(), "the stand-in kill");
     let at = Checkpoint::load(dir.path())
@@ -161,7 +178,10 @@ fn a_resume_rewrites_the_event_file_to_the_rows_it_keeps() {
         .filter(|e| before[&e.step]["episode"] <= at as f32)
         .map(|e| e.wall_time)
         .collect();
-    assert!(!kept.is_empty() && kept.len() < before.len(), "rows after the checkpoint were lost");
+    assert!(
+        !kept.is_empty() && kept.len() < before.len(),
+        "rows after the checkpoint were lost"
+    );
     train::run(&cfg, &point, dir.path(), Start::Resume, &mut Silent).expect("resume");
     assert_mirrors_metrics(dir.path());
     let after = events(dir.path());
@@ -181,7 +201,9 @@ fn a_resume_rewrites_the_event_file_to_the_rows_it_keeps() {
 fn a_cut_event_file_is_rewritten_from_the_rows() {
     let dir = tempfile::tempdir().expect("tmp");
     let rows: Vec<MetricsRow> = (1..=3)
-        .map(|i| MetricsRow::new(i * 10, i * 500, i as f64).with(Metric::Alpha, Some(0.5 / i as f64)))
+        .map(|i| {
+            MetricsRow::new(i * 10, i * 500, i as f64).with(Metric::Alpha, Some(0.5 / i as f64))
+        })
         .collect();
     let mut log = ScalarLog::open(dir.path(), &rows[..2]).expect("open");
     log.push(&rows[2]).expect("push");
@@ -194,6 +216,9 @@ fn a_cut_event_file_is_rewritten_from_the_rows() {
     assert_ne!(log.path(), path.as_path());
     assert!(!path.exists(), "the old file is gone");
     let by_step = scalars(&events(dir.path()));
-    assert_eq!(by_step.keys().copied().collect::<Vec<_>>(), vec![500, 1000, 1500]);
+    assert_eq!(
+        by_step.keys().copied().collect::<Vec<_>>(),
+        vec![500, 1000, 1500]
+    );
     assert_eq!(by_step[&1500]["losses/alpha"], (0.5f64 / 3.0) as f32);
 }

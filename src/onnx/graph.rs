@@ -17,8 +17,8 @@
 
 use super::proto::{
     AttributeProto, Dimension, GraphProto, ModelProto, NodeProto, OperatorSetIdProto,
-    StringStringEntryProto, TensorProto, ValueInfoProto, ATTRIBUTE_INT,
-    DATA_TYPE_DOUBLE, DATA_TYPE_FLOAT,
+    StringStringEntryProto, TensorProto, ValueInfoProto, ATTRIBUTE_INT, DATA_TYPE_DOUBLE,
+    DATA_TYPE_FLOAT,
 };
 use crate::agent::nets::{Actor, Linear};
 use crate::agent::{ActorPolicy, Normalizer};
@@ -108,7 +108,10 @@ pub fn export_run(run: &Path, out: &Path) -> Result<Exported> {
     let map = ActionMap::of(&cfg)?;
     let meta = vec![
         ("brickgrasp.run".to_string(), run.display().to_string()),
-        ("brickgrasp.task".to_string(), cfg.task.kind.name().to_string()),
+        (
+            "brickgrasp.task".to_string(),
+            cfg.task.kind.name().to_string(),
+        ),
         (
             "brickgrasp.algo".to_string(),
             cfg.agent.algo.name().to_string(),
@@ -204,8 +207,7 @@ pub fn policy_model(
         node: g.nodes,
         name: "brickgrasp_actor".into(),
         initializer: g.constants,
-        doc_string: "brickgrasp's deterministic SAC actor, observation normaliser included"
-            .into(),
+        doc_string: "brickgrasp's deterministic SAC actor, observation normaliser included".into(),
         input: inputs,
         output: outputs,
     };
@@ -232,11 +234,18 @@ pub fn policy_model(
 /// arithmetic, operation for operation.
 fn normaliser(g: &mut Builder, norm: &Normalizer, clip: f64) -> String {
     let d = norm.dim();
-    let std: Vec<f64> = norm.var.iter().map(|v| (v + Normalizer::EPS).sqrt()).collect();
-    g.constants.push(TensorProto::f64("obs.mean", &[d], &norm.mean));
+    let std: Vec<f64> = norm
+        .var
+        .iter()
+        .map(|v| (v + Normalizer::EPS).sqrt())
+        .collect();
+    g.constants
+        .push(TensorProto::f64("obs.mean", &[d], &norm.mean));
     g.constants.push(TensorProto::f64("obs.std", &[d], &std));
-    g.constants.push(TensorProto::f64("obs.clip_min", &[], &[-clip]));
-    g.constants.push(TensorProto::f64("obs.clip_max", &[], &[clip]));
+    g.constants
+        .push(TensorProto::f64("obs.clip_min", &[], &[-clip]));
+    g.constants
+        .push(TensorProto::f64("obs.clip_max", &[], &[clip]));
     let x = g.node(
         "Cast",
         &[INPUT_OBSERVATION],
@@ -275,8 +284,7 @@ fn joint_deltas(g: &mut Builder, map: &ActionMap, act_dim: usize) {
     let mut a = OUTPUT_ACTION.to_string();
     if map.dof < act_dim {
         // The columns after the arm's (the gripper's) are not joint targets.
-        g.constants
-            .push(TensorProto::i64("arm.starts", &[1], &[0]));
+        g.constants.push(TensorProto::i64("arm.starts", &[1], &[0]));
         g.constants
             .push(TensorProto::i64("arm.ends", &[1], &[map.dof as i64]));
         g.constants.push(TensorProto::i64("arm.axes", &[1], &[1]));
@@ -288,8 +296,11 @@ fn joint_deltas(g: &mut Builder, map: &ActionMap, act_dim: usize) {
         );
     }
     if map.exponent != 1.0 {
-        g.constants
-            .push(TensorProto::f32("arm.exponent", &[], &[map.exponent as f32]));
+        g.constants.push(TensorProto::f32(
+            "arm.exponent",
+            &[],
+            &[map.exponent as f32],
+        ));
         let sign = g.node("Sign", &[&a], "arm.sign", vec![]);
         let abs = g.node("Abs", &[&a], "arm.abs", vec![]);
         let pow = g.node("Pow", &[&abs, "arm.exponent"], "arm.pow", vec![]);
@@ -303,8 +314,11 @@ fn joint_deltas(g: &mut Builder, map: &ActionMap, act_dim: usize) {
         }
         Some((near_rad, near_m)) => {
             // near + (far - near) * clamp(d / near_m, 0, 1), per row.
-            g.constants
-                .push(TensorProto::f32("arm.inv_near_m", &[], &[(1.0 / near_m) as f32]));
+            g.constants.push(TensorProto::f32(
+                "arm.inv_near_m",
+                &[],
+                &[(1.0 / near_m) as f32],
+            ));
             g.constants.push(TensorProto::f32("arm.zero", &[], &[0.0]));
             g.constants.push(TensorProto::f32("arm.one", &[], &[1.0]));
             g.constants.push(TensorProto::f32(

@@ -214,17 +214,32 @@ impl ValueInfoProto {
 impl TensorProto {
     /// A float tensor of `dims` (row-major `values`).
     pub fn f32(name: &str, dims: &[usize], values: &[f32]) -> Self {
-        Self::raw(name, dims, DATA_TYPE_FLOAT, values.iter().flat_map(|v| v.to_le_bytes()))
+        Self::raw(
+            name,
+            dims,
+            DATA_TYPE_FLOAT,
+            values.iter().flat_map(|v| v.to_le_bytes()),
+        )
     }
 
     /// A double tensor of `dims`.
     pub fn f64(name: &str, dims: &[usize], values: &[f64]) -> Self {
-        Self::raw(name, dims, DATA_TYPE_DOUBLE, values.iter().flat_map(|v| v.to_le_bytes()))
+        Self::raw(
+            name,
+            dims,
+            DATA_TYPE_DOUBLE,
+            values.iter().flat_map(|v| v.to_le_bytes()),
+        )
     }
 
     /// An int64 tensor of `dims`.
     pub fn i64(name: &str, dims: &[usize], values: &[i64]) -> Self {
-        Self::raw(name, dims, DATA_TYPE_INT64, values.iter().flat_map(|v| v.to_le_bytes()))
+        Self::raw(
+            name,
+            dims,
+            DATA_TYPE_INT64,
+            values.iter().flat_map(|v| v.to_le_bytes()),
+        )
     }
 
     fn raw(name: &str, dims: &[usize], data_type: i32, bytes: impl Iterator<Item = u8>) -> Self {

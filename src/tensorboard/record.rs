@@ -45,7 +45,9 @@ pub fn read_records(bytes: &[u8]) -> Records {
         if u32::from_le_bytes([len_crc[0], len_crc[1], len_crc[2], len_crc[3]])
             != masked_crc32c(len_bytes)
         {
-            out.stopped = Some(format!("record at byte {at}: its length's CRC does not match"));
+            out.stopped = Some(format!(
+                "record at byte {at}: its length's CRC does not match"
+            ));
             break;
         }
         let mut len8 = [0u8; 8];
@@ -59,7 +61,9 @@ pub fn read_records(bytes: &[u8]) -> Records {
         let data = &record[12..record.len() - 4];
         let crc = &record[record.len() - 4..];
         if u32::from_le_bytes([crc[0], crc[1], crc[2], crc[3]]) != masked_crc32c(data) {
-            out.stopped = Some(format!("record at byte {at}: its data's CRC does not match"));
+            out.stopped = Some(format!(
+                "record at byte {at}: its data's CRC does not match"
+            ));
             break;
         }
         out.records.push(data.to_vec());
@@ -98,20 +102,29 @@ mod tests {
         // A cut tail keeps the whole records before it.
         let cut = read_records(&file[..file.len() - 3]);
         assert_eq!(cut.records.len(), 2);
-        assert!(cut.stopped.as_deref().is_some_and(|s| s.contains("cut short")));
+        assert!(cut
+            .stopped
+            .as_deref()
+            .is_some_and(|s| s.contains("cut short")));
 
         // A flipped data byte fails its CRC.
         let mut bad = file.clone();
         bad[12] ^= 1;
         let read = read_records(&bad);
         assert!(read.records.is_empty());
-        assert!(read.stopped.as_deref().is_some_and(|s| s.contains("data's CRC")));
+        assert!(read
+            .stopped
+            .as_deref()
+            .is_some_and(|s| s.contains("data's CRC")));
 
         // So does a flipped length byte, before its length is trusted.
         let mut bad = file;
         bad[0] ^= 0x40;
         let read = read_records(&bad);
         assert!(read.records.is_empty());
-        assert!(read.stopped.as_deref().is_some_and(|s| s.contains("length's CRC")));
+        assert!(read
+            .stopped
+            .as_deref()
+            .is_some_and(|s| s.contains("length's CRC")));
     }
 }

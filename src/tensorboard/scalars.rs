@@ -94,8 +94,11 @@ fn step_of(row: &MetricsRow) -> i64 {
     i64::try_from(row.env_steps).unwrap_or(i64::MAX)
 }
 
-/// The event of one `metrics.csv` row: every field it has, as a scalar.
+/// The event of one `metrics.csv` row: every field it has, as a scalar, with the value
+/// the CSV file holds (its wall time to the millisecond, its steps per second to 0.1).
 pub fn row_event(row: &MetricsRow, wall_time: f64) -> Event {
+    let written = MetricsRow::from_csv(&row.to_csv());
+    let row = written.as_ref().unwrap_or(row);
     let scalar = |tag: &str, v: f64| SummaryValue {
         tag: tag.to_string(),
         value: Some(SummaryValueKind::SimpleValue(v as f32)),
@@ -156,7 +159,10 @@ fn new_file_name(dir: &Path, old: &[PathBuf]) -> PathBuf {
     let secs = std::time::SystemTime::now()
         .duration_since(std::time::UNIX_EPOCH)
         .map_or(0, |d| d.as_secs());
-    let mut name = format!("{FILE_PREFIX}{secs:010}.brickgrasp.{:07}", std::process::id());
+    let mut name = format!(
+        "{FILE_PREFIX}{secs:010}.brickgrasp.{:07}",
+        std::process::id()
+    );
     if let Some(last) = old.last().and_then(|p| p.file_name()) {
         let last = last.to_string_lossy();
         if name.as_str() <= last.as_ref() {
