@@ -5,7 +5,7 @@
 //! unknown fields, so a full model still decodes into these structs).
 //!
 //! Why derive structs and not code generated from the `.proto` at build time: the
-//! subset is eleven small messages, and generating them would need `protoc` (or a
+//! subset is a dozen small messages, and generating them would need `protoc` (or a
 //! Rust protobuf compiler and its dependencies) in every build for no gain;
 //! onnxruntime loading the file (tests/python/test_onnx_export.py) checks the field
 //! numbers against the real schema.
