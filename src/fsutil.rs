@@ -16,10 +16,13 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_default();
-    let tmp = dir.join(format!(".{name}.tmp-{}", std::process::id()));
+    let tmp = dir.join(format!(".{name}{TEMPORARY_MARK}{}", std::process::id()));
     let result = (|| {
         let mut f = std::fs::File::create(&tmp)?;
-        f.write_all(bytes)?;
+        let half = bytes.len() / 2;
+        f.write_all(&bytes[..half])?;
+        crate::fault::reach_file("write:", path);
+        f.write_all(&bytes[half..])?;
         f.sync_all()?;
         std::fs::rename(&tmp, path)?;
         // Make the rename itself durable, so renames reach the disk in the order they
@@ -28,12 +31,43 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> Result<()> {
         if let Ok(d) = std::fs::File::open(dir) {
             let _ = d.sync_all();
         }
+        crate::fault::reach_file("renamed:", path);
         Ok(())
     })();
     result.map_err(|e| {
         let _ = std::fs::remove_file(&tmp);
         Error::io("write", path, e)
     })
+}
+
+/// What names a temporary file of [`write_atomic`]: `.<name><mark><pid>`.
+const TEMPORARY_MARK: &str = ".tmp-";
+
+/// Remove the temporary files of [`write_atomic`] in `dir` (missing: nothing to do),
+/// and return how many there were. Only for a folder nobody else writes to (its lock
+/// held): a process killed in the middle of a write leaves its temporary file behind,
+/// and one of a replay buffer can be as large as the buffer.
+pub fn remove_stale_temporaries(dir: &Path) -> Result<usize> {
+    let entries = match std::fs::read_dir(dir) {
+        Ok(entries) => entries,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(0),
+        Err(e) => return Err(Error::io("list", dir, e)),
+    };
+    let mut removed = 0;
+    for entry in entries.flatten() {
+        let name = entry.file_name();
+        let name = name.to_string_lossy();
+        let temporary = name.starts_with('.')
+            && name
+                .rsplit_once(TEMPORARY_MARK)
+                .is_some_and(|(_, pid)| !pid.is_empty() && pid.bytes().all(|b| b.is_ascii_digit()));
+        if temporary && entry.path().is_file() {
+            let path = entry.path();
+            std::fs::remove_file(&path).map_err(|e| Error::io("remove", &path, e))?;
+            removed += 1;
+        }
+    }
+    Ok(removed)
 }
 
 /// An exclusive lock on a file: see [`lock`].
@@ -106,6 +140,31 @@ mod tests {
         write_atomic(&p, b"two").expect("write");
         assert_eq!(std::fs::read(&p).expect("read"), b"two");
         assert_eq!(std::fs::read_dir(dir.path()).expect("ls").count(), 1);
+    }
+
+    #[test]
+    fn stale_temporaries_are_removed_and_nothing_else() {
+        let dir = tempfile::tempdir().expect("tempdir");
+        for name in [
+            ".meta.json.tmp-123",
+            ".replay.safetensors.tmp-9",
+            "metrics.csv",
+            ".lock",
+            ".x.tmp-",
+        ] {
+            std::fs::write(dir.path().join(name), b"x").expect("write");
+        }
+        assert_eq!(remove_stale_temporaries(dir.path()).expect("remove"), 2);
+        let mut left: Vec<String> = std::fs::read_dir(dir.path())
+            .expect("ls")
+            .map(|e| e.expect("entry").file_name().to_string_lossy().into_owned())
+            .collect();
+        left.sort();
+        assert_eq!(left, [".lock", ".x.tmp-", "metrics.csv"]);
+        assert_eq!(
+            remove_stale_temporaries(&dir.path().join("gone")).expect("none"),
+            0
+        );
     }
 
     fn busy_error() -> Error {

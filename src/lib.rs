@@ -21,6 +21,7 @@ pub mod civil_time;
 pub mod distribution;
 pub mod eval;
 pub mod experiment;
+pub mod fault;
 pub mod fsutil;
 pub mod perception;
 /// The Python extension (`brickgrasp._brickgrasp`), built by maturin with `--features python`.

@@ -321,7 +321,9 @@ fn checkpoint_to_resume(cfg: &Config, run_dir: &Path, start: Start) -> Result<Op
     match start {
         Start::New => {
             // A folder without a checkpoint cannot be resumed: starting over is safe.
-            if run_dir::checkpoint_dir(run_dir).exists() {
+            // `meta.json` is written last, so without it there is none (a first save cut
+            // by a kill leaves only tensors or temporary files in `checkpoint/`).
+            if run_dir::checkpoint_meta(run_dir).exists() {
                 return Err(run_err(
                     "already holds a run: resume it (--resume) or choose another --out".into(),
                 ));
@@ -422,6 +424,10 @@ fn claim_folder(
         Some(lock) => lock,
         None => lock_run(run_dir)?,
     };
+    // The lock is ours: any temporary file left in the folder is a killed session's.
+    for dir in [run_dir.to_path_buf(), run_dir::checkpoint_dir(run_dir)] {
+        crate::fsutil::remove_stale_temporaries(&dir)?;
+    }
     write_atomic(&run_dir.join(run_dir::CONFIG), cfg.to_toml()?.as_bytes())?;
     let done = run_dir.join(run_dir::DONE);
     if done.exists() {
@@ -966,7 +972,10 @@ impl<'a, E: Task + 'static> Trainer<'a, E> {
             // One thread: the core the update leaves over; the worlds step in bursts.
             let handle = std::thread::Builder::new()
                 .name("brickgrasp-periodic-eval".into())
-                .spawn(move || eval::run_built_episodes(&mut pol, envs, 0, 1))
+                .spawn(move || {
+                    crate::fault::reach("periodic-eval");
+                    eval::run_built_episodes(&mut pol, envs, 0, 1)
+                })
                 .map_err(|e| Error::InvalidArgument {
                     name: "periodic evaluation thread",
                     reason: e.to_string(),
@@ -979,6 +988,7 @@ impl<'a, E: Task + 'static> Trainer<'a, E> {
             self.timing.eval_s += t0.elapsed().as_secs_f64();
             Ok(())
         } else {
+            crate::fault::reach("periodic-eval");
             let outcomes = eval::run_built_episodes(&mut pol, envs, 0, 0)?;
             self.timing.eval_s += t0.elapsed().as_secs_f64();
             self.complete_row(row, outcomes, observer)
@@ -1033,6 +1043,7 @@ impl<'a, E: Task + 'static> Trainer<'a, E> {
         let mut pol = self.policy();
         let seed = self.cfg.train.eval_seed;
         let outcomes = eval::run_episodes(&mut pol, self.make_env, seed, 0..k)?;
+        crate::fault::reach("final-eval");
         self.timing.eval_s += t0.elapsed().as_secs_f64();
         eval::write_outcomes_csv(&self.run_dir.join(run_dir::FINAL_EVAL_CSV), &outcomes)?;
         let summary = EvalSummary::from_outcomes(self.cfg.agent.algo.name(), seed, &outcomes);
