@@ -65,6 +65,29 @@ pub enum Error {
 /// Result alias used across the library.
 pub type Result<T, E = Error> = std::result::Result<T, E>;
 
+/// `text` on one line: line breaks and other control characters as escapes (`\n`).
+/// For messages that quote the input, which may hold any of them (a parser's error
+/// naming an unknown key or value cut from a damaged file).
+pub fn one_line(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    for c in text.chars() {
+        if c.is_control() {
+            out.extend(c.escape_debug());
+        } else {
+            out.push(c);
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod one_line_tests {
+    #[test]
+    fn control_characters_are_escaped_and_nothing_else() {
+        assert_eq!(super::one_line("a\nb\tc \"d\" é"), "a\\nb\\tc \"d\" é");
+    }
+}
+
 impl Error {
     /// An I/O error with the action and the path it concerned.
     pub fn io(action: &'static str, path: impl Into<PathBuf>, source: std::io::Error) -> Self {

@@ -587,3 +587,46 @@ fn fuzz_for_a_while() {
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
+
+/// Run `read` on the fuzz finding `name` (tests/fixtures/fuzz/) and check it gives an
+/// error on one line.
+fn finding_is_a_one_line_error(name: &str, read: impl Fn(&Path) -> brickgrasp::Result<()>) {
+    let path = root().join("tests/fixtures/fuzz").join(name);
+    let msg = read(&path).expect_err(name).to_string();
+    assert!(!msg.contains('\n'), "{name}: {msg}");
+}
+
+#[test]
+fn regression_fuzz_findings_are_one_line_errors_not_panics() {
+    // The mesh reader (mesh-loader's COLLADA module) panicked on these.
+    for name in [
+        "collada-index-out-of-bounds.dae",
+        "collada-no-entry-for-key.dae",
+        "collada-not-yet-implemented.dae",
+        "collada-index-65536.dae",
+    ] {
+        finding_is_a_one_line_error(name, |p| {
+            brickgrasp::robot::mesh::read_mesh(p)
+                .map(|_| ())
+                .map_err(|reason| brickgrasp::Error::InvalidArgument {
+                    name: "mesh",
+                    reason,
+                })
+        });
+    }
+    // Errors that quoted the damaged input, line breaks and all.
+    finding_is_a_one_line_error("config-multi-line-error.toml", |p| {
+        let text = std::fs::read_to_string(p).expect("read");
+        brickgrasp::config::Config::from_toml_str(&text, "fuzz.toml").map(|_| ())
+    });
+    finding_is_a_one_line_error("urdf-multi-line-error.urdf", |p| {
+        let text = String::from_utf8_lossy(&std::fs::read(p).expect("read")).into_owned();
+        brickgrasp::robot::Robot::from_urdf_str(&text, "tcp").map(|_| ())
+    });
+    finding_is_a_one_line_error("checkpoint-multi-line-error.meta.json", |p| {
+        let dir = tempfile::tempdir().expect("tmp");
+        copy_run(point_run(), dir.path());
+        std::fs::copy(p, dir.path().join("checkpoint/meta.json")).expect("copy");
+        brickgrasp::train::load_policy(dir.path()).map(|_| ())
+    });
+}

@@ -501,7 +501,7 @@ fn an_unset_or_malformed_kill_point_is_inert() {
 }
 
 #[test]
-#[ignore = "the experiment kill test, about half a minute: .ci/run runs it (--ignored)"]
+#[ignore = "the experiment kill test, about a minute: .ci/run runs it (--ignored)"]
 fn experiment_killed_with_its_children_reruns_to_a_complete_table() {
     use std::os::unix::process::CommandExt;
     let seed: u64 = std::env::var("BRICKGRASP_KILL_SEED")
@@ -513,10 +513,10 @@ fn experiment_killed_with_its_children_reruns_to_a_complete_table() {
                 .map(|d| d.as_nanos() as u64)
                 .unwrap_or(1)
         });
-    println!("experiment kill test: seed {seed}");
+    let wanted: usize = 8;
+    println!("experiment kill test: seed {seed}, {wanted} kills");
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     let dir = tempfile::tempdir().expect("tmp");
-    let out = dir.path().join("exp");
     let args = |out: &Path| -> Vec<String> {
         [
             "experiment",
@@ -540,73 +540,102 @@ fn experiment_killed_with_its_children_reruns_to_a_complete_table() {
         .collect()
     };
     let t0 = Instant::now();
-    let whole = dir.path().join("whole");
     let o = brickgrasp()
-        .args(args(&whole))
+        .args(args(&dir.path().join("whole")))
         .output()
         .expect("experiment");
     common::success_stdout(&o);
     let run_time = t0.elapsed();
     println!("uninterrupted experiment: {:.1} s", run_time.as_secs_f64());
-    let mut kills = 0;
-    for attempt in 0.. {
-        let kill = attempt < 6;
-        let mut cmd = brickgrasp();
-        cmd.args(args(&out))
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            // Its own process group, so that one signal kills it and its trainings.
-            .process_group(0)
-            .env_remove(brickgrasp::fault::KILL_AT);
-        // Half the kills from inside a training (every child inherits the point).
-        let inside = kill && rng.random_bool(0.5);
-        if inside {
-            let (point, most) = POINTS[rng.random_range(0..POINTS.len())];
-            cmd.env(
-                brickgrasp::fault::KILL_AT,
-                format!("{point}:{}", rng.random_range(1..=most)),
+    let (mut group_kills, mut training_kills, mut rounds) = (0usize, 0usize, 0usize);
+    while group_kills + training_kills < wanted {
+        rounds += 1;
+        let out = dir.path().join(format!("exp{rounds}"));
+        for attempt in 0.. {
+            // Up to 4 kills a round, then one run left to finish.
+            let kill = attempt < 4 && group_kills + training_kills < wanted;
+            let mut cmd = brickgrasp();
+            cmd.args(args(&out))
+                .stdout(Stdio::piped())
+                .stderr(Stdio::piped())
+                // Its own process group, so that one signal kills it and its trainings.
+                .process_group(0)
+                .env_remove(brickgrasp::fault::KILL_AT);
+            // Half the kills from inside the trainings (every child inherits the point).
+            let inside = kill && rng.random_bool(0.5);
+            if inside {
+                let (point, most) = POINTS[rng.random_range(0..POINTS.len())];
+                cmd.env(
+                    brickgrasp::fault::KILL_AT,
+                    format!("{point}:{}", rng.random_range(1..=most.min(2))),
+                );
+            }
+            let child = cmd.spawn().expect("experiment");
+            let pgid = child.id() as i32;
+            let killer = (kill && !inside).then(|| {
+                let ms = rng.random_range(0..(run_time.as_millis() as u64 / 2).max(1));
+                std::thread::spawn(move || {
+                    std::thread::sleep(Duration::from_millis(ms));
+                    // SAFETY: signals the process group this test started.
+                    unsafe { libc::kill(-pgid, libc::SIGKILL) };
+                })
+            });
+            let o = child.wait_with_output().expect("wait");
+            if let Some(k) = killer {
+                k.join().expect("killer");
+            }
+            let stdout = String::from_utf8_lossy(&o.stdout).into_owned();
+            let stderr = String::from_utf8_lossy(&o.stderr).into_owned();
+            let status = if o.status.signal() == Some(libc::SIGKILL) {
+                group_kills += 1;
+                "the experiment and its trainings killed".to_string()
+            } else if !o.status.success() {
+                // A training killed itself at the point: the experiment says so and fails.
+                training_kills += 1;
+                if !inside {
+                    let logs: Vec<String> = std::fs::read_dir(out.join("logs"))
+                        .into_iter()
+                        .flatten()
+                        .flatten()
+                        .map(|e| {
+                            let text = std::fs::read_to_string(e.path()).unwrap_or_default();
+                            let tail: Vec<&str> = text.lines().rev().take(4).collect();
+                            format!("{}: {tail:?}", e.path().display())
+                        })
+                        .collect();
+                    panic!("a re-run failed: {stdout}\n{stderr}\n{}", logs.join("\n"));
+                }
+                format!(
+                    "a training killed, the experiment exited {:?}",
+                    o.status.code()
+                )
+            } else {
+                "completed".to_string()
+            };
+            println!("round {rounds} attempt {attempt} (inside: {inside}): {status}");
+            if o.status.success() {
+                // The table is complete: both algorithms, both seeds.
+                assert!(stdout.contains("| sac (baseline) | 2 (2) |"), "{stdout}");
+                assert!(stdout.contains("| sac-mean | 2 (2) |"), "{stdout}");
+                let m = brickgrasp::experiment::Manifest::read(&out).expect("manifest");
+                let finished = m.count(brickgrasp::experiment::RunStatus::Done)
+                    + m.count(brickgrasp::experiment::RunStatus::AlreadyDone);
+                assert_eq!(finished, 4, "{stdout}");
+                for run in ["sac-s0", "sac-s1", "sac-mean-s0", "sac-mean-s1"] {
+                    check_complete_experiment_run(&out.join(run))
+                        .unwrap_or_else(|e| panic!("{run}: {e}"));
+                }
+                break;
+            }
+            assert!(
+                attempt < 8,
+                "the experiment never completed: {stdout}\n{stderr}"
             );
         }
-        let child = cmd.spawn().expect("experiment");
-        let pgid = child.id() as i32;
-        let killer = (kill && !inside).then(|| {
-            let ms = rng.random_range(0..run_time.as_millis().max(1) as u64);
-            std::thread::spawn(move || {
-                std::thread::sleep(Duration::from_millis(ms));
-                // SAFETY: signals the process group this test started.
-                unsafe { libc::kill(-pgid, libc::SIGKILL) };
-            })
-        });
-        let o = child.wait_with_output().expect("wait");
-        if let Some(k) = killer {
-            k.join().expect("killer");
-        }
-        let stdout = String::from_utf8_lossy(&o.stdout).into_owned();
-        let stderr = String::from_utf8_lossy(&o.stderr).into_owned();
-        let status = if o.status.signal() == Some(libc::SIGKILL) {
-            kills += 1;
-            "killed".to_string()
-        } else {
-            format!("{:?}", o.status.code())
-        };
-        println!("experiment attempt {attempt} (kill inside a training: {inside}): {status}");
-        if !kill {
-            assert!(o.status.success(), "{stdout}\n{stderr}");
-            // The table is complete: both algorithms, both seeds.
-            assert!(stdout.contains("| sac (baseline) | 2 (2) |"), "{stdout}");
-            assert!(stdout.contains("| sac-mean | 2 (2) |"), "{stdout}");
-            let m = brickgrasp::experiment::Manifest::read(&out).expect("manifest");
-            let finished = m.count(brickgrasp::experiment::RunStatus::Done)
-                + m.count(brickgrasp::experiment::RunStatus::AlreadyDone);
-            assert_eq!(finished, 4, "{stdout}");
-            for run in ["sac-s0", "sac-s1", "sac-mean-s0", "sac-mean-s1"] {
-                check_complete_experiment_run(&out.join(run))
-                    .unwrap_or_else(|e| panic!("{run}: {e}"));
-            }
-            break;
-        }
     }
-    println!("experiment kill test: {kills} kills of the experiment and its trainings, then a complete table");
+    println!(
+        "experiment kill test: {group_kills} kills of the experiment with its trainings, {training_kills} of a training inside it, over {rounds} rounds; every round re-ran to a complete table"
+    );
 }
 
 /// An experiment run's folder is whole: done.json, metrics.csv with no duplicated

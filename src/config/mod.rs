@@ -111,7 +111,7 @@ impl Config {
     fn parse_toml(text: &str, origin: &str) -> Result<(Layout, Config)> {
         let parse_error = |e: toml::de::Error| Error::ConfigParse {
             path: origin.to_string(),
-            message: e.message().to_string(),
+            message: crate::error::one_line(e.message()),
         };
         // The version first: a later build's file may hold keys this one does not know.
         let layout: Layout = toml::from_str(text).map_err(parse_error)?;

@@ -204,9 +204,22 @@ pub struct LoadedMesh {
 
 /// Read one mesh file (format by its extension or contents); all its meshes are merged.
 pub fn read_mesh(path: &Path) -> Result<LoadedMesh, String> {
-    let scene = mesh_loader::Loader::default()
-        .load(path)
-        .map_err(|e| format!("cannot read mesh `{}`: {e}", path.display()))?;
+    // The mesh reader panics on some malformed COLLADA files (found by fuzzing, in
+    // mesh-loader 0.1.13's collada module): such a file is an error like any other.
+    let loaded =
+        std::panic::catch_unwind(|| mesh_loader::Loader::default().load(path)).map_err(|_| {
+            format!(
+                "cannot read mesh `{}`: the mesh reader failed on it (a malformed file)",
+                path.display()
+            )
+        })?;
+    let scene = loaded.map_err(|e| {
+        format!(
+            "cannot read mesh `{}`: {}",
+            path.display(),
+            crate::error::one_line(&e.to_string())
+        )
+    })?;
     let mut mesh = TriangleMesh::default();
     for m in &scene.meshes {
         let base = mesh.vertices.len() as u32;

@@ -322,7 +322,13 @@ impl Checkpoint {
         }
         let meta_text = std::fs::read(&meta_path).map_err(|e| Error::io("read", &meta_path, e))?;
         let not_meta = |e: serde_json::Error| {
-            err(&meta_path, format!("not a valid checkpoint meta file: {e}"))
+            err(
+                &meta_path,
+                format!(
+                    "not a valid checkpoint meta file: {}",
+                    crate::error::one_line(&e.to_string())
+                ),
+            )
         };
         // The stored config's layout first: a later build's may hold keys this one lacks.
         let layout = serde_json::from_slice::<StoredConfigLayout>(&meta_text)
