@@ -576,6 +576,12 @@ fn experiment_killed_with_its_children_reruns_to_a_complete_table() {
                 let ms = rng.random_range(0..(run_time.as_millis() as u64 / 2).max(1));
                 std::thread::spawn(move || {
                     std::thread::sleep(Duration::from_millis(ms));
+                    // The trainings lead process groups of their own: kill them first,
+                    // then the experiment, so none outlives it.
+                    for child in children_of(pgid) {
+                        // SAFETY: signals a process group the experiment started.
+                        unsafe { libc::kill(-child, libc::SIGKILL) };
+                    }
                     // SAFETY: signals the process group this test started.
                     unsafe { libc::kill(-pgid, libc::SIGKILL) };
                 })
@@ -636,6 +642,24 @@ fn experiment_killed_with_its_children_reruns_to_a_complete_table() {
     println!(
         "experiment kill test: {group_kills} kills of the experiment with its trainings, {training_kills} of a training inside it, over {rounds} rounds; every round re-ran to a complete table"
     );
+}
+
+/// The pids whose parent is `pid` (from /proc; empty where it cannot be read).
+fn children_of(pid: i32) -> Vec<i32> {
+    let Ok(entries) = std::fs::read_dir("/proc") else {
+        return Vec::new();
+    };
+    entries
+        .flatten()
+        .filter_map(|e| e.file_name().to_str()?.parse::<i32>().ok())
+        .filter(|p| {
+            let stat = std::fs::read_to_string(format!("/proc/{p}/stat")).unwrap_or_default();
+            // `pid (name) state ppid ...`: the name may hold spaces, so after the last ')'.
+            stat.rsplit_once(')')
+                .and_then(|(_, rest)| rest.split_whitespace().nth(1)?.parse::<i32>().ok())
+                == Some(pid)
+        })
+        .collect()
 }
 
 /// An experiment run's folder is whole: done.json, metrics.csv with no duplicated
