@@ -58,7 +58,8 @@ pub enum Error {
     #[error("invalid argument `{name}`: {reason}")]
     InvalidArgument { name: &'static str, reason: String },
     /// JSON (metadata, manifests) could not be read or written.
-    #[error("json {path}: {message}")]
+    /// (The message may quote the damaged text: kept on one line.)
+    #[error("json {path}: {}", one_line(.message))]
     Json { path: String, message: String },
 }
 

@@ -623,6 +623,11 @@ fn regression_fuzz_findings_are_one_line_errors_not_panics() {
         let text = String::from_utf8_lossy(&std::fs::read(p).expect("read")).into_owned();
         brickgrasp::robot::Robot::from_urdf_str(&text, "tcp").map(|_| ())
     });
+    finding_is_a_one_line_error("manifest-multi-line-error.json", |p| {
+        let dir = tempfile::tempdir().expect("tmp");
+        std::fs::copy(p, dir.path().join("manifest.json")).expect("copy");
+        brickgrasp::experiment::Manifest::read(dir.path()).map(|_| ())
+    });
     finding_is_a_one_line_error("checkpoint-multi-line-error.meta.json", |p| {
         let dir = tempfile::tempdir().expect("tmp");
         copy_run(point_run(), dir.path());
