@@ -81,14 +81,6 @@ pub fn one_line(text: &str) -> String {
     out
 }
 
-#[cfg(test)]
-mod one_line_tests {
-    #[test]
-    fn control_characters_are_escaped_and_nothing_else() {
-        assert_eq!(super::one_line("a\nb\tc \"d\" é"), "a\\nb\\tc \"d\" é");
-    }
-}
-
 impl Error {
     /// An I/O error with the action and the path it concerned.
     pub fn io(action: &'static str, path: impl Into<PathBuf>, source: std::io::Error) -> Self {
@@ -105,5 +97,13 @@ impl Error {
             key: key.into(),
             reason: reason.into(),
         }
+    }
+}
+
+#[cfg(test)]
+mod one_line_tests {
+    #[test]
+    fn control_characters_are_escaped_and_nothing_else() {
+        assert_eq!(super::one_line("a\nb\tc \"d\" é"), "a\\nb\\tc \"d\" é");
     }
 }

@@ -198,11 +198,14 @@ fn mutate(rng: &mut ChaCha8Rng, seed: &[u8], others: &[Vec<u8>]) -> Vec<u8> {
     b
 }
 
+/// What a target does with one input, in its own scratch folder.
+type Reader = Box<dyn Fn(&[u8], &Path)>;
+
 /// A fuzz target: its name, its seeds, and the reader it drives with one input.
 struct Target {
     name: &'static str,
     seeds: Vec<Vec<u8>>,
-    run: Box<dyn Fn(&[u8], &Path)>,
+    run: Reader,
 }
 
 /// Drive `target` with `inputs` mutated inputs from `seed` (or until `until`); every
@@ -473,7 +476,7 @@ fn read_replay(dir: &Path) {
     let path = dir.join("checkpoint/replay.safetensors");
     one_line(buffer.restore(&path, &stamp).map(|_| ()));
     // A restored buffer must sample without panicking.
-    if buffer.len() > 0 {
+    if !buffer.is_empty() {
         let mut rng = brickgrasp::seed::Rng::seed_from_u64(1);
         let norm = brickgrasp::agent::Normalizer::new(obs, None);
         one_line(buffer.sample(&mut rng, 8, &norm).map(|_| ()));
