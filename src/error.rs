@@ -58,12 +58,28 @@ pub enum Error {
     #[error("invalid argument `{name}`: {reason}")]
     InvalidArgument { name: &'static str, reason: String },
     /// JSON (metadata, manifests) could not be read or written.
-    #[error("json {path}: {message}")]
+    /// (The message may quote the damaged text: kept on one line.)
+    #[error("json {path}: {}", one_line(.message))]
     Json { path: String, message: String },
 }
 
 /// Result alias used across the library.
 pub type Result<T, E = Error> = std::result::Result<T, E>;
+
+/// `text` on one line: line breaks and other control characters as escapes (`\n`).
+/// For messages that quote the input, which may hold any of them (a parser's error
+/// naming an unknown key or value cut from a damaged file).
+pub fn one_line(text: &str) -> String {
+    let mut out = String::with_capacity(text.len());
+    for c in text.chars() {
+        if c.is_control() {
+            out.extend(c.escape_debug());
+        } else {
+            out.push(c);
+        }
+    }
+    out
+}
 
 impl Error {
     /// An I/O error with the action and the path it concerned.
@@ -81,5 +97,13 @@ impl Error {
             key: key.into(),
             reason: reason.into(),
         }
+    }
+}
+
+#[cfg(test)]
+mod one_line_tests {
+    #[test]
+    fn control_characters_are_escaped_and_nothing_else() {
+        assert_eq!(super::one_line("a\nb\tc \"d\" é"), "a\\nb\\tc \"d\" é");
     }
 }

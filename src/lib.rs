@@ -21,6 +21,7 @@ pub mod civil_time;
 pub mod distribution;
 pub mod eval;
 pub mod experiment;
+pub mod fault;
 pub mod fsutil;
 pub mod onnx;
 pub mod perception;
