@@ -22,6 +22,12 @@ pub struct EvalArgs {
     /// Print one JSON object instead of text.
     #[arg(long)]
     pub json: bool,
+    /// The lay task's whole wall instead of held-out episodes: every slot laid in
+    /// order, brick `i` from the source pose of held-out episode `i`, on the wall as the
+    /// bricks before it came to rest; writes wall.json (each brick's error, level, plumb,
+    /// bricks per simulated hour).
+    #[arg(long)]
+    pub wall: bool,
 }
 
 /// Which policy plays the held-out episodes, with which config, task and perception:
@@ -152,6 +158,9 @@ pub fn run(args: &EvalArgs) -> Result<()> {
         tag,
     } = load_player(&args.source, args.source.run.as_deref())?;
     let seed = args.source.eval_seed(&cfg);
+    if args.wall {
+        return wall(args, &cfg, policy.as_mut(), seed, &name, &tag);
+    }
     let make = task::env_factory(&cfg)?;
     let outcomes = in_batches(args, "eval", |range| {
         Ok(eval::run_episodes(policy.as_mut(), &make, seed, range)?)
@@ -166,6 +175,34 @@ pub fn run(args: &EvalArgs) -> Result<()> {
         lines.push(seen.to_text());
     }
     report(args, &out, &summary, &lines, &summary.failed_episodes)
+}
+
+/// `eval --wall`: the whole wall of the lay task, brick by brick.
+fn wall(
+    args: &EvalArgs,
+    cfg: &Config,
+    policy: &mut dyn Policy,
+    seed: u64,
+    name: &str,
+    tag: &str,
+) -> Result<()> {
+    if cfg.task.kind != TaskKind::Lay {
+        bail!(
+            "--wall lays the lay task's wall: add --task lay (this is the {} task)",
+            cfg.task.kind.name()
+        );
+    }
+    let report = task::lay::lay_wall(cfg, policy, seed, None)?;
+    let out = out_dir(args, name, &format!("{tag}-wall"));
+    let json = serde_json::to_string_pretty(&report)?;
+    write_atomic(&out.join("wall.json"), json.as_bytes())?;
+    if args.json {
+        println!("{}", serde_json::to_string(&report)?);
+    } else {
+        println!("{}", report.to_text());
+        println!("  wrote {}", out.join("wall.json").display());
+    }
+    Ok(())
 }
 
 /// Run held-out episodes `0..args.episodes` through `run`, 50 at a time (memory stays

@@ -17,6 +17,7 @@ mod agent;
 mod env;
 pub mod framing;
 mod grasp;
+mod lay;
 mod perception;
 mod robot;
 mod sim;
@@ -27,6 +28,7 @@ mod version;
 pub use agent::{AgentConfig, Algo, Reducer};
 pub use env::EnvConfig;
 pub use grasp::GraspConfig;
+pub use lay::{Bond, LayConfig};
 pub use perception::{
     DepthCameraConfig, DepthNoiseConfig, PerceptionConfig, PerceptionSource,
     MIN_BRICK_SIDE_DIFFERENCE_MM,
@@ -65,6 +67,8 @@ pub struct Config {
     pub train: TrainConfig,
     /// `[grasp]`: the whole pick (`task.kind = "grasp"`); other tasks read none of it.
     pub grasp: GraspConfig,
+    /// `[lay]`: the wall the lay task builds (`task.kind = "lay"`); other tasks read none of it.
+    pub lay: LayConfig,
     /// `[perception]`: where the target pose comes from, the depth camera and its noise.
     pub perception: PerceptionConfig,
 }
@@ -81,6 +85,7 @@ impl Default for Config {
             agent: AgentConfig::default(),
             train: TrainConfig::default(),
             grasp: GraspConfig::default(),
+            lay: LayConfig::default(),
             perception: PerceptionConfig::default(),
         }
     }
@@ -138,7 +143,7 @@ impl Config {
     }
 
     /// The first key of the sections that define the problem a run learns (`[task]`,
-    /// `[sim]`, `[grasp]`, `[perception]`) whose value differs between `self` and
+    /// `[sim]`, `[grasp]`, `[lay]`, `[perception]`) whose value differs between `self` and
     /// `other`: `(key, self's value, other's)`; `None` when they agree. A resumed run must keep them
     /// (its budget, worlds, threads and robot files may change).
     pub fn problem_difference(&self, other: &Config) -> Option<(String, String, String)> {
@@ -158,6 +163,11 @@ impl Config {
                 "grasp",
                 toml::Value::try_from(&this.grasp),
                 toml::Value::try_from(&other.grasp),
+            ),
+            (
+                "lay",
+                toml::Value::try_from(&this.lay),
+                toml::Value::try_from(&other.lay),
             ),
             (
                 "perception",
@@ -212,6 +222,7 @@ impl Config {
         self.perception.validate(&self.task)?;
         self.agent.validate()?;
         self.grasp.validate()?;
+        self.lay.validate()?;
         self.train.validate(&self.agent)
     }
 

@@ -85,20 +85,29 @@ pub enum TaskKind {
     /// The whole pick: reach the pre-grasp pose, approach, close, lift, hold (the
     /// reach task's keys plus `[grasp]`).
     Grasp,
+    /// The pick, then carry the brick to the next slot of a wall and lay it there (the
+    /// grasp task's keys plus `[lay]`).
+    Lay,
 }
 
 impl TaskKind {
     /// Every task, in the order the command line lists them.
-    pub const ALL: [TaskKind; 3] = [TaskKind::Reach, TaskKind::Grasp, TaskKind::Point];
+    pub const ALL: [TaskKind; 4] = [
+        TaskKind::Reach,
+        TaskKind::Grasp,
+        TaskKind::Lay,
+        TaskKind::Point,
+    ];
     /// The names `--task` and `task.kind` take.
-    pub const NAMES: [&'static str; 3] = ["reach", "grasp", "point"];
+    pub const NAMES: [&'static str; 4] = ["reach", "grasp", "lay", "point"];
 
     /// The name used on the command line and in the config.
     pub fn name(self) -> &'static str {
         match self {
             TaskKind::Reach => Self::NAMES[0],
             TaskKind::Grasp => Self::NAMES[1],
-            TaskKind::Point => Self::NAMES[2],
+            TaskKind::Lay => Self::NAMES[2],
+            TaskKind::Point => Self::NAMES[3],
         }
     }
 
@@ -112,7 +121,7 @@ impl TaskKind {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct TaskConfig {
-    /// Task: "reach" | "point" | "grasp". Default "reach".
+    /// Task: "reach" | "point" | "grasp" | "lay". Default "reach".
     pub kind: TaskKind,
     /// Brick base-corner x range, mm. Default [800, 2000].
     pub corner_x_mm: [f64; 2],

@@ -47,9 +47,13 @@ enum Material {
     Ground,
     Support,
     Brick,
+    /// A laid brick or its bed (the lay task).
+    Wall,
+    /// The wall's footing and its bed.
+    Footing,
 }
 
-/// Friction and restitution of every pair with the brick, and which robot bodies are
+/// Friction and restitution of every pair with a brick (the picked one, or a laid one), and which robot bodies are
 /// finger pads. Installed as the physics hook of the grasp world.
 pub(crate) struct Materials {
     finger_bodies: Vec<usize>,
@@ -58,6 +62,9 @@ pub(crate) struct Materials {
     arm: (f32, f32),
     ground: (f32, f32),
     support: (f32, f32),
+    /// The mortar bed's (friction, restitution): laid bricks and the footing against
+    /// bricks (`None` without a wall).
+    pub(super) mortar: Option<(f32, f32)>,
 }
 
 impl Materials {
@@ -74,17 +81,28 @@ impl Materials {
             TAG_GROUND => Some(Material::Ground),
             TAG_SUPPORT => Some(Material::Support),
             TAG_BRICK => Some(Material::Brick),
+            super::wall::TAG_WALL => Some(Material::Wall),
+            super::wall::TAG_FOOTING => Some(Material::Footing),
             _ => None,
         }
     }
 
-    fn with_brick(&self, other: Material) -> Option<(f32, f32)> {
+    /// The pair's coefficients when one of them is a brick (the picked one or a laid
+    /// one); `None` leaves the colliders' own.
+    fn pair(&self, a: Material, b: Material) -> Option<(f32, f32)> {
+        let brick = |m: Material| matches!(m, Material::Brick | Material::Wall);
+        let other = match (a, b) {
+            (m, o) if brick(m) => o,
+            (o, m) if brick(m) => o,
+            _ => return None,
+        };
         match other {
             Material::Pad => Some(self.pad),
             Material::Arm => Some(self.arm),
             Material::Ground => Some(self.ground),
             Material::Support => Some(self.support),
-            Material::Brick => None,
+            // Brick on brick only happens in a wall, on its beds.
+            Material::Brick | Material::Wall | Material::Footing => self.mortar,
         }
     }
 }
@@ -96,11 +114,10 @@ impl PhysicsHooks for Materials {
             self.of(tag(context.collider1)),
             self.of(tag(context.collider2)),
         );
-        let other = match (a, b) {
-            (Some(Material::Brick), Some(o)) | (Some(o), Some(Material::Brick)) => o,
-            _ => return,
+        let (Some(a), Some(b)) = (a, b) else {
+            return;
         };
-        if let (Some((mu, e)), Some(rigid)) = (self.with_brick(other), context.rigid_mut()) {
+        if let (Some((mu, e)), Some(rigid)) = (self.pair(a, b), context.rigid_mut()) {
             *rigid.friction = mu;
             *rigid.restitution = e;
         }
@@ -263,6 +280,7 @@ impl World {
                     grasp.support_brick_friction,
                     grasp.support_brick_restitution,
                 ),
+                mortar: None,
             },
             support,
             support_boxes: boxes,

@@ -173,6 +173,8 @@ pub struct World {
     /// The grasp task's dynamic brick, support, materials and finger motors (`None` in
     /// the reach task's world, whose brick is fixed).
     grasp: Option<grasp::GraspParts>,
+    /// The lay task's footing and laid bricks (`None` without a wall).
+    wall: Option<wall::WallParts>,
     /// The joints that follow another (URDF `<mimic>`), whose motors track their leader.
     followers: Vec<Follower>,
 }
@@ -416,6 +418,7 @@ impl World {
             hooks: (!robot.ignored_pairs.is_empty())
                 .then(|| IgnoredPairs(robot.ignored_pairs.clone())),
             grasp: None,
+            wall: None,
             followers,
         })
     }
@@ -509,7 +512,8 @@ impl World {
     fn is_finite_and_bounded(&self) -> bool {
         // The grasp world's brick is dynamic: it can blow up too.
         let brick = self.grasp.as_ref().map(|_| self.brick);
-        self.bodies.iter().chain(brick.iter()).all(|h| {
+        let wall = self.wall_bodies();
+        self.bodies.iter().chain(brick.iter()).chain(wall).all(|h| {
             self.physics.bodies.get(*h).is_none_or(|b| {
                 let v = b.linvel();
                 b.position().is_finite() && v.is_finite() && v.length() <= self.max_link_speed
@@ -589,7 +593,9 @@ impl World {
 }
 
 mod grasp;
+mod wall;
 pub use grasp::{support_boxes, GraspContacts, GripperCommand, SupportBox};
+pub use wall::WallSpec;
 
 #[cfg(test)]
 mod tests;

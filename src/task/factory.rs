@@ -5,6 +5,7 @@
 //! a [`TaskKind`], a [`TaskEnv`] variant and its arms in the matches below.
 
 use super::grasp::{GraspEnv, GraspPolicy};
+use super::lay::{LayEnv, LayPolicy};
 use super::{IkPolicy, Perceived, ReachEnv, Target, Task, TaskOutcome};
 use crate::config::{Config, PerceptionSource, TaskKind};
 use crate::env::point::PointReach;
@@ -28,6 +29,7 @@ pub enum TaskEnv {
     Reach(ReachEnv),
     Point(PointReach),
     Grasp(GraspEnv),
+    Lay(LayEnv),
 }
 
 impl TaskEnv {
@@ -40,6 +42,7 @@ impl TaskEnv {
             TaskEnv::Reach(e) => e,
             TaskEnv::Point(e) => e,
             TaskEnv::Grasp(e) => e,
+            TaskEnv::Lay(e) => e,
         }
     }
 
@@ -48,6 +51,7 @@ impl TaskEnv {
             TaskEnv::Reach(e) => e,
             TaskEnv::Point(e) => e,
             TaskEnv::Grasp(e) => e,
+            TaskEnv::Lay(e) => e,
         }
     }
 }
@@ -121,12 +125,13 @@ impl Task for PointReach {
 }
 
 /// The scripted reference policy of `cfg`'s task: the IK for the reach, the IK's reach
-/// and the scripted grasp for the pick.
+/// and the scripted grasp for the pick, the scripted pick and lay for the lay.
 pub fn reference_policy(cfg: &Config) -> Result<Box<dyn Policy>> {
     let robot = || Robot::from_config(&cfg.robot).map(Arc::new);
     Ok(match cfg.task.kind {
         TaskKind::Reach => Box::new(IkPolicy::new(robot()?, &cfg.task)),
         TaskKind::Grasp => Box::new(GraspPolicy::new(robot()?, cfg, None)),
+        TaskKind::Lay => Box::new(LayPolicy::new(robot()?, cfg)),
         TaskKind::Point => {
             return Err(Error::config(
                 "task.kind",
@@ -171,12 +176,14 @@ pub fn policy_for(
 /// shared by every world it makes.
 pub fn env_factory(cfg: &Config) -> Result<impl Fn(u64) -> Result<TaskEnv> + Sync> {
     let robot = match cfg.task.kind {
-        TaskKind::Reach | TaskKind::Grasp => Some(Arc::new(Robot::from_config(&cfg.robot)?)),
+        TaskKind::Reach | TaskKind::Grasp | TaskKind::Lay => {
+            Some(Arc::new(Robot::from_config(&cfg.robot)?))
+        }
         TaskKind::Point => None,
     };
     // One depth camera for all worlds, opened here so a missing adapter fails at once.
     let sensor = match (cfg.task.kind, cfg.perception.source) {
-        (TaskKind::Reach | TaskKind::Grasp, PerceptionSource::Depth) => {
+        (TaskKind::Reach | TaskKind::Grasp | TaskKind::Lay, PerceptionSource::Depth) => {
             Some(Arc::new(DepthSensor::new(&cfg.perception, &cfg.task)?))
         }
         _ => None,
@@ -189,6 +196,13 @@ pub fn env_factory(cfg: &Config) -> Result<impl Fn(u64) -> Result<TaskEnv> + Syn
                 env.set_sensor(s.clone());
             }
             Ok(TaskEnv::Grasp(env))
+        }
+        Some(robot) if cfg.task.kind == TaskKind::Lay => {
+            let mut env = LayEnv::new(robot.clone(), &cfg, seed)?;
+            if let Some(s) = &sensor {
+                env.set_sensor(s.clone());
+            }
+            Ok(TaskEnv::Lay(env))
         }
         Some(robot) => {
             let mut env = ReachEnv::new(robot.clone(), &cfg, seed)?;

@@ -27,6 +27,7 @@ mod factory;
 mod goal;
 pub mod grasp;
 mod ik;
+pub mod lay;
 mod observation;
 mod outcome;
 mod perceive;

@@ -3,6 +3,7 @@
 //! and their summary in `eval.json`.
 
 use super::grasp::{GraspEpisode, GraspSummary};
+use super::lay::{LayEpisode, LaySummary};
 use serde::{Deserialize, Serialize};
 
 /// The fields a task adds to an episode's outcome.
@@ -14,6 +15,8 @@ pub enum TaskOutcome {
     None,
     /// The whole pick: the phase reached, the brick's rise and slip, the grip.
     Grasp(GraspEpisode),
+    /// The lay: the phase reached, the placement error, the wall's disturbance.
+    Lay(LayEpisode),
 }
 
 impl TaskOutcome {
@@ -22,6 +25,7 @@ impl TaskOutcome {
         match self {
             TaskOutcome::None => &[],
             TaskOutcome::Grasp(_) => GraspEpisode::COLUMNS,
+            TaskOutcome::Lay(_) => LayEpisode::COLUMNS,
         }
     }
 
@@ -30,6 +34,7 @@ impl TaskOutcome {
         match self {
             TaskOutcome::None => Vec::new(),
             TaskOutcome::Grasp(e) => e.csv_values(),
+            TaskOutcome::Lay(e) => e.csv_values(),
         }
     }
 }
@@ -39,6 +44,7 @@ impl TaskOutcome {
 #[serde(rename_all = "kebab-case")]
 pub enum TaskSummary {
     Grasp(GraspSummary),
+    Lay(LaySummary),
 }
 
 impl TaskSummary {
@@ -48,9 +54,19 @@ impl TaskSummary {
             .iter()
             .filter_map(|o| match o {
                 TaskOutcome::Grasp(e) => Some(*e),
-                TaskOutcome::None => None,
+                _ => None,
             })
             .collect();
+        let lay: Vec<LayEpisode> = outcomes
+            .iter()
+            .filter_map(|o| match o {
+                TaskOutcome::Lay(e) => Some(*e),
+                _ => None,
+            })
+            .collect();
+        if !lay.is_empty() {
+            return Some(TaskSummary::Lay(LaySummary::of(&lay)));
+        }
         (!grasp.is_empty()).then(|| TaskSummary::Grasp(GraspSummary::of(&grasp)))
     }
 
@@ -58,6 +74,7 @@ impl TaskSummary {
     pub fn to_text(&self) -> String {
         match self {
             TaskSummary::Grasp(s) => s.to_text(),
+            TaskSummary::Lay(s) => s.to_text(),
         }
     }
 }

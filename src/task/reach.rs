@@ -151,6 +151,10 @@ impl ReachEnv {
     pub fn world(&self) -> &World {
         &self.world
     }
+    /// The world, to add to it (the lay task's wall).
+    pub(crate) fn world_mut(&mut self) -> &mut World {
+        &mut self.world
+    }
     /// Control steps taken in this episode.
     pub fn steps(&self) -> usize {
         self.steps

@@ -274,6 +274,13 @@ impl GraspEnv {
     pub fn world(&self) -> &World {
         self.reach.world()
     }
+    /// The reach env inside (the lay task drives the arm itself after the pick).
+    pub(crate) fn reach_mut(&mut self) -> &mut ReachEnv {
+        &mut self.reach
+    }
+    pub(crate) fn reach(&self) -> &ReachEnv {
+        &self.reach
+    }
     pub fn target(&self) -> &Target {
         self.reach.target()
     }
@@ -325,6 +332,12 @@ impl GraspEnv {
     }
 
     fn observe(&self) -> Vec<f32> {
+        self.observe_towards(&self.phase_target())
+    }
+
+    /// The observation with the goal block towards `target` instead of the phase's (the
+    /// lay task's phases after the pick aim elsewhere).
+    pub(crate) fn observe_towards(&self, target: &Isometry3<f64>) -> Vec<f32> {
         let cfg = self.reach.config();
         let q = self.reach.world().joint_angles();
         // The true brick angles only when the targets are the true ones.
@@ -332,7 +345,7 @@ impl GraspEnv {
         let tail = goal_observation(
             &cfg.task,
             &self.reach.tcp_pose(),
-            &self.phase_target(),
+            target,
             angles,
         );
         let mut one_hot = [0.0; Phase::COUNT];

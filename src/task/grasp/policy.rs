@@ -42,7 +42,7 @@ impl GraspPolicy {
     }
 
     /// The phase target the observation's goal block describes, for arm angles `q`.
-    fn target(&self, q: &[f64], goal: &[f64]) -> Isometry3<f64> {
+    pub(crate) fn target(&self, q: &[f64], goal: &[f64]) -> Isometry3<f64> {
         match self.task.observation {
             ObservationMode::Study => Target::grasp_from_observation(
                 [goal[0], goal[1], goal[2]],
@@ -62,7 +62,7 @@ impl GraspPolicy {
     }
 
     /// The IK's joint actions towards `pose` from angles `q`.
-    fn ik_towards(&mut self, q: &[f64], pose: &Isometry3<f64>) -> Result<Vec<f32>> {
+    pub(crate) fn ik_towards(&mut self, q: &[f64], pose: &Isometry3<f64>) -> Result<Vec<f32>> {
         let tcp = self.robot.tcp_pose(q);
         let block = goal_observation(&self.task, &tcp, pose, None);
         let obs: Vec<f32> = q.iter().chain(block.iter()).map(|v| *v as f32).collect();
@@ -71,7 +71,7 @@ impl GraspPolicy {
 
     /// A waypoint `step` along the line that ends at `end` with direction `axis` (unit,
     /// pointing towards `end`), from the TCP's position projected on that line.
-    fn waypoint(
+    pub(crate) fn waypoint(
         tcp: &Vector3<f64>,
         end: &Isometry3<f64>,
         axis: &Vector3<f64>,

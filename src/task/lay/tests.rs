@@ -1,0 +1,129 @@
+use super::*;
+use crate::config::{Bond, TaskKind};
+
+/// The default config with the lay task, and the bundled robot.
+fn lay_setup() -> (Config, Arc<Robot>) {
+    let mut cfg = Config::default();
+    cfg.task.kind = TaskKind::Lay;
+    (cfg, Arc::new(Robot::load_default().expect("robot")))
+}
+
+#[test]
+fn the_default_wall_is_three_courses_in_running_bond_clear_of_the_source() {
+    let (cfg, _) = lay_setup();
+    let layout = WallLayout::new(&cfg.lay, cfg.task.brick_size_mm);
+    // 5 + 4 + 5: the odd course leaves out its half bats.
+    assert_eq!(layout.slots.len(), 14);
+    assert_eq!(cfg.lay.wall_size(), 14);
+    let at = |i: usize| layout.slots[i].pose.translation.vector * 1000.0;
+    // Head joints: a pitch of 215 + 10 mm; bed joints: 65 + 10 mm, the first on the footing.
+    assert!((at(1).x - at(0).x - 225.0).abs() < 1e-9);
+    assert!((at(0).z - 210.0).abs() < 1e-9, "{}", at(0));
+    assert_eq!(layout.slots[5].course, 1);
+    assert!((at(5).x - at(0).x - 112.5).abs() < 1e-9, "half a pitch");
+    assert!((at(5).z - at(0).z - 75.0).abs() < 1e-9);
+    assert!((at(9).z - at(0).z - 150.0).abs() < 1e-9);
+    // Apart from the source region (y >= 400 mm) by more than a metre.
+    for s in &layout.slots {
+        assert!(s.pose.translation.y < -0.6);
+    }
+    let mut stack = cfg.lay.clone();
+    stack.bond = Bond::Stack;
+    let layout = WallLayout::new(&stack, cfg.task.brick_size_mm);
+    assert_eq!(layout.slots.len(), 15);
+    assert!((layout.slots[5].pose.translation.x - layout.slots[0].pose.translation.x).abs() < 1e-12);
+}
+
+#[test]
+fn placement_error_sees_the_bricks_symmetries_and_nothing_else() {
+    let (cfg, _) = lay_setup();
+    let layout = WallLayout::new(&cfg.lay, cfg.task.brick_size_mm);
+    let slot = layout.slots[3].pose;
+    let half = layout.brick_half_extents;
+    let (d, r) = placement_error(&layout.turned(&slot), &slot, &half);
+    assert!(d < 1e-9 && r < 1e-9, "{d} {r}");
+    let moved = Isometry3::translation(0.002, 0.0, 0.0) * slot;
+    let (d, r) = placement_error(&moved, &slot, &half);
+    assert!((d - 0.002).abs() < 1e-9 && r < 1e-9);
+    // Turned 2 deg about the vertical through its corner: rotation 2 deg, and the centre
+    // swings by about |c| * 2 deg.
+    let turned = slot * Isometry3::rotation(Vector3::z() * 2f64.to_radians());
+    let (d, r) = placement_error(&turned, &slot, &half);
+    assert!((r.to_degrees() - 2.0).abs() < 1e-6, "{}", r.to_degrees());
+    assert!(d > 0.003, "{d}");
+}
+
+/// One episode laid with the scripted policy in a world of `seed` on a wall of `laid`
+/// exact bricks (the episode's own random count when `None`).
+fn lay_one(seed: u64, laid: Option<usize>) -> (LayEnv, LayEpisode) {
+    let (cfg, robot) = lay_setup();
+    let mut env = LayEnv::new(robot.clone(), &cfg, seed).expect("env");
+    if let Some(n) = laid {
+        let slots: Vec<_> = env.layout().slots[..n].iter().map(|s| s.pose).collect();
+        env.set_next_wall(slots);
+    }
+    let mut policy = LayPolicy::new(robot, &cfg);
+    let ep = run_episode(&mut env, &mut policy, None).expect("episode");
+    (env, ep)
+}
+
+#[test]
+fn the_scripted_lay_lays_a_brick_on_the_second_course_within_tolerance() {
+    let (env, ep) = lay_one(5, Some(7));
+    assert_eq!(ep.slot, 7);
+    assert!(ep.success, "{ep:?}");
+    assert!(ep.placement_mm <= 3.0 && ep.placement_deg <= 1.0, "{ep:?}");
+    assert!(ep.wall_disturbance_mm <= 1.0, "{ep:?}");
+    assert!(!ep.unstable);
+    // The outcome record carries it.
+    assert_eq!(env.outcome(), TaskOutcome::Lay(ep));
+}
+
+#[test]
+fn episodes_are_deterministic_and_draw_their_wall_from_the_seed() {
+    let (_, a) = lay_one(21, None);
+    let (_, b) = lay_one(21, None);
+    assert_eq!(a, b);
+    let (cfg, robot) = lay_setup();
+    let slots: Vec<usize> = (0..40)
+        .map(|s| {
+            let mut env = LayEnv::new(robot.clone(), &cfg, s).expect("env");
+            env.reset();
+            env.episode().slot
+        })
+        .collect();
+    // Every count 0..size-1 is drawn, never the full wall.
+    assert!(slots.iter().all(|s| *s < 14));
+    assert!(slots.iter().any(|s| *s == 0) && slots.iter().any(|s| *s >= 10), "{slots:?}");
+}
+
+#[test]
+fn the_success_rule_needs_rest_tolerance_and_an_undisturbed_wall() {
+    let (cfg, robot) = lay_setup();
+    let lay = &cfg.lay;
+    let good = LayEpisode {
+        phase: LayPhase::Done,
+        placement_mm: 2.9,
+        placement_deg: 0.9,
+        wall_disturbance_mm: 0.9,
+        brick_speed_mm_s: 1.0,
+        ..LayEpisode::default()
+    };
+    assert!(is_laid(lay, &good));
+    for bad in [
+        LayEpisode { placement_mm: 3.1, ..good },
+        LayEpisode { placement_deg: 1.1, ..good },
+        LayEpisode { wall_disturbance_mm: 1.1, ..good },
+        LayEpisode { brick_speed_mm_s: 2.5, ..good },
+        LayEpisode { phase: LayPhase::Settle, ..good },
+        LayEpisode { unstable: true, ..good },
+    ] {
+        assert!(!is_laid(lay, &bad), "{bad:?}");
+    }
+    // finish() measures the brick where it is: still in the source, far from its slot.
+    let mut env = LayEnv::new(robot, &cfg, 3).expect("env");
+    env.phase = LayPhase::Done;
+    env.finish();
+    assert!(!env.episode().success);
+    assert!(env.episode().placement_mm > 500.0, "{:?}", env.episode());
+}
