@@ -87,7 +87,11 @@ fn a_brick_dropped_from_five_millimetres_settles_in_its_slot() {
     let below = env.world_mut().laid_brick_centres();
     for (i, c) in below.iter().take(5).enumerate() {
         let want = env.layout().centre(&env.layout().slots[i].pose);
-        assert!((c - want).norm() < 2e-4, "brick {i} moved {}", (c - want).norm());
+        assert!(
+            (c - want).norm() < 2e-4,
+            "brick {i} moved {}",
+            (c - want).norm()
+        );
     }
 }
 

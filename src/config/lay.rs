@@ -15,9 +15,9 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
 pub enum Bond {
-    /// Each course offset by half a brick pitch from the one below. Odd courses hold one
-    /// brick fewer (the half bats at their ends are left out: the source holds whole
-    /// bricks only), so the wall's ends step back. The default.
+    /// Each course offset by half a brick pitch from the one below, and one brick
+    /// shorter: the ends are racked back (without half bats, which the source does not
+    /// hold, the end brick of a course offset over a full one would tip). The default.
     #[default]
     Running,
     /// Every course right above the one below (no offset, continuous head joints).
@@ -41,7 +41,7 @@ impl Bond {
 pub struct LayConfig {
     /// Courses of the wall. Default 3.
     pub courses: usize,
-    /// Bricks per course (even courses; odd courses of a running bond hold one fewer).
+    /// Bricks in the first course (each course above of a running bond holds one fewer).
     /// Default 5.
     pub bricks_per_course: usize,
     /// The wall's origin: the footing's top face at the outer corner of the first brick's
@@ -59,13 +59,15 @@ pub struct LayConfig {
     pub mortar_restitution: f64,
     /// Footing margin beyond the wall on every side, mm. Default 100.
     pub footing_margin_mm: f64,
+    /// Grasp depth of the pick before the lay: the TCP below the brick's top face, mm
+    /// (replaces `grasp.grasp_depth_mm`, 30: the 80 mm fingers would then reach past the
+    /// brick's bed face and scrape the course below). Default 15.
+    pub grasp_depth_mm: f64,
     /// The carry ends over the slot, the brick this far above it, mm. Default 150.
     pub preplace_height_mm: f64,
     /// The brick is released this far above its slot, mm (it drops onto the bed).
     /// Default 1.
     pub release_height_mm: f64,
-    /// Carry speed of the scripted policy, mm/s. Default 400.
-    pub carry_speed_mm_s: f64,
     /// Descent speed of the scripted policy, mm/s. Default 60.
     pub place_speed_mm_s: f64,
     /// The carry ends within this distance of the pre-place pose, mm. Default 5.
@@ -105,9 +107,9 @@ impl Default for LayConfig {
             mortar_friction: 0.9,
             mortar_restitution: 0.0,
             footing_margin_mm: 100.0,
+            grasp_depth_mm: 15.0,
             preplace_height_mm: 150.0,
             release_height_mm: 1.0,
-            carry_speed_mm_s: 400.0,
             place_speed_mm_s: 60.0,
             carry_tolerance_mm: 5.0,
             place_tolerance_mm: 0.5,
@@ -130,16 +132,17 @@ impl LayConfig {
         check(self.courses >= 1, "lay.courses", || {
             format!("{} must be at least 1", self.courses)
         })?;
+        // A racked running bond loses a brick a course.
         let min_bricks = match self.bond {
-            Bond::Running if self.courses > 1 => 2,
-            _ => 1,
+            Bond::Running => self.courses,
+            Bond::Stack => 1,
         };
         check(
             self.bricks_per_course >= min_bricks,
             "lay.bricks_per_course",
             || {
                 format!(
-                    "{} must be at least {min_bricks} (a running bond's odd courses hold one fewer)",
+                    "{} must be at least {min_bricks} (each course of a running bond holds one brick fewer)",
                     self.bricks_per_course
                 )
             },
@@ -161,7 +164,6 @@ impl LayConfig {
         for (key, v) in [
             ("lay.joint_mm", self.joint_mm),
             ("lay.preplace_height_mm", self.preplace_height_mm),
-            ("lay.carry_speed_mm_s", self.carry_speed_mm_s),
             ("lay.place_speed_mm_s", self.place_speed_mm_s),
             ("lay.carry_tolerance_mm", self.carry_tolerance_mm),
             ("lay.place_tolerance_mm", self.place_tolerance_mm),
@@ -178,6 +180,7 @@ impl LayConfig {
             ("lay.mortar_friction", self.mortar_friction),
             ("lay.mortar_restitution", self.mortar_restitution),
             ("lay.footing_margin_mm", self.footing_margin_mm),
+            ("lay.grasp_depth_mm", self.grasp_depth_mm),
             ("lay.release_height_mm", self.release_height_mm),
             ("lay.retreat_mm", self.retreat_mm),
             ("lay.settle_s", self.settle_s),
@@ -212,8 +215,8 @@ impl LayConfig {
     /// Bricks in course `c` (0 = the bottom one).
     pub fn bricks_in_course(&self, c: usize) -> usize {
         match self.bond {
-            Bond::Running if c % 2 == 1 => self.bricks_per_course.saturating_sub(1),
-            _ => self.bricks_per_course,
+            Bond::Running => self.bricks_per_course.saturating_sub(c),
+            Bond::Stack => self.bricks_per_course,
         }
     }
 }

@@ -178,7 +178,8 @@ impl World {
         self.touching_tags().any(|(a, b)| {
             matches!(
                 (kind(a), kind(b)),
-                (super::TAG_ROBOT, TAG_WALL | TAG_FOOTING) | (TAG_WALL | TAG_FOOTING, super::TAG_ROBOT)
+                (super::TAG_ROBOT, TAG_WALL | TAG_FOOTING)
+                    | (TAG_WALL | TAG_FOOTING, super::TAG_ROBOT)
             )
         })
     }

@@ -33,6 +33,10 @@ pub struct IkPolicy {
     /// Arms with more than 6 joints: gain of the null-space pull towards the home pose
     /// (`task.initial_joints_deg`), per solver iteration (0..1). Default 0.1.
     pub null_space_gain: f64,
+    /// Also seed every solve from the home pose turned about the base towards the
+    /// target (always done for a redundant arm): a far target, as the lay's carry has,
+    /// then finds a solution with the wrist unwound. Default false.
+    pub seed_from_home: bool,
     /// Solved goals by target (the 6 target floats of the observation).
     goals: HashMap<[u32; 6], Option<Vec<f64>>>,
     observation: ObservationMode,
@@ -55,6 +59,7 @@ impl IkPolicy {
             damping: 0.01,
             rotation_weight: 0.5,
             null_space_gain: 0.1,
+            seed_from_home: false,
             goals: HashMap::new(),
             observation: task.observation,
         }
@@ -175,7 +180,7 @@ impl IkPolicy {
             seeds.push(flip(q, std::f64::consts::PI));
             seeds.push(flip(q, -std::f64::consts::PI));
         }
-        if n > 6 {
+        if n > 6 || self.seed_from_home {
             // The home pose, and the home pose turned about the base towards the target:
             // a redundant arm's elbow then starts where it should end.
             let home_tcp = self.robot.tcp_pose(&self.home).translation.vector;

@@ -342,12 +342,7 @@ impl GraspEnv {
         let q = self.reach.world().joint_angles();
         // The true brick angles only when the targets are the true ones.
         let angles = self.sensor.is_none().then_some(self.reach.target().angles);
-        let tail = goal_observation(
-            &cfg.task,
-            &self.reach.tcp_pose(),
-            target,
-            angles,
-        );
+        let tail = goal_observation(&cfg.task, &self.reach.tcp_pose(), target, angles);
         let mut one_hot = [0.0; Phase::COUNT];
         if let Some(x) = one_hot.get_mut(self.phase.index()) {
             *x = 1.0;

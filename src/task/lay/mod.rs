@@ -176,10 +176,12 @@ pub struct LayEnv {
     last_obs: Vec<f32>,
 }
 
-/// The config the pick inside runs: the grasp task, its episode as long as the lay's.
+/// The config the pick inside runs: the grasp task at the lay's grasp depth, its episode
+/// as long as the lay's.
 fn pick_config(cfg: &Config) -> Config {
     let mut c = cfg.clone();
     c.grasp.max_steps = cfg.lay.max_steps;
+    c.grasp.grasp_depth_mm = cfg.lay.grasp_depth_mm;
     c
 }
 
@@ -242,7 +244,10 @@ impl LayEnv {
         };
         self.slot = laid.len();
         let spec = self.layout.spec(&laid, self.cfg.grasp.brick_density_kg_m3);
-        let mortar = (self.cfg.lay.mortar_friction, self.cfg.lay.mortar_restitution);
+        let mortar = (
+            self.cfg.lay.mortar_friction,
+            self.cfg.lay.mortar_restitution,
+        );
         let world = self.grasp.reach_mut().world_mut();
         world.insert_wall(&spec, mortar);
         self.laid_start = world.laid_brick_centres();
@@ -298,11 +303,7 @@ impl LayEnv {
         let t = self.phase_target();
         (
             (tcp.translation.vector - t.translation.vector).norm(),
-            rotation_error(
-                self.cfg.task.rotation_metric,
-                &tcp.rotation,
-                &t.rotation,
-            ),
+            rotation_error(self.cfg.task.rotation_metric, &tcp.rotation, &t.rotation),
         )
     }
 
@@ -435,7 +436,12 @@ impl LayEnv {
             reward,
             terminated: ended && step.terminated,
             truncated: ended && !step.terminated,
-            info: super::step_info(self.errors(), false, step.info.collision, step.info.joint_limit),
+            info: super::step_info(
+                self.errors(),
+                false,
+                step.info.collision,
+                step.info.joint_limit,
+            ),
         }
     }
 }
@@ -472,8 +478,7 @@ impl Env for LayEnv {
         } = self.grasp.reach_mut().drive(action, d_prev, Some(gripper));
         self.episode.steps += 1;
         let c = &report.contacts;
-        let collision =
-            c.ground || c.self_collision || self.grasp.world().robot_touches_wall();
+        let collision = c.ground || c.self_collision || self.grasp.world().robot_touches_wall();
         self.episode.collided |= collision;
         let (d, theta) = self.errors();
         if report.unstable || !d.is_finite() {

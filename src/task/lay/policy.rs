@@ -1,6 +1,6 @@
 //! The scripted lay behind the [`Policy`] interface: the scripted pick while the lay
-//! phase is the pick, then waypoints solved by the same IK: a straight line to the
-//! pre-place pose, straight down to the release pose, open there, straight up.
+//! phase is the pick, then the IK: in joint space to the pre-place pose (its solve
+//! also seeded from the home pose, so the wrist unwinds), then waypoints straight down to the release pose, open there, straight up.
 //!
 //! Like the scripted pick it reads nothing but the observation: the lay phase one-hot
 //! says what to do, the goal block where the phase's target is.
@@ -11,17 +11,20 @@ use crate::error::{Error, Result};
 use crate::policy::Policy;
 use crate::robot::Robot;
 use crate::task::grasp::GraspPolicy;
-use nalgebra::{Isometry3, Translation3, Vector3};
+use crate::task::{goal_observation, IkPolicy};
+use nalgebra::{Isometry3, Vector3};
 use std::sync::Arc;
 
 /// The scripted lay: pick, carry, place, release, retreat.
 pub struct LayPolicy {
     robot: Arc<Robot>,
     pick: GraspPolicy,
+    /// The IK after the pick, its solves also seeded from the home pose.
+    ik: IkPolicy,
+    task: crate::config::TaskConfig,
     /// Length of the grasp task's observation (the lay's adds the phase one-hot).
     pick_dim: usize,
-    /// Waypoint spacing of the carry and of the descent and retreat, m per control step.
-    carry_step: f64,
+    /// Waypoint spacing of the descent and the retreat, m per control step.
     place_step: f64,
 }
 
@@ -29,25 +32,24 @@ impl LayPolicy {
     pub fn new(robot: Arc<Robot>, cfg: &Config) -> Self {
         let period = cfg.task.control_period_s;
         let dof = robot.dof();
+        let mut ik = IkPolicy::new(robot.clone(), &cfg.task);
+        ik.seed_from_home = true;
         LayPolicy {
             pick: GraspPolicy::new(robot.clone(), cfg, None),
+            ik,
+            task: cfg.task.clone(),
             pick_dim: cfg.task.observation.dim_for(dof) + crate::task::grasp::GRASP_EXTRA_OBS,
             robot,
-            carry_step: cfg.lay.carry_speed_mm_s / 1000.0 * period,
             place_step: cfg.lay.place_speed_mm_s / 1000.0 * period,
         }
     }
 
-    /// `step` along the straight line from `tcp` to `end`, at `end`'s orientation.
-    fn towards(tcp: &Vector3<f64>, end: &Isometry3<f64>, step: f64) -> Isometry3<f64> {
-        let delta = end.translation.vector - tcp;
-        let dist = delta.norm();
-        let position = if dist <= step {
-            end.translation.vector
-        } else {
-            tcp + delta * (step / dist)
-        };
-        Isometry3::from_parts(Translation3::from(position), end.rotation)
+    /// The IK's joint actions towards `pose` from angles `q`.
+    fn ik_towards(&mut self, q: &[f64], pose: &Isometry3<f64>) -> Result<Vec<f32>> {
+        let tcp = self.robot.tcp_pose(q);
+        let block = goal_observation(&self.task, &tcp, pose, None);
+        let obs: Vec<f32> = q.iter().chain(block.iter()).map(|v| *v as f32).collect();
+        self.ik.act(&obs, 1, true)
     }
 }
 
@@ -78,9 +80,9 @@ impl Policy for LayPolicy {
             let target = self.pick.target(&q, &goal);
             let tcp = self.robot.tcp_pose(&q).translation.vector;
             let (waypoint, close) = match phase {
-                LayPhase::Pick | LayPhase::Carry => {
-                    (Self::towards(&tcp, &target, self.carry_step), true)
-                }
+                // In joint space: a Cartesian line from a complex pose can run the
+                // wrist into its limits.
+                LayPhase::Pick | LayPhase::Carry => (target, true),
                 LayPhase::Place => (
                     GraspPolicy::waypoint(&tcp, &target, &-Vector3::z(), self.place_step),
                     true,
@@ -91,7 +93,7 @@ impl Policy for LayPolicy {
                     false,
                 ),
             };
-            let joints = self.pick.ik_towards(&q, &waypoint)?;
+            let joints = self.ik_towards(&q, &waypoint)?;
             row[..dof].copy_from_slice(&joints[..dof]);
             row[dof] = if close { 1.0 } else { -1.0 };
         }

@@ -36,7 +36,9 @@ impl LayEnv {
     pub fn frame(&self, collision: bool) -> Frame {
         let mut frame = self.grasp.frame(collision);
         let world = self.grasp.world();
-        frame.body_poses.push(Pose::from_isometry(&self.layout.frame));
+        frame
+            .body_poses
+            .push(Pose::from_isometry(&self.layout.frame));
         let laid = world.laid_brick_poses();
         let hidden = Isometry3::translation(0.0, 0.0, HIDDEN_M);
         for i in 0..self.layout.slots.len() {

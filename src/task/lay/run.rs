@@ -77,7 +77,7 @@ impl WallReport {
 pub fn run_episode(
     env: &mut LayEnv,
     policy: &mut dyn Policy,
-    mut frame: Option<&mut dyn FnMut(Frame)>,
+    mut frame: Option<&mut (dyn FnMut(Frame) + '_)>,
 ) -> Result<LayEpisode> {
     let mut obs = env.reset();
     if let Some(f) = frame.as_mut() {
@@ -103,20 +103,18 @@ pub fn lay_wall(
     cfg: &Config,
     policy: &mut dyn Policy,
     eval_seed: u64,
-    mut frame: Option<&mut dyn FnMut(Frame)>,
+    mut frame: Option<&mut (dyn FnMut(Frame) + '_)>,
 ) -> Result<WallReport> {
     let robot = Arc::new(Robot::from_config(&cfg.robot)?);
     let mut laid: Vec<Isometry3<f64>> = Vec::new();
     let mut bricks = Vec::new();
     let mut simulated_s = 0.0;
     let mut layout = None;
-    let size = super::WallLayout::new(&cfg.lay, cfg.task.brick_size_mm).slots.len();
+    let size = super::WallLayout::new(&cfg.lay, cfg.task.brick_size_mm)
+        .slots
+        .len();
     for i in 0..size {
-        let mut env = LayEnv::new(
-            robot.clone(),
-            cfg,
-            crate::seed::episode_seed(eval_seed, i),
-        )?;
+        let mut env = LayEnv::new(robot.clone(), cfg, crate::seed::episode_seed(eval_seed, i))?;
         env.set_next_wall(laid.clone());
         let episode = run_episode(&mut env, policy, frame.as_deref_mut())?;
         simulated_s += episode.steps as f64 * cfg.task.control_period_s;

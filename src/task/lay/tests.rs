@@ -31,7 +31,9 @@ fn the_default_wall_is_three_courses_in_running_bond_clear_of_the_source() {
     stack.bond = Bond::Stack;
     let layout = WallLayout::new(&stack, cfg.task.brick_size_mm);
     assert_eq!(layout.slots.len(), 15);
-    assert!((layout.slots[5].pose.translation.x - layout.slots[0].pose.translation.x).abs() < 1e-12);
+    assert!(
+        (layout.slots[5].pose.translation.x - layout.slots[0].pose.translation.x).abs() < 1e-12
+    );
 }
 
 #[test]
@@ -94,7 +96,10 @@ fn episodes_are_deterministic_and_draw_their_wall_from_the_seed() {
         .collect();
     // Every count 0..size-1 is drawn, never the full wall.
     assert!(slots.iter().all(|s| *s < 14));
-    assert!(slots.iter().any(|s| *s == 0) && slots.iter().any(|s| *s >= 10), "{slots:?}");
+    assert!(
+        slots.iter().any(|s| *s == 0) && slots.iter().any(|s| *s >= 10),
+        "{slots:?}"
+    );
 }
 
 #[test]
@@ -111,12 +116,30 @@ fn the_success_rule_needs_rest_tolerance_and_an_undisturbed_wall() {
     };
     assert!(is_laid(lay, &good));
     for bad in [
-        LayEpisode { placement_mm: 3.1, ..good },
-        LayEpisode { placement_deg: 1.1, ..good },
-        LayEpisode { wall_disturbance_mm: 1.1, ..good },
-        LayEpisode { brick_speed_mm_s: 2.5, ..good },
-        LayEpisode { phase: LayPhase::Settle, ..good },
-        LayEpisode { unstable: true, ..good },
+        LayEpisode {
+            placement_mm: 3.1,
+            ..good
+        },
+        LayEpisode {
+            placement_deg: 1.1,
+            ..good
+        },
+        LayEpisode {
+            wall_disturbance_mm: 1.1,
+            ..good
+        },
+        LayEpisode {
+            brick_speed_mm_s: 2.5,
+            ..good
+        },
+        LayEpisode {
+            phase: LayPhase::Settle,
+            ..good
+        },
+        LayEpisode {
+            unstable: true,
+            ..good
+        },
     ] {
         assert!(!is_laid(lay, &bad), "{bad:?}");
     }

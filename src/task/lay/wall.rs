@@ -43,8 +43,8 @@ impl WallLayout {
         let mut slots = Vec::with_capacity(lay.wall_size());
         for course in 0..lay.courses {
             let offset = match lay.bond {
-                Bond::Running if course % 2 == 1 => pitch / 2.0,
-                _ => 0.0,
+                Bond::Running => course as f64 * pitch / 2.0,
+                Bond::Stack => 0.0,
             };
             let z = j + course as f64 * (h + j);
             for index in 0..lay.bricks_in_course(course) {
@@ -122,12 +122,17 @@ pub fn placement_error(
     let d = (c(pose) - c(slot)).norm();
     let pi = std::f64::consts::PI;
     let r = pose.rotation;
-    let theta = [Vector3::zeros(), Vector3::x() * pi, Vector3::y() * pi, Vector3::z() * pi]
-        .iter()
-        .map(|axis| {
-            let s = slot.rotation * UnitQuaternion::from_scaled_axis(*axis);
-            r.angle_to(&s)
-        })
-        .fold(f64::INFINITY, f64::min);
+    let theta = [
+        Vector3::zeros(),
+        Vector3::x() * pi,
+        Vector3::y() * pi,
+        Vector3::z() * pi,
+    ]
+    .iter()
+    .map(|axis| {
+        let s = slot.rotation * UnitQuaternion::from_scaled_axis(*axis);
+        r.angle_to(&s)
+    })
+    .fold(f64::INFINITY, f64::min);
     (d, theta)
 }
