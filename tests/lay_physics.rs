@@ -47,7 +47,7 @@ fn a_three_course_wall_stands_ten_seconds_with_under_a_tenth_of_a_millimetre_of_
     // All but the last slot: the episode's own slot stays empty.
     let mut env = world_with(all[..all.len() - 1].to_vec());
     let start = env.world_mut().laid_brick_centres();
-    assert_eq!(start.len(), 13);
+    assert_eq!(start.len(), 11);
     hold(&mut env, 10.0);
     let end = env.world_mut().laid_brick_centres();
     let drift = start

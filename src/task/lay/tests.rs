@@ -12,9 +12,9 @@ fn lay_setup() -> (Config, Arc<Robot>) {
 fn the_default_wall_is_three_courses_in_running_bond_clear_of_the_source() {
     let (cfg, _) = lay_setup();
     let layout = WallLayout::new(&cfg.lay, cfg.task.brick_size_mm);
-    // 5 + 4 + 5: the odd course leaves out its half bats.
-    assert_eq!(layout.slots.len(), 14);
-    assert_eq!(cfg.lay.wall_size(), 14);
+    // 5 + 4 + 3: racked back, a brick fewer a course.
+    assert_eq!(layout.slots.len(), 12);
+    assert_eq!(cfg.lay.wall_size(), 12);
     let at = |i: usize| layout.slots[i].pose.translation.vector * 1000.0;
     // Head joints: a pitch of 215 + 10 mm; bed joints: 65 + 10 mm, the first on the footing.
     assert!((at(1).x - at(0).x - 225.0).abs() < 1e-9);
@@ -22,7 +22,9 @@ fn the_default_wall_is_three_courses_in_running_bond_clear_of_the_source() {
     assert_eq!(layout.slots[5].course, 1);
     assert!((at(5).x - at(0).x - 112.5).abs() < 1e-9, "half a pitch");
     assert!((at(5).z - at(0).z - 75.0).abs() < 1e-9);
+    assert_eq!(layout.slots[9].course, 2);
     assert!((at(9).z - at(0).z - 150.0).abs() < 1e-9);
+    assert!((at(9).x - at(0).x - 225.0).abs() < 1e-9, "a full pitch in");
     // Apart from the source region (y >= 400 mm) by more than a metre.
     for s in &layout.slots {
         assert!(s.pose.translation.y < -0.6);
@@ -71,8 +73,8 @@ fn lay_one(seed: u64, laid: Option<usize>) -> (LayEnv, LayEpisode) {
 
 #[test]
 fn the_scripted_lay_lays_a_brick_on_the_second_course_within_tolerance() {
-    let (env, ep) = lay_one(5, Some(7));
-    assert_eq!(ep.slot, 7);
+    let (env, ep) = lay_one(5, Some(6));
+    assert_eq!(ep.slot, 6);
     assert!(ep.success, "{ep:?}");
     assert!(ep.placement_mm <= 3.0 && ep.placement_deg <= 1.0, "{ep:?}");
     assert!(ep.wall_disturbance_mm <= 1.0, "{ep:?}");
@@ -95,7 +97,7 @@ fn episodes_are_deterministic_and_draw_their_wall_from_the_seed() {
         })
         .collect();
     // Every count 0..size-1 is drawn, never the full wall.
-    assert!(slots.iter().all(|s| *s < 14));
+    assert!(slots.iter().all(|s| *s < 12));
     assert!(
         slots.iter().any(|s| *s == 0) && slots.iter().any(|s| *s >= 10),
         "{slots:?}"
@@ -149,4 +151,31 @@ fn the_success_rule_needs_rest_tolerance_and_an_undisturbed_wall() {
     env.finish();
     assert!(!env.episode().success);
     assert!(env.episode().placement_mm > 500.0, "{:?}", env.episode());
+}
+
+#[test]
+fn bad_lay_config_is_one_line_naming_the_key() {
+    for (text, key) in [
+        ("[lay]\njoint_mm = -1\n", "lay.joint_mm"),
+        ("[lay]\ncourses = 0\n", "lay.courses"),
+        (
+            "[lay]\ncourses = 4\nbricks_per_course = 3\n",
+            "lay.bricks_per_course",
+        ),
+        ("[lay]\nrelease_height_mm = 200\n", "lay.release_height_mm"),
+        (
+            "[lay]\nmortar_restitution = 1.5\n",
+            "lay.mortar_restitution",
+        ),
+        ("[lay]\nbond = \"english\"\n", "bond"),
+        ("[lay]\nwall_height = 3\n", "wall_height"),
+    ] {
+        let e = Config::from_toml_str(text, "t.toml")
+            .expect_err(text)
+            .to_string();
+        assert!(e.contains(key), "{text}: {e}");
+        assert!(!e.trim().contains('\n'), "{text}: {e}");
+    }
+    let ok = Config::from_toml_str("[lay]\nbond = \"stack\"\ncourses = 2\n", "t.toml").expect("ok");
+    assert_eq!(ok.lay.wall_size(), 10);
 }
