@@ -167,7 +167,7 @@ fn bad_lay_config_is_one_line_naming_the_key() {
             "[lay]\nmortar_restitution = 1.5\n",
             "lay.mortar_restitution",
         ),
-        ("[lay]\nbond = \"english\"\n", "bond"),
+        ("[lay]\nbond = \"english\"\n", "english"),
         ("[lay]\nwall_height = 3\n", "wall_height"),
     ] {
         let e = Config::from_toml_str(text, "t.toml")
