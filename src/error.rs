@@ -23,6 +23,9 @@ pub enum Error {
     /// The URDF is malformed or uses something this loader does not support.
     #[error("URDF {element}: {reason}")]
     Urdf { element: String, reason: String },
+    /// The MJCF (MuJoCo XML) is malformed or uses something this loader does not support.
+    #[error("MJCF {element}: {reason}")]
+    Mjcf { element: String, reason: String },
     /// A target pose that the arm cannot reach.
     #[error("target unreachable: {0}")]
     Unreachable(String),

@@ -1172,18 +1172,22 @@ fn experiment_with_the_real_trainer_on_the_point_task() {
     assert_eq!(log_len, again, "a finished run was launched again");
 }
 
-/// A Slurm array task without Slurm: `jobs.slurm` under bash with the array variables
-/// set and a stand-in `scontrol`. The SIGTERM that `--signal=B:TERM@120` sends to the
-/// batch shell reaches the real training, which checkpoints and exits 143; the task
-/// requeues itself, its second attempt resumes and finishes, and the report job closes
-/// the manifest.
+/// A Slurm array task without Slurm, stopped by SIGTERM: the emitted `jobs.slurm` under
+/// bash with the array variables set, a stand-in `scontrol` that records its calls, and a
+/// stand-in `squeue` that says the task is `state`. The SIGTERM that
+/// `--signal=B:TERM@120` sends to the batch shell reaches the real training, which
+/// checkpoints and exits 143. Returns the temporary folder, the experiment folder, the
+/// emitted array script, the scontrol calls file and a command for the task's next attempt.
 #[cfg(unix)]
-#[test]
-fn a_slurm_task_hands_sigterm_to_its_training_requeues_and_resumes() {
-    if !have("bash") {
-        eprintln!("skipped: no bash here");
-        return;
-    }
+fn slurm_task_stopped_by_sigterm(
+    state: &str,
+) -> (
+    tempfile::TempDir,
+    PathBuf,
+    PathBuf,
+    PathBuf,
+    Box<dyn Fn() -> std::process::Command>,
+) {
     let bin = Path::new(env!("CARGO_BIN_EXE_brickgrasp"));
     let tmp = tempfile::tempdir().expect("tempdir");
     let out = tmp.path().join("exp");
@@ -1194,6 +1198,7 @@ fn a_slurm_task_hands_sigterm_to_its_training_requeues_and_resumes() {
         &stubs.join("scontrol"),
         &format!("#!/bin/sh\necho \"$@\" >> '{}'\n", requeued.display()),
     );
+    script(&stubs.join("squeue"), &format!("#!/bin/sh\necho {state}\n"));
     let one = ExperimentPlan {
         algos: vec!["sac".into()],
         seeds: vec![0],
@@ -1230,9 +1235,10 @@ fn a_slurm_task_hands_sigterm_to_its_training_requeues_and_resumes() {
         stubs.display(),
         std::env::var("PATH").unwrap_or_default()
     );
-    let task = || {
+    let array = emitted.path.clone();
+    let task = move || {
         let mut c = std::process::Command::new("bash");
-        c.arg(&emitted.path)
+        c.arg(&array)
             .env("PATH", &path)
             .env("SLURM_JOB_ID", "77")
             .env("SLURM_ARRAY_JOB_ID", "76")
@@ -1262,8 +1268,23 @@ fn a_slurm_task_hands_sigterm_to_its_training_requeues_and_resumes() {
     assert_eq!(o.status.code(), Some(143), "{log}");
     assert!(run_dir::checkpoint_meta(&run).is_file(), "{log}");
     assert!(!run.join(run_dir::DONE).exists(), "{log}");
+    let array = emitted.path;
+    (tmp, out, array, requeued, Box::new(task))
+}
+
+/// The time limit's SIGTERM finds the task running: it requeues itself, its second
+/// attempt resumes and finishes, and the report job closes the manifest.
+#[cfg(unix)]
+#[test]
+fn a_slurm_task_hands_sigterm_to_its_training_requeues_and_resumes() {
+    if !have("bash") {
+        eprintln!("skipped: no bash here");
+        return;
+    }
+    let (_tmp, out, _array, requeued, task) = slurm_task_stopped_by_sigterm("RUNNING");
+    let run = out.join("sac-s0");
     let calls = std::fs::read_to_string(&requeued).expect("scontrol was called");
-    assert_eq!(calls.trim(), "requeue 76_0", "{log}");
+    assert_eq!(calls.trim(), "requeue 76_0");
 
     // The requeued attempt resumes the checkpoint and finishes.
     let o = task().output().expect("second attempt");
@@ -1307,6 +1328,26 @@ fn a_slurm_task_hands_sigterm_to_its_training_requeues_and_resumes() {
         m.status,
         Some(brickgrasp::experiment::ExperimentStatus::Done)
     );
+}
+
+/// Regression (the end-to-end run on a real Slurm, tests/slurm/e2e.sh): a `scancel` also
+/// sends SIGTERM, and the task used to requeue itself, so a cancelled training ran on. A
+/// task that is no longer running (cancelled, or requeued already) is not requeued.
+#[cfg(unix)]
+#[test]
+fn a_cancelled_slurm_task_does_not_requeue_itself() {
+    if !have("bash") {
+        eprintln!("skipped: no bash here");
+        return;
+    }
+    for state in ["CANCELLED", "COMPLETING"] {
+        let (_tmp, _out, _array, requeued, _task) = slurm_task_stopped_by_sigterm(state);
+        assert!(
+            !requeued.exists(),
+            "{state:?}: scontrol was called: {:?}",
+            std::fs::read_to_string(&requeued)
+        );
+    }
 }
 
 /// `submit.sh` submits the array, then the report job depending on the whole array.

@@ -6,10 +6,25 @@ use serde::{Deserialize, Serialize};
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
 pub struct RobotConfig {
-    /// URDF path of the arm; empty = the bundled KR 50 R2500. Default "".
+    /// URDF path of the arm; empty = the bundled KR 50 R2500 (unless `mjcf` is set).
+    /// Default "".
     pub urdf: String,
-    /// Name of the tool-centre-point link. Default "tcp".
+    /// MJCF (MuJoCo XML) path of the arm, in place of `urdf` (set one of the two, not
+    /// both). Default "".
+    pub mjcf: String,
+    /// Name of the tool-centre-point link (for an MJCF arm: a body or a site). Default
+    /// "tcp".
     pub tcp_link: String,
+    /// The tool centre point in `tcp_link`'s frame: translation, mm (its z axis is the
+    /// approach). Default [0, 0, 0].
+    pub tcp_xyz_mm: [f64; 3],
+    /// The tool centre point in `tcp_link`'s frame: roll, pitch, yaw (URDF order), deg; e.g.
+    /// [0, 90, 0] turns a frame whose x axis points out of the gripper so that z does.
+    /// Default [0, 0, 0].
+    pub tcp_rpy_deg: [f64; 3],
+    /// Joints held fixed where the description draws them (0 in URDF, the joint's `ref`
+    /// in MJCF), as if they were fixed joints: a mobile base's, a torso lift. Default [].
+    pub fixed_joints: Vec<String>,
     /// Folders searched for `package://NAME/...` mesh paths, before `ROS_PACKAGE_PATH`,
     /// `AMENT_PREFIX_PATH` and the URDF's own folder; each holds a folder `NAME`, is that
     /// folder, or holds the package named `NAME` deeper down (a workspace). Default [].
@@ -23,11 +38,22 @@ pub struct RobotConfig {
     pub gripper: GripperMountConfig,
 }
 
+impl RobotConfig {
+    /// Whether this is the bundled arm (neither `urdf` nor `mjcf` set).
+    pub fn is_bundled(&self) -> bool {
+        self.urdf.is_empty() && self.mjcf.is_empty()
+    }
+}
+
 impl Default for RobotConfig {
     fn default() -> Self {
         RobotConfig {
             urdf: String::new(),
+            mjcf: String::new(),
             tcp_link: "tcp".into(),
+            tcp_xyz_mm: [0.0; 3],
+            tcp_rpy_deg: [0.0; 3],
+            fixed_joints: Vec::new(),
             package_paths: Vec::new(),
             mesh_collision: MeshCollision::default(),
             ignore_collision_pairs: Vec::new(),

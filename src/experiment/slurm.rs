@@ -43,10 +43,17 @@ CODE=0
 wait "$TRAIN_PID" || CODE=$?
 if [ "$TERMINATED" = 1 ]; then CODE=0; wait "$TRAIN_PID" || CODE=$?; fi
 if [ "$CODE" = {term} ] && [ -n "${SLURM_JOB_ID:-}" ]; then
-  # Stopped with a checkpoint (time limit, preemption): back into the queue, to resume.
+  # Stopped with a checkpoint. Only the time limit's signal finds the task still running:
+  # back into the queue, to resume. A scancel (or a requeue or preemption, which put the
+  # task back in the queue themselves) has already ended it, and is left as it is.
   TASK="${SLURM_ARRAY_JOB_ID:-$SLURM_JOB_ID}_$SLURM_ARRAY_TASK_ID"
-  echo "stopped with a checkpoint; requeueing $TASK" >&2
-  scontrol requeue "$TASK" || echo "requeue refused (a preemption requeues the task itself; else submit jobs.slurm again to resume)" >&2
+  STATE="$(squeue -h -j "$TASK" -o %T 2>/dev/null | head -n 1 || true)"
+  if [ "$STATE" = RUNNING ]; then
+    echo "stopped with a checkpoint; requeueing $TASK" >&2
+    scontrol requeue "$TASK" || echo "requeue refused; submit jobs.slurm again to resume" >&2
+  else
+    echo "stopped with a checkpoint; not requeued (the task is ${STATE:-not found}: cancelled, or requeued already); submit jobs.slurm again to resume" >&2
+  fi
 fi
 exit "$CODE"
 "#;

@@ -48,7 +48,8 @@ pub(crate) fn py_err(e: Error) -> PyErr {
         | Error::InvalidArgument { .. }
         | Error::Shape { .. }
         | Error::Unreachable(_)
-        | Error::Urdf { .. } => PyValueError::new_err(msg),
+        | Error::Urdf { .. }
+        | Error::Mjcf { .. } => PyValueError::new_err(msg),
         _ => PyRuntimeError::new_err(msg),
     }
 }

@@ -12,6 +12,7 @@
 
 mod kinematics;
 pub mod mesh;
+mod mjcf;
 mod mount;
 mod urdf;
 
@@ -247,14 +248,81 @@ impl Robot {
         Self::from_config(&crate::config::RobotConfig::default())
     }
 
-    /// Load the arm `cfg` names (empty path = bundled) with the gripper it mounts.
+    /// Read the MJCF file at `path` (meshes and includes relative to its folder);
+    /// `tcp` names a body or a site, `fixed_joints` the joints held where the file draws
+    /// them.
+    pub fn from_mjcf_file(
+        path: &std::path::Path,
+        tcp: &str,
+        fixed_joints: &[String],
+        mode: crate::config::MeshCollision,
+    ) -> crate::Result<Self> {
+        let converted = mjcf::read(path, &[tcp], fixed_joints)?;
+        Self::from_mjcf(converted, tcp, mode)
+    }
+
+    /// MJCF text (includes and meshes relative to the working directory).
+    pub fn from_mjcf_str(text: &str, tcp: &str) -> crate::Result<Self> {
+        let converted = mjcf::parse(text, std::path::Path::new("."), &[tcp], &[])?;
+        Self::from_mjcf(converted, tcp, crate::config::MeshCollision::default())
+    }
+
+    fn from_mjcf(
+        converted: mjcf::Converted,
+        tcp: &str,
+        mode: crate::config::MeshCollision,
+    ) -> crate::Result<Self> {
+        let mut robot = Self::build(&converted.robot, tcp, MeshPaths::new(None, &[]), mode)
+            .map_err(as_mjcf_error)?;
+        robot.ignore_existing_pairs(&converted.excluded_pairs);
+        Ok(robot)
+    }
+
+    /// Mark the pairs of `pairs` whose two links both exist as never colliding (MJCF
+    /// excludes may name bodies a mounted gripper replaced).
+    fn ignore_existing_pairs(&mut self, pairs: &[[String; 2]]) {
+        let body_of = |name: &str| {
+            self.bodies
+                .iter()
+                .position(|body| body.merged_links.iter().any(|l| l == name))
+        };
+        let found: Vec<(usize, usize)> = pairs
+            .iter()
+            .filter_map(|[a, b]| Some((body_of(a)?, body_of(b)?)))
+            .collect();
+        for (i, j) in found {
+            if i != j && !self.ignored_pairs.contains(&(i.min(j), i.max(j))) {
+                self.ignored_pairs.push((i.min(j), i.max(j)));
+            }
+        }
+    }
+
+    /// Load the arm `cfg` names (empty paths = bundled) with the gripper it mounts.
     pub fn from_config(cfg: &crate::config::RobotConfig) -> crate::Result<Self> {
-        let (mut parsed, dir) = if cfg.urdf.is_empty() {
+        let mut excluded_pairs = Vec::new();
+        let (mut parsed, dir) = if !cfg.mjcf.is_empty() {
+            if !cfg.urdf.is_empty() {
+                return Err(crate::Error::config(
+                    "robot.mjcf",
+                    format!(
+                        "robot.urdf (`{}`) and robot.mjcf (`{}`) are both set: set one of the two",
+                        cfg.urdf, cfg.mjcf
+                    ),
+                ));
+            }
+            let mut anchors = vec![cfg.tcp_link.as_str()];
+            anchors.extend(cfg.gripper.mount_link(false));
+            let converted =
+                mjcf::read(std::path::Path::new(&cfg.mjcf), &anchors, &cfg.fixed_joints)?;
+            excluded_pairs = converted.excluded_pairs;
+            (converted.robot, None)
+        } else if cfg.urdf.is_empty() {
             (urdf::parse(DEFAULT_ARM_URDF)?, None)
         } else {
             read_urdf(std::path::Path::new(&cfg.urdf))?
         };
-        if let Some(link) = cfg.gripper.mount_link(cfg.urdf.is_empty()) {
+        hold_fixed_joints(&mut parsed, &cfg.fixed_joints)?;
+        if let Some(link) = cfg.gripper.mount_link(cfg.is_bundled()) {
             let (gripper, gripper_dir) = if cfg.gripper.urdf.is_empty() {
                 (urdf::parse(DEFAULT_GRIPPER_URDF)?, None)
             } else {
@@ -267,8 +335,15 @@ impl Robot {
             };
             mount::mount_gripper(&mut parsed, gripper, gripper_dir.as_deref(), &mount)?;
         }
+        let tcp = offset_tcp(&mut parsed, cfg)?;
         let paths = MeshPaths::new(dir, &cfg.package_paths);
-        let mut robot = Self::build(&parsed, &cfg.tcp_link, paths, cfg.mesh_collision)?;
+        let built = Self::build(&parsed, &tcp, paths, cfg.mesh_collision);
+        let mut robot = if cfg.mjcf.is_empty() {
+            built?
+        } else {
+            built.map_err(as_mjcf_error)?
+        };
+        robot.ignore_existing_pairs(&excluded_pairs);
         robot.ignore_collisions(&cfg.ignore_collision_pairs)?;
         Ok(robot)
     }
@@ -417,6 +492,87 @@ impl Robot {
                 .collect(),
             })
             .collect()
+    }
+}
+
+/// Make the joints `names` (`robot.fixed_joints`) fixed; a name that is no joint is an
+/// error.
+fn hold_fixed_joints(parsed: &mut urdf_rs::Robot, names: &[String]) -> crate::Result<()> {
+    for (k, name) in names.iter().enumerate() {
+        let joint = parsed
+            .joints
+            .iter_mut()
+            .find(|j| j.name == *name)
+            .ok_or_else(|| {
+                crate::Error::config(
+                    format!("robot.fixed_joints[{k}]"),
+                    format!("`{name}` is not a joint of the robot"),
+                )
+            })?;
+        joint.joint_type = urdf_rs::JointType::Fixed;
+    }
+    Ok(())
+}
+
+/// The TCP link's name: `robot.tcp_link`, or, with a `robot.tcp_xyz_mm`/`tcp_rpy_deg`
+/// offset, a link `<tcp_link>/tcp` added at that offset.
+fn offset_tcp(
+    parsed: &mut urdf_rs::Robot,
+    cfg: &crate::config::RobotConfig,
+) -> crate::Result<String> {
+    if cfg.tcp_xyz_mm == [0.0; 3] && cfg.tcp_rpy_deg == [0.0; 3] {
+        return Ok(cfg.tcp_link.clone());
+    }
+    if cfg
+        .tcp_xyz_mm
+        .iter()
+        .chain(&cfg.tcp_rpy_deg)
+        .any(|v| !v.is_finite())
+    {
+        return Err(crate::Error::config(
+            "robot.tcp_xyz_mm",
+            "the TCP offset (tcp_xyz_mm, tcp_rpy_deg) must be finite",
+        ));
+    }
+    let name = format!("{}/tcp", cfg.tcp_link);
+    parsed.links.push(urdf_rs::Link {
+        name: name.clone(),
+        inertial: urdf_rs::Inertial::default(),
+        visual: Vec::new(),
+        collision: Vec::new(),
+    });
+    parsed.joints.push(urdf_rs::Joint {
+        name: format!("{name}_offset"),
+        joint_type: urdf_rs::JointType::Fixed,
+        origin: urdf_rs::Pose {
+            xyz: urdf_rs::Vec3(cfg.tcp_xyz_mm.map(|v| v / 1000.0)),
+            rpy: urdf_rs::Vec3(cfg.tcp_rpy_deg.map(f64::to_radians)),
+        },
+        parent: urdf_rs::LinkName {
+            link: cfg.tcp_link.clone(),
+        },
+        child: urdf_rs::LinkName { link: name.clone() },
+        axis: urdf_rs::Axis {
+            xyz: urdf_rs::Vec3([1.0, 0.0, 0.0]),
+        },
+        limit: urdf_rs::JointLimit::default(),
+        calibration: None,
+        dynamics: None,
+        mimic: None,
+        safety_controller: None,
+    });
+    Ok(name)
+}
+
+/// An error of the URDF checks on a robot read from MJCF, told in MJCF's words (a link
+/// there is a body).
+fn as_mjcf_error(e: crate::Error) -> crate::Error {
+    match e {
+        crate::Error::Urdf { element, reason } => crate::Error::Mjcf {
+            element: element.replace("link `", "body `"),
+            reason,
+        },
+        other => other,
     }
 }
 
