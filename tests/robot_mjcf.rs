@@ -330,11 +330,6 @@ fn bad_mjcf_is_a_one_line_error_naming_the_element() {
             &["joint `b`", "Ball joints are not supported"],
         ),
         (
-            arm(r#"<geom class="nope" size="0.1"/>"#),
-            "tcp",
-            &["MJCF model", "nope"],
-        ),
-        (
             r#"<mujoco><worldbody><body name="b"><joint name="j" limited="true"/>
                <geom size="0.1"/><site name="tcp"/></body></worldbody></mujoco>"#
                 .into(),

@@ -404,7 +404,7 @@ impl Converter<'_> {
             if to != name {
                 robot.links.push(massless_link(&to));
             }
-            let held = self.fixed.iter().any(|f| *f == jname);
+            let held = self.fixed.contains(&jname);
             let mut joint = fixed_joint(&jname, &from, &to, &at_anchor);
             if !held {
                 let limited = j
