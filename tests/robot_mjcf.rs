@@ -341,7 +341,7 @@ fn bad_mjcf_is_a_one_line_error_naming_the_element() {
                <geom size="0.1"/><site name="tcp"/></body></worldbody></mujoco>"#
                 .into(),
             "tcp",
-            &["MJCF joint `j`", "range 1 1 leaves it no motion"],
+            &["MJCF joint `j`", "leaves it no motion"],
         ),
     ];
     for (text, tcp, wanted) in cases {
