@@ -17,6 +17,9 @@ struct Globals {
     sky: vec4<f32>,
     // x: shadow taps per side.
     quality: vec4<f32>,
+    // xy: the part of the shadow map drawn this frame (its top-left corner), as a
+    // fraction of the map; light_view_proj maps it onto -1..1.
+    shadow_window: vec4<f32>,
 };
 
 @group(0) @binding(0) var<uniform> g: Globals;
@@ -36,14 +39,17 @@ fn vs_main(v: VsIn) -> VsOut {
 }
 
 // Fraction of the key light reaching `p` (1 = lit): a square of bilinear comparison
-// taps (percentage-closer filtering) a few texels wide, for soft edges.
+// taps (percentage-closer filtering) a few texels wide, for soft edges. Only the
+// casters' window of the map was drawn (see ShadowWindow in globals.rs).
 fn key_visibility(p: vec3<f32>, n: vec3<f32>) -> f32 {
     let lit = g.light_view_proj * vec4<f32>(p + n * g.shadow.z, 1.0);
     let ndc = lit.xyz / lit.w;
-    let uv = vec2<f32>(ndc.x * 0.5 + 0.5, 0.5 - ndc.y * 0.5);
-    if (any(uv < vec2<f32>(0.0)) || any(uv > vec2<f32>(1.0)) || ndc.z > 1.0) {
+    let window_uv = vec2<f32>(ndc.x * 0.5 + 0.5, 0.5 - ndc.y * 0.5);
+    // Outside the casters' window nothing stands between the point and the light.
+    if (any(window_uv < vec2<f32>(0.0)) || any(window_uv > vec2<f32>(1.0)) || ndc.z > 1.0) {
         return 1.0;
     }
+    let uv = window_uv * g.shadow_window.xy;
     let depth = ndc.z - g.shadow.y;
     let step = g.shadow.x * g.shadow.w;
     let taps = i32(g.quality.x);

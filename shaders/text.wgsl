@@ -1,5 +1,5 @@
 // Caption overlay: glyph quads sampled texel-exact from the font atlas, and solid
-// quads (uv.x < 0) for the panel behind the text.
+// quads (uv.x < 0) for the panel behind the text and the inset's frame.
 
 @group(0) @binding(0) var font: texture_2d<f32>;
 
@@ -19,6 +19,17 @@ struct VsOut {
 fn vs_text(v: VsIn) -> VsOut {
     var o: VsOut;
     o.clip = vec4<f32>(v.pos, 0.0, 1.0);
+    o.uv = v.uv;
+    o.color = v.color;
+    return o;
+}
+
+// The inset's backdrop: a solid quad at the far plane that also resets the depth
+// buffer under it, so the close-up is drawn over the main view as onto a fresh image.
+@vertex
+fn vs_backdrop(v: VsIn) -> VsOut {
+    var o: VsOut;
+    o.clip = vec4<f32>(v.pos, 1.0, 1.0);
     o.uv = v.uv;
     o.color = v.color;
     return o;

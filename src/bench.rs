@@ -329,3 +329,147 @@ pub fn grasp_physics(cfg: &Config, repeats: usize) -> Result<GraspPhysicsFigures
         grasp_world_gripping_us: median(&mut gripping),
     })
 }
+
+/// Whether a larger value of a figure is better (a rate) or worse (a time), read from
+/// its name; `None` for a count or a setting.
+fn larger_is_better(name: &str) -> Option<bool> {
+    let leaf = name.rsplit('.').next().unwrap_or(name);
+    let parts: Vec<&str> = leaf.split('_').collect();
+    let has = |words: &[&str]| parts.iter().any(|p| words.contains(p));
+    if leaf == "dt_s" {
+        // The physics step, a setting.
+        None
+    } else if leaf.ends_with("per_s") || has(&["fps", "sps"]) {
+        Some(true)
+    } else if has(&["us", "ms", "s"]) {
+        Some(false)
+    } else {
+        None
+    }
+}
+
+/// One figure of a new `bench --json` beside the same figure of an earlier one.
+#[derive(Clone, Debug, PartialEq, Serialize)]
+pub struct Comparison {
+    /// Where the figure sits in the JSON, e.g. `physics.us_per_physics_step` or
+    /// `env.1.env_steps_per_s` (arrays by index).
+    pub figure: String,
+    pub old: f64,
+    pub new: f64,
+    /// `new / old`.
+    pub ratio: f64,
+    /// How many times faster the new figure is (above 1) or slower (below 1): the ratio
+    /// for a rate, its inverse for a time; `None` for a count or a setting.
+    pub speedup: Option<f64>,
+}
+
+/// Every timed figure (a rate or a time, by its name: see [`Comparison::speedup`])
+/// present as a number in both `old` and `new`, in the order of `new`.
+pub fn compare(old: &serde_json::Value, new: &serde_json::Value) -> Vec<Comparison> {
+    fn walk(
+        prefix: &str,
+        old: &serde_json::Value,
+        new: &serde_json::Value,
+        out: &mut Vec<Comparison>,
+    ) {
+        use serde_json::Value;
+        let key = |k: &str| {
+            if prefix.is_empty() {
+                k.to_string()
+            } else {
+                format!("{prefix}.{k}")
+            }
+        };
+        match (old, new) {
+            (Value::Object(a), Value::Object(b)) => {
+                for (k, vb) in b {
+                    if let Some(va) = a.get(k) {
+                        walk(&key(k), va, vb, out);
+                    }
+                }
+            }
+            (Value::Array(a), Value::Array(b)) => {
+                for (i, (va, vb)) in a.iter().zip(b).enumerate() {
+                    walk(&key(&i.to_string()), va, vb, out);
+                }
+            }
+            (Value::Number(a), Value::Number(b)) => {
+                let (Some(a), Some(b)) = (a.as_f64(), b.as_f64()) else {
+                    return;
+                };
+                let Some(larger_better) = larger_is_better(prefix) else {
+                    return;
+                };
+                if !(a.is_finite() && b.is_finite() && a > 0.0 && b > 0.0) {
+                    return;
+                }
+                let ratio = b / a;
+                out.push(Comparison {
+                    figure: prefix.to_string(),
+                    old: a,
+                    new: b,
+                    ratio,
+                    speedup: Some(if larger_better { ratio } else { 1.0 / ratio }),
+                });
+            }
+            _ => {}
+        }
+    }
+    let mut out = Vec::new();
+    walk("", old, new, &mut out);
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn figures_are_told_apart_by_name() {
+        assert_eq!(larger_is_better("physics.us_per_physics_step"), Some(false));
+        assert_eq!(larger_is_better("env.0.env_steps_per_s"), Some(true));
+        assert_eq!(larger_is_better("render.render_fps_640x480"), Some(true));
+        assert_eq!(
+            larger_is_better("render.stages_640x480.shadow_ms"),
+            Some(false)
+        );
+        assert_eq!(larger_is_better("render.episode_s"), Some(false));
+        assert_eq!(
+            larger_is_better("grasp_physics.reach_world_us"),
+            Some(false)
+        );
+        assert_eq!(larger_is_better("env.0.worlds"), None);
+        assert_eq!(larger_is_better("robot.load_ms"), Some(false));
+        assert_eq!(larger_is_better("render.clip_10s_frames"), None);
+        assert_eq!(larger_is_better("physics.dt_s"), None);
+        assert_eq!(
+            larger_is_better("env.0.physics_steps_per_control_step"),
+            None
+        );
+        assert_eq!(larger_is_better("update.ms_per_update"), Some(false));
+    }
+
+    #[test]
+    fn comparison_pairs_figures_and_turns_times_into_speedups() {
+        let old = serde_json::json!({
+            "physics": {"us_per_physics_step": 40.0, "solver_iterations": 2},
+            "env": [{"worlds": 1, "env_steps_per_s": 1000.0}, {"worlds": 8, "env_steps_per_s": 2000.0}],
+            "render": null,
+            "only_old": {"x_ms": 1.0},
+        });
+        let new = serde_json::json!({
+            "physics": {"us_per_physics_step": 20.0, "solver_iterations": 2},
+            "env": [{"worlds": 1, "env_steps_per_s": 1500.0}],
+            "render": {"render_fps_640x480": 100.0},
+        });
+        let c = compare(&old, &new);
+        let names: Vec<&str> = c.iter().map(|c| c.figure.as_str()).collect();
+        assert_eq!(
+            names,
+            ["physics.us_per_physics_step", "env.0.env_steps_per_s"]
+        );
+        assert!((c[0].ratio - 0.5).abs() < 1e-12);
+        assert_eq!(c[0].speedup, Some(2.0));
+        assert_eq!(c[1].speedup, Some(1.5));
+    }
+}

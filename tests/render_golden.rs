@@ -148,6 +148,87 @@ fn golden_scenes_match_references() {
     );
 }
 
+/// The views that show the work, at 320x240 so the inset has room: the `reach` scene
+/// with the close-up inset (`reach_inset`), and frame 30 of the demo episode seen by
+/// the follow camera, inset on (`demo_follow`).
+#[test]
+fn inset_and_follow_views_match_their_references() {
+    use brickgrasp::render::{inset_rect, shot, CameraMode};
+    let (w, h) = (320, 240);
+    let Some(mut r) = renderer(w, h) else { return };
+    let reach = scenes::golden_scene("reach").expect("reach");
+    let cam = Camera::default();
+    let with = r
+        .render_shot(
+            &reach,
+            0,
+            &shot(&reach, 0, &cam, CameraMode::Fixed, true).expect("shot"),
+        )
+        .expect("inset");
+    let without = r.render_frame(&reach, 0, &cam).expect("plain");
+    // The inset changes its corner (and its frame) and nothing else.
+    let (x0, y0, iw, ih) = inset_rect(w, h);
+    let pad = 3;
+    let (mut inside, mut outside) = (0usize, 0usize);
+    for (x, y, p) in with.enumerate_pixels() {
+        let q = without.get_pixel(x, y);
+        let in_rect = x + pad >= x0 && x < x0 + iw + pad && y + pad >= y0 && y < y0 + ih + pad;
+        let differs = p.0[..3]
+            .iter()
+            .zip(&q.0[..3])
+            .any(|(a, b)| a.abs_diff(*b) > 8);
+        match (in_rect, differs) {
+            (true, true) => inside += 1,
+            (false, true) => outside += 1,
+            _ => {}
+        }
+    }
+    assert_eq!(outside, 0, "the inset changed pixels outside its corner");
+    assert!(
+        inside as f64 > 0.5 * f64::from(iw * ih),
+        "the inset drew little: {inside} of {} pixels changed",
+        iw * ih
+    );
+    let mut failures = Vec::new();
+    failures.extend(check_golden("reach_inset", &with, &r));
+    let demo = scenes::demo_episode(40).expect("demo");
+    let s = shot(&demo, 30, &cam, CameraMode::Follow, true).expect("follow");
+    let follow = r.render_shot(&demo, 30, &s).expect("follow");
+    failures.extend(check_golden("demo_follow", &follow, &r));
+    assert!(
+        failures.is_empty(),
+        "rendered on {}:\n{}",
+        r.adapter_summary(),
+        failures.join("\n")
+    );
+}
+
+/// A clip drawn pipelined (frame k+1 drawn while k is read back) holds the same images
+/// as frames drawn one at a time.
+#[test]
+fn pipelined_frames_equal_single_frames() {
+    use brickgrasp::render::Shot;
+    let Some(mut r) = renderer(W, H) else { return };
+    let demo = scenes::demo_episode(12).expect("demo");
+    let cam = Camera::default();
+    let picks = [0, 5, 5, 11, 3];
+    let mut got = Vec::new();
+    r.render_frames(&demo, &picks, &|_| Ok(Shot::plain(cam)), &mut |k, img| {
+        got.push((k, img));
+        Ok(())
+    })
+    .expect("frames");
+    assert_eq!(
+        got.iter().map(|(k, _)| *k).collect::<Vec<_>>(),
+        [0, 1, 2, 3, 4]
+    );
+    for (k, img) in &got {
+        let single = r.render_frame(&demo, picks[*k], &cam).expect("single");
+        assert!(img == &single, "pipelined frame {k} differs");
+    }
+    assert!(got[0].1 != got[3].1, "different frames drew alike");
+}
+
 /// The toy 7-joint mesh arm of `tests/fixtures/toy7_description` (STL, OBJ and COLLADA
 /// visuals in their URDF colours) bent towards a tipped brick, from close by.
 fn toy_mesh_scene(visuals: bool) -> (brickgrasp::trajectory::Trajectory, Camera) {
@@ -449,6 +530,8 @@ fn cli_renders_an_ik_episode_still_and_rejects_bad_input_in_one_line() {
         "--episode",
     );
     one_line_error(&["render", "--policy", "ik", "--eye", "1,2"], "--eye");
+    one_line_error(&["render", "--policy", "ik", "--camera", "orbit"], "orbit");
+    one_line_error(&["render", "--policy", "ik", "--inset", "maybe"], "maybe");
 
     if renderer(8, 8).is_none() {
         return;

@@ -1,6 +1,8 @@
-//! `brickgrasp bench`: physics and environment figures on this machine; with
-//! `--train`, training throughput (ms per update, env steps per second) of each named
-//! algorithm instead.
+//! `brickgrasp bench`: every figure the README quotes, measured on this machine:
+//! physics (reach and grasp world), env throughput, the SAC update, rendering and
+//! encoding; `--compare OLD.json` sets them beside an earlier `--json`. With `--train`,
+//! training throughput (ms per update, env steps per second) of each named algorithm
+//! instead.
 
 use anyhow::{Context, Result};
 use brickgrasp::agent::{self, AgentConfig, Algo};
@@ -27,6 +29,16 @@ pub struct BenchArgs {
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
+    /// Figures to leave out, a comma list of: grasp, env, update, render.
+    #[arg(long, value_delimiter = ',')]
+    pub skip: Vec<String>,
+    /// An earlier `bench --json` output: print each timed figure of this run beside it
+    /// with the ratio (run old and new interleaved on a noisy machine, and compare).
+    #[arg(long, value_name = "OLD.json")]
+    pub compare: Option<PathBuf>,
+    /// Frames per render measurement.
+    #[arg(long, default_value_t = 30)]
+    pub render_frames: usize,
     /// Measure training instead: ms per update and env steps per second with one
     /// update per env step, for each algorithm of --algos.
     #[arg(long)]
@@ -114,18 +126,55 @@ fn run_train(args: &BenchArgs, cfg: &brickgrasp::config::Config) -> Result<()> {
     Ok(())
 }
 
+/// The parts of the plain bench that `--skip` can leave out.
+const SKIPPABLE: [&str; 4] = ["grasp", "env", "update", "render"];
+
 pub fn run(args: &BenchArgs) -> Result<()> {
     let cfg = crate::cli::config::load(args.config.as_deref())?;
     if args.train {
         return run_train(args, &cfg);
     }
+    for s in &args.skip {
+        if !SKIPPABLE.contains(&s.as_str()) {
+            anyhow::bail!(
+                "--skip {s}: not a part of the bench (parts: {})",
+                SKIPPABLE.join(", ")
+            );
+        }
+    }
+    let skip = |part: &str| args.skip.iter().any(|s| s == part);
+    // Read the old figures first: a bad file fails before minutes of measuring.
+    let old = match &args.compare {
+        Some(path) => {
+            let text = std::fs::read_to_string(path)
+                .with_context(|| format!("--compare {}: cannot read it", path.display()))?;
+            let v: serde_json::Value = serde_json::from_str(&text).with_context(|| {
+                format!(
+                    "--compare {}: not the JSON of `bench --json`",
+                    path.display()
+                )
+            })?;
+            if !v.is_object() {
+                anyhow::bail!(
+                    "--compare {}: not the JSON object of `bench --json`",
+                    path.display()
+                );
+            }
+            Some(v)
+        }
+        None => None,
+    };
     let machine = Machine::detect();
     let robot = bench::robot_load(&cfg, args.repeats)?;
     let physics = bench::physics(&cfg, 2400, args.repeats)?;
     // Not every arm can run the pick (an arm without fingers): say why and go on.
-    let grasp = bench::grasp_physics(&cfg, args.repeats).map_err(|e| e.to_string());
+    let grasp = if skip("grasp") {
+        Err("skipped".to_string())
+    } else {
+        bench::grasp_physics(&cfg, args.repeats).map_err(|e| e.to_string())
+    };
     let mut envs = Vec::new();
-    for &w in &args.worlds {
+    for &w in args.worlds.iter().filter(|_| !skip("env")) {
         if w == 0 {
             anyhow::bail!("--worlds entries must be at least 1");
         }
@@ -139,9 +188,35 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             args.repeats,
         )?);
     }
+    let update = if skip("update") {
+        None
+    } else {
+        Some(update_figures(&cfg, args.repeats)?)
+    };
+    // No graphics adapter is no reason to lose the other figures: say why and go on.
+    let render = if skip("render") {
+        Err("skipped".to_string())
+    } else {
+        brickgrasp::task::scenes::demo_episode(64)
+            .and_then(|traj| {
+                brickgrasp::render::bench(&traj, args.render_frames, 384, args.repeats)
+            })
+            .map_err(|e| e.to_string())
+    };
+    let report = serde_json::json!({
+        "machine": machine,
+        "robot": robot,
+        "physics": physics,
+        "grasp_physics": grasp.as_ref().ok(),
+        "env": envs,
+        "update": update,
+        "render": render.as_ref().ok(),
+    });
+    if let Some(old) = &old {
+        return print_comparison(old, &report, args);
+    }
     if args.json {
-        let v = serde_json::json!({ "machine": machine, "robot": robot, "physics": physics, "grasp_physics": grasp.as_ref().ok(), "env": envs });
-        println!("{v}");
+        println!("{report}");
         return Ok(());
     }
     println!(
@@ -180,6 +255,113 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             e.worlds, e.threads, e.env_steps_per_s, e.physics_steps_per_control_step
         );
     }
+    if let Some(u) = &update {
+        println!(
+            "update: {:.2} ms per fused SAC update ({} critics, batch {}, {} thread, obs {} act {}; median of {} after {})",
+            u.ms_per_update, u.critics, u.batch, u.threads, u.obs_dim, u.act_dim, u.updates, UPDATE_WARMUP
+        );
+    }
+    match &render {
+        Ok(r) => println!("{r}"),
+        Err(why) => println!("render: not measured ({why})"),
+    }
     println!("(medians of {} repeats)", args.repeats);
+    Ok(())
+}
+
+/// Updates before the timed ones (allocations, caches).
+const UPDATE_WARMUP: usize = 10;
+
+/// What one gradient update of the default agent costs.
+#[derive(serde::Serialize)]
+struct UpdateFigures {
+    /// Median wall milliseconds per fused update, batch sampling included.
+    ms_per_update: f64,
+    critics: usize,
+    batch: usize,
+    threads: usize,
+    obs_dim: usize,
+    act_dim: usize,
+    /// Timed updates.
+    updates: usize,
+}
+
+/// The fused update of `sac` (the configured agent's other settings) on one thread, at
+/// the reach task's observation and action sizes.
+fn update_figures(cfg: &brickgrasp::config::Config, repeats: usize) -> Result<UpdateFigures> {
+    use brickgrasp::env::Env as _;
+    let env = brickgrasp::task::make_env(cfg, 0)?;
+    let (obs_dim, act_dim) = (env.obs_dim(), env.act_dim());
+    let a = AgentConfig {
+        algo: Algo::Sac,
+        critics: None,
+        reducer: None,
+        actor_reducer: None,
+        ..cfg.agent.clone()
+    };
+    let updates = 8 * repeats.max(1);
+    let mut t = agent::bench::update_times(
+        &a,
+        obs_dim,
+        act_dim,
+        agent::bench::UpdateImpl::Fused,
+        1,
+        UPDATE_WARMUP,
+        updates,
+    )?;
+    Ok(UpdateFigures {
+        ms_per_update: bench::median(&mut t.wall_ms),
+        critics: a.n_critics(),
+        batch: a.batch_size,
+        threads: 1,
+        obs_dim,
+        act_dim,
+        updates,
+    })
+}
+
+/// Each timed figure of `new` beside the same figure of `old` (`bench --compare`), as
+/// text or (with `--json`) a JSON object with both runs and the comparisons.
+fn print_comparison(
+    old: &serde_json::Value,
+    new: &serde_json::Value,
+    args: &BenchArgs,
+) -> Result<()> {
+    let rows = bench::compare(old, new);
+    if args.json {
+        let v = serde_json::json!({ "old": old, "new": new, "comparison": rows });
+        println!("{v}");
+        return Ok(());
+    }
+    let cpu = |v: &serde_json::Value| v["machine"]["cpu"].as_str().unwrap_or("?").to_string();
+    let path = args.compare.as_deref().unwrap_or(std::path::Path::new("?"));
+    println!("this run against {}", path.display());
+    if cpu(old) != cpu(new) {
+        println!(
+            "note: measured on another CPU ({} against {})",
+            cpu(old),
+            cpu(new)
+        );
+    }
+    if rows.is_empty() {
+        println!("no timed figure in common");
+        return Ok(());
+    }
+    let width = rows.iter().map(|r| r.figure.len()).max().unwrap_or(0);
+    println!(
+        "{:width$}  {:>12} {:>12} {:>8}  speed",
+        "figure", "old", "new", "new/old"
+    );
+    for r in &rows {
+        let speed = match r.speedup {
+            Some(x) if x >= 1.0 => format!("{x:.2}x faster"),
+            Some(x) => format!("{:.2}x slower", 1.0 / x),
+            None => String::new(),
+        };
+        println!(
+            "{:width$}  {:>12.4} {:>12.4} {:>8.3}  {speed}",
+            r.figure, r.old, r.new, r.ratio
+        );
+    }
     Ok(())
 }

@@ -38,6 +38,37 @@ pub struct RenderArgs {
     /// Vertical field of view, degrees.
     #[arg(long)]
     pub fov: Option<f32>,
+    /// Main camera: `fixed` (the view above), or `follow` (the same direction, closer,
+    /// keeping the TCP framed).
+    #[arg(long, default_value = "fixed", value_parser = ["fixed", "follow"])]
+    pub camera: String,
+    /// The close-up inset of the TCP, the target frame and the brick (bottom right).
+    #[arg(long, default_value = "on", value_parser = ["on", "off"])]
+    pub inset: String,
+    /// A set of episodes `A..B` (both ends included: `0..99` is 100 episodes), each
+    /// recorded and encoded to `--out DIR/<policy>-ep<N>.mp4`, several at once.
+    #[arg(long, value_name = "A..B", value_parser = episode_range, conflicts_with_all = ["episode", "frame"])]
+    pub episodes: Option<(usize, usize)>,
+    /// Clips drawn at once with --episodes (default: the logical cores).
+    #[arg(long, requires = "episodes")]
+    pub jobs: Option<usize>,
+}
+
+/// `A..B`, both ends included, A <= B.
+fn episode_range(text: &str) -> std::result::Result<(usize, usize), String> {
+    let (a, b) = text
+        .split_once("..")
+        .ok_or_else(|| format!("`{text}` is not a range A..B (e.g. 0..99)"))?;
+    let num = |s: &str| {
+        s.trim()
+            .parse::<usize>()
+            .map_err(|e| format!("`{s}` in `{text}`: {e}"))
+    };
+    let (a, b) = (num(a)?, num(b)?);
+    if a > b {
+        return Err(format!("`{text}`: the first episode is after the last"));
+    }
+    Ok((a, b))
 }
 
 /// The most recently trained run folder under `runs/` (one with a checkpoint).
@@ -87,6 +118,8 @@ pub fn run(args: &RenderArgs) -> Result<()> {
         height: args.height,
         fps: args.fps,
         camera: camera(args, Camera::default()),
+        camera_mode: render::CameraMode::parse(&args.camera)?,
+        inset: args.inset == "on",
     };
     opts.camera.validate()?;
     if args.source.perception.as_deref() == Some("depth")
@@ -135,6 +168,22 @@ pub fn run(args: &RenderArgs) -> Result<()> {
         .file_name()
         .map(|n| n.to_string_lossy().into_owned())
         .unwrap_or_else(|| name.clone());
+    if let Some(range) = args.episodes {
+        let dir = args
+            .out
+            .clone()
+            .context("--episodes writes one clip per episode: name a folder with --out DIR")?;
+        return render_set(
+            args,
+            &cfg,
+            policy.as_mut(),
+            &playing,
+            &label,
+            range,
+            &dir,
+            &opts,
+        );
+    }
     let out = args
         .out
         .clone()
@@ -200,6 +249,144 @@ pub fn run(args: &RenderArgs) -> Result<()> {
         args.episode,
         traj.frames.len().saturating_sub(1),
         caption.trim_end()
+    );
+    Ok(())
+}
+
+/// `render --episodes A..B --out DIR`: record each episode with the policy (in order,
+/// on this thread) while `--jobs` workers draw and encode the recorded ones, each with
+/// its own renderer on one shared device; one progress bar over the clips.
+#[allow(clippy::too_many_arguments)]
+fn render_set(
+    args: &RenderArgs,
+    cfg: &brickgrasp::config::Config,
+    policy: &mut dyn brickgrasp::policy::Policy,
+    playing: &str,
+    label: &str,
+    (first, last): (usize, usize),
+    dir: &Path,
+    opts: &RenderOptions,
+) -> Result<()> {
+    if dir.extension().is_some_and(|e| e == "mp4" || e == "png") {
+        bail!(
+            "--out {}: --episodes writes one clip per episode into a folder, not one file",
+            dir.display()
+        );
+    }
+    if !args.width.is_multiple_of(2) || !args.height.is_multiple_of(2) {
+        bail!(
+            "--width {} --height {}: an MP4 clip needs an even width and height",
+            args.width,
+            args.height
+        );
+    }
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+    let count = last - first + 1;
+    let jobs = match args.jobs {
+        Some(0) => bail!("--jobs must be at least 1"),
+        Some(j) => j,
+        None => cores,
+    }
+    .min(count);
+    let first_renderer = render::Renderer::new(opts.width, opts.height)?;
+    let context = first_renderer.context().clone();
+    let adapter = first_renderer.adapter_summary();
+    let bar = ProgressBar::new(count as u64);
+    bar.set_style(
+        ProgressStyle::with_template("render {bar:30} {pos}/{len} clips  {msg}  eta {eta}")
+            .context("progress template")?,
+    );
+    let start = std::time::Instant::now();
+    let seed = args.source.eval_seed(cfg);
+    let (tx, rx) =
+        std::sync::mpsc::sync_channel::<(usize, brickgrasp::trajectory::Trajectory)>(jobs);
+    let rx = std::sync::Mutex::new(rx);
+    let frames = std::sync::atomic::AtomicUsize::new(0);
+    let mut first_renderer = Some(first_renderer);
+    let results: Vec<Result<()>> = std::thread::scope(|scope| {
+        let workers: Vec<_> = (0..jobs)
+            .map(|_| {
+                let renderer = first_renderer.take();
+                let (rx, bar, frames, context) = (&rx, &bar, &frames, &context);
+                scope.spawn(move || -> Result<()> {
+                    let mut renderer = match renderer {
+                        Some(r) => r,
+                        None => render::Renderer::with_context(
+                            context.clone(),
+                            opts.width,
+                            opts.height,
+                            render::Quality::Auto,
+                        )?,
+                    };
+                    loop {
+                        let next = rx
+                            .lock()
+                            .map_err(|_| anyhow::anyhow!("a render worker failed"))?
+                            .recv();
+                        let Ok((episode, traj)) = next else {
+                            return Ok(());
+                        };
+                        let out = dir.join(format!("{label}-ep{episode}.mp4"));
+                        let report = render::render_to_file_with(
+                            &mut renderer,
+                            &traj,
+                            opts,
+                            &out,
+                            None,
+                            &mut |_, _| {},
+                        )
+                        .with_context(|| format!("rendering episode {episode}"))?;
+                        let done = frames
+                            .fetch_add(report.frames, std::sync::atomic::Ordering::Relaxed)
+                            + report.frames;
+                        bar.set_message(format!("{done} frames"));
+                        bar.inc(1);
+                    }
+                })
+            })
+            .collect();
+        let mut recorded = Ok(());
+        for episode in first..=last {
+            let traj = match task::record_episode(cfg, policy, seed, episode)
+                .with_context(|| format!("recording episode {episode} with {playing}"))
+            {
+                Ok(t) => t,
+                Err(e) => {
+                    recorded = Err(e);
+                    break;
+                }
+            };
+            // A closed channel: every worker has stopped on an error, reported below.
+            if tx.send((episode, traj)).is_err() {
+                break;
+            }
+        }
+        drop(tx);
+        let mut out = vec![recorded];
+        out.extend(workers.into_iter().map(|w| {
+            w.join()
+                .unwrap_or_else(|_| Err(anyhow::anyhow!("a render worker panicked")))
+        }));
+        out
+    });
+    bar.finish_and_clear();
+    for r in results {
+        r?;
+    }
+    let wall = start.elapsed().as_secs_f64();
+    let frames = frames.into_inner();
+    println!(
+        "wrote {count} clips of episodes {first}..{last} to {} ({frames} frames, {}x{}) in {wall:.1} s with {jobs} job{} on {adapter}",
+        dir.display(),
+        opts.width,
+        opts.height,
+        if jobs == 1 { "" } else { "s" }
+    );
+    println!(
+        "  {playing}: {:.2} s per clip, {:.1} frames/s",
+        wall / count as f64,
+        frames as f64 / wall
     );
     Ok(())
 }

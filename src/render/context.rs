@@ -110,19 +110,31 @@ impl GpuContext {
         }
     }
 
-    /// Encode with `encode`, submit, and turn a validation error into one naming `what`.
+    /// Encode with `encode`, submit, and turn a validation error into one naming `what`;
+    /// the submission's index, to wait for that work alone.
     pub(super) fn submit(
         &self,
         what: &str,
         encode: impl FnOnce(&mut wgpu::CommandEncoder),
-    ) -> Result<()> {
+    ) -> Result<wgpu::SubmissionIndex> {
         self.validated(what, || {
             let mut enc = self
                 .device
                 .create_command_encoder(&wgpu::CommandEncoderDescriptor { label: Some(what) });
             encode(&mut enc);
-            self.queue.submit([enc.finish()]);
+            self.queue.submit([enc.finish()])
         })
+    }
+
+    /// Block until submission `index` has run (all submitted work when `None`).
+    pub(super) fn wait(&self, index: Option<wgpu::SubmissionIndex>) -> Result<()> {
+        self.device
+            .poll(wgpu::PollType::Wait {
+                submission_index: index,
+                timeout: None,
+            })
+            .map(|_| ())
+            .map_err(|e| Error::Render(format!("waiting for the device: {e}")))
     }
 }
 

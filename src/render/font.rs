@@ -158,6 +158,36 @@ pub fn layout_line(
     height: u32,
 ) -> Vec<TextVertex> {
     let s = text_scale(width, height) as f32;
+    layout_line_at(font, spans, width, height, (4.0 * s, 4.0 * s))
+}
+
+/// Two triangles filling the pixel rectangle `x0..x1`, `y0..y1` (y down) of a
+/// `width` x `height` image with `color`.
+pub fn solid_rect(
+    (x0, y0, x1, y1): (f32, f32, f32, f32),
+    color: [f32; 4],
+    width: u32,
+    height: u32,
+) -> [TextVertex; 6] {
+    let (w, h) = (width as f32, height as f32);
+    let v = |x: f32, y: f32| TextVertex {
+        pos: [x / w * 2.0 - 1.0, 1.0 - y / h * 2.0],
+        uv: [-1.0, -1.0],
+        color,
+    };
+    let (a, b, c, d) = (v(x0, y0), v(x1, y0), v(x1, y1), v(x0, y1));
+    [a, b, c, a, c, d]
+}
+
+/// [`layout_line`] with the panel's top-left corner at `origin` (pixels, y down).
+pub fn layout_line_at(
+    font: &BitmapFont,
+    spans: &[Span<'_>],
+    width: u32,
+    height: u32,
+    origin: (f32, f32),
+) -> Vec<TextVertex> {
+    let s = text_scale(width, height) as f32;
     let chars: usize = spans.iter().map(|sp| sp.text.chars().count()).sum();
     let trimmed = spans
         .iter()
@@ -170,7 +200,6 @@ pub fn layout_line(
     if trimmed == 0 {
         return out;
     }
-    let margin = 4.0 * s;
     let pad = 3.0 * s;
     let adv = font.advance() as f32 * s;
     let gh = font.glyph_h as f32 * s;
@@ -201,19 +230,20 @@ pub fn layout_line(
         out.extend_from_slice(&[a, b, c, a, c, d]);
     };
     let panel_w = trimmed as f32 * adv - s + 2.0 * pad;
+    let (ox, oy) = origin;
     quad(
-        margin,
-        margin,
-        margin + panel_w,
-        margin + gh + 2.0 * pad,
+        ox,
+        oy,
+        ox + panel_w,
+        oy + gh + 2.0 * pad,
         -1.0,
         -1.0,
         -1.0,
         -1.0,
         [0.0, 0.0, 0.0, 0.55],
     );
-    let mut x = margin + pad;
-    let y = margin + pad;
+    let mut x = ox + pad;
+    let y = oy + pad;
     for sp in spans {
         for c in sp.text.chars() {
             if c != ' ' {

@@ -22,7 +22,7 @@ mod targets;
 pub use depth::{camera_basis, DepthRenderer};
 pub use depth_image::DepthImage;
 pub use quality::Quality;
-pub use renderer::{Overlays, Renderer};
+pub use renderer::{Overlays, Renderer, StageTimes};
 
 const COLOR_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Rgba8UnormSrgb;
 const DEPTH_FORMAT: wgpu::TextureFormat = wgpu::TextureFormat::Depth32Float;

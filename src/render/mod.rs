@@ -9,7 +9,11 @@
 //! - the target (long triad with a yellow ball) and the TCP (short triad) as axis triads,
 //!   RGB = xyz, drawn faintly where a body hides them,
 //! - [`Frame::caption`](crate::trajectory::Frame::caption) in the top-left corner, with
-//!   `CONTACT` in red on collision.
+//!   `CONTACT` in red on collision,
+//! - by default a close-up inset in the bottom-right corner: the TCP, the target frame
+//!   and the brick, [`INSET_SPAN_M`] of the scene high, with a 50 mm scale bar, so that a
+//!   miss of a few millimetres shows ([`RenderOptions::inset`]); the main camera can
+//!   follow the TCP ([`CameraMode::Follow`]).
 //!
 //! On a GPU the scene pass is 4x multisampled with a 2048-texel shadow map; on a
 //! software rasteriser it is single-sampled with a 1024-texel map, about three times
@@ -32,12 +36,14 @@ mod encode;
 mod font;
 mod gpu;
 mod mesh;
+mod view;
 
 pub use bench::{bench, RenderBench};
 pub use camera::Camera;
 pub use context::{AdapterSummary, GpuContext};
 pub use encode::{write_png, EncodeSummary, Mp4Encoder};
-pub use gpu::{camera_basis, DepthImage, DepthRenderer, Overlays, Quality, Renderer};
+pub use gpu::{camera_basis, DepthImage, DepthRenderer, Overlays, Quality, Renderer, StageTimes};
+pub use view::{inset_rect, shot, CameraMode, Shot, FOLLOW_DISTANCE, INSET_SPAN_M};
 
 use crate::error::{Error, Result};
 use crate::trajectory::Trajectory;
@@ -57,6 +63,11 @@ pub struct RenderOptions {
     pub fps: Option<f64>,
     /// Viewpoint. Default [`Camera::default`].
     pub camera: Camera,
+    /// Whether the camera stays put or follows the TCP. Default [`CameraMode::Fixed`].
+    pub camera_mode: CameraMode,
+    /// The close-up inset of the TCP, the target frame and the brick in the
+    /// bottom-right corner ([`inset_rect`]). Default on.
+    pub inset: bool,
 }
 
 impl Default for RenderOptions {
@@ -66,6 +77,8 @@ impl Default for RenderOptions {
             height: 480,
             fps: None,
             camera: Camera::default(),
+            camera_mode: CameraMode::Fixed,
+            inset: true,
         }
     }
 }
@@ -243,15 +256,46 @@ pub fn render_to_file(
     let kind = OutputKind::from_path(out)?;
     check_trajectory(traj)?;
     opts.camera.validate()?;
-    let (fps, picks) = frames_to_draw(traj, opts, kind, frame)?;
+    frames_to_draw(traj, opts, kind, frame)?;
     check_writable(out)?;
     let mut renderer = Renderer::new(opts.width, opts.height)?;
+    render_to_file_with(&mut renderer, traj, opts, out, frame, progress)
+}
+
+/// [`render_to_file`] on an open `renderer` of the options' size (many clips on one
+/// device: `render --episodes`).
+pub fn render_to_file_with(
+    renderer: &mut Renderer,
+    traj: &Trajectory,
+    opts: &RenderOptions,
+    out: &Path,
+    frame: Option<usize>,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<RenderReport> {
+    let kind = OutputKind::from_path(out)?;
+    check_trajectory(traj)?;
+    opts.camera.validate()?;
+    if renderer.size() != (opts.width, opts.height) {
+        return Err(Error::InvalidArgument {
+            name: "size",
+            reason: format!(
+                "{}x{} asked of a {}x{} renderer",
+                opts.width,
+                opts.height,
+                renderer.size().0,
+                renderer.size().1
+            ),
+        });
+    }
+    let (fps, picks) = frames_to_draw(traj, opts, kind, frame)?;
+    check_writable(out)?;
     let total = picks.len();
     let (mut render_s, mut encode_s) = (0.0, 0.0);
     let summary = match kind {
         OutputKind::Png => {
             let t = std::time::Instant::now();
-            let img = renderer.render_frame(traj, picks[0], &opts.camera)?;
+            let shot = view::shot(traj, picks[0], &opts.camera, opts.camera_mode, opts.inset)?;
+            let img = renderer.render_shot(traj, picks[0], &shot)?;
             render_s += t.elapsed().as_secs_f64();
             progress(1, 1);
             let t = std::time::Instant::now();
@@ -267,15 +311,17 @@ pub fn render_to_file(
         }
         OutputKind::Mp4 => {
             let mut enc = Mp4Encoder::new(out, opts.width, opts.height, fps)?;
-            for (k, &i) in picks.iter().enumerate() {
-                let t = std::time::Instant::now();
-                let img = renderer.render_frame(traj, i, &opts.camera)?;
-                render_s += t.elapsed().as_secs_f64();
+            // The next frame is drawn while the encoder takes this one.
+            let start = std::time::Instant::now();
+            let shot = |i| view::shot(traj, i, &opts.camera, opts.camera_mode, opts.inset);
+            renderer.render_frames(traj, &picks, &shot, &mut |k, img| {
                 let t = std::time::Instant::now();
                 enc.push(&img)?;
                 encode_s += t.elapsed().as_secs_f64();
                 progress(k + 1, total);
-            }
+                Ok(())
+            })?;
+            render_s = start.elapsed().as_secs_f64() - encode_s;
             let t = std::time::Instant::now();
             let s = enc.finish()?;
             encode_s += t.elapsed().as_secs_f64();

@@ -13,6 +13,9 @@ pub(super) struct ColourBindings {
     /// [`Globals`], written before each frame.
     pub(super) globals: wgpu::Buffer,
     pub(super) scene: wgpu::BindGroup,
+    /// The inset's [`Globals`] (its camera) and the scene bind group over them.
+    pub(super) inset_globals: wgpu::Buffer,
+    pub(super) inset_scene: wgpu::BindGroup,
     pub(super) shadow: wgpu::BindGroup,
     pub(super) text: wgpu::BindGroup,
 }
@@ -26,7 +29,10 @@ impl ColourBindings {
         font: &BitmapFont,
     ) -> (ColourBindings, PipelineLayouts) {
         let globals = uniform_buffer(device, "globals", std::mem::size_of::<Globals>());
-        let (scene_group, scene) = scene_group(device, &globals, shadow_map);
+        let scene_group = scene_layout(device);
+        let scene = scene_bind(device, &scene_group, &globals, shadow_map);
+        let inset_globals = uniform_buffer(device, "inset globals", std::mem::size_of::<Globals>());
+        let inset_scene = scene_bind(device, &scene_group, &inset_globals, shadow_map);
         let (shadow, shadow_layout) = uniform_only(device, "shadow", &globals);
         let (text_group, text) = text_group(device, &font_atlas(device, queue, font));
         let layouts = PipelineLayouts {
@@ -37,6 +43,8 @@ impl ColourBindings {
         let bindings = ColourBindings {
             globals,
             scene,
+            inset_globals,
+            inset_scene,
             shadow,
             text,
         };
@@ -45,12 +53,8 @@ impl ColourBindings {
 }
 
 /// Uniforms, the shadow map and its comparison sampler: the scene and x-ray pipelines.
-fn scene_group(
-    device: &wgpu::Device,
-    globals: &wgpu::Buffer,
-    shadow_map: &ShadowMap,
-) -> (wgpu::BindGroupLayout, wgpu::BindGroup) {
-    let layout = device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
+fn scene_layout(device: &wgpu::Device) -> wgpu::BindGroupLayout {
+    device.create_bind_group_layout(&wgpu::BindGroupLayoutDescriptor {
         label: Some("scene layout"),
         entries: &[
             UNIFORM_ENTRY,
@@ -71,10 +75,19 @@ fn scene_group(
                 count: None,
             },
         ],
-    });
-    let bind = device.create_bind_group(&wgpu::BindGroupDescriptor {
+    })
+}
+
+/// The scene bind group of `layout` over `globals` and the shadow map.
+fn scene_bind(
+    device: &wgpu::Device,
+    layout: &wgpu::BindGroupLayout,
+    globals: &wgpu::Buffer,
+    shadow_map: &ShadowMap,
+) -> wgpu::BindGroup {
+    device.create_bind_group(&wgpu::BindGroupDescriptor {
         label: Some("scene bind"),
-        layout: &layout,
+        layout,
         entries: &[
             wgpu::BindGroupEntry {
                 binding: 0,
@@ -89,8 +102,7 @@ fn scene_group(
                 resource: wgpu::BindingResource::Sampler(&shadow_map.sampler),
             },
         ],
-    });
-    (layout, bind)
+    })
 }
 
 /// The font atlas: the caption pipeline.

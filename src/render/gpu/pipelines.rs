@@ -17,6 +17,8 @@ pub(super) struct ColourPipelines {
     pub(super) xray: wgpu::RenderPipeline,
     pub(super) shadow: wgpu::RenderPipeline,
     pub(super) text: wgpu::RenderPipeline,
+    /// The inset's backdrop: sky colour at the far plane, depth written.
+    pub(super) backdrop: wgpu::RenderPipeline,
 }
 
 const OPAQUE: [Option<wgpu::ColorTargetState>; 1] = [Some(wgpu::ColorTargetState {
@@ -60,12 +62,14 @@ impl ColourPipelines {
             fragment: None,
             ..scene.clone()
         };
-        let text = text_pipeline(device, &layouts.text, scene.multisample);
+        let text = text_pipeline(device, &layouts.text, scene.multisample, false);
+        let backdrop = text_pipeline(device, &layouts.text, scene.multisample, true);
         ColourPipelines {
             scene: scene.create(device),
             xray: xray.create(device),
             shadow: shadow.create(device),
             text,
+            backdrop,
         }
     }
 }
@@ -104,11 +108,13 @@ fn scene_spec<'a>(
     }
 }
 
-/// The caption, blended over the scene in its pass (hence its `multisample`).
+/// The caption, blended over the scene in its pass (hence its `multisample`); as the
+/// `backdrop`, solid quads at the far plane that write depth (the inset's ground).
 fn text_pipeline(
     device: &wgpu::Device,
     layout: &wgpu::PipelineLayout,
     multisample: wgpu::MultisampleState,
+    backdrop: bool,
 ) -> wgpu::RenderPipeline {
     let module = shader(
         device,
@@ -122,13 +128,13 @@ fn text_pipeline(
         attributes: &attributes,
     })];
     PipelineSpec {
-        label: "text",
+        label: if backdrop { "inset backdrop" } else { "text" },
         layout,
         module: &module,
-        vertex_entry: "vs_text",
+        vertex_entry: if backdrop { "vs_backdrop" } else { "vs_text" },
         buffers: &buffers,
         primitive: triangles(None),
-        depth: depth_test(wgpu::CompareFunction::Always, false, Default::default()),
+        depth: depth_test(wgpu::CompareFunction::Always, backdrop, Default::default()),
         multisample,
         fragment: Some(("fs_text", &BLENDED)),
     }

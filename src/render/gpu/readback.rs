@@ -12,6 +12,9 @@ pub(super) struct ReadBack {
     row: u32,
     width: u32,
     height: u32,
+    /// The pending mapping's result, between [`ReadBack::request`] and
+    /// [`ReadBack::collect`].
+    mapped: Option<std::sync::mpsc::Receiver<std::result::Result<(), wgpu::BufferAsyncError>>>,
 }
 
 impl ReadBack {
@@ -36,6 +39,7 @@ impl ReadBack {
             row,
             width,
             height,
+            mapped: None,
         }
     }
 
@@ -65,27 +69,66 @@ impl ReadBack {
     }
 
     /// Wait for the copy, map the buffer and return the image's rows, unpadded.
-    pub(super) fn read(&self, device: &wgpu::Device) -> Result<Vec<u8>> {
-        let slice = self.buffer.slice(..);
+    pub(super) fn read(&mut self, device: &wgpu::Device) -> Result<Vec<u8>> {
+        self.request();
+        self.collect(device, None)
+    }
+
+    /// Ask for the buffer to be mapped once the copy submitted last into it is done
+    /// (it is not waited for here: the next frame can be drawn meanwhile).
+    pub(super) fn request(&mut self) {
         let (tx, rx) = std::sync::mpsc::channel();
-        slice.map_async(wgpu::MapMode::Read, move |r| {
-            // The receiver outlives the poll below; a send failure cannot happen.
-            let _ = tx.send(r);
-        });
+        self.buffer
+            .slice(..)
+            .map_async(wgpu::MapMode::Read, move |r| {
+                // The receiver is kept until `collect`; a send failure cannot happen.
+                let _ = tx.send(r);
+            });
+        self.mapped = Some(rx);
+    }
+
+    /// Wait for submission `index` (all submitted work when `None`) and the mapping
+    /// [`ReadBack::request`] asked for, and return the image's rows, unpadded.
+    pub(super) fn collect(
+        &mut self,
+        device: &wgpu::Device,
+        index: Option<wgpu::SubmissionIndex>,
+    ) -> Result<Vec<u8>> {
+        let rx = self
+            .mapped
+            .take()
+            .ok_or_else(|| Error::Render("read-back collected without a request".into()))?;
         device
-            .poll(wgpu::PollType::wait_indefinitely())
+            .poll(wgpu::PollType::Wait {
+                submission_index: index,
+                timeout: None,
+            })
             .map_err(|e| Error::Render(format!("waiting for the image: {e}")))?;
-        rx.recv()
-            .map_err(|_| Error::Render("read-back callback never ran".into()))?
-            .map_err(|e| Error::Render(format!("mapping the read-back buffer: {e}")))?;
+        let mapped = match rx.try_recv() {
+            Ok(r) => r,
+            // The mapping is not through with that submission: wait for everything.
+            Err(_) => {
+                device
+                    .poll(wgpu::PollType::wait_indefinitely())
+                    .map_err(|e| Error::Render(format!("waiting for the image: {e}")))?;
+                rx.recv()
+                    .map_err(|_| Error::Render("read-back callback never ran".into()))?
+            }
+        };
+        mapped.map_err(|e| Error::Render(format!("mapping the read-back buffer: {e}")))?;
+        let slice = self.buffer.slice(..);
         let mut out = Vec::with_capacity((self.row * self.height) as usize);
         {
             let data = slice
                 .get_mapped_range()
                 .map_err(|e| Error::Render(format!("reading the mapped image: {e}")))?;
-            for y in 0..self.height as usize {
-                let start = y * self.padded_row as usize;
-                out.extend_from_slice(&data[start..start + self.row as usize]);
+            if self.padded_row == self.row {
+                out.extend_from_slice(&data[..(self.row * self.height) as usize]);
+            } else {
+                for y in 0..self.height as usize {
+                    let start = y * self.padded_row as usize;
+                    out.extend_from_slice(&data[start..start + self.row as usize]);
+                }
             }
         }
         self.buffer.unmap();

@@ -48,4 +48,17 @@ impl SceneVertices {
         self.scratch = verts;
         ranges
     }
+
+    /// World positions of the last uploaded frame's vertices in `range`.
+    pub(super) fn positions(
+        &self,
+        range: std::ops::Range<u32>,
+    ) -> impl Iterator<Item = [f32; 3]> + '_ {
+        let (a, b) = (range.start as usize, range.end as usize);
+        self.scratch
+            .get(a..b)
+            .unwrap_or_default()
+            .iter()
+            .map(|v| v.pos)
+    }
 }
