@@ -22,6 +22,11 @@ pub struct RenderBench {
     pub single_fps_1280x720: f64,
     /// Pipelined at 640x480 with the close-up inset (what `render` draws by default).
     pub inset_fps_640x480: f64,
+    /// The renderer as it was before the casters' shadow window and the pipelined
+    /// read-back: one frame at a time, the whole shadow map drawn (the baseline that
+    /// the other rates are measured against, interleaved with them).
+    pub before_fps_640x480: f64,
+    pub before_fps_1280x720: f64,
     /// Where the time of one 640x480 frame goes, each stage submitted and waited for
     /// on its own.
     pub stages_640x480: StageTimes,
@@ -52,6 +57,8 @@ enum Way {
     Inset,
     /// One [`Renderer::render_frame`] after another.
     Single,
+    /// The same with the whole shadow map drawn: the renderer before.
+    Before,
 }
 
 /// Frames per second drawing `samples` frames of `traj` the `way` given.
@@ -61,8 +68,9 @@ fn render_rate(r: &mut Renderer, traj: &Trajectory, samples: usize, way: Way) ->
     let picks: Vec<usize> = (0..samples).map(|k| (k * 7) % n).collect();
     let inset = way == Way::Inset;
     let shot = |i| super::shot(traj, i, &cam, super::CameraMode::Fixed, inset);
+    r.set_whole_shadow_map(way == Way::Before);
     let t = Instant::now();
-    if way != Way::Single {
+    if matches!(way, Way::Pipelined | Way::Inset) {
         r.render_frames(traj, &picks, &shot, &mut |_, img| {
             std::hint::black_box(img);
             Ok(())
@@ -72,7 +80,9 @@ fn render_rate(r: &mut Renderer, traj: &Trajectory, samples: usize, way: Way) ->
             std::hint::black_box(r.render_frame(traj, i, &cam)?);
         }
     }
-    Ok(samples as f64 / t.elapsed().as_secs_f64())
+    let rate = samples as f64 / t.elapsed().as_secs_f64();
+    r.set_whole_shadow_map(false);
+    Ok(rate)
 }
 
 /// Measure the renderer on `traj` (any recorded episode; its frames are reused as
@@ -94,15 +104,18 @@ pub fn bench(
     for r in [&mut r640, &mut r720] {
         render_rate(r, traj, 3, Way::Inset)?;
     }
-    let mut rates: [Vec<f64>; 5] = Default::default();
+    let mut rates: [Vec<f64>; 7] = Default::default();
     for _ in 0..repeats.max(1) {
+        rates[5].push(render_rate(&mut r640, traj, samples, Way::Before)?);
+        rates[6].push(render_rate(&mut r720, traj, samples, Way::Before)?);
         rates[0].push(render_rate(&mut r640, traj, samples, Way::Pipelined)?);
         rates[1].push(render_rate(&mut r640, traj, samples, Way::Single)?);
         rates[2].push(render_rate(&mut r720, traj, samples, Way::Pipelined)?);
         rates[3].push(render_rate(&mut r720, traj, samples, Way::Single)?);
         rates[4].push(render_rate(&mut r640, traj, samples, Way::Inset)?);
     }
-    let [pipe640, single640, pipe720, single720, inset640] = rates.map(median);
+    let [pipe640, single640, pipe720, single720, inset640, before640, before720] =
+        rates.map(median);
     let stages = r640.stage_times(traj, traj.frames.len() / 2, &Camera::default(), samples)?;
     drop(r720);
 
@@ -164,6 +177,8 @@ pub fn bench(
         single_fps_640x480: single640,
         single_fps_1280x720: single720,
         inset_fps_640x480: inset640,
+        before_fps_640x480: before640,
+        before_fps_1280x720: before720,
         stages_640x480: stages,
         encode_fps_640x480: 1.0 / median(enc_times),
         png_ms_640x480: median(png_times),
@@ -186,6 +201,14 @@ impl std::fmt::Display for RenderBench {
             self.inset_fps_640x480,
             self.render_fps_1280x720,
             self.single_fps_1280x720
+        )?;
+        writeln!(
+            f,
+            "render, the renderer before (one frame at a time, whole shadow map), same run: 640x480 {:.1} fps, 1280x720 {:.1} fps: now {:.2}x and {:.2}x",
+            self.before_fps_640x480,
+            self.before_fps_1280x720,
+            self.render_fps_640x480 / self.before_fps_640x480,
+            self.render_fps_1280x720 / self.before_fps_1280x720
         )?;
         writeln!(
             f,
