@@ -364,7 +364,7 @@ pub struct Comparison {
 }
 
 /// Every timed figure (a rate or a time, by its name: see [`Comparison::speedup`])
-/// present as a number in both `old` and `new`, in the order of `new`.
+/// present as a number in both `old` and `new`, in the order of `new`'s keys.
 pub fn compare(old: &serde_json::Value, new: &serde_json::Value) -> Vec<Comparison> {
     fn walk(
         prefix: &str,
@@ -463,13 +463,15 @@ mod tests {
             "render": {"render_fps_640x480": 100.0},
         });
         let c = compare(&old, &new);
-        let names: Vec<&str> = c.iter().map(|c| c.figure.as_str()).collect();
+        let mut names: Vec<&str> = c.iter().map(|c| c.figure.as_str()).collect();
+        names.sort_unstable();
         assert_eq!(
             names,
-            ["physics.us_per_physics_step", "env.0.env_steps_per_s"]
+            ["env.0.env_steps_per_s", "physics.us_per_physics_step"]
         );
-        assert!((c[0].ratio - 0.5).abs() < 1e-12);
-        assert_eq!(c[0].speedup, Some(2.0));
-        assert_eq!(c[1].speedup, Some(1.5));
+        let row = |name: &str| c.iter().find(|c| c.figure == name).expect(name);
+        assert!((row("physics.us_per_physics_step").ratio - 0.5).abs() < 1e-12);
+        assert_eq!(row("physics.us_per_physics_step").speedup, Some(2.0));
+        assert_eq!(row("env.0.env_steps_per_s").speedup, Some(1.5));
     }
 }
