@@ -3,6 +3,9 @@
 
 use crate::error::{Error, Result};
 
+/// Where the mapping's result arrives.
+type MapResult = std::sync::mpsc::Receiver<std::result::Result<(), wgpu::BufferAsyncError>>;
+
 /// Read-back of `width` x `height` images of `texel` bytes a pixel.
 pub(super) struct ReadBack {
     buffer: wgpu::Buffer,
@@ -13,8 +16,8 @@ pub(super) struct ReadBack {
     width: u32,
     height: u32,
     /// The pending mapping's result, between [`ReadBack::request`] and
-    /// [`ReadBack::collect`].
-    mapped: Option<std::sync::mpsc::Receiver<std::result::Result<(), wgpu::BufferAsyncError>>>,
+    /// [`ReadBack::collect`] (in a mutex only so that a renderer is `Sync`).
+    mapped: Option<std::sync::Mutex<MapResult>>,
 }
 
 impl ReadBack {
@@ -84,7 +87,7 @@ impl ReadBack {
                 // The receiver is kept until `collect`; a send failure cannot happen.
                 let _ = tx.send(r);
             });
-        self.mapped = Some(rx);
+        self.mapped = Some(std::sync::Mutex::new(rx));
     }
 
     /// Wait for submission `index` (all submitted work when `None`) and the mapping
@@ -97,7 +100,9 @@ impl ReadBack {
         let rx = self
             .mapped
             .take()
-            .ok_or_else(|| Error::Render("read-back collected without a request".into()))?;
+            .ok_or_else(|| Error::Render("read-back collected without a request".into()))?
+            .into_inner()
+            .map_err(|_| Error::Render("read-back lock poisoned".into()))?;
         device
             .poll(wgpu::PollType::Wait {
                 submission_index: index,
