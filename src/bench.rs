@@ -38,19 +38,7 @@ impl Machine {
     }
 }
 
-/// Median of `samples` (sorted in place).
-pub fn median(samples: &mut [f64]) -> f64 {
-    if samples.is_empty() {
-        return f64::NAN;
-    }
-    samples.sort_by(f64::total_cmp);
-    let n = samples.len();
-    if n % 2 == 1 {
-        samples[n / 2]
-    } else {
-        0.5 * (samples[n / 2 - 1] + samples[n / 2])
-    }
-}
+pub use crate::distribution::median;
 
 /// What loading the configured robot costs and gives.
 #[derive(Clone, Debug, Serialize)]

@@ -7,7 +7,7 @@
 //! The points ([`POINTS`] lists their kinds):
 //! - `write:<file>`: halfway through writing `<file>`'s bytes (the file name only, e.g.
 //!   `write:agent.safetensors`, `write:replay.safetensors`, `write:meta.json`), in every
-//!   atomic write ([`crate::fsutil::write_atomic`]): the temporary file holds half;
+//!   atomic write ([`fsutil::write_atomic`](super::fsutil::write_atomic)): the temporary file holds half;
 //! - `renamed:<file>`: just after `<file>` was renamed into place, before the next file
 //!   of the same save (between a checkpoint's tensors and its `meta.json`);
 //! - `periodic-eval`: inside a periodic evaluation, its row not yet written;

@@ -35,7 +35,7 @@ fn unknown_flag_is_rejected_by_name() {
         assert_eq!(err.trim_end().lines().count(), 1, "{args:?}: {err}");
         assert!(err.starts_with("error: "), "{args:?}: {err}");
     }
-    assert!(run_fail(&["train", "--task", "banana"]).contains("reach, grasp, point"));
+    assert!(run_fail(&["train", "--task", "banana"]).contains("reach, grasp, lay, point"));
 }
 
 #[test]

@@ -45,7 +45,7 @@ pub struct RenderBench {
 }
 
 fn median(mut v: Vec<f64>) -> f64 {
-    crate::bench::median(&mut v)
+    crate::distribution::median(&mut v)
 }
 
 /// How [`render_rate`] draws.

@@ -294,7 +294,7 @@ impl Renderer {
             }
         }
         let [build, shadow, scene, copy, map, whole] =
-            samples.map(|mut v| crate::bench::median(&mut v));
+            samples.map(|mut v| crate::distribution::median(&mut v));
         Ok(StageTimes {
             build_ms: build,
             shadow_ms: shadow,
