@@ -99,7 +99,7 @@ fn episodes_are_deterministic_and_draw_their_wall_from_the_seed() {
     // Every count 0..size-1 is drawn, never the full wall.
     assert!(slots.iter().all(|s| *s < 12));
     assert!(
-        slots.iter().any(|s| *s == 0) && slots.iter().any(|s| *s >= 10),
+        slots.contains(&0) && slots.iter().any(|s| *s >= 10),
         "{slots:?}"
     );
 }
