@@ -131,6 +131,18 @@ pub struct SupportBox {
     pub half_extents: Vector3<f64>,
 }
 
+impl SupportBox {
+    /// The box spanning `x`, `y` and `z`, each a `(low, high)` range, m.
+    pub fn spanning(x: (f64, f64), y: (f64, f64), z: (f64, f64)) -> Self {
+        let span = |(lo, hi): (f64, f64)| ((lo + hi) / 2.0, (hi - lo) / 2.0);
+        let ((cx, hx), (cy, hy), (cz, hz)) = (span(x), span(y), span(z));
+        SupportBox {
+            centre: Vector3::new(cx, cy, cz),
+            half_extents: Vector3::new(hx, hy, hz),
+        }
+    }
+}
+
 /// The parts only the grasp world has.
 pub(crate) struct GraspParts {
     pub(crate) materials: Materials,
@@ -176,16 +188,7 @@ pub fn support_boxes(cfg: &GraspConfig, half: Vector3<f64>) -> Vec<SupportBox> {
     let wall = (cfg.support_wall_length_mm / 1000.0).min(half.x);
     let stop_h = cfg.support_stop_height_mm / 1000.0;
     let (lx, ly, lz) = (2.0 * half.x, 2.0 * half.y, 2.0 * half.z);
-    let span = |lo: f64, hi: f64| ((lo + hi) / 2.0, (hi - lo) / 2.0);
-    let make = |x: (f64, f64), y: (f64, f64), z: (f64, f64)| {
-        let (cx, hx) = span(x.0, x.1);
-        let (cy, hy) = span(y.0, y.1);
-        let (cz, hz) = span(z.0, z.1);
-        SupportBox {
-            centre: Vector3::new(cx, cy, cz),
-            half_extents: Vector3::new(hx, hy, hz),
-        }
-    };
+    let make = SupportBox::spanning;
     vec![
         // Bottom plate under the base face, out to the stops.
         make((-c - t, lx + c + t), (-t, ly), (-t, 0.0)),

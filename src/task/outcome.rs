@@ -78,3 +78,32 @@ impl TaskSummary {
         }
     }
 }
+
+/// For each of `phases` (by `name`), how many of `eps` satisfy `f`: the phase tables
+/// of a task's summary (failures by phase, episodes that reached each phase).
+pub(crate) fn count_by_phase<E, P: Copy>(
+    eps: &[E],
+    phases: &[P],
+    name: impl Fn(P) -> &'static str,
+    f: impl Fn(&E, P) -> bool,
+) -> Vec<(String, usize)> {
+    phases
+        .iter()
+        .map(|&p| (name(p).to_string(), eps.iter().filter(|e| f(e, p)).count()))
+        .collect()
+}
+
+/// A phase table as one line, `reach 4, close 3`, leaving out the empty phases
+/// (`none` when all are).
+pub(crate) fn phase_counts_text(v: &[(String, usize)]) -> String {
+    let parts: Vec<String> = v
+        .iter()
+        .filter(|(_, k)| *k > 0)
+        .map(|(p, k)| format!("{p} {k}"))
+        .collect();
+    if parts.is_empty() {
+        "none".to_string()
+    } else {
+        parts.join(", ")
+    }
+}

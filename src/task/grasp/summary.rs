@@ -4,6 +4,7 @@
 
 use super::{GraspEpisode, Phase};
 use crate::distribution::Distribution;
+use crate::task::outcome::{count_by_phase, phase_counts_text};
 use serde::{Deserialize, Serialize};
 
 impl GraspEpisode {
@@ -55,16 +56,8 @@ impl GraspSummary {
         let col = |f: &dyn Fn(&GraspEpisode) -> Option<f64>| -> Distribution {
             Distribution::of(&eps.iter().filter_map(f).collect::<Vec<_>>())
         };
-        let count = |f: &dyn Fn(&GraspEpisode, Phase) -> bool| -> Vec<(String, usize)> {
-            Phase::ALL
-                .iter()
-                .map(|p| {
-                    (
-                        p.name().to_string(),
-                        eps.iter().filter(|e| f(e, *p)).count(),
-                    )
-                })
-                .collect()
+        let count = |f: &dyn Fn(&GraspEpisode, Phase) -> bool| {
+            count_by_phase(eps, &Phase::ALL, Phase::name, f)
         };
         GraspSummary {
             failures_by_phase: count(&|e, p| !e.success && e.phase == p),
@@ -80,18 +73,7 @@ impl GraspSummary {
     /// A few human-readable lines.
     pub fn to_text(&self) -> String {
         let d = Distribution::median_p90_max;
-        let listed = |v: &[(String, usize)]| -> String {
-            let parts: Vec<String> = v
-                .iter()
-                .filter(|(_, k)| *k > 0)
-                .map(|(p, k)| format!("{p} {k}"))
-                .collect();
-            if parts.is_empty() {
-                "none".to_string()
-            } else {
-                parts.join(", ")
-            }
-        };
+        let listed = phase_counts_text;
         format!(
             "  pick: failures by phase: {}\n  episodes that reached each phase: {}\n  brick rise (mm):        {}\n  slip in hold (mm):      {}\n  slip grip..end (mm):    {}\n  max penetration (mm):   {}\n  max grip force (N):     {}",
             listed(&self.failures_by_phase),

@@ -3,6 +3,7 @@
 
 use super::{LayEpisode, LayPhase};
 use crate::distribution::Distribution;
+use crate::task::outcome::{count_by_phase, phase_counts_text};
 use serde::{Deserialize, Serialize};
 
 impl LayEpisode {
@@ -57,16 +58,8 @@ impl LaySummary {
                     .collect::<Vec<_>>(),
             )
         };
-        let count = |f: &dyn Fn(&LayEpisode, LayPhase) -> bool| -> Vec<(String, usize)> {
-            LayPhase::ALL
-                .iter()
-                .map(|p| {
-                    (
-                        p.name().to_string(),
-                        eps.iter().filter(|e| f(e, *p)).count(),
-                    )
-                })
-                .collect()
+        let count = |f: &dyn Fn(&LayEpisode, LayPhase) -> bool| {
+            count_by_phase(eps, &LayPhase::ALL, LayPhase::name, f)
         };
         LaySummary {
             failures_by_phase: count(&|e, p| !e.success && e.phase == p),
@@ -80,18 +73,7 @@ impl LaySummary {
     /// A few human-readable lines.
     pub fn to_text(&self) -> String {
         let d = Distribution::median_p90_max;
-        let listed = |v: &[(String, usize)]| -> String {
-            let parts: Vec<String> = v
-                .iter()
-                .filter(|(_, k)| *k > 0)
-                .map(|(p, k)| format!("{p} {k}"))
-                .collect();
-            if parts.is_empty() {
-                "none".to_string()
-            } else {
-                parts.join(", ")
-            }
-        };
+        let listed = phase_counts_text;
         format!(
             "  lay: failures by phase: {}\n  episodes that reached each phase: {}\n  placement (mm):         {}\n  placement (deg):        {}\n  wall disturbance (mm):  {}",
             listed(&self.failures_by_phase),

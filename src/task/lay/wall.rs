@@ -60,16 +60,7 @@ impl WallLayout {
         let m = lay.footing_margin_mm / 1000.0;
         // Down to the ground, or a 100 mm slab when the wall's origin is near or below it.
         let depth = if p[2] > 0.02 { p[2] } else { 0.1 };
-        let span = |lo: f64, hi: f64| ((lo + hi) / 2.0, (hi - lo) / 2.0);
-        let make = |x: (f64, f64), y: (f64, f64), z: (f64, f64)| {
-            let (cx, hx) = span(x.0, x.1);
-            let (cy, hy) = span(y.0, y.1);
-            let (cz, hz) = span(z.0, z.1);
-            SupportBox {
-                centre: Vector3::new(cx, cy, cz),
-                half_extents: Vector3::new(hx, hy, hz),
-            }
-        };
+        let make = SupportBox::spanning;
         let mut footing_boxes = vec![make((-m, length + m), (-m, w + m), (-depth, 0.0))];
         if j > 0.0 {
             footing_boxes.push(make((0.0, length), (0.0, w), (0.0, j)));
