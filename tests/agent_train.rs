@@ -59,6 +59,7 @@ fn config(seed: u64, episodes: u64) -> Config {
         curriculum: Default::default(),
         demo_worlds: 0,
         demo_steps: 0,
+        demo_handover_steps: 0,
         init_from: None,
         init_critic_updates: 0,
         tensorboard: true,

@@ -11,6 +11,23 @@ use super::{check, check_non_negative, check_positive};
 use crate::error::Result;
 use serde::{Deserialize, Serialize};
 
+/// How the pick's per-step cost of the current phase becomes its reward
+/// (`grasp.reward`); see `task::grasp::objective`.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "kebab-case")]
+pub enum PhaseObjective {
+    /// Minus the reach task's cost towards the phase's target, whatever the phase. A
+    /// phase's first steps can cost more than the last of the one before (the approach
+    /// starts 185 mm from its target), so hovering short of a phase's end can be worth
+    /// more than entering the next one.
+    Cost,
+    /// A ladder: minus (the phases left after this one + the phase's cost squashed into
+    /// [0, 1) by `c / (1 + c)`), so every step of a later phase earns more than any step
+    /// of an earlier one and completing the pick is the optimum. The default.
+    #[default]
+    Ladder,
+}
+
 /// The grasp task's physics and phases. Lengths in mm, forces in N, times in s.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, default)]
@@ -90,6 +107,9 @@ pub struct GraspConfig {
     pub max_slip_mm: f64,
     /// Episode length limit, control steps. Default 600.
     pub max_steps: usize,
+    /// The reward of a phase's steps: `"ladder"` (the default) or `"cost"`
+    /// ([`PhaseObjective`]).
+    pub reward: PhaseObjective,
 }
 
 impl Default for GraspConfig {
@@ -127,6 +147,7 @@ impl Default for GraspConfig {
             success_lift_mm: 80.0,
             max_slip_mm: 5.0,
             max_steps: 600,
+            reward: PhaseObjective::default(),
         }
     }
 }

@@ -27,7 +27,7 @@ mod version;
 
 pub use agent::{AgentConfig, Algo, Reducer};
 pub use env::EnvConfig;
-pub use grasp::GraspConfig;
+pub use grasp::{GraspConfig, PhaseObjective};
 pub use lay::{Bond, LayConfig};
 pub use perception::{
     DepthCameraConfig, DepthNoiseConfig, PerceptionConfig, PerceptionSource,

@@ -79,6 +79,13 @@ pub struct TrainConfig {
     /// Env steps (all worlds) after which the demonstration worlds hand over to the
     /// actor; 0 = demonstrate for the whole run. Default 0.
     pub demo_steps: u64,
+    /// Demonstrations that hand over mid-episode: each episode of a demonstration world
+    /// is driven by the reference for a number of steps drawn uniformly from
+    /// `0..=demo_handover_steps`, then by the actor, so the actor practises every later
+    /// phase from the states the reference leads to (the reset-to-demonstration lever).
+    /// Those episodes still count as demonstrations (not in the training success).
+    /// Needs `demo_worlds > 0`; 0 = the reference drives whole episodes. Default 0.
+    pub demo_handover_steps: usize,
     /// A run folder whose trained agent starts this one (`train --init-from RUN`): the
     /// same robot and observation layout, and its task the same or one this task builds
     /// on (a reach agent starts the pick). Read when the run starts, not on resume.
@@ -178,6 +185,7 @@ impl Default for TrainConfig {
             curriculum: CurriculumConfig::default(),
             demo_worlds: 0,
             demo_steps: 0,
+            demo_handover_steps: 0,
             init_from: None,
             init_critic_updates: 0,
             tensorboard: true,
@@ -207,6 +215,16 @@ impl TrainConfig {
         )?;
         check_non_negative("train.checkpoint_minutes", self.checkpoint_minutes)?;
         self.curriculum.validate()?;
+        check(
+            self.demo_handover_steps == 0 || self.demo_worlds > 0,
+            "train.demo_handover_steps",
+            || {
+                format!(
+                    "{} hands demonstrations over, but train.demo_worlds is 0: no world demonstrates",
+                    self.demo_handover_steps
+                )
+            },
+        )?;
         // Updates start once the buffer holds learning_starts transitions: a smaller
         // buffer never gets there and the run would train without a single update.
         check(

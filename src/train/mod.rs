@@ -35,6 +35,7 @@
 //! Same seed + config + thread counts gives an identical run.
 
 pub mod budget;
+pub mod handover;
 pub mod metrics;
 pub mod state;
 
@@ -558,6 +559,9 @@ impl<'a, E: Task + 'static> Trainer<'a, E> {
         if t.cfg.train.curriculum.levels > 0 {
             t.apply_curriculum_level();
         }
+        if t.cfg.train.demo_handover_steps > 0 && t.resume_state.handover_at.is_empty() {
+            t.resume_state.handover_at = handover::first_handovers(&t.cfg);
+        }
         Ok(t)
     }
 
@@ -793,10 +797,26 @@ impl<'a, E: Task + 'static> Trainer<'a, E> {
             self.sac.act(&self.obs_buf, n, false)?
         };
         let demos = self.demonstrating();
-        if let Some(policy) = self.demonstrator.as_mut().filter(|_| demos > 0) {
+        let shown_worlds = handover::demonstrated_worlds(
+            demos,
+            &self.worlds.episode_lengths(),
+            &self.resume_state.handover_at,
+        );
+        if let Some(policy) = self
+            .demonstrator
+            .as_mut()
+            .filter(|_| !shown_worlds.is_empty())
+        {
             let (obs_dim, act_dim) = (self.worlds.obs_dim(), self.worlds.act_dim());
-            let shown = policy.act(&obs[..demos * obs_dim], demos, true)?;
-            actions[..demos * act_dim].copy_from_slice(&shown);
+            let rows: Vec<f32> = shown_worlds
+                .iter()
+                .flat_map(|&i| obs[i * obs_dim..(i + 1) * obs_dim].iter().copied())
+                .collect();
+            let shown = policy.act(&rows, shown_worlds.len(), true)?;
+            for (k, &i) in shown_worlds.iter().enumerate() {
+                actions[i * act_dim..(i + 1) * act_dim]
+                    .copy_from_slice(&shown[k * act_dim..(k + 1) * act_dim]);
+            }
         }
         let lr = learning_rate(&self.cfg, self.counters.schedule_progress(&self.cfg.train));
         let Trainer {
@@ -865,6 +885,9 @@ impl<'a, E: Task + 'static> Trainer<'a, E> {
             let Some(ep) = ep else { continue };
             self.counters.episodes += 1;
             if i < demos {
+                if let Some(at) = self.resume_state.handover_at.get_mut(i) {
+                    *at = handover::handover_step(&self.cfg, self.counters.episodes);
+                }
                 continue;
             }
             let p = &mut self.period;

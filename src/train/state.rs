@@ -141,6 +141,10 @@ pub struct ResumeState {
     /// episodes on, so an episode budget ends where it would have without the stop.
     #[serde(default, skip_serializing_if = "Vec::is_empty")]
     pub episode_steps: Vec<usize>,
+    /// With `train.demo_handover_steps`: the step of its running episode at which each
+    /// demonstration world hands over to the actor.
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub handover_at: Vec<usize>,
 }
 
 /// Sums over one evaluation period, whose means make its `metrics.csv` row.

@@ -35,6 +35,7 @@
 //! references are scripted; the reward is there for a learned whole pick.
 
 mod bounds;
+pub mod objective;
 mod policy;
 mod record;
 mod summary;
@@ -46,7 +47,7 @@ pub use summary::GraspSummary;
 use super::perceive::{perceive, Perceived};
 use super::reach::Drive;
 use super::{goal_observation, reward, rotation_error, ReachEnv, Target, Task, TaskOutcome};
-use crate::config::{Config, TaskKind};
+use crate::config::{Config, PhaseObjective, TaskKind};
 use crate::env::{Env, Step};
 use crate::error::Result;
 use crate::perception::DepthSensor;
@@ -484,8 +485,17 @@ impl Env for GraspEnv {
         }
         let advanced = self.advance();
         let task = &self.reach.config().task;
-        let (cost_d, cost_r) = reward::cost_parts(task, d, theta);
-        let mut reward = -cost_d - cost_r - reward::penalties(task, joint_limit, collision)
+        // The cost of where the step ended: towards the new phase's target once it moved
+        // on, so a ladder step that completes a phase already sits on the next rung.
+        let objective = self.reach.config().grasp.reward;
+        let (d_now, theta_now) = if advanced && objective == PhaseObjective::Ladder {
+            self.errors()
+        } else {
+            (d, theta)
+        };
+        let (cost_d, cost_r) = reward::cost_parts(task, d_now, theta_now);
+        let mut reward = objective::phase_reward(objective, self.phase, cost_d + cost_r)
+            - reward::penalties(task, joint_limit, collision)
             + if advanced { task.success_reward } else { 0.0 };
         // As in the reach task, `task.collision = "terminate"` ends the episode at a
         // contact of the arm (it used to only subtract the penalty here).
