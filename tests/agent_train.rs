@@ -62,6 +62,7 @@ fn config(seed: u64, episodes: u64) -> Config {
         demo_handover_steps: 0,
         init_from: None,
         init_critic_updates: 0,
+        freeze_normalizer: false,
         tensorboard: true,
     };
     cfg
@@ -1067,4 +1068,23 @@ fn a_checkpoint_inside_an_evaluation_period_carries_its_sums_to_the_resumed_run(
             "{again:?} vs {period:?}"
         );
     }
+}
+
+#[test]
+fn a_frozen_normaliser_keeps_its_starting_statistics() {
+    let run = |freeze: bool| {
+        let dir = tempfile::tempdir().expect("tmp");
+        let mut cfg = config(1, 30);
+        cfg.train.freeze_normalizer = freeze;
+        train::run(&cfg, &point, dir.path(), Start::New, &mut Silent).expect("train");
+        Checkpoint::load(dir.path())
+            .expect("checkpoint")
+            .normalizer()
+            .expect("normaliser")
+    };
+    let (frozen, updated) = (run(true), run(false));
+    assert!(frozen.mean.iter().all(|m| *m == 0.0), "{:?}", frozen.mean);
+    assert!(frozen.var.iter().all(|v| *v == 1.0), "{:?}", frozen.var);
+    // Without the key the same run folds its observations in.
+    assert!(updated.mean.iter().any(|m| *m != 0.0), "{:?}", updated.mean);
 }

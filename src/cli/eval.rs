@@ -60,6 +60,11 @@ pub struct PolicyArgs {
     /// outlined.
     #[arg(long, value_parser = ["truth", "depth"])]
     pub perception: Option<String>,
+    /// Perturb each episode's physics and sensing (`randomize.enabled = true`, the
+    /// config's `[randomize]` ranges; a run's own when it was trained with them): the
+    /// evaluation folder gets the suffix `-randomized`.
+    #[arg(long)]
+    pub randomize: bool,
 }
 
 impl PolicyArgs {
@@ -121,6 +126,9 @@ pub fn load_player(source: &PolicyArgs, run: Option<&Path>) -> Result<Player> {
         cfg.task.kind = TaskKind::parse(t)?;
     }
     set_perception(&mut cfg, source.perception.as_deref());
+    if source.randomize {
+        cfg.randomize.enabled = true;
+    }
     let kind = cfg.task.kind;
     let policy = match trained {
         Some(p) => task::policy_for(&cfg, own, p)?,
@@ -136,6 +144,10 @@ pub fn load_player(source: &PolicyArgs, run: Option<&Path>) -> Result<Player> {
     if depth {
         label += " (depth camera)";
         tag += "-depth";
+    }
+    if cfg.randomize.enabled {
+        label += " (randomized)";
+        tag += "-randomized";
     }
     Ok(Player {
         cfg,

@@ -53,6 +53,10 @@ pub struct TrainArgs {
     /// Write no TensorBoard event files (`train.tensorboard = false`); also on --resume.
     #[arg(long)]
     pub no_tensorboard: bool,
+    /// Perturb each training episode's physics and sensing (`randomize.enabled = true`,
+    /// the `[randomize]` ranges); saved in the run's config.
+    #[arg(long, conflicts_with = "resume")]
+    pub randomize: bool,
 }
 
 /// Resolve the config and the run folder from the flags.
@@ -95,6 +99,9 @@ fn resolve(args: &TrainArgs) -> Result<(Config, PathBuf, Start)> {
     }
     if let Some(run) = &args.init_from {
         cfg.train.init_from = Some(run.clone());
+    }
+    if args.randomize {
+        cfg.randomize.enabled = true;
     }
     apply_budget_and_threads(&mut cfg, args)?;
     cfg.validate()?;

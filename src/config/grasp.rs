@@ -19,12 +19,13 @@ pub enum PhaseObjective {
     /// Minus the reach task's cost towards the phase's target, whatever the phase. A
     /// phase's first steps can cost more than the last of the one before (the approach
     /// starts 185 mm from its target), so hovering short of a phase's end can be worth
-    /// more than entering the next one.
+    /// more than entering the next one. The default (the ladder measured no better,
+    /// docs/grasp.md).
+    #[default]
     Cost,
     /// A ladder: minus (the phases left after this one + the phase's cost squashed into
     /// [0, 1) by `c / (1 + c)`), so every step of a later phase earns more than any step
-    /// of an earlier one and completing the pick is the optimum. The default.
-    #[default]
+    /// of an earlier one and completing the pick is the optimum.
     Ladder,
 }
 
@@ -107,7 +108,7 @@ pub struct GraspConfig {
     pub max_slip_mm: f64,
     /// Episode length limit, control steps. Default 600.
     pub max_steps: usize,
-    /// The reward of a phase's steps: `"ladder"` (the default) or `"cost"`
+    /// The reward of a phase's steps: `"cost"` (the default) or `"ladder"`
     /// ([`PhaseObjective`]).
     pub reward: PhaseObjective,
 }

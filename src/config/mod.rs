@@ -4,7 +4,7 @@
 //! [`Config::validate`] rejects values out of range, each section checking its own keys.
 //! Each section's field docs give the meaning, the unit and the default.
 //!
-//! One file per section: `robot`, `sim`, `task`, `env`, `agent`, `train`, `grasp`,
+//! One file per section: `robot`, `sim`, `task`, `env`, `agent`, `train`, `grasp`, `lay`, `randomize`,
 //! `perception` (with `framing`, the camera pose it derives from the task's region when
 //! none is given); `version` is the file's layout (`config_version`) and how a config saved
 //! in an older layout loads.
@@ -19,6 +19,7 @@ pub mod framing;
 mod grasp;
 mod lay;
 mod perception;
+mod randomize;
 mod robot;
 mod sim;
 mod task;
@@ -33,6 +34,7 @@ pub use perception::{
     DepthCameraConfig, DepthNoiseConfig, PerceptionConfig, PerceptionSource,
     MIN_BRICK_SIDE_DIFFERENCE_MM,
 };
+pub use randomize::RandomizeConfig;
 pub use robot::{GripperMountConfig, MeshCollision, RobotConfig, DEFAULT_MOUNT_LINK};
 pub use sim::SimConfig;
 pub use task::{
@@ -71,6 +73,9 @@ pub struct Config {
     pub lay: LayConfig,
     /// `[perception]`: where the target pose comes from, the depth camera and its noise.
     pub perception: PerceptionConfig,
+    /// `[randomize]`: per-episode perturbations of the pick's physics and sensing (off by
+    /// default).
+    pub randomize: RandomizeConfig,
 }
 
 impl Default for Config {
@@ -87,6 +92,7 @@ impl Default for Config {
             grasp: GraspConfig::default(),
             lay: LayConfig::default(),
             perception: PerceptionConfig::default(),
+            randomize: RandomizeConfig::default(),
         }
     }
 }
@@ -223,6 +229,7 @@ impl Config {
         self.agent.validate()?;
         self.grasp.validate()?;
         self.lay.validate()?;
+        self.randomize.validate()?;
         self.train.validate(&self.agent)
     }
 

@@ -95,6 +95,11 @@ pub struct TrainConfig {
     /// With `init_from`: the critics learn this many updates before the actor takes a
     /// step, so the started policy is not steered by values of the old task. Default 0.
     pub init_critic_updates: u64,
+    /// Keep the observation statistics as the run starts with them (an `init_from`
+    /// run's, or the identity) instead of folding in every batch: a started policy then
+    /// keeps seeing its inputs as it learnt them, where the new task's states would
+    /// shift them (the pick's spend their time near the brick). Default false.
+    pub freeze_normalizer: bool,
     /// Also write the rows of `metrics.csv` as TensorBoard scalars into the run folder
     /// (`events.out.tfevents.*`, flushed after each row: `tensorboard --logdir runs`
     /// shows a training live). `train --no-tensorboard` turns it off. Default true.
@@ -188,6 +193,7 @@ impl Default for TrainConfig {
             demo_handover_steps: 0,
             init_from: None,
             init_critic_updates: 0,
+            freeze_normalizer: false,
             tensorboard: true,
         }
     }

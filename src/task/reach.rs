@@ -40,6 +40,17 @@ pub struct ReachEnv {
     /// What the sensor found at the start of the episode, and the grasp pose the policy
     /// observes in place of the true one.
     perceived: Option<Perceived>,
+    /// The brick and gripper the next worlds are built with where they differ from the
+    /// config's (the pick's `[randomize]`); see [`ReachEnv::set_physical`].
+    physical: Option<PhysicalBrick>,
+}
+
+/// The physical brick and gripper of a grasp world, when an episode's differ from the
+/// configured ones: the `[grasp]` values it is built with, and the brick's size, mm.
+#[derive(Clone, Debug, PartialEq)]
+pub struct PhysicalBrick {
+    pub grasp: crate::config::GraspConfig,
+    pub size_mm: [f64; 3],
 }
 
 /// What one control step of the arm did: [`ReachEnv::drive`].
@@ -93,7 +104,7 @@ impl ReachEnv {
         let max_delta = (0..robot.dof())
             .map(|i| robot.arm_joint(i).max_velocity * period)
             .collect();
-        let world = Self::build_world(&robot, cfg, &q0, &target)?;
+        let world = Self::build_world(&robot, cfg, &q0, &target, None)?;
         let mut env = ReachEnv {
             substeps: cfg.substeps(),
             robot,
@@ -108,17 +119,35 @@ impl ReachEnv {
             max_delta,
             sensor: None,
             perceived: None,
+            physical: None,
         };
         env.last_obs = env.observe();
         env.last_errors = env.errors();
         Ok(env)
     }
 
-    fn build_world(robot: &Robot, cfg: &Config, q0: &[f64], target: &Target) -> Result<World> {
-        let half = cfg.task.brick_half_extents_m().map(|h| h as f32);
+    fn build_world(
+        robot: &Robot,
+        cfg: &Config,
+        q0: &[f64],
+        target: &Target,
+        physical: Option<&PhysicalBrick>,
+    ) -> Result<World> {
+        let half = match physical {
+            Some(p) => p.size_mm.map(|s| (s / 2000.0) as f32),
+            None => cfg.task.brick_half_extents_m().map(|h| h as f32),
+        };
         // The whole pick has a dynamic brick in its support (task::grasp).
-        let grasp = (cfg.task.kind == crate::config::TaskKind::Grasp).then_some(&cfg.grasp);
+        let grasp = (cfg.task.kind == crate::config::TaskKind::Grasp)
+            .then_some(physical.map_or(&cfg.grasp, |p| &p.grasp));
         World::new(robot, &cfg.sim, q0, &target.brick, half, grasp)
+    }
+
+    /// Build the next worlds (from the next reset on) with `physical`'s brick and
+    /// gripper instead of the config's; `None` goes back to the config's. The targets
+    /// stay the configured brick's: the plan is for the nominal brick.
+    pub(crate) fn set_physical(&mut self, physical: Option<PhysicalBrick>) {
+        self.physical = physical;
     }
 
     /// Start an episode at a given target instead of a sampled one.
@@ -130,7 +159,13 @@ impl ReachEnv {
             ..self.cfg.task.clone()
         };
         check_reachable(&self.robot, &reach_cfg)?;
-        self.world = Self::build_world(&self.robot, &self.cfg, &self.q0, &target)?;
+        self.world = Self::build_world(
+            &self.robot,
+            &self.cfg,
+            &self.q0,
+            &target,
+            self.physical.as_ref(),
+        )?;
         self.target = target;
         self.steps = 0;
         self.perceive();
@@ -306,7 +341,13 @@ impl Env for ReachEnv {
 
     fn reset(&mut self) -> Vec<f32> {
         let target = Target::sample(&self.cfg.task, &mut self.rng);
-        match Self::build_world(&self.robot, &self.cfg, &self.q0, &target) {
+        match Self::build_world(
+            &self.robot,
+            &self.cfg,
+            &self.q0,
+            &target,
+            self.physical.as_ref(),
+        ) {
             Ok(world) => {
                 self.world = world;
                 self.target = target;

@@ -711,7 +711,9 @@ impl<'a, E: Task + 'static> Trainer<'a, E> {
         let trains = !self.counters.finished(&self.cfg.train);
         if trains {
             let obs = self.worlds.reset().to_vec();
-            self.norm.update(&obs)?;
+            if !self.cfg.train.freeze_normalizer {
+                self.norm.update(&obs)?;
+            }
             // The episodes running at the checkpoint go on, and are cut where they would
             // have timed out: the budget's episodes end at the same step counts.
             let played = std::mem::take(&mut self.resume_state.episode_steps);
@@ -879,7 +881,9 @@ impl<'a, E: Task + 'static> Trainer<'a, E> {
             return Err(self.diverged(e, observer)?);
         }
         self.replay.push_step(&obs, &actions, &step)?;
-        self.norm.update(&step.obs)?;
+        if !self.cfg.train.freeze_normalizer {
+            self.norm.update(&step.obs)?;
+        }
         self.counters.env_steps += n as u64;
         for (i, ep) in step.finished.iter().enumerate() {
             let Some(ep) = ep else { continue };

@@ -25,22 +25,25 @@
 //! actions, one per arm joint (7 on the bundled arm: six joints and the gripper), then
 //! the gripper (> 0 closes, else opens).
 //!
-//! Reward: the reach task's terms ([`crate::task::reward`]) towards the *current phase's
-//! target*: minus the cost objective's coarse and fine distance and rotation costs
-//! (`cost_parts`, never positive) and its penalties (joint range, contact when
-//! `task.collision` asks; `"terminate"` also ends the episode), plus `task.success_reward`
-//! for each phase completed and
-//! again for a successful pick; -1 when the physics blows up. As in the reach task,
-//! every step costs something, so no way of hovering beats completing the phases. The
-//! references are scripted; the reward is there for a learned whole pick.
+//! Reward: the reach task's cost ([`crate::task::reward::cost_parts`], never negative)
+//! towards the *current phase's target*, made a reward by `grasp.reward`
+//! ([`objective`]): by default minus the cost; the ladder puts each phase in its own
+//! band, so every step of a later phase earns more than any step of an earlier one, and
+//! hovering short of any phase's end is never worth more than going on.
+//! Then the penalties (joint range, contact when `task.collision` asks; `"terminate"`
+//! also ends the episode), plus `task.success_reward` for each phase completed and
+//! again for a successful pick; -1 when the physics blows up. The references are
+//! scripted; the reward is there for a learned whole pick.
 
 mod bounds;
 pub mod objective;
 mod policy;
+mod randomize;
 mod record;
 mod summary;
 
 pub use policy::GraspPolicy;
+pub use randomize::Randomizer;
 pub use record::support_visual;
 pub use summary::GraspSummary;
 
@@ -164,6 +167,8 @@ pub struct GraspEnv {
     /// What the sensor found at the start of this episode (its `observed` pose is the
     /// pre-grasp pose the episode aims at).
     perceived: Option<Perceived>,
+    /// The episode's perturbations with `[randomize]` on.
+    randomizer: Option<Randomizer>,
 }
 
 /// The config a grasp env's inner reach env runs: the pre-grasp pose as its target, the
@@ -198,7 +203,14 @@ impl GraspEnv {
             last_obs: Vec::new(),
             sensor: None,
             perceived: None,
+            randomizer: Randomizer::new(&cfg.randomize, seed),
         };
+        if env.randomizer.is_some() {
+            // The first episode is perturbed too: rebuild its world at its target.
+            env.perturb_next_episode();
+            let target = env.reach.target().clone();
+            env.reach.reset_to(target)?;
+        }
         env.start_episode();
         Ok(env)
     }
@@ -213,9 +225,18 @@ impl GraspEnv {
             target.angles[0],
             Vector3::new(g[0], g[1], g[2]) / 1000.0,
         );
+        self.perturb_next_episode();
         self.reach.reset_to(t)?;
         self.start_episode();
         Ok(self.last_obs.clone())
+    }
+
+    /// With `[randomize]` on, draw the next episode's brick, gripper and latency.
+    fn perturb_next_episode(&mut self) {
+        if let Some(r) = self.randomizer.as_mut() {
+            let physical = r.next_episode(self.reach.config());
+            self.reach.set_physical(Some(physical));
+        }
     }
 
     /// From the next episode on, set the phase targets from the brick as `sensor` sees
@@ -265,6 +286,10 @@ impl GraspEnv {
         self.hold_ref = None;
         self.contacts = self.reach.world().grasp_contacts();
         self.episode = GraspEpisode::default();
+        let dof = self.reach.robot().dof();
+        if let Some(r) = self.randomizer.as_mut() {
+            r.draw_joint_noise(dof);
+        }
         self.last_obs = self.observe();
     }
 
@@ -362,7 +387,12 @@ impl GraspEnv {
     /// lay task's phases after the pick aim elsewhere).
     pub(crate) fn observe_towards(&self, target: &Isometry3<f64>) -> Vec<f32> {
         let cfg = self.reach.config();
-        let q = self.reach.world().joint_angles();
+        let mut q = self.reach.world().joint_angles();
+        if let Some(r) = &self.randomizer {
+            for (q, n) in q.iter_mut().zip(r.joint_noise()) {
+                *q += n;
+            }
+        }
         // The true brick angles only when the targets are the true ones.
         let angles = self.sensor.is_none().then_some(self.reach.target().angles);
         let tail = goal_observation(&cfg.task, &self.reach.tcp_pose(), target, angles);
@@ -431,6 +461,7 @@ impl Env for GraspEnv {
     }
 
     fn reset(&mut self) -> Vec<f32> {
+        self.perturb_next_episode();
         self.reach.reset();
         self.start_episode();
         self.last_obs.clone()
@@ -438,6 +469,9 @@ impl Env for GraspEnv {
 
     fn step(&mut self, action: &[f32]) -> Step {
         let (d_prev, _) = self.errors();
+        // With a control latency the arm gets an action chosen steps before.
+        let delayed = self.randomizer.as_mut().map(|r| r.delay(action));
+        let action = delayed.as_deref().unwrap_or(action);
         // The gripper's action follows the arm's, one per joint.
         let close = action.get(self.reach.act_dim()).is_some_and(|a| *a > 0.0);
         let gripper = if close {
@@ -454,6 +488,10 @@ impl Env for GraspEnv {
         let c = &report.contacts;
         let collision = c.ground || c.self_collision || self.contacts.arm_contact;
         self.episode.collided |= collision;
+        let dof = self.reach.robot().dof();
+        if let Some(r) = self.randomizer.as_mut() {
+            r.draw_joint_noise(dof);
+        }
         let obs = self.observe();
         let (d, theta) = self.errors();
         let unstable = report.unstable || !d.is_finite() || obs.iter().any(|v| !v.is_finite());

@@ -170,3 +170,41 @@ fn regression_a_lift_that_leaves_the_brick_behind_is_not_done() {
     assert_eq!(env.episode().phase, Phase::Lift, "{:?}", env.episode());
     assert!(!env.episode().success);
 }
+
+#[test]
+fn randomized_episodes_get_their_own_brick_but_keep_the_nominal_plan() {
+    let (cfg, robot) = grasp_setup();
+    let mut on = cfg.clone();
+    on.randomize.enabled = true;
+    let nominal = GraspEnv::new(robot.clone(), &cfg, 11).expect("env");
+    let mut env = GraspEnv::new(robot, &on, 11).expect("env");
+    // The same target and plan as the nominal world of the same seed.
+    assert_eq!(env.target().brick, nominal.target().brick);
+    assert_eq!(env.pregrasp, nominal.pregrasp);
+    let nominal_mass = nominal.world().brick_mass();
+    let mut masses = vec![env.world().brick_mass()];
+    for _ in 0..4 {
+        env.reset();
+        masses.push(env.world().brick_mass());
+    }
+    for m in &masses {
+        let x = m / nominal_mass;
+        assert!((0.7 - 1e-3..=1.3 + 1e-3).contains(&x), "mass x{x}");
+    }
+    // Every episode its own brick, the first one included.
+    assert!((masses[0] - nominal_mass).abs() > 1e-6, "{masses:?}");
+    assert!(
+        masses.windows(2).all(|w| (w[0] - w[1]).abs() > 1e-6),
+        "{masses:?}"
+    );
+    // The observed joint angles carry noise; the nominal world's are the true ones.
+    let dof = 6;
+    let q_true = env.world().joint_angles();
+    let obs = env.observe();
+    let off: Vec<f64> = (0..dof).map(|i| f64::from(obs[i]) - q_true[i]).collect();
+    assert!(off.iter().any(|d| d.abs() > 1e-7), "{off:?}");
+    assert!(off.iter().all(|d| d.abs() < 1f64.to_radians()), "{off:?}");
+    let obs = nominal.observe();
+    let q = nominal.world().joint_angles();
+    assert!((0..dof).all(|i| (f64::from(obs[i]) - q[i]).abs() < 1e-6));
+}
