@@ -131,6 +131,28 @@ pub struct SupportBox {
     pub half_extents: Vector3<f64>,
 }
 
+/// Insert a fixed body at `pose` made of `boxes` (in its frame), their colliders with
+/// `friction` and the tag `tag`: the support, the wall's footing.
+pub(super) fn insert_fixed_boxes(
+    physics: &mut PhysicsWorld,
+    pose: &Isometry3<f64>,
+    boxes: &[SupportBox],
+    friction: f32,
+    tag: u128,
+) -> RigidBodyHandle {
+    let body = physics.insert_body(RigidBodyBuilder::fixed().pose(to_glam_pose(pose)).build());
+    for b in boxes {
+        let (h, c) = (b.half_extents, b.centre);
+        let collider = ColliderBuilder::cuboid(h.x as f32, h.y as f32, h.z as f32)
+            .translation(Vector::new(c.x as f32, c.y as f32, c.z as f32))
+            .friction(friction)
+            .user_data(tag)
+            .build();
+        physics.insert_collider(collider, Some(body));
+    }
+    body
+}
+
 impl SupportBox {
     /// The box spanning `x`, `y` and `z`, each a `(low, high)` range, m.
     pub fn spanning(x: (f64, f64), y: (f64, f64), z: (f64, f64)) -> Self {
@@ -236,24 +258,7 @@ impl World {
             f64::from(brick_half_extents[2]),
         );
         let boxes = support_boxes(grasp, half);
-        let support = physics.insert_body(
-            RigidBodyBuilder::fixed()
-                .pose(to_glam_pose(brick_pose))
-                .build(),
-        );
-        for b in &boxes {
-            let h = b.half_extents;
-            let collider = ColliderBuilder::cuboid(h.x as f32, h.y as f32, h.z as f32)
-                .translation(Vector::new(
-                    b.centre.x as f32,
-                    b.centre.y as f32,
-                    b.centre.z as f32,
-                ))
-                .friction(0.8)
-                .user_data(TAG_SUPPORT)
-                .build();
-            physics.insert_collider(collider, Some(support));
-        }
+        let support = insert_fixed_boxes(physics, brick_pose, &boxes, 0.8, TAG_SUPPORT);
 
         let [hx, hy, hz] = brick_half_extents;
         let brick = physics.insert_body(
@@ -480,15 +485,7 @@ impl World {
     pub fn support(&self) -> (Isometry3<f64>, Vec<SupportBox>) {
         match self.grasp.as_ref() {
             None => (Isometry3::identity(), Vec::new()),
-            Some(g) => (
-                self.physics
-                    .bodies
-                    .get(g.support)
-                    .map_or(Isometry3::identity(), |b| {
-                        super::from_glam_pose(b.position())
-                    }),
-                g.support_boxes.clone(),
-            ),
+            Some(g) => (self.pose_of(g.support), g.support_boxes.clone()),
         }
     }
 }

@@ -221,6 +221,138 @@ fn free_axis(kind: JointKind) -> (usize, JointAxis) {
     }
 }
 
+/// Insert the robot's bodies with their colliders, each at its pose for the joint
+/// `values` (so the multibody starts consistent); the base is fixed.
+fn insert_arm_bodies(
+    physics: &mut PhysicsWorld,
+    robot: &Robot,
+    values: &[f64],
+) -> Vec<RigidBodyHandle> {
+    let poses = robot.body_isometries_all(values);
+    let mut bodies = Vec::with_capacity(robot.bodies.len());
+    for (i, (body, pose)) in robot.bodies.iter().zip(&poses).enumerate() {
+        let builder = if i == 0 {
+            RigidBodyBuilder::fixed()
+        } else {
+            RigidBodyBuilder::dynamic()
+        };
+        let com = body.com;
+        let mprops = MassProperties::with_inertia_matrix(
+            Vector::new(com.x as f32, com.y as f32, com.z as f32),
+            body.mass.max(1e-3) as f32,
+            Mat3::from_cols_array(
+                &body
+                    .inertia
+                    .transpose()
+                    .as_slice()
+                    .iter()
+                    .map(|v| *v as f32)
+                    .collect::<Vec<_>>()
+                    .try_into()
+                    .unwrap_or([0.0; 9]),
+            ),
+        );
+        let rb = builder
+            .pose(to_glam_pose(pose))
+            .additional_mass_properties(mprops)
+            // Motors do not wake sleeping bodies: keep the arm awake.
+            .can_sleep(false)
+            .build();
+        let h = physics.insert_body(rb);
+        for shape in &body.shapes {
+            let local = shape.local * shape_frame(&shape.geometry);
+            let mut collider = shape_collider(&shape.geometry)
+                .position(to_glam_pose(&local))
+                .density(0.0)
+                .friction(0.8)
+                .user_data(TAG_ROBOT | i as u128);
+            if !robot.ignored_pairs.is_empty() {
+                collider = collider.active_hooks(ActiveHooks::FILTER_CONTACT_PAIRS);
+            }
+            let collider = collider.build();
+            physics.insert_collider(collider, Some(h));
+        }
+        bodies.push(h);
+    }
+    bodies
+}
+
+/// Join `bodies` by the robot's joints as one multibody, each joint's position motor
+/// (with `gains`) aimed at its value in `values`.
+fn insert_arm_joints(
+    physics: &mut PhysicsWorld,
+    robot: &Robot,
+    bodies: &[RigidBodyHandle],
+    values: &[f64],
+    (stiffness, damping): (f32, f32),
+) -> Result<Vec<MultibodyJointHandle>> {
+    let mut joints = Vec::with_capacity(robot.joints.len());
+    for (j, joint) in robot.joints.iter().enumerate() {
+        let frame_rot = frame_with_x_along(&joint.axis.into_inner());
+        let frame1 = joint.origin * Isometry3::from_parts(Translation3::identity(), frame_rot);
+        let frame2 = Isometry3::from_parts(Translation3::identity(), frame_rot);
+        let (axes, axis) = match joint.kind {
+            JointKind::Revolute => (JointAxesMask::LOCKED_REVOLUTE_AXES, JointAxis::AngX),
+            JointKind::Prismatic => (JointAxesMask::LOCKED_PRISMATIC_AXES, JointAxis::LinX),
+        };
+        let target = values[j];
+        let mut builder = GenericJointBuilder::new(axes)
+            .local_frame1(to_glam_pose(&frame1))
+            .local_frame2(to_glam_pose(&frame2))
+            .contacts_enabled(false)
+            .motor_position(axis, target as f32, stiffness, damping);
+        if joint.lower.is_finite() && joint.upper.is_finite() {
+            builder = builder.limits(axis, [joint.lower as f32, joint.upper as f32]);
+        }
+        let handle = physics
+            .insert_multibody_joint(bodies[joint.parent], bodies[joint.child], builder.build())
+            .ok_or_else(|| Error::Urdf {
+                element: format!("joint `{}`", joint.name),
+                reason: "could not be added to the multibody (loop?)".into(),
+            })?;
+        joints.push(handle);
+    }
+    Ok(joints)
+}
+
+/// Move the multibody's joints to `values`: generalised coordinates start at zero, so
+/// the arm joints are displaced to q0 and the followers to their leaders' values.
+fn displace_arm_joints(
+    physics: &mut PhysicsWorld,
+    robot: &Robot,
+    joints: &[MultibodyJointHandle],
+    values: &[f64],
+) {
+    let displaced = |(j, value): &(usize, &f64)| robot.arm_joints.contains(j) || **value != 0.0;
+    for (j, &value) in values.iter().enumerate().filter(displaced) {
+        if let Some((mb, link)) = physics.multibody_joints.get_mut(joints[j]) {
+            if let Some(l) = mb.link_mut(link) {
+                l.joint.apply_displacement(&[value as f32]);
+            }
+        }
+    }
+}
+
+/// The robot's `<mimic>` joints whose motors track their leader (those in `driven`
+/// excluded: another drive moves them).
+fn followers(robot: &Robot, driven: &[usize]) -> Vec<Follower> {
+    (robot.joints.iter().enumerate())
+        .filter(|(index, _)| !driven.contains(index))
+        .filter_map(|(index, joint)| {
+            let mimic = joint.mimic?;
+            Some(Follower {
+                index,
+                mimic,
+                lower: joint.lower,
+                upper: joint.upper,
+                axis: free_axis(joint.kind).1,
+                leader_on_arm: robot.arm_joints.iter().position(|&a| a == mimic.leader),
+                leader_coordinate: free_axis(robot.joints.get(mimic.leader)?.kind).0,
+            })
+        })
+        .collect()
+}
+
 impl World {
     /// Build the world: the arm at `q0` (rad, held there), the ground, and the brick (a
     /// box of `brick_half_extents`, m) with its base corner frame at `brick_pose`. Without
@@ -289,111 +421,15 @@ impl World {
         } else {
             2.0 * sim.motor_stiffness.sqrt()
         };
-        // Bodies at their pose for q0, so the multibody starts consistent.
         let mut values = robot.joint_values(q0);
         for &j in driven {
             values[j] = 0.0;
         }
         robot.apply_mimics(&mut values, driven);
-        let poses = robot.body_isometries_all(&values);
-        let mut bodies = Vec::with_capacity(robot.bodies.len());
-        for (i, (body, pose)) in robot.bodies.iter().zip(&poses).enumerate() {
-            let builder = if i == 0 {
-                RigidBodyBuilder::fixed()
-            } else {
-                RigidBodyBuilder::dynamic()
-            };
-            let com = body.com;
-            let mprops = MassProperties::with_inertia_matrix(
-                Vector::new(com.x as f32, com.y as f32, com.z as f32),
-                body.mass.max(1e-3) as f32,
-                Mat3::from_cols_array(
-                    &body
-                        .inertia
-                        .transpose()
-                        .as_slice()
-                        .iter()
-                        .map(|v| *v as f32)
-                        .collect::<Vec<_>>()
-                        .try_into()
-                        .unwrap_or([0.0; 9]),
-                ),
-            );
-            let rb = builder
-                .pose(to_glam_pose(pose))
-                .additional_mass_properties(mprops)
-                // Motors do not wake sleeping bodies: keep the arm awake.
-                .can_sleep(false)
-                .build();
-            let h = physics.insert_body(rb);
-            for shape in &body.shapes {
-                let local = shape.local * shape_frame(&shape.geometry);
-                let mut collider = shape_collider(&shape.geometry)
-                    .position(to_glam_pose(&local))
-                    .density(0.0)
-                    .friction(0.8)
-                    .user_data(TAG_ROBOT | i as u128);
-                if !robot.ignored_pairs.is_empty() {
-                    collider = collider.active_hooks(ActiveHooks::FILTER_CONTACT_PAIRS);
-                }
-                let collider = collider.build();
-                physics.insert_collider(collider, Some(h));
-            }
-            bodies.push(h);
-        }
-        let mut joints = Vec::with_capacity(robot.joints.len());
-        let mut adjacent = Vec::new();
-        for (j, joint) in robot.joints.iter().enumerate() {
-            let frame_rot = frame_with_x_along(&joint.axis.into_inner());
-            let frame1 = joint.origin * Isometry3::from_parts(Translation3::identity(), frame_rot);
-            let frame2 = Isometry3::from_parts(Translation3::identity(), frame_rot);
-            let (axes, axis) = match joint.kind {
-                JointKind::Revolute => (JointAxesMask::LOCKED_REVOLUTE_AXES, JointAxis::AngX),
-                JointKind::Prismatic => (JointAxesMask::LOCKED_PRISMATIC_AXES, JointAxis::LinX),
-            };
-            let target = values[j];
-            let mut builder = GenericJointBuilder::new(axes)
-                .local_frame1(to_glam_pose(&frame1))
-                .local_frame2(to_glam_pose(&frame2))
-                .contacts_enabled(false)
-                .motor_position(axis, target as f32, sim.motor_stiffness, damping);
-            if joint.lower.is_finite() && joint.upper.is_finite() {
-                builder = builder.limits(axis, [joint.lower as f32, joint.upper as f32]);
-            }
-            let handle = physics
-                .insert_multibody_joint(bodies[joint.parent], bodies[joint.child], builder.build())
-                .ok_or_else(|| Error::Urdf {
-                    element: format!("joint `{}`", joint.name),
-                    reason: "could not be added to the multibody (loop?)".into(),
-                })?;
-            joints.push(handle);
-            adjacent.push((joint.parent.min(joint.child), joint.parent.max(joint.child)));
-        }
-        // Generalised coordinates start at zero: displace the arm joints to q0 and the
-        // followers to their leaders' values.
-        let displaced = |(j, value): &(usize, &f64)| robot.arm_joints.contains(j) || **value != 0.0;
-        for (j, &value) in values.iter().enumerate().filter(displaced) {
-            if let Some((mb, link)) = physics.multibody_joints.get_mut(joints[j]) {
-                if let Some(l) = mb.link_mut(link) {
-                    l.joint.apply_displacement(&[value as f32]);
-                }
-            }
-        }
-        let followers = (robot.joints.iter().enumerate())
-            .filter(|(index, _)| !driven.contains(index))
-            .filter_map(|(index, joint)| {
-                let mimic = joint.mimic?;
-                Some(Follower {
-                    index,
-                    mimic,
-                    lower: joint.lower,
-                    upper: joint.upper,
-                    axis: free_axis(joint.kind).1,
-                    leader_on_arm: robot.arm_joints.iter().position(|&a| a == mimic.leader),
-                    leader_coordinate: free_axis(robot.joints.get(mimic.leader)?.kind).0,
-                })
-            })
-            .collect();
+        let bodies = insert_arm_bodies(&mut physics, robot, &values);
+        let gains = (sim.motor_stiffness, damping);
+        let joints = insert_arm_joints(&mut physics, robot, &bodies, &values, gains)?;
+        displace_arm_joints(&mut physics, robot, &joints, &values);
         if let Some((mb, _)) = joints
             .first()
             .and_then(|h| physics.multibody_joints.get_mut(*h))
@@ -411,15 +447,15 @@ impl World {
             stiffness: sim.motor_stiffness,
             damping,
             max_link_speed: sim.max_link_speed,
-            adjacent: adjacent
-                .into_iter()
+            adjacent: (robot.joints.iter())
+                .map(|j| (j.parent.min(j.child), j.parent.max(j.child)))
                 .chain(robot.ignored_pairs.iter().copied())
                 .collect(),
             hooks: (!robot.ignored_pairs.is_empty())
                 .then(|| IgnoredPairs(robot.ignored_pairs.clone())),
             grasp: None,
             wall: None,
-            followers,
+            followers: followers(robot, driven),
         })
     }
 
@@ -570,25 +606,23 @@ impl World {
         out
     }
 
+    /// The simulated pose of body `h` (identity for a handle not in the world, such as
+    /// the placeholder brick of a world being built).
+    fn pose_of(&self, h: RigidBodyHandle) -> Isometry3<f64> {
+        self.physics
+            .bodies
+            .get(h)
+            .map_or(Isometry3::identity(), |b| from_glam_pose(b.position()))
+    }
+
     /// World pose of every robot body (from the simulation, not from kinematics).
     pub fn body_poses(&self) -> Vec<Isometry3<f64>> {
-        self.bodies
-            .iter()
-            .map(|h| {
-                self.physics
-                    .bodies
-                    .get(*h)
-                    .map_or(Isometry3::identity(), |b| from_glam_pose(b.position()))
-            })
-            .collect()
+        self.bodies.iter().map(|h| self.pose_of(*h)).collect()
     }
 
     /// The brick's base-corner pose.
     pub fn brick_pose(&self) -> Isometry3<f64> {
-        self.physics
-            .bodies
-            .get(self.brick)
-            .map_or(Isometry3::identity(), |b| from_glam_pose(b.position()))
+        self.pose_of(self.brick)
     }
 }
 

@@ -10,7 +10,7 @@
 //! not modelled: adhesion (a laid brick is held by gravity and friction only) and the
 //! mortar squeezing out as a brick is tapped down.
 
-use super::{from_glam_pose, to_glam_pose, World};
+use super::{to_glam_pose, World};
 use nalgebra::{Isometry3, Point3, Vector3};
 use rapier3d::prelude::*;
 
@@ -55,24 +55,13 @@ impl World {
         };
         grasp.materials.mortar = Some((mortar.0 as f32, mortar.1 as f32));
         let physics = &mut self.physics;
-        let footing = physics.insert_body(
-            RigidBodyBuilder::fixed()
-                .pose(to_glam_pose(&spec.footing_pose))
-                .build(),
+        let footing = super::grasp::insert_fixed_boxes(
+            physics,
+            &spec.footing_pose,
+            &spec.footing_boxes,
+            mortar.0 as f32,
+            TAG_FOOTING,
         );
-        for b in &spec.footing_boxes {
-            let h = b.half_extents;
-            let c = ColliderBuilder::cuboid(h.x as f32, h.y as f32, h.z as f32)
-                .translation(Vector::new(
-                    b.centre.x as f32,
-                    b.centre.y as f32,
-                    b.centre.z as f32,
-                ))
-                .friction(mortar.0 as f32)
-                .user_data(TAG_FOOTING)
-                .build();
-            physics.insert_collider(c, Some(footing));
-        }
         let h = spec.brick_half_extents;
         let (hx, hy, hz) = (h.x as f32, h.y as f32, h.z as f32);
         let j = spec.joint as f32;
@@ -116,15 +105,7 @@ impl World {
     /// Base-corner poses of the laid bricks (empty without a wall).
     pub fn laid_brick_poses(&self) -> Vec<Isometry3<f64>> {
         self.wall.as_ref().map_or_else(Vec::new, |w| {
-            w.bricks
-                .iter()
-                .map(|h| {
-                    self.physics
-                        .bodies
-                        .get(*h)
-                        .map_or(Isometry3::identity(), |b| from_glam_pose(b.position()))
-                })
-                .collect()
+            w.bricks.iter().map(|h| self.pose_of(*h)).collect()
         })
     }
 
@@ -141,13 +122,7 @@ impl World {
     pub fn footing(&self) -> (Isometry3<f64>, Vec<LocalBox>) {
         match self.wall.as_ref() {
             None => (Isometry3::identity(), Vec::new()),
-            Some(w) => (
-                self.physics
-                    .bodies
-                    .get(w.footing)
-                    .map_or(Isometry3::identity(), |b| from_glam_pose(b.position())),
-                w.footing_boxes.clone(),
-            ),
+            Some(w) => (self.pose_of(w.footing), w.footing_boxes.clone()),
         }
     }
 
