@@ -779,23 +779,7 @@ fn massless_link(name: &str) -> urdf_rs::Link {
 }
 
 fn fixed_joint(name: &str, parent: &str, child: &str, origin: &Isometry3<f64>) -> urdf_rs::Joint {
-    urdf_rs::Joint {
-        name: name.to_string(),
-        joint_type: urdf_rs::JointType::Fixed,
-        origin: urdf_pose(origin),
-        parent: urdf_rs::LinkName {
-            link: parent.to_string(),
-        },
-        child: urdf_rs::LinkName {
-            link: child.to_string(),
-        },
-        axis: urdf_rs::Axis::default(),
-        limit: urdf_rs::JointLimit::default(),
-        calibration: None,
-        dynamics: None,
-        mimic: None,
-        safety_controller: None,
-    }
+    super::urdf::fixed_joint(name, parent, child, urdf_pose(origin))
 }
 
 /// `base`, or `base_1`, `base_2`, ... : the first name no link of `robot` has.

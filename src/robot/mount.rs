@@ -173,24 +173,16 @@ pub(super) fn mount_gripper(
     if let Some(dir) = gripper_dir {
         anchor_meshes(&mut gripper, dir);
     }
-    arm.joints.push(urdf_rs::Joint {
-        name: mount_joint,
-        joint_type: urdf_rs::JointType::Fixed,
-        origin: urdf_rs::Pose {
-            xyz: urdf_rs::Vec3(mount.xyz_m),
-            rpy: urdf_rs::Vec3(mount.rpy_rad),
-        },
-        parent: urdf_rs::LinkName {
-            link: mount.link.to_string(),
-        },
-        child: urdf_rs::LinkName { link: root },
-        axis: urdf_rs::Axis::default(),
-        limit: urdf_rs::JointLimit::default(),
-        calibration: None,
-        dynamics: None,
-        mimic: None,
-        safety_controller: None,
-    });
+    let origin = urdf_rs::Pose {
+        xyz: urdf_rs::Vec3(mount.xyz_m),
+        rpy: urdf_rs::Vec3(mount.rpy_rad),
+    };
+    arm.joints.push(super::urdf::fixed_joint(
+        &mount_joint,
+        mount.link,
+        &root,
+        origin,
+    ));
     arm.links.append(&mut gripper.links);
     arm.joints.append(&mut gripper.joints);
     arm.name = format!("{}+{}", arm.name, gripper.name);

@@ -33,6 +33,33 @@ fn finite(element: &str, what: &str, values: &[f64]) -> Result<()> {
     }
 }
 
+/// A fixed URDF joint `name` holding link `child` at `origin` in link `parent`'s frame
+/// (the joints a converted MJCF adds, the gripper's mount).
+pub(super) fn fixed_joint(
+    name: &str,
+    parent: &str,
+    child: &str,
+    origin: urdf_rs::Pose,
+) -> urdf_rs::Joint {
+    urdf_rs::Joint {
+        name: name.to_string(),
+        joint_type: urdf_rs::JointType::Fixed,
+        origin,
+        parent: urdf_rs::LinkName {
+            link: parent.to_string(),
+        },
+        child: urdf_rs::LinkName {
+            link: child.to_string(),
+        },
+        axis: urdf_rs::Axis::default(),
+        limit: urdf_rs::JointLimit::default(),
+        calibration: None,
+        dynamics: None,
+        mimic: None,
+        safety_controller: None,
+    }
+}
+
 /// How mesh geometry is found and turned into colliders while one URDF loads.
 pub(super) struct MeshContext {
     pub paths: MeshPaths,
