@@ -7,7 +7,7 @@
 //! 200 mm above the ground, its first brick 1000 mm out along x and 800 mm to the -y
 //! side of the base: within the arm's reach, clear of the source region (y >= 400 mm).
 
-use super::{check, check_finite, check_non_negative, check_positive};
+use super::{check, check_fields, check_finite, check_non_negative, check_positive};
 use crate::error::Result;
 use serde::{Deserialize, Serialize};
 
@@ -161,32 +161,38 @@ impl LayConfig {
             check_finite(&format!("lay.position_mm[{i}]"), *v)?;
         }
         check_finite("lay.azimuth_deg", self.azimuth_deg)?;
-        for (key, v) in [
-            ("lay.joint_mm", self.joint_mm),
-            ("lay.preplace_height_mm", self.preplace_height_mm),
-            ("lay.place_speed_mm_s", self.place_speed_mm_s),
-            ("lay.carry_tolerance_mm", self.carry_tolerance_mm),
-            ("lay.place_tolerance_mm", self.place_tolerance_mm),
-            ("lay.place_tolerance_deg", self.place_tolerance_deg),
-            ("lay.release_open_mm", self.release_open_mm),
-            ("lay.success_distance_mm", self.success_distance_mm),
-            ("lay.success_rotation_deg", self.success_rotation_deg),
-            ("lay.max_wall_disturbance_mm", self.max_wall_disturbance_mm),
-            ("lay.rest_speed_mm_s", self.rest_speed_mm_s),
-        ] {
-            check_positive(key, v)?;
-        }
-        for (key, v) in [
-            ("lay.mortar_friction", self.mortar_friction),
-            ("lay.mortar_restitution", self.mortar_restitution),
-            ("lay.footing_margin_mm", self.footing_margin_mm),
-            ("lay.grasp_depth_mm", self.grasp_depth_mm),
-            ("lay.release_height_mm", self.release_height_mm),
-            ("lay.retreat_mm", self.retreat_mm),
-            ("lay.settle_s", self.settle_s),
-        ] {
-            check_non_negative(key, v)?;
-        }
+        check_fields!(
+            check_positive,
+            self,
+            "lay",
+            [
+                joint_mm,
+                preplace_height_mm,
+                place_speed_mm_s,
+                carry_tolerance_mm,
+                place_tolerance_mm,
+                place_tolerance_deg,
+                release_open_mm,
+                success_distance_mm,
+                success_rotation_deg,
+                max_wall_disturbance_mm,
+                rest_speed_mm_s,
+            ]
+        )?;
+        check_fields!(
+            check_non_negative,
+            self,
+            "lay",
+            [
+                mortar_friction,
+                mortar_restitution,
+                footing_margin_mm,
+                grasp_depth_mm,
+                release_height_mm,
+                retreat_mm,
+                settle_s,
+            ]
+        )?;
         check(
             self.mortar_restitution <= 1.0,
             "lay.mortar_restitution",

@@ -287,6 +287,17 @@ fn shown(v: Option<&toml::Value>) -> String {
 // The check helpers every section's `validate` uses, so that a bad value is always
 // reported the same way: the key, then the reason.
 
+/// `$rule` (one of the `check_*` helpers) applied to each field of `$section` named in
+/// the list, in order, each keyed `"$prefix.field"`: the key is spelled once, by the field.
+macro_rules! check_fields {
+    ($rule:ident, $section:expr, $prefix:literal, [$($field:ident),+ $(,)?]) => {
+        [$((concat!($prefix, ".", stringify!($field)), $section.$field)),+]
+            .into_iter()
+            .try_for_each(|(key, v)| $rule(key, v))
+    };
+}
+use check_fields;
+
 fn check(ok: bool, key: &str, reason: impl FnOnce() -> String) -> Result<()> {
     if ok {
         Ok(())

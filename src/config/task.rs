@@ -2,8 +2,8 @@
 //! what the agent observes.
 
 use super::{
-    check, check_at_least, check_finite, check_non_negative, check_positive, check_range,
-    check_within, parse_named, SimConfig,
+    check, check_at_least, check_fields, check_finite, check_non_negative, check_positive,
+    check_range, check_within, parse_named, SimConfig,
 };
 use crate::error::Result;
 use serde::{Deserialize, Serialize};
@@ -323,71 +323,49 @@ impl TaskConfig {
                 )
             },
         )?;
-        // (key, value, whether 0 is allowed): rates, scales and lengths are positive,
-        // weights, bonuses and penalties only non-negative.
-        for (key, v, zero_ok) in [
-            ("task.success_distance_mm", self.success_distance_mm, false),
-            (
-                "task.success_rotation_deg",
-                self.success_rotation_deg,
-                false,
-            ),
-            ("task.action_scale_deg", self.action_scale_deg, false),
-            (
-                "task.cost_coarse_distance_mm",
-                self.cost_coarse_distance_mm,
-                false,
-            ),
-            (
-                "task.cost_coarse_rotation_deg",
-                self.cost_coarse_rotation_deg,
-                false,
-            ),
-            (
-                "task.cost_fine_distance_mm",
-                self.cost_fine_distance_mm,
-                false,
-            ),
-            (
-                "task.cost_fine_rotation_deg",
-                self.cost_fine_rotation_deg,
-                false,
-            ),
-            (
-                "task.reward_distance_scale_mm",
-                self.reward_distance_scale_mm,
-                false,
-            ),
-            (
-                "task.reward_rotation_scale_deg",
-                self.reward_rotation_scale_deg,
-                false,
-            ),
-            ("task.success_bonus", self.success_bonus, true),
-            ("task.success_reward", self.success_reward, true),
-            (
-                "task.success_precision_reward",
-                self.success_precision_reward,
-                true,
-            ),
-            (
-                "task.action_scale_near_mm",
-                self.action_scale_near_mm,
-                false,
-            ),
-            ("task.observation_fine_mm", self.observation_fine_mm, false),
-            ("task.cost_coarse_weight", self.cost_coarse_weight, true),
-            ("task.cost_fine_weight", self.cost_fine_weight, true),
-            ("task.near_bonus", self.near_bonus, true),
-            ("task.joint_limit_penalty", self.joint_limit_penalty, true),
-            ("task.collision_penalty", self.collision_penalty, true),
-        ] {
-            if zero_ok {
-                check_non_negative(key, v)?;
-            } else {
-                check_positive(key, v)?;
-            }
-        }
+        // Rates, scales and lengths are positive; weights, bonuses and penalties only
+        // non-negative (in this order, so a config with several bad values names the same
+        // one first as it did).
+        check_fields!(
+            check_positive,
+            self,
+            "task",
+            [
+                success_distance_mm,
+                success_rotation_deg,
+                action_scale_deg,
+                cost_coarse_distance_mm,
+                cost_coarse_rotation_deg,
+                cost_fine_distance_mm,
+                cost_fine_rotation_deg,
+                reward_distance_scale_mm,
+                reward_rotation_scale_deg,
+            ]
+        )?;
+        check_fields!(
+            check_non_negative,
+            self,
+            "task",
+            [success_bonus, success_reward, success_precision_reward]
+        )?;
+        check_fields!(
+            check_positive,
+            self,
+            "task",
+            [action_scale_near_mm, observation_fine_mm]
+        )?;
+        check_fields!(
+            check_non_negative,
+            self,
+            "task",
+            [
+                cost_coarse_weight,
+                cost_fine_weight,
+                near_bonus,
+                joint_limit_penalty,
+                collision_penalty,
+            ]
+        )?;
         for (i, v) in self.initial_joints_deg.iter().enumerate() {
             check_finite(&format!("task.initial_joints_deg[{i}]"), *v)?;
         }
