@@ -361,12 +361,12 @@ mod tests {
         let mut resumed = VecEnv::new(vec![world(3), world(4)], 1).expect("worlds");
         resumed.reset();
         resumed.continue_episodes(&played, 5);
-        assert!(resumed
-            .step(&still)
-            .expect("step")
-            .finished
-            .iter()
-            .all(Option::is_none));
+        // Which worlds' episodes one more step ends.
+        let ends = |env: &mut VecEnv<_>| -> Vec<bool> {
+            let step = env.step(&still).expect("step");
+            step.finished.iter().map(Option::is_some).collect()
+        };
+        assert_eq!(ends(&mut resumed), [false, false]);
         let step = resumed.step(&still).expect("step");
         for ended in &step.finished {
             assert_eq!(ended.map(|e| e.length), Some(5));
@@ -377,11 +377,6 @@ mod tests {
         for _ in 0..4 {
             resumed.step(&still).expect("step");
         }
-        assert!(resumed
-            .step(&still)
-            .expect("step")
-            .finished
-            .iter()
-            .all(Option::is_some));
+        assert_eq!(ends(&mut resumed), [true, true]);
     }
 }

@@ -50,20 +50,14 @@ pub enum TaskSummary {
 impl TaskSummary {
     /// The summary of the task's outcomes (`None` for a task that adds nothing).
     pub fn of(outcomes: &[TaskOutcome]) -> Option<TaskSummary> {
-        let grasp: Vec<GraspEpisode> = outcomes
-            .iter()
-            .filter_map(|o| match o {
-                TaskOutcome::Grasp(e) => Some(*e),
-                _ => None,
-            })
-            .collect();
-        let lay: Vec<LayEpisode> = outcomes
-            .iter()
-            .filter_map(|o| match o {
-                TaskOutcome::Lay(e) => Some(*e),
-                _ => None,
-            })
-            .collect();
+        let (mut grasp, mut lay) = (Vec::<GraspEpisode>::new(), Vec::<LayEpisode>::new());
+        for o in outcomes {
+            match o {
+                TaskOutcome::Grasp(e) => grasp.push(*e),
+                TaskOutcome::Lay(e) => lay.push(*e),
+                TaskOutcome::None => {}
+            }
+        }
         if !lay.is_empty() {
             return Some(TaskSummary::Lay(LaySummary::of(&lay)));
         }

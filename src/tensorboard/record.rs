@@ -99,32 +99,25 @@ mod tests {
             vec![b"first".to_vec(), Vec::new(), b"third record".to_vec()]
         );
 
+        // What the reader keeps of a damaged file, and the reason it gives for stopping.
+        let damaged = |at: usize, mask: u8| {
+            let mut bad = file.clone();
+            bad[at] ^= mask;
+            read_records(&bad)
+        };
+        let stops = |read: &Records, kept: usize, why: &str| {
+            assert_eq!(read.records.len(), kept);
+            assert!(
+                read.stopped.as_deref().is_some_and(|s| s.contains(why)),
+                "{:?}",
+                read.stopped
+            );
+        };
         // A cut tail keeps the whole records before it.
-        let cut = read_records(&file[..file.len() - 3]);
-        assert_eq!(cut.records.len(), 2);
-        assert!(cut
-            .stopped
-            .as_deref()
-            .is_some_and(|s| s.contains("cut short")));
-
+        stops(&read_records(&file[..file.len() - 3]), 2, "cut short");
         // A flipped data byte fails its CRC.
-        let mut bad = file.clone();
-        bad[12] ^= 1;
-        let read = read_records(&bad);
-        assert!(read.records.is_empty());
-        assert!(read
-            .stopped
-            .as_deref()
-            .is_some_and(|s| s.contains("data's CRC")));
-
+        stops(&damaged(12, 1), 0, "data's CRC");
         // So does a flipped length byte, before its length is trusted.
-        let mut bad = file;
-        bad[0] ^= 0x40;
-        let read = read_records(&bad);
-        assert!(read.records.is_empty());
-        assert!(read
-            .stopped
-            .as_deref()
-            .is_some_and(|s| s.contains("length's CRC")));
+        stops(&damaged(0, 0x40), 0, "length's CRC");
     }
 }
