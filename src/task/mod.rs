@@ -47,7 +47,7 @@ pub use goal::{goal_to_pose, pose_to_goal, GOAL_DIM};
 pub use ik::IkPolicy;
 pub(crate) use observation::goal_observation;
 pub use observation::RELATIVE_FINE_ROTATION;
-pub use outcome::{TaskOutcome, TaskSummary};
+pub use outcome::{PhaseTables, TaskOutcome, TaskSummary};
 pub use perceive::Perceived;
 pub use perceive::{measure_perception, PerceptionOutcome, PerceptionSummary};
 pub use plugin::Task;

@@ -4,6 +4,7 @@
 
 use super::grasp::{GraspEpisode, GraspSummary};
 use super::lay::{LayEpisode, LaySummary};
+use crate::distribution::Distribution;
 use serde::{Deserialize, Serialize};
 
 /// The fields a task adds to an episode's outcome.
@@ -73,23 +74,64 @@ impl TaskSummary {
     }
 }
 
-/// For each of `phases` (by `name`), how many of `eps` satisfy `f`: the phase tables
-/// of a task's summary (failures by phase, episodes that reached each phase).
-pub(crate) fn count_by_phase<E, P: Copy>(
-    eps: &[E],
-    phases: &[P],
-    name: impl Fn(P) -> &'static str,
-    f: impl Fn(&E, P) -> bool,
-) -> Vec<(String, usize)> {
-    phases
-        .iter()
-        .map(|&p| (name(p).to_string(), eps.iter().filter(|e| f(e, p)).count()))
-        .collect()
+/// The phase tables of a task's summary: counts of episodes per phase, in phase order,
+/// each phase by its name.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PhaseTables {
+    /// Failed episodes by the phase they ended in (in the last phase, done: completed
+    /// every phase but missed a criterion of success).
+    pub failures_by_phase: Vec<(String, usize)>,
+    /// Episodes that reached each phase or a later one (the first phase: all).
+    pub reached_phase: Vec<(String, usize)>,
+}
+
+impl PhaseTables {
+    /// The tables of `eps` over `phases` (named by `name`), `ended` giving the phase
+    /// each episode ended in and whether it succeeded.
+    pub(crate) fn of<E, P: Copy + PartialOrd>(
+        eps: &[E],
+        phases: &[P],
+        name: impl Fn(P) -> &'static str,
+        ended: impl Fn(&E) -> (P, bool),
+    ) -> Self {
+        let count = |f: &dyn Fn((P, bool), P) -> bool| -> Vec<(String, usize)> {
+            phases
+                .iter()
+                .map(|&p| {
+                    let n = eps.iter().filter(|e| f(ended(e), p)).count();
+                    (name(p).to_string(), n)
+                })
+                .collect()
+        };
+        PhaseTables {
+            failures_by_phase: count(&|(at, success), p| !success && at == p),
+            reached_phase: count(&|(at, _), p| at >= p),
+        }
+    }
+
+    /// A task's summary text: these tables, then a line per figure (label, median, p90
+    /// and max), the figures' values aligned.
+    pub(crate) fn text_with(&self, task: &str, figures: &[(&str, &Distribution)]) -> String {
+        let mut lines = vec![
+            format!(
+                "  {task}: failures by phase: {}",
+                phase_counts_text(&self.failures_by_phase)
+            ),
+            format!(
+                "  episodes that reached each phase: {}",
+                phase_counts_text(&self.reached_phase)
+            ),
+        ];
+        for (label, d) in figures {
+            lines.push(format!("  {label:<24}{}", d.median_p90_max()));
+        }
+        lines.join("\n")
+    }
 }
 
 /// A phase table as one line, `reach 4, close 3`, leaving out the empty phases
 /// (`none` when all are).
-pub(crate) fn phase_counts_text(v: &[(String, usize)]) -> String {
+fn phase_counts_text(v: &[(String, usize)]) -> String {
     let parts: Vec<String> = v
         .iter()
         .filter(|(_, k)| *k > 0)
@@ -99,5 +141,93 @@ pub(crate) fn phase_counts_text(v: &[(String, usize)]) -> String {
         "none".to_string()
     } else {
         parts.join(", ")
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::task::grasp::Phase;
+    use crate::task::lay::LayPhase;
+
+    fn picks() -> GraspSummary {
+        let ended = |phase, success, rise_mm| GraspEpisode {
+            phase,
+            success,
+            rise_mm,
+            max_grip_n: 80.0,
+            ..GraspEpisode::default()
+        };
+        GraspSummary::of(&[
+            ended(Phase::Done, true, 51.0),
+            ended(Phase::Close, false, 0.5),
+            ended(Phase::Done, false, 12.0),
+        ])
+    }
+
+    fn lays() -> LaySummary {
+        let ended = |phase, success, placement_mm| LayEpisode {
+            phase,
+            success,
+            placement_mm,
+            ..LayEpisode::default()
+        };
+        LaySummary::of(&[
+            ended(LayPhase::Done, true, 0.4),
+            ended(LayPhase::Carry, false, 90.0),
+            ended(LayPhase::Done, false, 4.0),
+        ])
+    }
+
+    #[test]
+    fn the_summaries_read_as_they_always_have() {
+        let d = Distribution::median_p90_max;
+        let s = picks();
+        assert_eq!(
+            s.to_text(),
+            format!(
+                "  pick: failures by phase: close 1, done 1\n  episodes that reached each phase: reach 3, approach 3, close 3, lift 2, hold 2, done 2\n  brick rise (mm):        {}\n  slip in hold (mm):      {}\n  slip grip..end (mm):    {}\n  max penetration (mm):   {}\n  max grip force (N):     {}",
+                d(&s.rise_mm),
+                d(&s.hold_slip_mm),
+                d(&s.grip_slip_mm),
+                d(&s.max_penetration_mm),
+                d(&s.max_grip_n),
+            )
+        );
+        let s = lays();
+        assert_eq!(
+            s.to_text(),
+            format!(
+                "  lay: failures by phase: carry 1, done 1\n  episodes that reached each phase: pick 3, carry 3, place 2, release 2, settle 2, done 2\n  placement (mm):         {}\n  placement (deg):        {}\n  wall disturbance (mm):  {}",
+                d(&s.placement_mm),
+                d(&s.placement_deg),
+                d(&s.wall_disturbance_mm),
+            )
+        );
+    }
+
+    #[test]
+    fn the_phase_tables_stand_in_the_summary_json_as_its_own_fields() {
+        let s = TaskSummary::Grasp(picks());
+        let json = serde_json::to_value(&s).expect("json");
+        let fields = &json["grasp"];
+        assert_eq!(
+            fields["failures_by_phase"][0],
+            serde_json::json!(["reach", 0])
+        );
+        assert_eq!(fields["reached_phase"][5], serde_json::json!(["done", 2]));
+        assert!(fields.get("phases").is_none(), "{json}");
+        let back: TaskSummary = serde_json::from_value(json).expect("reads back");
+        assert_eq!(back, s);
+        let s = TaskSummary::Lay(lays());
+        let text = serde_json::to_string(&s).expect("json");
+        assert!(
+            text.starts_with(r#"{"lay":{"failures_by_phase":[["pick",0],"#),
+            "{text}"
+        );
+        assert_eq!(
+            serde_json::from_str::<TaskSummary>(&text).expect("reads back"),
+            s
+        );
     }
 }

@@ -4,7 +4,7 @@
 
 use super::{GraspEpisode, Phase};
 use crate::distribution::Distribution;
-use crate::task::outcome::{count_by_phase, phase_counts_text};
+use crate::task::outcome::PhaseTables;
 use serde::{Deserialize, Serialize};
 
 impl GraspEpisode {
@@ -35,10 +35,10 @@ impl GraspEpisode {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct GraspSummary {
     /// Failed episodes by the phase they ended in (reach, approach, close, lift, hold,
-    /// done = completed the hold but missed the rise or the slip criterion).
-    pub failures_by_phase: Vec<(String, usize)>,
-    /// Episodes that reached each phase or a later one (reach = all).
-    pub reached_phase: Vec<(String, usize)>,
+    /// done = completed the hold but missed the rise or the slip criterion), and those
+    /// that reached each phase or a later one (reach = all).
+    #[serde(flatten)]
+    pub phases: PhaseTables,
     /// Rise of the brick at the end, mm, over all episodes.
     pub rise_mm: Distribution,
     /// Slip during the hold, mm, over episodes that reached the end of it.
@@ -56,12 +56,8 @@ impl GraspSummary {
         let col = |f: &dyn Fn(&GraspEpisode) -> Option<f64>| -> Distribution {
             Distribution::of(&eps.iter().filter_map(f).collect::<Vec<_>>())
         };
-        let count = |f: &dyn Fn(&GraspEpisode, Phase) -> bool| {
-            count_by_phase(eps, &Phase::ALL, Phase::name, f)
-        };
         GraspSummary {
-            failures_by_phase: count(&|e, p| !e.success && e.phase == p),
-            reached_phase: count(&|e, p| e.phase >= p),
+            phases: PhaseTables::of(eps, &Phase::ALL, Phase::name, |e| (e.phase, e.success)),
             rise_mm: col(&|e| Some(e.rise_mm)),
             hold_slip_mm: col(&|e| (e.phase == Phase::Done).then_some(e.hold_slip_mm)),
             grip_slip_mm: col(&|e| (e.phase >= Phase::Lift).then_some(e.grip_slip_mm)),
@@ -72,17 +68,13 @@ impl GraspSummary {
 
     /// A few human-readable lines.
     pub fn to_text(&self) -> String {
-        let d = Distribution::median_p90_max;
-        let listed = phase_counts_text;
-        format!(
-            "  pick: failures by phase: {}\n  episodes that reached each phase: {}\n  brick rise (mm):        {}\n  slip in hold (mm):      {}\n  slip grip..end (mm):    {}\n  max penetration (mm):   {}\n  max grip force (N):     {}",
-            listed(&self.failures_by_phase),
-            listed(&self.reached_phase),
-            d(&self.rise_mm),
-            d(&self.hold_slip_mm),
-            d(&self.grip_slip_mm),
-            d(&self.max_penetration_mm),
-            d(&self.max_grip_n),
-        )
+        let figures = [
+            ("brick rise (mm):", &self.rise_mm),
+            ("slip in hold (mm):", &self.hold_slip_mm),
+            ("slip grip..end (mm):", &self.grip_slip_mm),
+            ("max penetration (mm):", &self.max_penetration_mm),
+            ("max grip force (N):", &self.max_grip_n),
+        ];
+        self.phases.text_with("pick", &figures)
     }
 }

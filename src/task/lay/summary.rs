@@ -3,7 +3,7 @@
 
 use super::{LayEpisode, LayPhase};
 use crate::distribution::Distribution;
-use crate::task::outcome::{count_by_phase, phase_counts_text};
+use crate::task::outcome::PhaseTables;
 use serde::{Deserialize, Serialize};
 
 impl LayEpisode {
@@ -36,10 +36,10 @@ impl LayEpisode {
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct LaySummary {
     /// Failed episodes by the phase they ended in (pick, carry, place, release, settle;
-    /// done = completed the settle but missed a tolerance).
-    pub failures_by_phase: Vec<(String, usize)>,
-    /// Episodes that reached each phase or a later one (pick = all).
-    pub reached_phase: Vec<(String, usize)>,
+    /// done = completed the settle but missed a tolerance), and those that reached each
+    /// phase or a later one (pick = all).
+    #[serde(flatten)]
+    pub phases: PhaseTables,
     /// The brick's centre from its slot, mm, over the episodes that completed the settle.
     pub placement_mm: Distribution,
     /// The brick's rotation from its slot, deg, over the same episodes.
@@ -58,12 +58,10 @@ impl LaySummary {
                     .collect::<Vec<_>>(),
             )
         };
-        let count = |f: &dyn Fn(&LayEpisode, LayPhase) -> bool| {
-            count_by_phase(eps, &LayPhase::ALL, LayPhase::name, f)
-        };
         LaySummary {
-            failures_by_phase: count(&|e, p| !e.success && e.phase == p),
-            reached_phase: count(&|e, p| e.phase >= p),
+            phases: PhaseTables::of(eps, &LayPhase::ALL, LayPhase::name, |e| {
+                (e.phase, e.success)
+            }),
             placement_mm: settled(&|e| e.placement_mm),
             placement_deg: settled(&|e| e.placement_deg),
             wall_disturbance_mm: settled(&|e| e.wall_disturbance_mm),
@@ -72,15 +70,11 @@ impl LaySummary {
 
     /// A few human-readable lines.
     pub fn to_text(&self) -> String {
-        let d = Distribution::median_p90_max;
-        let listed = phase_counts_text;
-        format!(
-            "  lay: failures by phase: {}\n  episodes that reached each phase: {}\n  placement (mm):         {}\n  placement (deg):        {}\n  wall disturbance (mm):  {}",
-            listed(&self.failures_by_phase),
-            listed(&self.reached_phase),
-            d(&self.placement_mm),
-            d(&self.placement_deg),
-            d(&self.wall_disturbance_mm),
-        )
+        let figures = [
+            ("placement (mm):", &self.placement_mm),
+            ("placement (deg):", &self.placement_deg),
+            ("wall disturbance (mm):", &self.wall_disturbance_mm),
+        ];
+        self.phases.text_with("lay", &figures)
     }
 }
