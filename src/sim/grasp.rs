@@ -131,6 +131,18 @@ pub struct SupportBox {
     pub half_extents: Vector3<f64>,
 }
 
+impl SupportBox {
+    /// The box spanning `x`, `y` and `z`, each a `(low, high)` range, m.
+    pub fn spanning(x: (f64, f64), y: (f64, f64), z: (f64, f64)) -> Self {
+        let span = |(lo, hi): (f64, f64)| ((lo + hi) / 2.0, (hi - lo) / 2.0);
+        let ((cx, hx), (cy, hy), (cz, hz)) = (span(x), span(y), span(z));
+        SupportBox {
+            centre: Vector3::new(cx, cy, cz),
+            half_extents: Vector3::new(hx, hy, hz),
+        }
+    }
+}
+
 /// Insert a fixed body at `pose` made of `boxes` (in its frame), their colliders with
 /// `friction` and the tag `tag`: the support, the wall's footing.
 pub(super) fn insert_fixed_boxes(
@@ -151,18 +163,6 @@ pub(super) fn insert_fixed_boxes(
         physics.insert_collider(collider, Some(body));
     }
     body
-}
-
-impl SupportBox {
-    /// The box spanning `x`, `y` and `z`, each a `(low, high)` range, m.
-    pub fn spanning(x: (f64, f64), y: (f64, f64), z: (f64, f64)) -> Self {
-        let span = |(lo, hi): (f64, f64)| ((lo + hi) / 2.0, (hi - lo) / 2.0);
-        let ((cx, hx), (cy, hy), (cz, hz)) = (span(x), span(y), span(z));
-        SupportBox {
-            centre: Vector3::new(cx, cy, cz),
-            half_extents: Vector3::new(hx, hy, hz),
-        }
-    }
 }
 
 /// The parts only the grasp world has.
