@@ -419,34 +419,6 @@ mod tests {
     }
 
     #[test]
-    fn checked_fields_are_refused_by_their_own_keys_and_rules() {
-        for (text, message) in [
-            (
-                "[lay]\njoint_mm = 0.0\n",
-                "`lay.joint_mm` is invalid: 0 must be positive",
-            ),
-            (
-                "[lay]\nsettle_s = -1.0\n",
-                "`lay.settle_s` is invalid: -1 must be >= 0",
-            ),
-            (
-                "[task]\nobservation_fine_mm = 0.0\n",
-                "`task.observation_fine_mm` is invalid: 0 must be positive",
-            ),
-            (
-                "[task]\ncollision_penalty = -2.0\n",
-                "`task.collision_penalty` is invalid: -2 must be >= 0",
-            ),
-        ] {
-            let err = Config::from_toml_str(text, "t.toml").unwrap_err();
-            assert!(err.to_string().contains(message), "{text}: {err}");
-        }
-        // Zero is a weight, bonus or penalty the non-negative rule lets through.
-        let cfg = Config::from_toml_str("[task]\nnear_bonus = 0.0\n", "t.toml").expect("0 ok");
-        assert_eq!(cfg.task.near_bonus, 0.0);
-    }
-
-    #[test]
     fn bad_values_name_their_key() {
         for (text, key) in [
             (
@@ -480,6 +452,23 @@ mod tests {
             (
                 "[train.curriculum]\nlevels = 3\nstart_distance_mm = -5.0\n",
                 "train.curriculum.start_distance_mm",
+            ),
+            // Keyed by `check_fields!`, with each list's rule.
+            (
+                "[lay]\njoint_mm = 0.0\n",
+                "`lay.joint_mm` is invalid: 0 must be positive",
+            ),
+            (
+                "[lay]\nsettle_s = -1.0\n",
+                "`lay.settle_s` is invalid: -1 must be >= 0",
+            ),
+            (
+                "[task]\nobservation_fine_mm = 0.0\n",
+                "`task.observation_fine_mm` is invalid: 0 must be positive",
+            ),
+            (
+                "[task]\ncollision_penalty = -2.0\n",
+                "`task.collision_penalty` is invalid: -2 must be >= 0",
             ),
         ] {
             let err = Config::from_toml_str(text, "t.toml").unwrap_err();

@@ -150,6 +150,16 @@ mod tests {
     use crate::task::grasp::Phase;
     use crate::task::lay::LayPhase;
 
+    /// A task's episodes: one that succeeded, one that failed in `early`, one that ended
+    /// `done` but failed; `ended` makes one of its phase, success and a figure.
+    fn episodes<E, P: Copy>(done: P, early: P, ended: impl Fn(P, bool, f64) -> E) -> Vec<E> {
+        vec![
+            ended(done, true, 0.4),
+            ended(early, false, 90.0),
+            ended(done, false, 4.0),
+        ]
+    }
+
     fn picks() -> GraspSummary {
         let ended = |phase, success, rise_mm| GraspEpisode {
             phase,
@@ -158,11 +168,7 @@ mod tests {
             max_grip_n: 80.0,
             ..GraspEpisode::default()
         };
-        GraspSummary::of(&[
-            ended(Phase::Done, true, 51.0),
-            ended(Phase::Close, false, 0.5),
-            ended(Phase::Done, false, 12.0),
-        ])
+        GraspSummary::of(&episodes(Phase::Done, Phase::Close, ended))
     }
 
     fn lays() -> LaySummary {
@@ -172,38 +178,28 @@ mod tests {
             placement_mm,
             ..LayEpisode::default()
         };
-        LaySummary::of(&[
-            ended(LayPhase::Done, true, 0.4),
-            ended(LayPhase::Carry, false, 90.0),
-            ended(LayPhase::Done, false, 4.0),
-        ])
+        LaySummary::of(&episodes(LayPhase::Done, LayPhase::Carry, ended))
     }
 
     #[test]
     fn the_summaries_read_as_they_always_have() {
+        let (p, l) = (picks(), lays());
         let d = Distribution::median_p90_max;
-        let s = picks();
-        assert_eq!(
-            s.to_text(),
-            format!(
-                "  pick: failures by phase: close 1, done 1\n  episodes that reached each phase: reach 3, approach 3, close 3, lift 2, hold 2, done 2\n  brick rise (mm):        {}\n  slip in hold (mm):      {}\n  slip grip..end (mm):    {}\n  max penetration (mm):   {}\n  max grip force (N):     {}",
-                d(&s.rise_mm),
-                d(&s.hold_slip_mm),
-                d(&s.grip_slip_mm),
-                d(&s.max_penetration_mm),
-                d(&s.max_grip_n),
-            )
+        let pick = format!(
+            "  pick: failures by phase: close 1, done 1\n  episodes that reached each phase: reach 3, approach 3, close 3, lift 2, hold 2, done 2\n  brick rise (mm):        {}\n  slip in hold (mm):      {}\n  slip grip..end (mm):    {}\n  max penetration (mm):   {}\n  max grip force (N):     {}",
+            d(&p.rise_mm),
+            d(&p.hold_slip_mm),
+            d(&p.grip_slip_mm),
+            d(&p.max_penetration_mm),
+            d(&p.max_grip_n),
         );
-        let s = lays();
-        assert_eq!(
-            s.to_text(),
-            format!(
-                "  lay: failures by phase: carry 1, done 1\n  episodes that reached each phase: pick 3, carry 3, place 2, release 2, settle 2, done 2\n  placement (mm):         {}\n  placement (deg):        {}\n  wall disturbance (mm):  {}",
-                d(&s.placement_mm),
-                d(&s.placement_deg),
-                d(&s.wall_disturbance_mm),
-            )
+        let lay = format!(
+            "  lay: failures by phase: carry 1, done 1\n  episodes that reached each phase: pick 3, carry 3, place 2, release 2, settle 2, done 2\n  placement (mm):         {}\n  placement (deg):        {}\n  wall disturbance (mm):  {}",
+            d(&l.placement_mm),
+            d(&l.placement_deg),
+            d(&l.wall_disturbance_mm),
         );
+        assert_eq!([p.to_text(), l.to_text()], [pick, lay]);
     }
 
     #[test]
