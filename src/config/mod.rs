@@ -294,6 +294,17 @@ fn shown(v: Option<&toml::Value>) -> String {
 // The check helpers every section's `validate` uses, so that a bad value is always
 // reported the same way: the key, then the reason.
 
+/// `$rule` (one of the `check_*` helpers) applied to each field of `$section` named in
+/// the list, in order, each keyed `"$prefix.field"`: the key is spelled once, by the field.
+macro_rules! check_fields {
+    ($rule:ident, $section:expr, $prefix:literal, [$($field:ident),+ $(,)?]) => {
+        [$((concat!($prefix, ".", stringify!($field)), $section.$field)),+]
+            .into_iter()
+            .try_for_each(|(key, v)| $rule(key, v))
+    };
+}
+use check_fields;
+
 fn check(ok: bool, key: &str, reason: impl FnOnce() -> String) -> Result<()> {
     if ok {
         Ok(())
@@ -448,6 +459,23 @@ mod tests {
             (
                 "[train.curriculum]\nlevels = 3\nstart_distance_mm = -5.0\n",
                 "train.curriculum.start_distance_mm",
+            ),
+            // Keyed by `check_fields!`, with each list's rule.
+            (
+                "[lay]\njoint_mm = 0.0\n",
+                "`lay.joint_mm` is invalid: 0 must be positive",
+            ),
+            (
+                "[lay]\nsettle_s = -1.0\n",
+                "`lay.settle_s` is invalid: -1 must be >= 0",
+            ),
+            (
+                "[task]\nobservation_fine_mm = 0.0\n",
+                "`task.observation_fine_mm` is invalid: 0 must be positive",
+            ),
+            (
+                "[task]\ncollision_penalty = -2.0\n",
+                "`task.collision_penalty` is invalid: -2 must be >= 0",
             ),
         ] {
             let err = Config::from_toml_str(text, "t.toml").unwrap_err();
