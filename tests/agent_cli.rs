@@ -319,3 +319,70 @@ fn demonstration_worlds_must_leave_the_actor_a_world() {
     );
     assert_eq!(e.trim_end().lines().count(), 1, "{e}");
 }
+
+#[test]
+fn a_handover_without_demonstration_worlds_is_refused_by_name() {
+    let tmp = tempfile::tempdir().expect("tmp");
+    let cfg = tmp.path().join("handover.toml");
+    std::fs::write(
+        &cfg,
+        "[task]\nkind = \"grasp\"\n[train]\ndemo_handover_steps = 100\n",
+    )
+    .expect("write");
+    let o = bin(&[
+        "train",
+        "--config",
+        &cfg.display().to_string(),
+        "--steps",
+        "10",
+        "--out",
+        &tmp.path().join("run").display().to_string(),
+    ]);
+    assert_eq!(o.status.code(), Some(1));
+    let e = stderr(&o);
+    assert!(
+        e.contains("train.demo_handover_steps") && e.contains("demo_worlds is 0"),
+        "{e}"
+    );
+    assert_eq!(e.trim_end().lines().count(), 1, "{e}");
+}
+
+#[test]
+fn a_pick_with_demonstrations_that_hand_over_trains_and_keeps_its_handovers() {
+    let tmp = tempfile::tempdir().expect("tmp");
+    let (run, cfg) = (tmp.path().join("run"), tmp.path().join("handover.toml"));
+    std::fs::write(
+        &cfg,
+        "[task]\nkind = \"grasp\"\n[grasp]\nmax_steps = 40\n[agent]\nhidden = [32, 32]\nbatch_size = 32\n[train]\nlearning_starts = 100\nfinal_eval_episodes = 2\neval_episodes = 2\ndemo_worlds = 1\ndemo_handover_steps = 30\n",
+    )
+    .expect("write");
+    let o = bin(&[
+        "train",
+        "--config",
+        &cfg.display().to_string(),
+        "--worlds",
+        "2",
+        "--threads",
+        "1",
+        "--steps",
+        "200",
+        "--out",
+        &run.display().to_string(),
+    ]);
+    common::success_stdout(&o);
+    let meta: serde_json::Value = serde_json::from_str(
+        &std::fs::read_to_string(run.join("checkpoint/meta.json")).expect("meta.json"),
+    )
+    .expect("json");
+    let handover = meta
+        .pointer("/handover_at")
+        .expect("handover_at kept");
+    let at: Vec<u64> = handover
+        .as_array()
+        .expect("array")
+        .iter()
+        .filter_map(|v| v.as_u64())
+        .collect();
+    assert_eq!(at.len(), 1, "{handover}");
+    assert!(at[0] <= 30, "{handover}");
+}

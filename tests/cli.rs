@@ -341,3 +341,49 @@ fn slurm_flags_are_checked_by_name_and_need_emit_jobs_slurm() {
     }
     assert!(!out.exists(), "nothing is written for refused flags");
 }
+
+#[test]
+fn eval_randomize_perturbs_the_pick_and_a_bad_range_is_named() {
+    let tmp = tempfile::tempdir().expect("tmp");
+    let csv = |flag: Option<&str>, name: &str| {
+        let out = tmp.path().join(name);
+        let out_s = out.display().to_string();
+        let mut args = vec![
+            "eval",
+            "--policy",
+            "ik",
+            "--task",
+            "grasp",
+            "--episodes",
+            "1",
+            "--out",
+            &out_s,
+        ];
+        args.extend(flag);
+        let o = brickgrasp().args(&args).output().expect("run brickgrasp");
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let stdout = String::from_utf8_lossy(&o.stdout).to_string();
+        let text = std::fs::read_to_string(out.join("eval.csv")).expect("eval.csv");
+        (stdout, text)
+    };
+    let (nominal_text, nominal) = csv(None, "nominal");
+    let (randomized_text, randomized) = csv(Some("--randomize"), "randomized");
+    assert!(
+        randomized_text.contains("(randomized)"),
+        "{randomized_text}"
+    );
+    assert!(!nominal_text.contains("(randomized)"), "{nominal_text}");
+    // The same pose, another brick and gripper: the episode's row differs.
+    assert_ne!(nominal, randomized);
+    let cfg = tmp.path().join("bad.toml");
+    std::fs::write(&cfg, "[randomize]\nlatency_steps = [3, 1]\n").expect("write");
+    let err = run_fail(&[
+        "eval",
+        "--policy",
+        "ik",
+        "--config",
+        &cfg.display().to_string(),
+    ]);
+    assert!(err.contains("randomize.latency_steps"), "{err}");
+    assert_eq!(err.trim_end().lines().count(), 1, "{err}");
+}

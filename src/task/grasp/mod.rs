@@ -208,7 +208,7 @@ impl GraspEnv {
         if env.randomizer.is_some() {
             // The first episode is perturbed too: rebuild its world at its target.
             env.perturb_next_episode();
-            let target = env.reach.target().clone();
+            let target = *env.reach.target();
             env.reach.reset_to(target)?;
         }
         env.start_episode();
