@@ -374,9 +374,7 @@ fn a_pick_with_demonstrations_that_hand_over_trains_and_keeps_its_handovers() {
         &std::fs::read_to_string(run.join("checkpoint/meta.json")).expect("meta.json"),
     )
     .expect("json");
-    let handover = meta
-        .pointer("/handover_at")
-        .expect("handover_at kept");
+    let handover = meta.pointer("/handover_at").expect("handover_at kept");
     let at: Vec<u64> = handover
         .as_array()
         .expect("array")
