@@ -35,8 +35,19 @@ PIDS=()
 cleanup() {
   local code=$?
   for pid in "${PIDS[@]}"; do kill "$pid" 2>/dev/null || true; done
+  local daemons=()
   for f in "$W"/slurmctld.pid "$W"/slurmd.pid "$W"/munged.pid; do
-    [ -f "$f" ] && kill "$(cat "$f")" 2>/dev/null || true
+    [ -f "$f" ] && daemons+=("$(cat "$f")")
+  done
+  for pid in "${daemons[@]}"; do kill "$pid" 2>/dev/null || true; done
+  # slurmctld saves its state as it stops: removing the folder before it has exited
+  # raced with that write ("cannot remove .../state: Directory not empty") and failed CI
+  # after the test itself had passed. Wait for the daemons (up to 15 s) first.
+  for _ in $(seq 150); do
+    local alive=0
+    for pid in "${daemons[@]}"; do kill -0 "$pid" 2>/dev/null && alive=1; done
+    [ "$alive" = 0 ] && break
+    sleep 0.1
   done
   if [ "$code" -ne 0 ]; then
     echo "slurm e2e: FAILED ($code); logs:" >&2
@@ -44,7 +55,13 @@ cleanup() {
       [ -f "$log" ] && { echo "== $log" >&2; tail -n 30 "$log" >&2; }
     done
   fi
-  if [ "${E2E_KEEP:-0}" = 1 ]; then echo "kept $W" >&2; else rm -rf "$W"; fi
+  if [ "${E2E_KEEP:-0}" = 1 ]; then
+    echo "kept $W" >&2
+  elif ! rm -rf "$W" 2>/dev/null; then
+    # A scratch folder left in /tmp is not the test's result.
+    sleep 1
+    rm -rf "$W" 2>/dev/null || echo "slurm e2e: could not remove $W" >&2
+  fi
   exit "$code"
 }
 trap cleanup EXIT
