@@ -296,55 +296,40 @@ fn a_run_trained_on_the_pick_is_evaluated_as_a_pick() {
 }
 
 #[test]
-fn demonstration_worlds_must_leave_the_actor_a_world() {
-    let tmp = tempfile::tempdir().expect("tmp");
-    let cfg = tmp.path().join("demo.toml");
-    std::fs::write(&cfg, "[task]\nkind = \"grasp\"\n[train]\ndemo_worlds = 2\n").expect("write");
-    let o = bin(&[
-        "train",
-        "--config",
-        &cfg.display().to_string(),
-        "--worlds",
-        "2",
-        "--steps",
-        "10",
-        "--out",
-        &tmp.path().join("run").display().to_string(),
-    ]);
-    assert_eq!(o.status.code(), Some(1));
-    let e = stderr(&o);
-    assert!(
-        e.contains("train.demo_worlds") && e.contains("fewer than env.worlds"),
-        "{e}"
-    );
-    assert_eq!(e.trim_end().lines().count(), 1, "{e}");
-}
-
-#[test]
-fn a_handover_without_demonstration_worlds_is_refused_by_name() {
-    let tmp = tempfile::tempdir().expect("tmp");
-    let cfg = tmp.path().join("handover.toml");
-    std::fs::write(
-        &cfg,
-        "[task]\nkind = \"grasp\"\n[train]\ndemo_handover_steps = 100\n",
-    )
-    .expect("write");
-    let o = bin(&[
-        "train",
-        "--config",
-        &cfg.display().to_string(),
-        "--steps",
-        "10",
-        "--out",
-        &tmp.path().join("run").display().to_string(),
-    ]);
-    assert_eq!(o.status.code(), Some(1));
-    let e = stderr(&o);
-    assert!(
-        e.contains("train.demo_handover_steps") && e.contains("demo_worlds is 0"),
-        "{e}"
-    );
-    assert_eq!(e.trim_end().lines().count(), 1, "{e}");
+fn demonstration_settings_that_cannot_work_are_refused_by_name() {
+    // (config, the key named, what the line says): the actor needs a world of its own, and
+    // a handover needs a world that demonstrates.
+    for (toml, key, says) in [
+        (
+            "[task]\nkind = \"grasp\"\n[train]\ndemo_worlds = 2\n",
+            "train.demo_worlds",
+            "fewer than env.worlds",
+        ),
+        (
+            "[task]\nkind = \"grasp\"\n[train]\ndemo_handover_steps = 100\n",
+            "train.demo_handover_steps",
+            "demo_worlds is 0",
+        ),
+    ] {
+        let tmp = tempfile::tempdir().expect("tmp");
+        let cfg = tmp.path().join("demo.toml");
+        std::fs::write(&cfg, toml).expect("write");
+        let o = bin(&[
+            "train",
+            "--config",
+            &cfg.display().to_string(),
+            "--worlds",
+            "2",
+            "--steps",
+            "10",
+            "--out",
+            &tmp.path().join("run").display().to_string(),
+        ]);
+        assert_eq!(o.status.code(), Some(1), "{toml}");
+        let e = stderr(&o);
+        assert!(e.contains(key) && e.contains(says), "{e}");
+        assert_eq!(e.trim_end().lines().count(), 1, "{e}");
+    }
 }
 
 #[test]
