@@ -231,6 +231,14 @@ impl GraspEnv {
         Ok(self.last_obs.clone())
     }
 
+    /// With `[randomize]` on, draw the joint-angle noise of the next observation.
+    fn draw_joint_noise(&mut self) {
+        let dof = self.reach.robot().dof();
+        if let Some(r) = self.randomizer.as_mut() {
+            r.draw_joint_noise(dof);
+        }
+    }
+
     /// With `[randomize]` on, draw the next episode's brick, gripper and latency.
     fn perturb_next_episode(&mut self) {
         if let Some(r) = self.randomizer.as_mut() {
@@ -286,10 +294,7 @@ impl GraspEnv {
         self.hold_ref = None;
         self.contacts = self.reach.world().grasp_contacts();
         self.episode = GraspEpisode::default();
-        let dof = self.reach.robot().dof();
-        if let Some(r) = self.randomizer.as_mut() {
-            r.draw_joint_noise(dof);
-        }
+        self.draw_joint_noise();
         self.last_obs = self.observe();
     }
 
@@ -488,10 +493,7 @@ impl Env for GraspEnv {
         let c = &report.contacts;
         let collision = c.ground || c.self_collision || self.contacts.arm_contact;
         self.episode.collided |= collision;
-        let dof = self.reach.robot().dof();
-        if let Some(r) = self.randomizer.as_mut() {
-            r.draw_joint_noise(dof);
-        }
+        self.draw_joint_noise();
         let obs = self.observe();
         let (d, theta) = self.errors();
         let unstable = report.unstable || !d.is_finite() || obs.iter().any(|v| !v.is_finite());

@@ -33,31 +33,23 @@ impl Randomizer {
         })
     }
 
-    fn scale(&mut self, [lo, hi]: [f64; 2]) -> f64 {
-        if hi > lo {
-            self.rng.random_range(lo..=hi)
-        } else {
-            lo
-        }
-    }
-
     /// Draw the next episode: its brick and gripper around `base`'s, and its latency
     /// (no action in flight yet).
     pub fn next_episode(&mut self, base: &Config) -> PhysicalBrick {
-        let r = self.cfg.clone();
+        let (r, rng) = (&self.cfg, &mut self.rng);
         let mut grasp = base.grasp.clone();
-        grasp.pad_brick_friction *= self.scale(r.pad_friction_scale);
-        grasp.support_brick_friction *= self.scale(r.support_friction_scale);
-        grasp.brick_density_kg_m3 *= self.scale(r.brick_mass_scale);
-        grasp.grip_force_n *= self.scale(r.grip_force_scale);
+        grasp.pad_brick_friction *= uniform(rng, r.pad_friction_scale);
+        grasp.support_brick_friction *= uniform(rng, r.support_friction_scale);
+        grasp.brick_density_kg_m3 *= uniform(rng, r.brick_mass_scale);
+        grasp.grip_force_n *= uniform(rng, r.grip_force_scale);
         let d = r.brick_size_mm;
-        let size_mm = base.task.brick_size_mm.map(|s| s + self.scale([-d, d]));
+        let size_mm = base.task.brick_size_mm.map(|s| s + uniform(rng, [-d, d]));
         // The mass scale is of the nominal brick's mass: a larger drawn brick keeps the
         // drawn mass, not more.
         let volume = |s: [f64; 3]| s.iter().product::<f64>();
         grasp.brick_density_kg_m3 *= volume(base.task.brick_size_mm) / volume(size_mm);
         let [lo, hi] = r.latency_steps;
-        self.latency = self.rng.random_range(lo..=hi);
+        self.latency = rng.random_range(lo..=hi);
         self.in_flight.clear();
         PhysicalBrick { grasp, size_mm }
     }
@@ -95,6 +87,15 @@ impl Randomizer {
     /// The current observation's joint-angle noise, rad (empty before the first draw).
     pub fn joint_noise(&self) -> &[f64] {
         &self.joint_noise
+    }
+}
+
+/// A draw from `[lo, hi]` (`lo` itself when the range is a point).
+fn uniform(rng: &mut Rng, [lo, hi]: [f64; 2]) -> f64 {
+    if hi > lo {
+        rng.random_range(lo..=hi)
+    } else {
+        lo
     }
 }
 
