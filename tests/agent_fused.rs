@@ -109,6 +109,21 @@ fn configs() -> Vec<(String, AgentConfig)> {
         },
     ));
     v.push((
+        "teacher imitation".into(),
+        AgentConfig {
+            teacher_weight: 1.5,
+            ..small(Algo::Sac)
+        },
+    ));
+    v.push((
+        "teacher imitation and Q-filtered behaviour cloning, 5 critics, mean".into(),
+        AgentConfig {
+            teacher_weight: 0.7,
+            bc_weight: 2.0,
+            ..small(Algo::SacMean)
+        },
+    ));
+    v.push((
         "value network, 3 hidden layers".into(),
         AgentConfig {
             value_network: true,
@@ -230,27 +245,93 @@ fn the_averaged_actor_follows_the_actor_at_its_rate_and_never_feeds_back() {
 }
 
 #[test]
-fn behaviour_cloning_changes_only_the_actor_s_step() {
+fn imitation_terms_change_only_the_actor_s_step() {
     // Guard against a term that is computed but never reaches the weights, or that
-    // leaks into the critics (it is a term of the actor's loss alone).
+    // leaks into the critics (each is a term of the actor's loss alone).
     let off = small(Algo::Sac);
-    let on = AgentConfig {
-        bc_weight: 5.0,
-        ..off.clone()
-    };
+    let terms = [
+        (
+            "Q-filtered behaviour cloning",
+            AgentConfig {
+                bc_weight: 5.0,
+                ..off.clone()
+            },
+        ),
+        (
+            "teacher imitation",
+            AgentConfig {
+                teacher_weight: 5.0,
+                ..off.clone()
+            },
+        ),
+    ];
     let (s_off, p_off) = run(&off, 1, true, 1);
-    let (s_on, p_on) = run(&on, 1, true, 1);
-    assert!(
-        s_on[0][0] > s_off[0][0],
-        "the term adds to the actor's loss"
-    );
-    assert_eq!(s_on[0][1], s_off[0][1], "the critics' loss is the same");
-    for ((name, a), (_, b)) in p_off.iter().zip(&p_on) {
-        let changed = a.iter().zip(b).filter(|(x, y)| x != y).count();
-        if name.starts_with("actor.") {
-            assert!(changed > 0, "{name}: the term moved no weight");
-        } else if name.starts_with("critic.") {
-            assert_eq!(changed, 0, "{name}: the term moved a critic weight");
+    for (term, on) in terms {
+        let (s_on, p_on) = run(&on, 1, true, 1);
+        assert!(
+            s_on[0][0] > s_off[0][0],
+            "{term}: the term adds to the actor's loss"
+        );
+        assert_eq!(
+            s_on[0][1], s_off[0][1],
+            "{term}: the critics' loss is the same"
+        );
+        for ((name, a), (_, b)) in p_off.iter().zip(&p_on) {
+            let changed = a.iter().zip(b).filter(|(x, y)| x != y).count();
+            if name.starts_with("actor.") {
+                assert!(changed > 0, "{term}: {name}: the term moved no weight");
+            } else if name.starts_with("critic.") {
+                assert_eq!(changed, 0, "{term}: {name}: the term moved a critic weight");
+            }
         }
     }
+}
+
+#[test]
+fn teacher_imitation_pulls_the_actor_to_the_teacher_s_actions() {
+    // The same updates on the same labelled batch, with and without the teacher's term:
+    // with it the actor's actions must end much nearer the labels.
+    let distance_after = |teacher_weight: f64| -> f32 {
+        let cfg = AgentConfig {
+            teacher_weight,
+            // Adam's usual epsilon (`small`'s 1e-2 slows every step down), and the low
+            // temperature of a trained agent, whose entropy bonus no longer spreads the
+            // sampled actions the term is computed on.
+            adam_eps: 1e-8,
+            init_alpha: 0.01,
+            ..small(Algo::Sac)
+        };
+        let labelled = AgentConfig {
+            teacher_weight: 1.0,
+            ..cfg.clone()
+        };
+        let (mut sac, _, norm) = bench::setup(&cfg, 5, 3, 600).expect("setup");
+        let (_, mut rb, _) = bench::setup(&labelled, 5, 3, 600).expect("setup");
+        let batch = rb.sample(&mut sac.rng, 32, &norm).expect("sample");
+        for _ in 0..150 {
+            sac.update(&batch, 3e-3).expect("update");
+        }
+        let obs: Vec<f32> = batch
+            .obs
+            .flatten_all()
+            .expect("flat")
+            .to_vec1()
+            .expect("vec");
+        let acts = sac.act(&obs, 32, true).expect("act");
+        let teacher = batch
+            .teacher
+            .as_ref()
+            .expect("a labelled buffer's batch has labels");
+        let labels: Vec<f32> = teacher.flatten_all().expect("flat").to_vec1().expect("vec");
+        acts.iter()
+            .zip(&labels)
+            .map(|(a, t)| (a - t).powi(2))
+            .sum::<f32>()
+            / 32.0
+    };
+    let (without, with) = (distance_after(0.0), distance_after(20.0));
+    assert!(
+        with < 0.25 * without,
+        "squared distance to the labels: {with} with the term, {without} without"
+    );
 }

@@ -198,6 +198,8 @@ fn presets_and_overrides_resolve_from_toml() {
         ("[agent]\ncritics = 0\n", "agent.critics"),
         ("[agent]\ngamma = 1.5\n", "agent.gamma"),
         ("[agent]\nhidden = []\n", "agent.hidden"),
+        ("[agent]\nteacher_weight = -1.0\n", "agent.teacher_weight"),
+        ("[agent]\nbc_weight = inf\n", "agent.bc_weight"),
         ("[agent]\nalgo = \"td3\"\n", "td3"),
         ("[train]\nepisodes = 0\nminutes = 0.0\n", "train.episodes"),
         ("[train]\nminutes = -1.0\n", "train.minutes"),

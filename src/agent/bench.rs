@@ -1,8 +1,9 @@
 //! Timing of the gradient update and of training, for `brickgrasp bench --train` and
 //! `benches/update.rs`.
 
+use super::replay::Acted;
 use super::{AgentConfig, Normalizer, ReplayBuffer, Sac};
-use crate::env::{Env, VecEnv};
+use crate::env::{Env, VecEnv, VecStep};
 use crate::error::{Error, Result};
 use crate::seed;
 use rand::Rng as _;
@@ -19,11 +20,43 @@ pub fn setup(
 ) -> Result<(Sac, ReplayBuffer, Normalizer)> {
     let sac = Sac::new(cfg, obs_dim, act_dim, 0)?;
     let mut replay = ReplayBuffer::new(fill, obs_dim, act_dim);
+    let labelled = cfg.teacher_weight > 0.0;
+    if labelled {
+        replay = replay.with_teacher();
+    }
     let mut rng = seed::rng(0, "bench", 0);
-    let mut v = |n: usize| -> Vec<f32> { (0..n).map(|_| rng.random_range(-1.0..1.0)).collect() };
+    // Random teacher labels from a stream of their own: the same transitions with and
+    // without them. They time the update's term, not what it teaches.
+    let mut teacher_rng = seed::rng(0, "bench teacher", 0);
+    let draw = |rng: &mut seed::Rng, n: usize| -> Vec<f32> {
+        (0..n).map(|_| rng.random_range(-1.0..1.0)).collect()
+    };
     for i in 0..fill {
-        let (o, a, n) = (v(obs_dim), v(act_dim), v(obs_dim));
-        replay.push(&o, &a, v(1)[0], &n, i % 50 == 49)?;
+        let (o, a, n) = (
+            draw(&mut rng, obs_dim),
+            draw(&mut rng, act_dim),
+            draw(&mut rng, obs_dim),
+        );
+        let r = draw(&mut rng, 1);
+        let terminated = i % 50 == 49;
+        if !labelled {
+            replay.push(&o, &a, r[0], &n, terminated)?;
+            continue;
+        }
+        let t = draw(&mut teacher_rng, act_dim);
+        let step = VecStep {
+            next_obs: n,
+            rewards: r,
+            terminated: vec![terminated],
+            truncated: vec![false],
+            ..Default::default()
+        };
+        let acted = Acted {
+            obs: &o,
+            actions: &a,
+            teacher: Some(&t),
+        };
+        replay.push_acted(acted, &step)?;
     }
     Ok((sac, replay, Normalizer::new(obs_dim, Some(10.0))))
 }

@@ -165,6 +165,14 @@ pub struct AgentConfig {
     /// actor directly, not only through the critics, and stops where the actor does
     /// better. 0 = off. Default 0 (docs/grasp.md).
     pub bc_weight: f64,
+    /// Weight of the teacher's imitation term in the actor's loss (DAgger's labels under
+    /// SAC): the task's scripted reference labels every stored transition with the
+    /// action it would take on that observation, whoever acted, and the actor is pulled
+    /// towards it on every batch row, `teacher_weight * mean|Q(s, a_pi)| * |a_pi -
+    /// a_teacher|^2`. The reference only labels: the actor acts in its own worlds, so
+    /// the labels cover the states the actor reaches, not only the reference's. Needs a
+    /// task with a scripted reference. 0 = off. Default 0 (docs/grasp.md).
+    pub teacher_weight: f64,
 }
 
 impl Default for AgentConfig {
@@ -197,6 +205,7 @@ impl Default for AgentConfig {
             actor_average_rate: 0.001,
             critic_layer_norm: false,
             bc_weight: 0.0,
+            teacher_weight: 0.0,
         }
     }
 }
@@ -321,11 +330,14 @@ impl AgentConfig {
             })?;
         }
         check_positive("agent.adam_eps", self.adam_eps)?;
-        check(
-            self.bc_weight.is_finite() && self.bc_weight >= 0.0,
-            "agent.bc_weight",
-            || format!("{} must be a finite weight >= 0", self.bc_weight),
-        )?;
+        for (key, v) in [
+            ("agent.bc_weight", self.bc_weight),
+            ("agent.teacher_weight", self.teacher_weight),
+        ] {
+            check(v.is_finite() && v >= 0.0, key, || {
+                format!("{v} must be a finite weight >= 0")
+            })?;
+        }
         check_positive("agent.obs_clip", self.obs_clip)
     }
 }

@@ -44,7 +44,7 @@ pub use budget::Budget;
 pub use metrics::MetricsLog;
 pub use state::{load_policy, Checkpoint, Counters, Meta, Period, ResumeState, SuccessWindow};
 
-use crate::agent::replay::Restored;
+use crate::agent::replay::{Acted, Restored};
 use crate::agent::{ActorPolicy, Normalizer, ReplayBuffer, Sac, UpdateStats};
 use crate::config::Config;
 use crate::env::VecEnv;
@@ -151,6 +151,9 @@ struct Trainer<'a, E: Task> {
     /// The task's scripted reference, acting in the first `train.demo_worlds` worlds
     /// while `demonstrating` says so.
     demonstrator: Option<Box<dyn crate::policy::Policy>>,
+    /// The task's scripted reference labelling every world's observation for the
+    /// replay buffer (`agent.teacher_weight`).
+    teacher: Option<Box<dyn crate::policy::Policy>>,
     cfg: Config,
     make_env: &'a dyn Fn(u64) -> Result<E>,
     run_dir: PathBuf,
@@ -379,6 +382,7 @@ fn new_replay(
         (k, g) => ReplayBuffer::with_hindsight(a.buffer_size, obs_dim, act_dim, g, k),
     }
     .with_n_step(a.n_step, a.gamma)
+    .map(|rb| if a.teacher_weight > 0.0 { rb.with_teacher() } else { rb })
 }
 
 /// The agent, its normaliser and the counters: fresh, restored from the checkpoint `ck`,
@@ -524,8 +528,13 @@ impl<'a, E: Task + 'static> Trainer<'a, E> {
             _ => Some(make_env(seed::derive(cfg.seed, "relabel", 0))?),
         };
         let demonstrator = demonstrator(&cfg)?;
+        let teacher = match cfg.agent.teacher_weight > 0.0 {
+            true => Some(crate::task::reference_policy(&cfg)?),
+            false => None,
+        };
         let mut t = Trainer {
             demonstrator,
+            teacher,
             goal_env,
             make_env,
             run_dir: run_dir.to_path_buf(),
@@ -880,7 +889,18 @@ impl<'a, E: Task + 'static> Trainer<'a, E> {
         if let Some(e) = failure {
             return Err(self.diverged(e, observer)?);
         }
-        self.replay.push_step(&obs, &actions, &step)?;
+        let labels = match self.teacher.as_mut() {
+            Some(teacher) => Some(teacher.act(&obs, n, true)?),
+            None => None,
+        };
+        self.replay.push_acted(
+            Acted {
+                obs: &obs,
+                actions: &actions,
+                teacher: labels.as_deref(),
+            },
+            &step,
+        )?;
         if !self.cfg.train.freeze_normalizer {
             self.norm.update(&step.obs)?;
         }

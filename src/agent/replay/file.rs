@@ -131,6 +131,9 @@ impl ReplayBuffer {
             Column::f32("terminated", n, 1, &self.terminated),
             Column::f32("discount", n, 1, &self.discount),
         ];
+        if let Some(labels) = &self.teacher {
+            columns.push(Column::f32("teacher", n, a, labels));
+        }
         if let Some(h) = &self.hindsight {
             header.insert("written".into(), h.written.to_string());
             flags = h.infos.iter().flat_map(info_flags).collect();
@@ -243,6 +246,10 @@ impl ReplayBuffer {
         let rewards = f32s(column("rewards", Dtype::F32, &[n, 1])?);
         let terminated = f32s(column("terminated", Dtype::F32, &[n, 1])?);
         let discount = f32s(column("discount", Dtype::F32, &[n, 1])?);
+        let teacher = match &self.teacher {
+            Some(_) => Some(f32s(column("teacher", Dtype::F32, &[n, a])?)),
+            None => None,
+        };
         let hindsight = match &self.hindsight {
             None => None,
             Some(h) => Some(read_hindsight(h, n, self.capacity, &number, &column, &err)?),
@@ -254,6 +261,9 @@ impl ReplayBuffer {
         self.rewards = rewards;
         self.terminated = terminated;
         self.discount = discount;
+        if teacher.is_some() {
+            self.teacher = teacher;
+        }
         self.pos = pos;
         if hindsight.is_some() {
             self.hindsight = hindsight;
@@ -320,6 +330,7 @@ fn read_hindsight<'a>(
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::agent::replay::Acted;
     use crate::agent::Normalizer;
     use crate::env::point::PointReach;
     use crate::env::{Env, VecStep};
@@ -385,6 +396,46 @@ mod tests {
                 .expect("push");
         }
         rb
+    }
+
+    #[test]
+    fn a_saved_teacher_buffer_keeps_its_labels_and_an_unlabelled_file_is_refused() {
+        let dir = tempfile::tempdir().expect("tmp");
+        let path = dir.path().join("replay.safetensors");
+        let mut rb = ReplayBuffer::new(6, 2, 1).with_teacher();
+        for t in 0..9 {
+            let (obs, actions, step) = point_steps(1, t);
+            let labels = [-(t as f32)];
+            let acted = Acted {
+                obs: &obs,
+                actions: &actions,
+                teacher: Some(&labels),
+            };
+            rb.push_acted(acted, &step).expect("push");
+        }
+        rb.save(&path, &stamp(2)).expect("save");
+        let mut back = ReplayBuffer::new(6, 2, 1).with_teacher();
+        back.restore(&path, &stamp(2)).expect("restore");
+        let labels = |rb: &mut ReplayBuffer| -> Vec<f32> {
+            let norm = Normalizer::new(2, None);
+            let b = rb
+                .sample(&mut Rng::seed_from_u64(3), 16, &norm)
+                .expect("sample");
+            b.teacher
+                .expect("labels")
+                .flatten_all()
+                .expect("f")
+                .to_vec1()
+                .expect("v")
+        };
+        assert_eq!(labels(&mut back), labels(&mut rb));
+        // A file saved without labels cannot fill a buffer that needs them.
+        ring(6, 9).save(&path, &stamp(2)).expect("save");
+        let e = back
+            .restore(&path, &stamp(2))
+            .expect_err("no labels")
+            .to_string();
+        assert!(e.contains("column `teacher`"), "{e}");
     }
 
     #[test]

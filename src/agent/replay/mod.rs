@@ -15,6 +15,10 @@
 //! rewards, the observation `k <= n` steps later and the discount `gamma^(k-1)` that the
 //! update's `gamma` completes to `gamma^k`. An episode's end (terminated or truncated)
 //! flushes the queue with shorter horizons, so no return crosses an episode boundary.
+//!
+//! With teacher labels ([`ReplayBuffer::with_teacher`]) each transition also keeps the
+//! action a teacher (the task's scripted reference) would have taken on its observation,
+//! whoever acted; a batch carries them for the actor's imitation term (`agent.teacher_weight`).
 
 mod file;
 
@@ -40,6 +44,9 @@ pub struct ReplayBuffer {
     terminated: Vec<f32>,
     /// Per slot: `gamma^(k-1)` for a `k`-step transition (1 for one step).
     discount: Vec<f32>,
+    /// Per slot: the teacher's action on `obs` (`act_dim` values), where the buffer keeps
+    /// teacher labels.
+    teacher: Option<Vec<f32>>,
     /// Next slot to write once the buffer is full.
     pos: usize,
     // Reused host buffers for sampling (no allocation per batch).
@@ -48,6 +55,7 @@ pub struct ReplayBuffer {
     scratch_act: Vec<f32>,
     scratch_rew: Vec<f32>,
     scratch_not_done: Vec<f32>,
+    scratch_teacher: Vec<f32>,
     hindsight: Option<Hindsight>,
     n_step: Option<NStep>,
 }
@@ -60,6 +68,8 @@ struct Transition<'a> {
     next_obs: &'a [f32],
     terminated: bool,
     discount: f32,
+    /// The teacher's action on `obs` (empty where the buffer keeps no labels).
+    teacher: &'a [f32],
 }
 
 /// One step of one world, waiting in an n-step queue or a hindsight episode.
@@ -70,25 +80,57 @@ struct Pending {
     reward: f32,
     next_obs: Vec<f32>,
     terminated: bool,
+    teacher: Vec<f32>,
 }
 
 impl Pending {
     /// World `i`'s transition of a vectorised step (`o`, `a`: observation and action
     /// lengths), copied out.
-    fn of_world(
-        i: usize,
-        (o, a): (usize, usize),
-        obs: &[f32],
-        actions: &[f32],
-        step: &VecStep,
-    ) -> Self {
+    fn of_world(i: usize, (o, a): (usize, usize), acted: &Acted<'_>, step: &VecStep) -> Self {
         Pending {
-            obs: obs[i * o..(i + 1) * o].to_vec(),
-            action: actions[i * a..(i + 1) * a].to_vec(),
+            obs: acted.obs[i * o..(i + 1) * o].to_vec(),
+            action: acted.actions[i * a..(i + 1) * a].to_vec(),
             reward: step.rewards[i],
             next_obs: step.next_obs[i * o..(i + 1) * o].to_vec(),
             terminated: step.terminated[i],
+            teacher: acted.teacher_of(i, a).to_vec(),
         }
+    }
+
+    /// This step as a transition that earns `reward` and bootstraps from `next_obs`.
+    fn transition<'a>(
+        &'a self,
+        reward: f32,
+        next_obs: &'a [f32],
+        terminated: bool,
+        discount: f32,
+    ) -> Transition<'a> {
+        Transition {
+            obs: &self.obs,
+            action: &self.action,
+            reward,
+            next_obs,
+            terminated,
+            discount,
+            teacher: &self.teacher,
+        }
+    }
+}
+
+/// What every world acted on in one vectorised step: `[n * obs_dim]` observations,
+/// `[n * act_dim]` actions taken and, where a teacher labels them, `[n * act_dim]`
+/// teacher actions.
+#[derive(Clone, Copy)]
+pub struct Acted<'a> {
+    pub obs: &'a [f32],
+    pub actions: &'a [f32],
+    pub teacher: Option<&'a [f32]>,
+}
+
+impl<'a> Acted<'a> {
+    /// World `i`'s teacher action (empty without labels).
+    fn teacher_of(&self, i: usize, a: usize) -> &'a [f32] {
+        self.teacher.map_or(&[], |t| &t[i * a..(i + 1) * a])
     }
 }
 
@@ -143,6 +185,8 @@ pub struct Batch {
     /// `1 - terminated`, times `gamma^(k-1)` for a `k`-step transition, `[b, 1]`: the
     /// weight of the bootstrapped value beyond the update's own `gamma`.
     pub not_done: Tensor,
+    /// The teacher's actions on `obs`, `[b, act_dim]`, where the buffer keeps labels.
+    pub teacher: Option<Tensor>,
 }
 
 /// Whether world `i`'s step of `step` had its physics blow up.
@@ -163,12 +207,14 @@ impl ReplayBuffer {
             next_obs: Vec::new(),
             terminated: Vec::new(),
             discount: Vec::new(),
+            teacher: None,
             pos: 0,
             scratch_obs: Vec::new(),
             scratch_next: Vec::new(),
             scratch_act: Vec::new(),
             scratch_rew: Vec::new(),
             scratch_not_done: Vec::new(),
+            scratch_teacher: Vec::new(),
             hindsight: None,
             n_step: None,
         }
@@ -192,6 +238,18 @@ impl ReplayBuffer {
             });
         }
         Ok(self)
+    }
+
+    /// Also keep a teacher's action per transition (see the module docs): every step
+    /// must then come with labels ([`Acted::teacher`]), and batches carry them.
+    pub fn with_teacher(mut self) -> Self {
+        self.teacher = Some(Vec::new());
+        self
+    }
+
+    /// Whether this buffer keeps teacher labels.
+    pub fn keeps_teacher(&self) -> bool {
+        self.teacher.is_some()
     }
 
     /// A buffer that also keeps goals (`goal_dim` values each) and relabels drawn
@@ -262,6 +320,7 @@ impl ReplayBuffer {
             next_obs,
             terminated,
             discount: 1.0,
+            teacher: &[],
         })
     }
 
@@ -273,11 +332,18 @@ impl ReplayBuffer {
             next_obs,
             terminated,
             discount,
+            teacher,
         } = t;
+        let teacher_len = if self.teacher.is_some() {
+            self.act_dim
+        } else {
+            0
+        };
         for (what, got, expected) in [
             ("replay obs", obs.len(), self.obs_dim),
             ("replay next_obs", next_obs.len(), self.obs_dim),
             ("replay action", action.len(), self.act_dim),
+            ("replay teacher action", teacher.len(), teacher_len),
         ] {
             if got != expected {
                 return Err(Error::Shape {
@@ -295,6 +361,9 @@ impl ReplayBuffer {
             self.next_obs.extend_from_slice(next_obs);
             self.terminated.push(t);
             self.discount.push(discount);
+            if let Some(labels) = self.teacher.as_mut() {
+                labels.extend_from_slice(teacher);
+            }
         } else {
             let i = self.pos;
             let (o, a) = (self.obs_dim, self.act_dim);
@@ -304,6 +373,9 @@ impl ReplayBuffer {
             self.next_obs[i * o..(i + 1) * o].copy_from_slice(next_obs);
             self.terminated[i] = t;
             self.discount[i] = discount;
+            if let Some(labels) = self.teacher.as_mut() {
+                labels[i * a..(i + 1) * a].copy_from_slice(teacher);
+            }
             self.pos = (self.pos + 1) % self.capacity;
         }
         Ok(())
@@ -320,8 +392,22 @@ impl ReplayBuffer {
     /// which as data would pay the agent for breaking the simulator (a -1 step beats the
     /// cost objective's ordinary ones). Its episode ends at the step before.
     pub fn push_step(&mut self, obs: &[f32], actions: &[f32], step: &VecStep) -> Result<()> {
+        self.push_acted(
+            Acted {
+                obs,
+                actions,
+                teacher: None,
+            },
+            step,
+        )
+    }
+
+    /// [`ReplayBuffer::push_step`] with the teacher's labels where `acted` has them (a
+    /// buffer [`ReplayBuffer::with_teacher`] needs them).
+    pub fn push_acted(&mut self, acted: Acted<'_>, step: &VecStep) -> Result<()> {
         let (o, a) = (self.obs_dim, self.act_dim);
         let n = step.rewards.len();
+        let Acted { obs, actions, .. } = acted;
         if obs.len() != n * o || actions.len() != n * a || step.next_obs.len() != n * o {
             return Err(Error::Shape {
                 context: "replay push_step worlds",
@@ -329,27 +415,38 @@ impl ReplayBuffer {
                 got: obs.len() / o.max(1),
             });
         }
+        let teacher_len = acted.teacher.map_or(0, <[f32]>::len);
+        let want = if self.teacher.is_some() { n * a } else { 0 };
+        if teacher_len != want {
+            return Err(Error::Shape {
+                context: "replay push_step teacher actions",
+                expected: want,
+                got: teacher_len,
+            });
+        }
         if self.hindsight.is_some() {
-            return self.stage_step(obs, actions, step);
+            return self.stage_step(&acted, step);
         }
         if self.n_step.is_some() {
-            return self.queue_step(obs, actions, step);
+            return self.queue_step(&acted, step);
         }
         for i in (0..n).filter(|&i| !unstable(step, i)) {
-            self.push(
-                &obs[i * o..(i + 1) * o],
-                &actions[i * a..(i + 1) * a],
-                step.rewards[i],
-                &step.next_obs[i * o..(i + 1) * o],
-                step.terminated[i],
-            )?;
+            self.insert(Transition {
+                obs: &obs[i * o..(i + 1) * o],
+                action: &actions[i * a..(i + 1) * a],
+                reward: step.rewards[i],
+                next_obs: &step.next_obs[i * o..(i + 1) * o],
+                terminated: step.terminated[i],
+                discount: 1.0,
+                teacher: acted.teacher_of(i, a),
+            })?;
         }
         Ok(())
     }
 
     /// n-step buffers: queue each world's step; store the n-step transition of the oldest
     /// once `n` are queued, and every queued one when the episode ends.
-    fn queue_step(&mut self, obs: &[f32], actions: &[f32], step: &VecStep) -> Result<()> {
+    fn queue_step(&mut self, acted: &Acted<'_>, step: &VecStep) -> Result<()> {
         let (o, a) = (self.obs_dim, self.act_dim);
         let worlds = step.rewards.len();
         let Some(mut ns) = self.n_step.take() else {
@@ -361,7 +458,7 @@ impl ReplayBuffer {
         let mut result = Ok(());
         for i in 0..worlds {
             if !unstable(step, i) {
-                ns.queues[i].push_back(Pending::of_world(i, (o, a), obs, actions, step));
+                ns.queues[i].push_back(Pending::of_world(i, (o, a), acted, step));
             }
             let ended = step.terminated[i] || step.truncated[i];
             while result.is_ok() && (ended || ns.queues[i].len() >= ns.n) {
@@ -375,14 +472,12 @@ impl ReplayBuffer {
                     g *= ns.gamma;
                 }
                 let last = &queue[queue.len() - 1];
-                result = self.insert(Transition {
-                    obs: &first.obs,
-                    action: &first.action,
-                    reward: ret as f32,
-                    next_obs: &last.next_obs,
-                    terminated: last.terminated,
-                    discount: ns.gamma.powi(queue.len() as i32 - 1) as f32,
-                });
+                result = self.insert(first.transition(
+                    ret as f32,
+                    &last.next_obs,
+                    last.terminated,
+                    ns.gamma.powi(queue.len() as i32 - 1) as f32,
+                ));
                 ns.queues[i].pop_front();
             }
         }
@@ -392,7 +487,7 @@ impl ReplayBuffer {
 
     /// Hindsight buffers: hold each world's transition until its episode ends, then
     /// insert the whole episode.
-    fn stage_step(&mut self, obs: &[f32], actions: &[f32], step: &VecStep) -> Result<()> {
+    fn stage_step(&mut self, acted: &Acted<'_>, step: &VecStep) -> Result<()> {
         let (o, a) = (self.obs_dim, self.act_dim);
         let n = step.rewards.len();
         let g = self.hindsight.as_ref().map_or(0, |h| h.goal_dim);
@@ -421,7 +516,7 @@ impl ReplayBuffer {
                     continue;
                 }
                 h.staging[i].push(Staged {
-                    step: Pending::of_world(i, (o, a), obs, actions, step),
+                    step: Pending::of_world(i, (o, a), acted, step),
                     achieved_before: step.achieved_before[i * g..(i + 1) * g].to_vec(),
                     achieved_after: step.achieved_after[i * g..(i + 1) * g].to_vec(),
                     desired: step.desired[i * g..(i + 1) * g].to_vec(),
@@ -444,14 +539,8 @@ impl ReplayBuffer {
         }
         let len = episode.len() as u64;
         for t in episode {
-            self.insert(Transition {
-                obs: &t.step.obs,
-                action: &t.step.action,
-                reward: t.step.reward,
-                next_obs: &t.step.next_obs,
-                terminated: t.step.terminated,
-                discount: 1.0,
-            })?;
+            let p = &t.step;
+            self.insert(p.transition(p.reward, &p.next_obs, p.terminated, 1.0))?;
             if let Some(h) = self.hindsight.as_mut() {
                 // Only whole episodes enter a hindsight ring, so insertion w is in slot w % capacity.
                 let slot = (h.written % self.capacity as u64) as usize;
@@ -523,8 +612,13 @@ impl ReplayBuffer {
         self.scratch_act.clear();
         self.scratch_rew.clear();
         self.scratch_not_done.clear();
+        self.scratch_teacher.clear();
         for _ in 0..batch {
             let i = rng.random_range(0..n);
+            if let Some(labels) = &self.teacher {
+                self.scratch_teacher
+                    .extend_from_slice(&labels[i * a..(i + 1) * a]);
+            }
             self.scratch_obs
                 .extend_from_slice(&self.obs[i * o..(i + 1) * o]);
             self.scratch_next
@@ -576,6 +670,10 @@ impl ReplayBuffer {
             rewards: Tensor::from_slice(&self.scratch_rew, (batch, 1), &dev)?,
             next_obs: Tensor::from_slice(&self.scratch_next, (batch, o), &dev)?,
             not_done: Tensor::from_slice(&self.scratch_not_done, (batch, 1), &dev)?,
+            teacher: match &self.teacher {
+                Some(_) => Some(Tensor::from_slice(&self.scratch_teacher, (batch, a), &dev)?),
+                None => None,
+            },
         })
     }
 }
@@ -675,6 +773,81 @@ mod tests {
             desired: Vec::new(),
         };
         (vec![x], step)
+    }
+
+    #[test]
+    fn teacher_labels_stay_with_their_transitions_in_every_kind_of_buffer() {
+        // The label of the step from x is 10 x: a drawn row's label must match its obs
+        // in a plain ring that wrapped, an n-step buffer and a hindsight buffer.
+        let norm = Normalizer::new(1, None);
+        let buffers = [
+            ("plain", ReplayBuffer::new(4, 1, 1).with_teacher()),
+            (
+                "n-step",
+                ReplayBuffer::new(4, 1, 1)
+                    .with_n_step(2, 0.5)
+                    .expect("n-step")
+                    .with_teacher(),
+            ),
+        ];
+        for (kind, mut rb) in buffers {
+            for t in 0..7 {
+                let (obs, step) = plain_step(t as f32, -1.0, false, t % 3 == 2);
+                let labels = [10.0 * t as f32];
+                let acted = Acted {
+                    obs: &obs,
+                    actions: &[0.0],
+                    teacher: Some(&labels),
+                };
+                rb.push_acted(acted, &step).expect("push");
+            }
+            let b = rb
+                .sample(&mut Rng::seed_from_u64(1), 32, &norm)
+                .expect("sample");
+            let obs: Vec<f32> = b.obs.flatten_all().expect("f").to_vec1().expect("v");
+            let teacher = b.teacher.expect("labels");
+            let teacher: Vec<f32> = teacher.flatten_all().expect("f").to_vec1().expect("v");
+            for (o, t) in obs.iter().zip(&teacher) {
+                assert_eq!(*t, 10.0 * o, "{kind}: the label of obs {o}");
+            }
+            // A step without labels, or with the wrong number, is refused.
+            let (obs, step) = plain_step(0.0, -1.0, false, false);
+            assert!(rb.push_step(&obs, &[0.0], &step).is_err(), "{kind}");
+        }
+        let mut rb = ReplayBuffer::with_hindsight(10, 2, 1, 1, 4).with_teacher();
+        for t in 0..3 {
+            let (obs, step) = point_step(t as f32, 0.9, t == 2);
+            let labels = [10.0 * t as f32];
+            let acted = Acted {
+                obs: &obs,
+                actions: &[1.0],
+                teacher: Some(&labels),
+            };
+            rb.push_acted(acted, &step).expect("push");
+        }
+        assert_eq!(rb.len(), 3);
+        let b = rb
+            .sample(&mut Rng::seed_from_u64(1), 16, &Normalizer::new(2, None))
+            .expect("sample");
+        let obs: Vec<f32> = b.obs.flatten_all().expect("f").to_vec1().expect("v");
+        let teacher: Vec<f32> = b
+            .teacher
+            .expect("labels")
+            .flatten_all()
+            .expect("f")
+            .to_vec1()
+            .expect("v");
+        for (row, t) in obs.chunks(2).zip(&teacher) {
+            assert_eq!(*t, 10.0 * row[0], "hindsight: the label of obs {row:?}");
+        }
+        // A plain buffer's batch has none.
+        let mut plain = ReplayBuffer::new(4, 1, 1);
+        let (obs, step) = plain_step(0.0, -1.0, false, false);
+        plain.push_step(&obs, &[0.0], &step).expect("push");
+        let b = plain
+            .sample(&mut Rng::seed_from_u64(1), 2, &norm)
+            .expect("sample");
+        assert!(b.teacher.is_none());
     }
 
     #[test]

@@ -97,6 +97,18 @@ impl Sac {
             let bc = (sq.mul(&better)?.mean_all()? * c)?;
             actor_loss = (actor_loss + bc)?;
         }
+        if let Some(teacher) = batch
+            .teacher
+            .as_ref()
+            .filter(|_| self.cfg.teacher_weight > 0.0)
+        {
+            // The teacher's imitation of the fused update's `teacher_imitation`.
+            let q_pi = q_pi.detach();
+            let c =
+                self.cfg.teacher_weight * f64::from(q_pi.abs()?.mean_all()?.to_scalar::<f32>()?);
+            let sq = (&a_pi - teacher)?.sqr()?.sum_keepdim(1)?;
+            actor_loss = (actor_loss + (sq.mean_all()? * c)?)?;
+        }
         let al = finite_after_critic_step(
             self.updates + 1,
             "actor_loss",

@@ -17,6 +17,8 @@ struct UpdateInput<'a> {
     rewards: &'a [f32],
     next_obs: &'a [f32],
     not_done: &'a [f32],
+    /// The teacher's actions on `obs`, where the batch has them.
+    teacher: Option<&'a [f32]>,
     /// The temperature of this update (its own step comes last, as SB3).
     alpha: f32,
     /// `1 / b`: every loss is a mean over the batch.
@@ -42,6 +44,10 @@ impl Sac {
         let rewards = View::of_len(&batch.rewards, b, "batch rewards")?;
         let next_obs = View::of_len(&batch.next_obs, b * od, "batch next_obs")?;
         let not_done = View::of_len(&batch.not_done, b, "batch not_done")?;
+        let teacher = match &batch.teacher {
+            Some(t) => Some(View::of_len(t, b * ad, "batch teacher")?),
+            None => None,
+        };
         let input = UpdateInput {
             b,
             sa_len: b * (od + ad),
@@ -50,6 +56,7 @@ impl Sac {
             rewards: rewards.slice(),
             next_obs: next_obs.slice(),
             not_done: not_done.slice(),
+            teacher: teacher.as_ref().map(|t| t.slice()),
             alpha: alpha as f32,
             inv_b: (1.0 / b as f64) as f32,
             update_no: self.updates + 1,
@@ -306,7 +313,9 @@ impl Sac {
         for r in 0..b {
             loss += f64::from(w.actor_now.logp[r] * input.alpha - w.red[r]);
         }
-        let bc_loss = behaviour_cloning(bc_weight, input, ad, w);
+        let teacher_weight = self.cfg.teacher_weight as f32;
+        let bc_loss = behaviour_cloning(bc_weight, input, ad, w)
+            + teacher_imitation(teacher_weight, input, ad, w);
         let loss = finite_after_critic_step(
             input.update_no,
             "actor_loss",
@@ -325,7 +334,7 @@ impl Sac {
             }
             ScalarNet::of(&critics.nets[i])?.input_grad(od, cw)
         })?;
-        // `behaviour_cloning` left its part of the gradient in `da`.
+        // `behaviour_cloning` and `teacher_imitation` left their part of the gradient in `da`.
         for cw in &w.critics {
             for (j, &r) in cw.sel.iter().enumerate() {
                 let r = r as usize;
@@ -375,6 +384,27 @@ fn behaviour_cloning(bc_weight: f32, input: &UpdateInput, ad: usize, w: &mut Wor
             sum += f64::from(diff * diff);
             w.da[k] = 2.0 * c * diff * input.inv_b;
         }
+    }
+    c * (sum / b as f64) as f32
+}
+
+/// The teacher's imitation term of the actor's loss (`agent.teacher_weight`):
+/// `c * mean_r |a_pi_r - t_r|^2` over every row, with `c = teacher_weight * mean_r
+/// |Q(s, a_pi)|` held constant and `t` the batch's teacher actions. Adds its gradient
+/// with respect to `a_pi` to `work.da` (which `behaviour_cloning` has reset) and returns
+/// the term (0 when off or when the batch has no labels).
+fn teacher_imitation(weight: f32, input: &UpdateInput, ad: usize, w: &mut Workspace) -> f32 {
+    let b = input.b;
+    let Some(teacher) = input.teacher.filter(|_| weight > 0.0) else {
+        return 0.0;
+    };
+    let mean_abs_q = w.red[..b].iter().map(|q| f64::from(q.abs())).sum::<f64>() / b as f64;
+    let c = weight * mean_abs_q as f32;
+    let mut sum = 0.0f64;
+    for k in 0..b * ad {
+        let diff = w.actor_now.action[k] - teacher[k];
+        sum += f64::from(diff * diff);
+        w.da[k] += 2.0 * c * diff * input.inv_b;
     }
     c * (sum / b as f64) as f32
 }
