@@ -3,6 +3,7 @@
 
 use brickgrasp::agent::checkpoint::state_tensors;
 use brickgrasp::agent::{bench, AgentConfig, Algo, Normalizer, Reducer, ReplayBuffer, Sac};
+use brickgrasp::config::TeacherAction;
 
 fn small(algo: Algo) -> AgentConfig {
     AgentConfig {
@@ -112,6 +113,14 @@ fn configs() -> Vec<(String, AgentConfig)> {
         "teacher imitation".into(),
         AgentConfig {
             teacher_weight: 1.5,
+            ..small(Algo::Sac)
+        },
+    ));
+    v.push((
+        "teacher imitation on the sampled action".into(),
+        AgentConfig {
+            teacher_weight: 1.5,
+            teacher_action: TeacherAction::Sample,
             ..small(Algo::Sac)
         },
     ));
@@ -264,6 +273,14 @@ fn imitation_terms_change_only_the_actor_s_step() {
                 ..off.clone()
             },
         ),
+        (
+            "teacher imitation on the sampled action",
+            AgentConfig {
+                teacher_weight: 5.0,
+                teacher_action: TeacherAction::Sample,
+                ..off.clone()
+            },
+        ),
     ];
     let (s_off, p_off) = run(&off, 1, true, 1);
     for (term, on) in terms {
@@ -278,7 +295,17 @@ fn imitation_terms_change_only_the_actor_s_step() {
         );
         for ((name, a), (_, b)) in p_off.iter().zip(&p_on) {
             let changed = a.iter().zip(b).filter(|(x, y)| x != y).count();
-            if name.starts_with("actor.") {
+            // The deterministic action's term reaches every actor weight but the
+            // log-std head's: it leaves the policy's spread to the entropy bonus.
+            let spread_only = on.teacher_weight > 0.0
+                && on.teacher_action == TeacherAction::Mean
+                && name.starts_with("actor.log_std");
+            if spread_only {
+                assert_eq!(
+                    changed, 0,
+                    "{term}: {name}: the term moved the spread's head"
+                );
+            } else if name.starts_with("actor.") {
                 assert!(changed > 0, "{term}: {name}: the term moved no weight");
             } else if name.starts_with("critic.") {
                 assert_eq!(changed, 0, "{term}: {name}: the term moved a critic weight");

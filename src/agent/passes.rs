@@ -410,6 +410,11 @@ pub struct ActorWork {
 }
 
 impl ActorWork {
+    /// The pre-squash mean of the last forward pass, `rows x act`.
+    pub fn mean(&self) -> &[f32] {
+        &self.head.mean.out
+    }
+
     /// Weight and bias gradients of every layer, in the order of [`Actor::layers`].
     pub fn grads(&self) -> impl Iterator<Item = (&[f32], &[f32])> {
         self.trunk
@@ -486,10 +491,12 @@ impl<'a> ActorNet<'a> {
         Ok(())
     }
 
-    /// Gradients of `J = mean_r(alpha logp_r) + sum_r <da_r, a_r>` (the caller folds the
-    /// critics' part into `da`, `rows x act`) with respect to every actor parameter (in
-    /// `w`, see [`ActorWork::grads`]), after [`ActorNet::forward`] on the same `obs`,
-    /// `eps`. `c_logp` is `alpha / rows`. On `pool`, independent products run side by side.
+    /// Gradients of `J = mean_r(alpha logp_r) + sum_r <da_r, a_r> + K(mean)` (the caller
+    /// folds the critics' part into `da`, `rows x act`, and passes `dmean`, the gradient
+    /// of a term `K` of the pre-squash mean, or an empty slice) with respect to every
+    /// actor parameter (in `w`, see [`ActorWork::grads`]), after [`ActorNet::forward`] on
+    /// the same `obs`, `eps`. `c_logp` is `alpha / rows`. On `pool`, independent products
+    /// run side by side.
     #[allow(clippy::too_many_arguments)]
     pub fn backward(
         &self,
@@ -497,6 +504,7 @@ impl<'a> ActorNet<'a> {
         rows: usize,
         eps: &[f32],
         da: &[f32],
+        dmean: &[f32],
         c_logp: f32,
         w: &mut ActorWork,
         pool: Pool<'_>,
@@ -520,7 +528,7 @@ impl<'a> ActorNet<'a> {
             // d(-ln(1 - a^2 + 1e-6))/da, then through tanh.
             let ga = da[k] + c_logp * (2.0 * act / (one_eps - a2));
             let gu = ga * (1.0 - a2);
-            mean.dz[k] = gu;
+            mean.dz[k] = gu + dmean.get(k).copied().unwrap_or(0.0);
             // u = mean + exp(ls) eps, and logp has -ls directly.
             log_std.dz[k] = (gu * w.std[k] * eps[k] - c_logp) * w.in_range[k];
         }

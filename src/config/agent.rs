@@ -30,6 +30,20 @@ impl Reducer {
     }
 }
 
+/// Which action of the actor the teacher's imitation term (`agent.teacher_weight`)
+/// compares with the teacher's.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum TeacherAction {
+    /// The deterministic action `tanh(mean)`, the one evaluations run: the term leaves
+    /// the policy's spread to the entropy bonus and its temperature.
+    #[default]
+    Mean,
+    /// The reparameterised sample the SAC loss uses: the term also pulls the spread
+    /// towards zero, against the entropy target, and the temperature climbs.
+    Sample,
+}
+
 /// A named SAC variant: a preset of critic count and reducer.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "kebab-case")]
@@ -173,6 +187,9 @@ pub struct AgentConfig {
     /// the labels cover the states the actor reaches, not only the reference's. Needs a
     /// task with a scripted reference. 0 = off. Default 0 (docs/grasp.md).
     pub teacher_weight: f64,
+    /// The actor's action the teacher's term compares, `"mean"` or `"sample"`
+    /// ([`TeacherAction`]). Default `"mean"`.
+    pub teacher_action: TeacherAction,
 }
 
 impl Default for AgentConfig {
@@ -206,6 +223,7 @@ impl Default for AgentConfig {
             critic_layer_norm: false,
             bc_weight: 0.0,
             teacher_weight: 0.0,
+            teacher_action: TeacherAction::Mean,
         }
     }
 }

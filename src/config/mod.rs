@@ -26,7 +26,7 @@ mod task;
 mod train;
 mod version;
 
-pub use agent::{AgentConfig, Algo, Reducer};
+pub use agent::{AgentConfig, Algo, Reducer, TeacherAction};
 pub use env::EnvConfig;
 pub use grasp::{GraspConfig, PhaseObjective};
 pub use lay::{Bond, LayConfig};

@@ -106,7 +106,11 @@ impl Sac {
             let q_pi = q_pi.detach();
             let c =
                 self.cfg.teacher_weight * f64::from(q_pi.abs()?.mean_all()?.to_scalar::<f32>()?);
-            let sq = (&a_pi - teacher)?.sqr()?.sum_keepdim(1)?;
+            let x = match self.cfg.teacher_action {
+                TeacherAction::Mean => self.actor.forward(&batch.obs, Grad::Track)?.0.tanh()?,
+                TeacherAction::Sample => a_pi.clone(),
+            };
+            let sq = (&x - teacher)?.sqr()?.sum_keepdim(1)?;
             actor_loss = (actor_loss + (sq.mean_all()? * c)?)?;
         }
         let al = finite_after_critic_step(

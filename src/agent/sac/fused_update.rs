@@ -261,6 +261,7 @@ impl Sac {
             input.b,
             &w.eps_now,
             &w.da,
+            &w.dmean,
             input.alpha * input.inv_b,
             &mut w.actor_now,
             pool,
@@ -313,9 +314,9 @@ impl Sac {
         for r in 0..b {
             loss += f64::from(w.actor_now.logp[r] * input.alpha - w.red[r]);
         }
-        let teacher_weight = self.cfg.teacher_weight as f32;
-        let bc_loss = behaviour_cloning(bc_weight, input, ad, w)
-            + teacher_imitation(teacher_weight, input, ad, w);
+        let teacher = (self.cfg.teacher_weight as f32, self.cfg.teacher_action);
+        let bc_loss =
+            behaviour_cloning(bc_weight, input, ad, w) + teacher_imitation(teacher, input, ad, w);
         let loss = finite_after_critic_step(
             input.update_no,
             "actor_loss",
@@ -334,7 +335,8 @@ impl Sac {
             }
             ScalarNet::of(&critics.nets[i])?.input_grad(od, cw)
         })?;
-        // `behaviour_cloning` and `teacher_imitation` left their part of the gradient in `da`.
+        // `behaviour_cloning` and `teacher_imitation` left their part of the gradient in
+        // `da` (and `dmean`).
         for cw in &w.critics {
             for (j, &r) in cw.sel.iter().enumerate() {
                 let r = r as usize;
@@ -389,22 +391,44 @@ fn behaviour_cloning(bc_weight: f32, input: &UpdateInput, ad: usize, w: &mut Wor
 }
 
 /// The teacher's imitation term of the actor's loss (`agent.teacher_weight`):
-/// `c * mean_r |a_pi_r - t_r|^2` over every row, with `c = teacher_weight * mean_r
-/// |Q(s, a_pi)|` held constant and `t` the batch's teacher actions. Adds its gradient
-/// with respect to `a_pi` to `work.da` (which `behaviour_cloning` has reset) and returns
-/// the term (0 when off or when the batch has no labels).
-fn teacher_imitation(weight: f32, input: &UpdateInput, ad: usize, w: &mut Workspace) -> f32 {
+/// `c * mean_r |x_r - t_r|^2` over every row, with `c = teacher_weight * mean_r
+/// |Q(s, a_pi)|` held constant, `t` the batch's teacher actions and `x` the actor's
+/// deterministic action `tanh(mean)` or its sample `a_pi` (`agent.teacher_action`).
+/// Leaves its gradient in `work.dmean` (with respect to the pre-squash mean) or adds it
+/// to `work.da` (which `behaviour_cloning` has reset), and returns the term (0 when off
+/// or when the batch has no labels).
+fn teacher_imitation(
+    (weight, action): (f32, TeacherAction),
+    input: &UpdateInput,
+    ad: usize,
+    w: &mut Workspace,
+) -> f32 {
     let b = input.b;
+    w.dmean.clear();
     let Some(teacher) = input.teacher.filter(|_| weight > 0.0) else {
         return 0.0;
     };
     let mean_abs_q = w.red[..b].iter().map(|q| f64::from(q.abs())).sum::<f64>() / b as f64;
     let c = weight * mean_abs_q as f32;
+    let g = 2.0 * c * input.inv_b;
     let mut sum = 0.0f64;
-    for k in 0..b * ad {
-        let diff = w.actor_now.action[k] - teacher[k];
-        sum += f64::from(diff * diff);
-        w.da[k] += 2.0 * c * diff * input.inv_b;
+    match action {
+        TeacherAction::Mean => {
+            w.dmean.resize(b * ad, 0.0);
+            for k in 0..b * ad {
+                let x = w.actor_now.mean()[k].tanh();
+                let diff = x - teacher[k];
+                sum += f64::from(diff * diff);
+                w.dmean[k] = g * diff * (1.0 - x * x);
+            }
+        }
+        TeacherAction::Sample => {
+            for k in 0..b * ad {
+                let diff = w.actor_now.action[k] - teacher[k];
+                sum += f64::from(diff * diff);
+                w.da[k] += g * diff;
+            }
+        }
     }
     c * (sum / b as f64) as f32
 }

@@ -27,6 +27,7 @@ use super::passes::{ActorNet, ActorWork, ScalarNet, ScalarWork};
 use super::reduce::Reducer;
 use super::replay::Batch;
 use super::AgentConfig;
+use crate::config::TeacherAction;
 use crate::error::{Error, Result};
 use crate::seed::{self, Rng};
 use candle_core::{Tensor, Var};
@@ -106,6 +107,9 @@ struct Workspace {
     y: Vec<f32>,
     v_target: Vec<f32>,
     da: Vec<f32>,
+    /// The actor loss's gradient with respect to the pre-squash mean, where a term of
+    /// the deterministic action has one (empty otherwise).
+    dmean: Vec<f32>,
     /// The reduced Q of the batch's own actions, for the behaviour-cloning filter.
     q_batch: Vec<f32>,
 }
