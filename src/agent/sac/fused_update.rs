@@ -415,18 +415,20 @@ fn teacher_imitation(
     match action {
         TeacherAction::Mean => {
             w.dmean.resize(b * ad, 0.0);
-            for k in 0..b * ad {
-                let x = w.actor_now.mean()[k].tanh();
-                let diff = x - teacher[k];
+            let means = &w.actor_now.mean()[..b * ad];
+            for ((d, &m), &t) in w.dmean.iter_mut().zip(means).zip(&teacher[..b * ad]) {
+                let x = m.tanh();
+                let diff = x - t;
                 sum += f64::from(diff * diff);
-                w.dmean[k] = g * diff * (1.0 - x * x);
+                *d = g * diff * (1.0 - x * x);
             }
         }
         TeacherAction::Sample => {
-            for k in 0..b * ad {
-                let diff = w.actor_now.action[k] - teacher[k];
+            let actions = &w.actor_now.action[..b * ad];
+            for ((d, &a), &t) in w.da.iter_mut().zip(actions).zip(&teacher[..b * ad]) {
+                let diff = a - t;
                 sum += f64::from(diff * diff);
-                w.da[k] += g * diff;
+                *d += g * diff;
             }
         }
     }
