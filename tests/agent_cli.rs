@@ -369,3 +369,39 @@ fn a_pick_with_demonstrations_that_hand_over_trains_and_keeps_its_handovers() {
     assert_eq!(at.len(), 1, "{handover}");
     assert!(at[0] <= 30, "{handover}");
 }
+
+#[test]
+fn a_pick_with_a_teacher_trains_and_resumes_with_the_labels_of_its_replay_buffer() {
+    // The scripted pick labels every stored transition; the labels are saved with the
+    // replay buffer and a resume restores them (a file without them would be refused).
+    let tmp = tempfile::tempdir().expect("tmp");
+    let (run, cfg) = (tmp.path().join("run"), tmp.path().join("teacher.toml"));
+    std::fs::write(
+        &cfg,
+        "[task]\nkind = \"grasp\"\n[grasp]\nmax_steps = 40\n[agent]\nhidden = [32, 32]\nbatch_size = 32\nteacher_weight = 2.0\n[train]\nlearning_starts = 100\nfinal_eval_episodes = 2\neval_episodes = 2\n",
+    )
+    .expect("write");
+    let run_s = run.display().to_string();
+    let o = bin(&[
+        "train",
+        "--config",
+        &cfg.display().to_string(),
+        "--worlds",
+        "2",
+        "--threads",
+        "1",
+        "--steps",
+        "200",
+        "--out",
+        &run_s,
+    ]);
+    common::success_stdout(&o);
+    let replay = std::fs::read(run.join("checkpoint/replay.safetensors")).expect("replay file");
+    let tensors = safetensors::SafeTensors::deserialize(&replay).expect("safetensors");
+    let labels = tensors.tensor("teacher").expect("a teacher column");
+    assert_eq!(labels.shape()[1], 7, "one label per joint and the gripper");
+    assert!(labels.shape()[0] > 0);
+    let o = bin(&["train", "--resume", &run_s, "--steps", "300"]);
+    let out = common::success_stdout(&o);
+    assert!(out.contains("replay buffer restored"), "{out}");
+}
