@@ -775,11 +775,40 @@ mod tests {
         (vec![x], step)
     }
 
+    /// Push one world's step with the teacher label `10 * obs[0]`.
+    fn push_labelled(rb: &mut ReplayBuffer, obs: &[f32], step: &VecStep) {
+        let labels = [10.0 * obs[0]];
+        let acted = Acted {
+            obs,
+            actions: &[0.0],
+            teacher: Some(&labels),
+        };
+        rb.push_acted(acted, step).expect("push");
+    }
+
+    /// Every drawn row's first observation value beside its label.
+    fn drawn_labels(rb: &mut ReplayBuffer, obs_dim: usize) -> Vec<(f32, f32)> {
+        let b = rb
+            .sample(
+                &mut Rng::seed_from_u64(1),
+                32,
+                &Normalizer::new(obs_dim, None),
+            )
+            .expect("sample");
+        let flat = |t: &Tensor| -> Vec<f32> { t.flatten_all().expect("f").to_vec1().expect("v") };
+        let obs = flat(&b.obs);
+        let labels = flat(
+            b.teacher
+                .as_ref()
+                .expect("a labelled buffer's batch has labels"),
+        );
+        obs.chunks(obs_dim).map(|row| row[0]).zip(labels).collect()
+    }
+
     #[test]
     fn teacher_labels_stay_with_their_transitions_in_every_kind_of_buffer() {
-        // The label of the step from x is 10 x: a drawn row's label must match its obs
-        // in a plain ring that wrapped, an n-step buffer and a hindsight buffer.
-        let norm = Normalizer::new(1, None);
+        // The label of the step from x is 10 x: a drawn row's label must match its obs in
+        // a plain ring that wrapped, an n-step buffer and a hindsight buffer.
         let buffers = [
             ("plain", ReplayBuffer::new(4, 1, 1).with_teacher()),
             (
@@ -793,59 +822,30 @@ mod tests {
         for (kind, mut rb) in buffers {
             for t in 0..7 {
                 let (obs, step) = plain_step(t as f32, -1.0, false, t % 3 == 2);
-                let labels = [10.0 * t as f32];
-                let acted = Acted {
-                    obs: &obs,
-                    actions: &[0.0],
-                    teacher: Some(&labels),
-                };
-                rb.push_acted(acted, &step).expect("push");
+                push_labelled(&mut rb, &obs, &step);
             }
-            let b = rb
-                .sample(&mut Rng::seed_from_u64(1), 32, &norm)
-                .expect("sample");
-            let obs: Vec<f32> = b.obs.flatten_all().expect("f").to_vec1().expect("v");
-            let teacher = b.teacher.expect("labels");
-            let teacher: Vec<f32> = teacher.flatten_all().expect("f").to_vec1().expect("v");
-            for (o, t) in obs.iter().zip(&teacher) {
-                assert_eq!(*t, 10.0 * o, "{kind}: the label of obs {o}");
+            for (o, t) in drawn_labels(&mut rb, 1) {
+                assert_eq!(t, 10.0 * o, "{kind}: the label of obs {o}");
             }
-            // A step without labels, or with the wrong number, is refused.
+            // A step without labels is refused.
             let (obs, step) = plain_step(0.0, -1.0, false, false);
             assert!(rb.push_step(&obs, &[0.0], &step).is_err(), "{kind}");
         }
         let mut rb = ReplayBuffer::with_hindsight(10, 2, 1, 1, 4).with_teacher();
         for t in 0..3 {
             let (obs, step) = point_step(t as f32, 0.9, t == 2);
-            let labels = [10.0 * t as f32];
-            let acted = Acted {
-                obs: &obs,
-                actions: &[1.0],
-                teacher: Some(&labels),
-            };
-            rb.push_acted(acted, &step).expect("push");
+            push_labelled(&mut rb, &obs, &step);
         }
         assert_eq!(rb.len(), 3);
-        let b = rb
-            .sample(&mut Rng::seed_from_u64(1), 16, &Normalizer::new(2, None))
-            .expect("sample");
-        let obs: Vec<f32> = b.obs.flatten_all().expect("f").to_vec1().expect("v");
-        let teacher: Vec<f32> = b
-            .teacher
-            .expect("labels")
-            .flatten_all()
-            .expect("f")
-            .to_vec1()
-            .expect("v");
-        for (row, t) in obs.chunks(2).zip(&teacher) {
-            assert_eq!(*t, 10.0 * row[0], "hindsight: the label of obs {row:?}");
+        for (o, t) in drawn_labels(&mut rb, 2) {
+            assert_eq!(t, 10.0 * o, "hindsight: the label of obs {o}");
         }
         // A plain buffer's batch has none.
         let mut plain = ReplayBuffer::new(4, 1, 1);
         let (obs, step) = plain_step(0.0, -1.0, false, false);
         plain.push_step(&obs, &[0.0], &step).expect("push");
         let b = plain
-            .sample(&mut Rng::seed_from_u64(1), 2, &norm)
+            .sample(&mut Rng::seed_from_u64(1), 2, &Normalizer::new(1, None))
             .expect("sample");
         assert!(b.teacher.is_none());
     }
