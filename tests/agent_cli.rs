@@ -297,8 +297,8 @@ fn a_run_trained_on_the_pick_is_evaluated_as_a_pick() {
 
 #[test]
 fn demonstration_settings_that_cannot_work_are_refused_by_name() {
-    // (config, the key named, what the line says): the actor needs a world of its own, and
-    // a handover needs a world that demonstrates.
+    // (config, the key named, what the line says): the actor needs a world of its own, a
+    // handover needs a world that demonstrates, and a teacher needs a scripted reference.
     for (toml, key, says) in [
         (
             "[task]\nkind = \"grasp\"\n[train]\ndemo_worlds = 2\n",
@@ -309,6 +309,11 @@ fn demonstration_settings_that_cannot_work_are_refused_by_name() {
             "[task]\nkind = \"grasp\"\n[train]\ndemo_handover_steps = 100\n",
             "train.demo_handover_steps",
             "demo_worlds is 0",
+        ),
+        (
+            "[task]\nkind = \"point\"\n[agent]\nteacher_weight = 1.0\n",
+            "agent.teacher_weight",
+            "no scripted reference",
         ),
     ] {
         let tmp = tempfile::tempdir().expect("tmp");

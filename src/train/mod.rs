@@ -528,9 +528,14 @@ impl<'a, E: Task + 'static> Trainer<'a, E> {
             _ => Some(make_env(seed::derive(cfg.seed, "relabel", 0))?),
         };
         let demonstrator = demonstrator(&cfg)?;
-        let teacher = match cfg.agent.teacher_weight > 0.0 {
-            true => Some(crate::task::reference_policy(&cfg)?),
-            false => None,
+        let teacher = match cfg.agent.teacher_weight {
+            w if w > 0.0 => Some(crate::task::reference_policy(&cfg).map_err(|e| {
+                Error::config(
+                    "agent.teacher_weight",
+                    format!("{w} needs a task with a scripted reference to label its states ({e})"),
+                )
+            })?),
+            _ => None,
         };
         let mut t = Trainer {
             demonstrator,
