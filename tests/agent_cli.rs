@@ -337,13 +337,17 @@ fn demonstration_settings_that_cannot_work_are_refused_by_name() {
     }
 }
 
-#[test]
-fn a_pick_with_demonstrations_that_hand_over_trains_and_keeps_its_handovers() {
+/// A 200-step pick training on 2 worlds and 1 thread, with tiny networks and 40-step
+/// episodes, plus `agent` (keys of `[agent]`) and `train` (keys of `[train]`); returns
+/// the temporary folder that holds the run and the run folder.
+fn tiny_pick_run(agent: &str, train: &str) -> (tempfile::TempDir, std::path::PathBuf) {
     let tmp = tempfile::tempdir().expect("tmp");
-    let (run, cfg) = (tmp.path().join("run"), tmp.path().join("handover.toml"));
+    let (run, cfg) = (tmp.path().join("run"), tmp.path().join("pick.toml"));
     std::fs::write(
         &cfg,
-        "[task]\nkind = \"grasp\"\n[grasp]\nmax_steps = 40\n[agent]\nhidden = [32, 32]\nbatch_size = 32\n[train]\nlearning_starts = 100\nfinal_eval_episodes = 2\neval_episodes = 2\ndemo_worlds = 1\ndemo_handover_steps = 30\n",
+        format!(
+            "[task]\nkind = \"grasp\"\n[grasp]\nmax_steps = 40\n[agent]\nhidden = [32, 32]\nbatch_size = 32\n{agent}[train]\nlearning_starts = 100\nfinal_eval_episodes = 2\neval_episodes = 2\n{train}"
+        ),
     )
     .expect("write");
     let o = bin(&[
@@ -360,6 +364,12 @@ fn a_pick_with_demonstrations_that_hand_over_trains_and_keeps_its_handovers() {
         &run.display().to_string(),
     ]);
     common::success_stdout(&o);
+    (tmp, run)
+}
+
+#[test]
+fn a_pick_with_demonstrations_that_hand_over_trains_and_keeps_its_handovers() {
+    let (_tmp, run) = tiny_pick_run("", "demo_worlds = 1\ndemo_handover_steps = 30\n");
     let meta: serde_json::Value = serde_json::from_str(
         &std::fs::read_to_string(run.join("checkpoint/meta.json")).expect("meta.json"),
     )
@@ -379,28 +389,8 @@ fn a_pick_with_demonstrations_that_hand_over_trains_and_keeps_its_handovers() {
 fn a_pick_with_a_teacher_trains_and_resumes_with_the_labels_of_its_replay_buffer() {
     // The scripted pick labels every stored transition; the labels are saved with the
     // replay buffer and a resume restores them (a file without them would be refused).
-    let tmp = tempfile::tempdir().expect("tmp");
-    let (run, cfg) = (tmp.path().join("run"), tmp.path().join("teacher.toml"));
-    std::fs::write(
-        &cfg,
-        "[task]\nkind = \"grasp\"\n[grasp]\nmax_steps = 40\n[agent]\nhidden = [32, 32]\nbatch_size = 32\nteacher_weight = 2.0\n[train]\nlearning_starts = 100\nfinal_eval_episodes = 2\neval_episodes = 2\n",
-    )
-    .expect("write");
+    let (_tmp, run) = tiny_pick_run("teacher_weight = 2.0\n", "");
     let run_s = run.display().to_string();
-    let o = bin(&[
-        "train",
-        "--config",
-        &cfg.display().to_string(),
-        "--worlds",
-        "2",
-        "--threads",
-        "1",
-        "--steps",
-        "200",
-        "--out",
-        &run_s,
-    ]);
-    common::success_stdout(&o);
     let replay = std::fs::read(run.join("checkpoint/replay.safetensors")).expect("replay file");
     let tensors = safetensors::SafeTensors::deserialize(&replay).expect("safetensors");
     let labels = tensors.tensor("teacher").expect("a teacher column");
