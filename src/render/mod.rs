@@ -253,13 +253,26 @@ pub fn render_to_file(
     frame: Option<usize>,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<RenderReport> {
+    // Every request error is found before a device is opened.
+    check_request(traj, opts, out, frame)?;
+    let mut renderer = Renderer::new(opts.width, opts.height)?;
+    render_to_file_with(&mut renderer, traj, opts, out, frame, progress)
+}
+
+/// The output kind, the frames to draw (fps, indices) and a writable `out`, or the one
+/// error that names what is wrong with the request.
+fn check_request(
+    traj: &Trajectory,
+    opts: &RenderOptions,
+    out: &Path,
+    frame: Option<usize>,
+) -> Result<(OutputKind, f64, Vec<usize>)> {
     let kind = OutputKind::from_path(out)?;
     check_trajectory(traj)?;
     opts.camera.validate()?;
-    frames_to_draw(traj, opts, kind, frame)?;
+    let (fps, picks) = frames_to_draw(traj, opts, kind, frame)?;
     check_writable(out)?;
-    let mut renderer = Renderer::new(opts.width, opts.height)?;
-    render_to_file_with(&mut renderer, traj, opts, out, frame, progress)
+    Ok((kind, fps, picks))
 }
 
 /// [`render_to_file`] on an open `renderer` of the options' size (many clips on one
@@ -272,9 +285,6 @@ pub fn render_to_file_with(
     frame: Option<usize>,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<RenderReport> {
-    let kind = OutputKind::from_path(out)?;
-    check_trajectory(traj)?;
-    opts.camera.validate()?;
     if renderer.size() != (opts.width, opts.height) {
         return Err(Error::InvalidArgument {
             name: "size",
@@ -287,8 +297,7 @@ pub fn render_to_file_with(
             ),
         });
     }
-    let (fps, picks) = frames_to_draw(traj, opts, kind, frame)?;
-    check_writable(out)?;
+    let (kind, fps, picks) = check_request(traj, opts, out, frame)?;
     let total = picks.len();
     let (mut render_s, mut encode_s) = (0.0, 0.0);
     let summary = match kind {

@@ -48,6 +48,23 @@ pub struct IkPolicy {
 const SOLVE_POSITION_TOL: f64 = 2e-4;
 const SOLVE_ROTATION_TOL: f64 = 1e-3;
 const SOLVE_ITERATIONS: usize = 300;
+/// Seeds spread over the joint ranges (a Halton sequence) once the near seeds fail, and
+/// how many of their solutions to choose the nearest from.
+const SPREAD_SEEDS: usize = 48;
+const SPREAD_SOLUTIONS: usize = 4;
+/// Bases of the Halton sequence, one per joint.
+const PRIMES: [usize; 8] = [2, 3, 5, 7, 11, 13, 17, 19];
+
+/// The van der Corput radical inverse of `k` in `base`, in [0, 1).
+fn radical_inverse(mut k: usize, base: usize) -> f64 {
+    let (mut x, mut f) = (0.0, 1.0 / base as f64);
+    while k > 0 {
+        x += (k % base) as f64 * f;
+        k /= base;
+        f /= base as f64;
+    }
+    x
+}
 
 impl IkPolicy {
     pub fn new(robot: Arc<Robot>, task: &TaskConfig) -> Self {
@@ -191,19 +208,45 @@ impl IkPolicy {
             seeds.push(turned);
         }
         let limits = self.robot.arm_limits();
-        seeds
+        let clamp = |mut s: Vec<f64>| {
+            for i in 0..n {
+                s[i] = s[i].clamp(limits[i].0, limits[i].1);
+            }
+            s
+        };
+        let nearest = |a: &Vec<f64>, b: &Vec<f64>| {
+            let dist = |g: &[f64]| g.iter().zip(q).map(|(x, y)| (x - y).abs()).sum::<f64>();
+            dist(a).total_cmp(&dist(b))
+        };
+        let near = seeds
             .into_iter()
-            .map(|mut s| {
-                for i in 0..n {
-                    s[i] = s[i].clamp(limits[i].0, limits[i].1);
-                }
-                s
-            })
+            .map(clamp)
             .filter_map(|s| self.solve(target, &s))
-            .min_by(|a, b| {
-                let dist = |g: &[f64]| g.iter().zip(q).map(|(x, y)| (x - y).abs()).sum::<f64>();
-                dist(a).total_cmp(&dist(b))
-            })
+            .min_by(nearest);
+        if near.is_some() || n <= 6 {
+            return near;
+        }
+        // A redundant arm none of whose near seeds converged: the solve fell into a
+        // local minimum (a short arm carrying a long tool meets them often) rather than
+        // proving the target unreachable. Spread seeds over the joint ranges, the same for
+        // every target, and keep the first few solutions' nearest. (A 6-joint arm has
+        // its few solutions among the near seeds and their wrist flips.)
+        let mut found = Vec::new();
+        for k in 1..=SPREAD_SEEDS {
+            let seed: Vec<f64> = (0..n)
+                .map(|i| {
+                    let (lo, hi) = limits[i];
+                    lo + (hi - lo) * radical_inverse(k, PRIMES[i % PRIMES.len()])
+                })
+                .collect();
+            if let Some(g) = self.solve(target, &seed) {
+                found.push(g);
+                if found.len() >= SPREAD_SOLUTIONS {
+                    break;
+                }
+            }
+        }
+        found.into_iter().min_by(nearest)
     }
 
     /// Joint change (rad) for one observation.
@@ -294,6 +337,22 @@ impl Policy for IkPolicy {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn spread_seeds_cover_the_unit_interval_evenly() {
+        let close = |a: f64, b: f64| (a - b).abs() < 1e-12;
+        assert!(close(radical_inverse(1, 2), 0.5));
+        assert!(close(radical_inverse(2, 2), 0.25));
+        assert!(close(radical_inverse(3, 2), 0.75));
+        assert!(close(radical_inverse(1, 3), 1.0 / 3.0));
+        assert!(close(radical_inverse(3, 3), 1.0 / 9.0));
+        // The first 2^k points of base 2 fall one in each of 2^k equal bins.
+        let mut bins = [0usize; 16];
+        for k in 0..16 {
+            bins[(radical_inverse(k, 2) * 16.0) as usize] += 1;
+        }
+        assert!(bins.iter().all(|n| *n == 1), "{bins:?}");
+    }
 
     #[test]
     fn regression_the_ik_of_an_arm_of_two_joints_does_not_index_past_it() {

@@ -331,6 +331,43 @@ pub(crate) fn step_info(
     }
 }
 
+/// What a phased task's step (the pick's, the lay's) has settled before its episode's
+/// outcome is final: the step's reward so far, how the episode stands, and its events.
+pub(crate) struct StepEnd {
+    pub reward: f64,
+    pub terminated: bool,
+    pub truncated: bool,
+    pub collision: bool,
+    pub joint_limit: bool,
+}
+
+impl StepEnd {
+    /// The step, once the episode is finished where it ended: `success` (true only on an
+    /// ended, successful episode) earns `success_reward` once more, so completing the
+    /// task outweighs any route that stops one phase short; `errors` are `(d, theta)`.
+    pub(crate) fn into_step(
+        self,
+        obs: Vec<f32>,
+        errors: (f64, f64),
+        success: bool,
+        success_reward: f64,
+    ) -> Step {
+        let bonus = if success { success_reward } else { 0.0 };
+        Step {
+            obs,
+            reward: (self.reward + bonus) as f32,
+            terminated: self.terminated,
+            truncated: self.truncated,
+            info: step_info(
+                errors,
+                self.terminated && success,
+                self.collision,
+                self.joint_limit,
+            ),
+        }
+    }
+}
+
 impl Env for ReachEnv {
     fn obs_dim(&self) -> usize {
         self.cfg.task.observation.dim_for(self.robot.dof())

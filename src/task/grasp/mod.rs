@@ -48,8 +48,10 @@ pub use record::support_visual;
 pub use summary::GraspSummary;
 
 use super::perceive::{perceive, Perceived};
-use super::reach::Drive;
-use super::{goal_observation, reward, rotation_error, ReachEnv, Target, Task, TaskOutcome};
+use super::reach::{Drive, StepEnd};
+use super::{
+    goal_observation, reward, rotation_error, PhaseSequence, ReachEnv, Target, Task, TaskOutcome,
+};
 use crate::config::{Config, PhaseObjective, TaskKind};
 use crate::env::{Env, Step};
 use crate::error::Result;
@@ -103,24 +105,10 @@ impl Phase {
             Phase::Done => "done",
         }
     }
+}
 
-    fn next(self) -> Phase {
-        match self {
-            Phase::Reach => Phase::Approach,
-            Phase::Approach => Phase::Close,
-            Phase::Close => Phase::Lift,
-            Phase::Lift => Phase::Hold,
-            Phase::Hold | Phase::Done => Phase::Done,
-        }
-    }
-
-    /// The phase an observation's one-hot block names (Reach if none is set).
-    pub fn from_one_hot(v: &[f32]) -> Phase {
-        v.iter()
-            .take(Phase::COUNT)
-            .position(|x| *x > 0.5)
-            .map_or(Phase::Reach, |i| Phase::ALL[i])
-    }
+impl PhaseSequence for Phase {
+    const ORDER: &'static [Self] = &Phase::ALL;
 }
 
 /// What one grasp episode did (filled in as it runs; final when it ends).
@@ -534,9 +522,10 @@ impl Env for GraspEnv {
             (d, theta)
         };
         let (cost_d, cost_r) = reward::cost_parts(task, d_now, theta_now);
-        let mut reward = objective::phase_reward(objective, self.phase, cost_d + cost_r)
+        let reward = objective::phase_reward(objective, self.phase, cost_d + cost_r)
             - reward::penalties(task, joint_limit, collision)
             + if advanced { task.success_reward } else { 0.0 };
+        let success_reward = task.success_reward;
         // As in the reach task, `task.collision = "terminate"` ends the episode at a
         // contact of the arm (it used to only subtract the penalty here).
         let collision_ends =
@@ -545,25 +534,19 @@ impl Env for GraspEnv {
         let truncated = !terminated && self.reach.steps() >= self.reach.config().grasp.max_steps;
         if terminated || truncated {
             self.finish();
-            if self.episode.success {
-                reward += self.reach.config().task.success_reward;
-            }
         }
         // The observation after the phase change, so the policy sees the new target.
         let obs = if advanced { self.observe() } else { obs };
         self.last_obs = obs.clone();
-        Step {
-            obs,
-            reward: reward as f32,
+        let end = StepEnd {
+            reward,
             terminated,
             truncated,
-            info: super::step_info(
-                self.errors(),
-                terminated && self.episode.success,
-                collision,
-                joint_limit,
-            ),
-        }
+            collision,
+            joint_limit,
+        };
+        let ended_well = (terminated || truncated) && self.episode.success;
+        end.into_step(obs, self.errors(), ended_well, success_reward)
     }
 }
 

@@ -10,7 +10,7 @@ use crate::config::{Config, ObservationMode, TaskConfig};
 use crate::error::{Error, Result};
 use crate::policy::Policy;
 use crate::robot::Robot;
-use crate::task::{goal_observation, IkPolicy, Target};
+use crate::task::{goal_observation, IkPolicy, PhaseSequence, Target};
 use nalgebra::{Isometry3, Translation3, UnitQuaternion, Vector3};
 use std::sync::Arc;
 

@@ -43,8 +43,8 @@ pub use summary::LaySummary;
 pub use wall::{placement_error, Slot, WallLayout};
 
 use super::grasp::{GraspEnv, Phase as PickPhase};
-use super::reach::Drive;
-use super::{reward, rotation_error, Perceived, Target, Task, TaskOutcome};
+use super::reach::{Drive, StepEnd};
+use super::{reward, rotation_error, Perceived, PhaseSequence, Target, Task, TaskOutcome};
 use crate::config::Config;
 use crate::env::{Env, Step};
 use crate::error::Result;
@@ -97,24 +97,10 @@ impl LayPhase {
             LayPhase::Done => "done",
         }
     }
+}
 
-    fn next(self) -> LayPhase {
-        match self {
-            LayPhase::Pick => LayPhase::Carry,
-            LayPhase::Carry => LayPhase::Place,
-            LayPhase::Place => LayPhase::Release,
-            LayPhase::Release => LayPhase::Settle,
-            LayPhase::Settle | LayPhase::Done => LayPhase::Done,
-        }
-    }
-
-    /// The phase an observation's one-hot block names (Pick if none is set).
-    pub fn from_one_hot(v: &[f32]) -> LayPhase {
-        v.iter()
-            .take(LayPhase::COUNT)
-            .position(|x| *x > 0.5)
-            .map_or(LayPhase::Pick, |i| LayPhase::ALL[i])
-    }
+impl PhaseSequence for LayPhase {
+    const ORDER: &'static [Self] = &LayPhase::ALL;
 }
 
 /// What one lay episode did (final once it has ended).
@@ -496,30 +482,29 @@ impl Env for LayEnv {
         let advanced = self.advance();
         let task = &self.cfg.task;
         let (cost_d, cost_r) = reward::cost_parts(task, d, theta);
-        let mut reward = -cost_d - cost_r - reward::penalties(task, joint_limit, collision)
+        let reward = -cost_d - cost_r - reward::penalties(task, joint_limit, collision)
             + if advanced { task.success_reward } else { 0.0 };
         let terminated = self.phase == LayPhase::Done;
         let truncated = !terminated && self.episode.steps >= self.cfg.lay.max_steps;
-        if terminated || truncated {
+        let ended = terminated || truncated;
+        if ended {
             self.finish();
-            if self.episode.success {
-                reward += self.cfg.task.success_reward;
-            }
         }
         let obs = self.observe();
         self.last_obs = obs.clone();
-        Step {
-            obs,
-            reward: reward as f32,
+        StepEnd {
+            reward,
             terminated,
             truncated,
-            info: super::step_info(
-                self.errors(),
-                terminated && self.episode.success,
-                collision,
-                joint_limit,
-            ),
+            collision,
+            joint_limit,
         }
+        .into_step(
+            obs,
+            self.errors(),
+            ended && self.episode.success,
+            self.cfg.task.success_reward,
+        )
     }
 }
 
@@ -536,11 +521,12 @@ impl Task for LayEnv {
     fn perceived(&self) -> Option<&Perceived> {
         Task::perceived(&self.grasp)
     }
+    // The brick the lay carries is the one its pick grasps.
     fn target(&self) -> Option<&Target> {
-        Some(self.grasp.target())
+        Task::target(&self.grasp)
     }
     fn brick_half_extents_m(&self) -> Option<[f64; 3]> {
-        Some(self.cfg.task.brick_half_extents_m())
+        Task::brick_half_extents_m(&self.grasp)
     }
     fn max_steps(&self) -> usize {
         self.cfg.lay.max_steps

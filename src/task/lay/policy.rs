@@ -11,7 +11,7 @@ use crate::error::{Error, Result};
 use crate::policy::Policy;
 use crate::robot::Robot;
 use crate::task::grasp::GraspPolicy;
-use crate::task::{goal_observation, IkPolicy};
+use crate::task::{goal_observation, IkPolicy, PhaseSequence};
 use nalgebra::{Isometry3, Vector3};
 use std::sync::Arc;
 

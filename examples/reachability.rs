@@ -1,0 +1,103 @@
+//! Which of a task's sampled bricks the arm can reach at all: for each of N targets drawn
+//! from the config's ranges, the pick's pre-grasp pose (the farthest the tool stands from
+//! the brick, and where the scripted pick's misses on a short arm are) is solved by the IK
+//! from the home pose, then, where that fails, from up to `--tries` seeds drawn uniformly
+//! over the joint ranges. A pose no seed solves is out of the arm's workspace (with its
+//! tool and joint limits), not a failure of the controller. The table bins the targets by
+//! the brick's azimuth and altitude, where a short arm with a long tool runs out first.
+//!
+//! ```sh
+//! cargo run --release --example reachability -- --config assets/configs/iiwa-2fgp20.toml
+//! ```
+
+use brickgrasp::config::Config;
+use brickgrasp::robot::Robot;
+use brickgrasp::task::grasp::GraspEnv;
+use brickgrasp::task::{IkPolicy, Target};
+use clap::Parser;
+use rand::{Rng as _, SeedableRng};
+use std::collections::BTreeMap;
+use std::path::PathBuf;
+use std::sync::Arc;
+
+#[derive(Parser)]
+struct Args {
+    /// TOML config (the robot, its gripper and the task's ranges).
+    #[arg(long)]
+    config: PathBuf,
+    /// Targets to draw.
+    #[arg(long, default_value_t = 200)]
+    targets: usize,
+    /// Seed of the targets (drawn in order from one generator, not `eval`'s episodes).
+    #[arg(long, default_value_t = 20240601)]
+    seed: u64,
+    /// Random IK seeds per pose before it is called unreachable.
+    #[arg(long, default_value_t = 3000)]
+    tries: usize,
+    /// Width of an azimuth / altitude bin, degrees.
+    #[arg(long, default_value_t = 15.0)]
+    bin_deg: f64,
+}
+
+fn main() -> anyhow::Result<()> {
+    let args = Args::parse();
+    let cfg = Config::load(&args.config)?;
+    let robot = Arc::new(Robot::from_config(&cfg.robot)?);
+    let mut env = GraspEnv::new(robot.clone(), &cfg, args.seed)?;
+    let ik = IkPolicy::new(robot.clone(), &cfg.task);
+    let limits = robot.arm_limits();
+    let home = cfg.task.initial_joints_rad();
+    let mut seeds = brickgrasp::seed::Rng::seed_from_u64(args.seed ^ 0x5eed);
+    let mut targets = brickgrasp::seed::Rng::seed_from_u64(args.seed);
+    // A solution from `start`, else from random seeds.
+    let mut solve = |pose: &nalgebra::Isometry3<f64>, start: &[f64]| {
+        ik.solve(pose, start).or_else(|| {
+            (0..args.tries).find_map(|_| {
+                let s: Vec<f64> = limits
+                    .iter()
+                    .map(|(lo, hi)| seeds.random_range(*lo..*hi))
+                    .collect();
+                ik.solve(pose, &s)
+            })
+        })
+    };
+    // (azimuth bin, altitude bin) -> (reachable, not)
+    let mut bins: BTreeMap<(i64, i64), (usize, usize)> = BTreeMap::new();
+    let mut out = 0;
+    for _ in 0..args.targets {
+        let target = Target::sample(&cfg.task, &mut targets);
+        env.reset_to(&target)?;
+        let pregrasp = env.phase_target();
+        let ok = solve(&pregrasp, &home).is_some();
+        let bin = |a: f64| (a.to_degrees() / args.bin_deg).floor() as i64;
+        let entry = bins
+            .entry((bin(target.angles[2]), bin(target.angles[0])))
+            .or_default();
+        if ok {
+            entry.0 += 1;
+        } else {
+            entry.1 += 1;
+            out += 1;
+        }
+    }
+    println!(
+        "{}: {} of {} targets reachable ({:.1} %); out of reach by azimuth and altitude:",
+        args.config.display(),
+        args.targets - out,
+        args.targets,
+        100.0 * (args.targets - out) as f64 / args.targets as f64
+    );
+    println!("| azimuth (deg) | altitude (deg) | reachable | out of reach |");
+    println!("|---|---|---|---|");
+    for ((az, alt), (ok, not)) in bins {
+        let w = args.bin_deg;
+        println!(
+            "| {:.0} to {:.0} | {:.0} to {:.0} | {ok} | {not} |",
+            az as f64 * w,
+            (az + 1) as f64 * w,
+            alt as f64 * w,
+            (alt + 1) as f64 * w
+        );
+    }
+    Ok(())
+}
