@@ -1,6 +1,7 @@
 //! Which of a task's sampled bricks the arm can reach at all: for each of N targets drawn
-//! from the config's ranges, the pick's pre-grasp pose (the farthest the tool stands from
-//! the brick, and where the scripted pick's misses on a short arm are) is solved by the IK
+//! from the config's ranges, the reach's target or, for the pick (and the lay), its
+//! pre-grasp pose (the farthest the tool stands from the brick, and where the scripted
+//! pick's misses on a short arm are) is solved by the IK
 //! from the home pose, then, where that fails, from up to `--tries` seeds drawn uniformly
 //! over the joint ranges. A pose no seed solves is out of the arm's workspace (with its
 //! tool and joint limits), not a failure of the controller. The table bins the targets by
@@ -10,13 +11,14 @@
 //! cargo run --release --example reachability -- --config assets/configs/iiwa-2fgp20.toml
 //! ```
 
-use brickgrasp::config::Config;
+use brickgrasp::config::{Config, TaskKind};
 use brickgrasp::robot::Robot;
 use brickgrasp::task::grasp::GraspEnv;
 use brickgrasp::task::{IkPolicy, Target};
 use clap::Parser;
 use rand::{Rng as _, SeedableRng};
 use std::collections::BTreeMap;
+use std::f64::consts::PI;
 use std::path::PathBuf;
 use std::sync::Arc;
 
@@ -39,11 +41,22 @@ struct Args {
     bin_deg: f64,
 }
 
-fn main() -> anyhow::Result<()> {
-    let args = Args::parse();
+fn main() {
+    if let Err(e) = run(Args::parse()) {
+        eprintln!("error: {e:#}");
+        std::process::exit(1);
+    }
+}
+
+fn run(args: Args) -> anyhow::Result<()> {
     let cfg = Config::load(&args.config)?;
     let robot = Arc::new(Robot::from_config(&cfg.robot)?);
-    let mut env = GraspEnv::new(robot.clone(), &cfg, args.seed)?;
+    let reach = cfg.task.kind == TaskKind::Reach;
+    let mut env = if reach {
+        None
+    } else {
+        Some(GraspEnv::new(robot.clone(), &cfg, args.seed)?)
+    };
     let ik = IkPolicy::new(robot.clone(), &cfg.task);
     let limits = robot.arm_limits();
     let home = cfg.task.initial_joints_rad();
@@ -55,7 +68,10 @@ fn main() -> anyhow::Result<()> {
             (0..args.tries).find_map(|_| {
                 let s: Vec<f64> = limits
                     .iter()
-                    .map(|(lo, hi)| seeds.random_range(*lo..*hi))
+                    // A continuous joint: one turn about its zero.
+                    .map(|(lo, hi)| {
+                        seeds.random_range(lo.max(-PI)..hi.min(PI).max(lo.max(-PI) + 1e-9))
+                    })
                     .collect();
                 ik.solve(pose, &s)
             })
@@ -66,9 +82,15 @@ fn main() -> anyhow::Result<()> {
     let mut out = 0;
     for _ in 0..args.targets {
         let target = Target::sample(&cfg.task, &mut targets);
-        env.reset_to(&target)?;
-        let pregrasp = env.phase_target();
-        let ok = solve(&pregrasp, &home).is_some();
+        // The reach's target is the grasp pose itself; the pick's first is the pre-grasp.
+        let pose = match env.as_mut() {
+            None => target.grasp,
+            Some(env) => {
+                env.reset_to(&target)?;
+                env.phase_target()
+            }
+        };
+        let ok = solve(&pose, &home).is_some();
         let bin = |a: f64| (a.to_degrees() / args.bin_deg).floor() as i64;
         let entry = bins
             .entry((bin(target.angles[2]), bin(target.angles[0])))

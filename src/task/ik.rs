@@ -55,6 +55,15 @@ const SPREAD_SOLUTIONS: usize = 4;
 /// Bases of the Halton sequence, one per joint.
 const PRIMES: [usize; 8] = [2, 3, 5, 7, 11, 13, 17, 19];
 
+/// The range seeds are spread over for a joint of range `(lo, hi)`, rad: a continuous
+/// joint's infinite range becomes one turn about its zero.
+fn seed_span((lo, hi): (f64, f64)) -> (f64, f64) {
+    use std::f64::consts::PI;
+    let lo = if lo.is_finite() { lo } else { -PI };
+    let hi = if hi.is_finite() { hi } else { PI };
+    (lo, hi.max(lo))
+}
+
 /// The van der Corput radical inverse of `k` in `base`, in [0, 1).
 fn radical_inverse(mut k: usize, base: usize) -> f64 {
     let (mut x, mut f) = (0.0, 1.0 / base as f64);
@@ -235,7 +244,7 @@ impl IkPolicy {
         for k in 1..=SPREAD_SEEDS {
             let seed: Vec<f64> = (0..n)
                 .map(|i| {
-                    let (lo, hi) = limits[i];
+                    let (lo, hi) = seed_span(limits[i]);
                     lo + (hi - lo) * radical_inverse(k, PRIMES[i % PRIMES.len()])
                 })
                 .collect();
@@ -352,6 +361,15 @@ mod tests {
             bins[(radical_inverse(k, 2) * 16.0) as usize] += 1;
         }
         assert!(bins.iter().all(|n| *n == 1), "{bins:?}");
+    }
+
+    #[test]
+    fn regression_a_continuous_joint_gets_finite_spread_seeds() {
+        // Fetch's roll joints have no limits: spreading seeds over (-inf, inf) gave NaN.
+        let (lo, hi) = seed_span((f64::NEG_INFINITY, f64::INFINITY));
+        assert!(lo.is_finite() && hi.is_finite() && hi > lo);
+        assert_eq!(seed_span((-1.0, 2.0)), (-1.0, 2.0));
+        assert_eq!(seed_span((0.5, f64::INFINITY)), (0.5, std::f64::consts::PI));
     }
 
     #[test]
