@@ -10,6 +10,11 @@
 //! ```sh
 //! cargo run --release --example reachability -- --config assets/configs/iiwa-2fgp20.toml
 //! ```
+//!
+//! `--ready-over x,y,z [--from deg,...]` instead prints a ready pose for
+//! `task.initial_joints_deg`: the angles that put the TCP at that point (m) pointing down.
+//! A home over the work, rather than an arm's zero pose, keeps the joint-space moves of the
+//! scripted reference short and clear of the arm itself.
 
 use brickgrasp::config::{Config, TaskKind};
 use brickgrasp::robot::Robot;
@@ -39,6 +44,27 @@ struct Args {
     /// Width of an azimuth / altitude bin, degrees.
     #[arg(long, default_value_t = 15.0)]
     bin_deg: f64,
+    /// Instead: print a ready pose, the joint angles (deg) that put the TCP at this point
+    /// (x,y,z, m) pointing straight down, for `task.initial_joints_deg`.
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    ready_over: Option<Vec<f64>>,
+    /// With --ready-over: the joint angles (deg) to solve from (default: the config's
+    /// `task.initial_joints_deg`).
+    #[arg(long, value_delimiter = ',', allow_hyphen_values = true)]
+    from: Option<Vec<f64>>,
+}
+
+/// The angles (deg, to 0.1) that put the TCP at `p` pointing down, solved from `from_deg`.
+fn ready_pose(ik: &IkPolicy, p: &[f64], from_deg: &[f64]) -> anyhow::Result<Vec<f64>> {
+    let down = nalgebra::UnitQuaternion::from_axis_angle(&nalgebra::Vector3::x_axis(), PI);
+    let pose = nalgebra::Isometry3::from_parts(nalgebra::Translation3::new(p[0], p[1], p[2]), down);
+    let from: Vec<f64> = from_deg.iter().map(|d| d.to_radians()).collect();
+    let q = ik
+        .solve(&pose, &from)
+        .ok_or_else(|| anyhow::anyhow!("no IK solution for the TCP at {p:?} pointing down from {from_deg:?}: try another --from"))?;
+    Ok(q.iter()
+        .map(|v| (v.to_degrees() * 10.0).round() / 10.0)
+        .collect())
 }
 
 fn main() {
@@ -60,6 +86,29 @@ fn run(args: Args) -> anyhow::Result<()> {
     let ik = IkPolicy::new(robot.clone(), &cfg.task);
     let limits = robot.arm_limits();
     let home = cfg.task.initial_joints_rad();
+    if let Some(p) = &args.ready_over {
+        if p.len() != 3 {
+            anyhow::bail!("--ready-over takes x,y,z (m), not {} values", p.len());
+        }
+        let from = args
+            .from
+            .clone()
+            .unwrap_or_else(|| cfg.task.initial_joints_deg.clone());
+        if from.len() != home.len() {
+            anyhow::bail!(
+                "--from has {} angles; the arm has {} joints",
+                from.len(),
+                home.len()
+            );
+        }
+        // The redundant arm's null-space pull goes towards `--from` too, so that the
+        // pose depends on `--from` alone and not on the config's current home.
+        let mut task = cfg.task.clone();
+        task.initial_joints_deg.clone_from(&from);
+        let ik = IkPolicy::new(robot.clone(), &task);
+        println!("initial_joints_deg = {:?}", ready_pose(&ik, p, &from)?);
+        return Ok(());
+    }
     let mut seeds = brickgrasp::seed::Rng::seed_from_u64(args.seed ^ 0x5eed);
     let mut targets = brickgrasp::seed::Rng::seed_from_u64(args.seed);
     // A solution from `start`, else from random seeds.
