@@ -20,11 +20,14 @@ pub enum Error {
     /// A configuration value is outside its allowed range.
     #[error("config value `{key}` is invalid: {reason}")]
     ConfigValue { key: String, reason: String },
-    /// The URDF is malformed or uses something this loader does not support.
-    #[error("URDF {element}: {reason}")]
+    /// The URDF is malformed or uses something this loader does not support. Printed on
+    /// one line: the element and the reason quote the file (names, mesh paths), which may
+    /// hold line breaks.
+    #[error("URDF {}: {}", one_line(.element), one_line(.reason))]
     Urdf { element: String, reason: String },
-    /// The MJCF (MuJoCo XML) is malformed or uses something this loader does not support.
-    #[error("MJCF {element}: {reason}")]
+    /// The MJCF (MuJoCo XML) is malformed or uses something this loader does not support
+    /// (on one line, as `Urdf`).
+    #[error("MJCF {}: {}", one_line(.element), one_line(.reason))]
     Mjcf { element: String, reason: String },
     /// A target pose that the arm cannot reach.
     #[error("target unreachable: {0}")]

@@ -626,6 +626,23 @@ fn regression_fuzz_findings_are_one_line_errors_not_panics() {
         let text = String::from_utf8_lossy(&std::fs::read(p).expect("read")).into_owned();
         brickgrasp::robot::Robot::from_urdf_str(&text, "tcp").map(|_| ())
     });
+    // A mesh path with a line break, quoted by the mesh resolver's error (the long urdf
+    // run after the first fixes: 22 such inputs in 10 minutes).
+    finding_is_a_one_line_error("urdf-mesh-path-line-break.urdf", |p| {
+        let text = String::from_utf8_lossy(&std::fs::read(p).expect("read")).into_owned();
+        let toy = root().join("tests/fixtures/toy7_description");
+        let paths = brickgrasp::robot::mesh::MeshPaths::new(
+            Some(toy.join("urdf")),
+            &[root().join("tests/fixtures").display().to_string()],
+        );
+        brickgrasp::robot::Robot::from_urdf_str_with(
+            &text,
+            "tcp",
+            paths,
+            brickgrasp::config::MeshCollision::ConvexHull,
+        )
+        .map(|_| ())
+    });
     finding_is_a_one_line_error("manifest-multi-line-error.json", |p| {
         let dir = tempfile::tempdir().expect("tmp");
         std::fs::copy(p, dir.path().join("manifest.json")).expect("copy");
