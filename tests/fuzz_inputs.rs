@@ -311,6 +311,15 @@ fn config_target() -> Target {
 
 const TOY: &str = "tests/fixtures/toy7_description";
 
+/// Where the toy arm's meshes resolve from: its own folder, and `package://` under the
+/// fixtures.
+fn toy_mesh_paths() -> brickgrasp::robot::mesh::MeshPaths {
+    brickgrasp::robot::mesh::MeshPaths::new(
+        Some(root().join(format!("{TOY}/urdf"))),
+        &[root().join("tests/fixtures").display().to_string()],
+    )
+}
+
 fn urdf_target() -> Target {
     Target {
         name: "urdf",
@@ -320,17 +329,12 @@ fn urdf_target() -> Target {
         ],
         run: Box::new(|input, _| {
             use brickgrasp::config::MeshCollision;
-            use brickgrasp::robot::mesh::MeshPaths;
             let text = String::from_utf8_lossy(input);
             for tcp in ["tcp", "tool0"] {
-                let paths = MeshPaths::new(
-                    Some(root().join(format!("{TOY}/urdf"))),
-                    &[root().join("tests/fixtures").display().to_string()],
-                );
                 one_line(brickgrasp::robot::Robot::from_urdf_str_with(
                     &text,
                     tcp,
-                    paths,
+                    toy_mesh_paths(),
                     MeshCollision::ConvexHull,
                 ));
             }
@@ -630,15 +634,10 @@ fn regression_fuzz_findings_are_one_line_errors_not_panics() {
     // run after the first fixes: 22 such inputs in 10 minutes).
     finding_is_a_one_line_error("urdf-mesh-path-line-break.urdf", |p| {
         let text = String::from_utf8_lossy(&std::fs::read(p).expect("read")).into_owned();
-        let toy = root().join("tests/fixtures/toy7_description");
-        let paths = brickgrasp::robot::mesh::MeshPaths::new(
-            Some(toy.join("urdf")),
-            &[root().join("tests/fixtures").display().to_string()],
-        );
         brickgrasp::robot::Robot::from_urdf_str_with(
             &text,
             "tcp",
-            paths,
+            toy_mesh_paths(),
             brickgrasp::config::MeshCollision::ConvexHull,
         )
         .map(|_| ())

@@ -254,25 +254,34 @@ pub fn render_to_file(
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<RenderReport> {
     // Every request error is found before a device is opened.
-    check_request(traj, opts, out, frame)?;
+    let request = check_request(traj, opts, out, frame)?;
     let mut renderer = Renderer::new(opts.width, opts.height)?;
-    render_to_file_with(&mut renderer, traj, opts, out, frame, progress)
+    draw_request(&mut renderer, traj, opts, out, request, progress)
 }
 
-/// The output kind, the frames to draw (fps, indices) and a writable `out`, or the one
-/// error that names what is wrong with the request.
+/// A render request that passed [`check_request`]: what to write and which frames.
+struct CheckedRequest {
+    kind: OutputKind,
+    /// The clip's frame rate (0 for a still).
+    fps: f64,
+    /// The trajectory frame shown by each image.
+    picks: Vec<usize>,
+}
+
+/// The output kind, the frames to draw and a writable `out`, or the one error that names
+/// what is wrong with the request.
 fn check_request(
     traj: &Trajectory,
     opts: &RenderOptions,
     out: &Path,
     frame: Option<usize>,
-) -> Result<(OutputKind, f64, Vec<usize>)> {
+) -> Result<CheckedRequest> {
     let kind = OutputKind::from_path(out)?;
     check_trajectory(traj)?;
     opts.camera.validate()?;
     let (fps, picks) = frames_to_draw(traj, opts, kind, frame)?;
     check_writable(out)?;
-    Ok((kind, fps, picks))
+    Ok(CheckedRequest { kind, fps, picks })
 }
 
 /// [`render_to_file`] on an open `renderer` of the options' size (many clips on one
@@ -297,7 +306,20 @@ pub fn render_to_file_with(
             ),
         });
     }
-    let (kind, fps, picks) = check_request(traj, opts, out, frame)?;
+    let request = check_request(traj, opts, out, frame)?;
+    draw_request(renderer, traj, opts, out, request, progress)
+}
+
+/// Draw a checked request on `renderer` and write it to `out`.
+fn draw_request(
+    renderer: &mut Renderer,
+    traj: &Trajectory,
+    opts: &RenderOptions,
+    out: &Path,
+    request: CheckedRequest,
+    progress: &mut dyn FnMut(usize, usize),
+) -> Result<RenderReport> {
+    let CheckedRequest { kind, fps, picks } = request;
     let total = picks.len();
     let (mut render_s, mut encode_s) = (0.0, 0.0);
     let summary = match kind {

@@ -320,12 +320,9 @@ fn kind_of(name: &str, on_arm_path: bool, is_root: bool) -> BodyKind {
 
 /// Parse URDF text (urdf-rs), refusing a robot without links.
 pub(super) fn parse(text: &str) -> Result<urdf_rs::Robot> {
-    let parsed = urdf_rs::read_from_string(text).map_err(|e| {
-        err(
-            "robot",
-            format!("malformed URDF: {}", crate::error::one_line(&e.to_string())),
-        )
-    })?;
+    // `Error::Urdf` prints on one line, whatever the parser's message quotes.
+    let parsed = urdf_rs::read_from_string(text)
+        .map_err(|e| err("robot", format!("malformed URDF: {e}")))?;
     if parsed.links.is_empty() {
         return Err(err("robot", "no <link> elements"));
     }
