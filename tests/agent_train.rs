@@ -123,6 +123,7 @@ struct Wrapped<H> {
     inner: PointReach,
     hooks: H,
 }
+impl<H: Hooks> brickgrasp::task::Drawn for Wrapped<H> {}
 impl<H: Hooks> brickgrasp::task::Task for Wrapped<H> {
     fn max_steps(&self) -> usize {
         self.inner.max_steps()

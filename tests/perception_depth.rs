@@ -6,7 +6,7 @@
 use brickgrasp::config::{Config, PerceptionConfig, PerceptionSource};
 use brickgrasp::perception::{symmetry, DepthSensor, Located};
 use brickgrasp::render::{Camera, DepthRenderer, Overlays, Quality, Renderer};
-use brickgrasp::task::{make_env, ReachEnv, Target};
+use brickgrasp::task::{make_env, Drawn, ReachEnv, Target};
 use brickgrasp::trajectory::{BodyKind, BodyVisual, Frame, Geometry, Pose, VisualShape};
 use nalgebra::Vector3;
 

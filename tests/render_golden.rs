@@ -9,7 +9,7 @@
 
 mod common;
 
-use brickgrasp::render::{self, Camera, Mp4Encoder, Quality, RenderOptions, Renderer};
+use brickgrasp::render::{self, Camera, Mp4Encoder, Quality, RenderJob, RenderOptions, Renderer};
 use brickgrasp::task::scenes;
 use std::path::{Path, PathBuf};
 
@@ -331,13 +331,28 @@ fn png_still_has_requested_size() {
         ..RenderOptions::default()
     };
     let out = dir.path().join("still.png");
-    let rep = render::render_to_file(&traj, &opts, &out, Some(2), &mut |_, _| {}).expect("png");
+    let rep =
+        render::render_to_file(job(&traj, &opts, &out, Some(2)), &mut |_, _| {}).expect("png");
     assert_eq!(rep.frames, 1);
     let img = image::open(&out).expect("open png");
     assert_eq!((img.width(), img.height()), (123, 77));
 }
 
 /// Walk MP4 boxes: the payload of the first box on `path` (e.g. moov/trak/mdia/minf/stbl/stsz).
+fn job<'a>(
+    traj: &'a brickgrasp::trajectory::Trajectory,
+    opts: &'a RenderOptions,
+    out: &'a Path,
+    frame: Option<usize>,
+) -> RenderJob<'a> {
+    RenderJob {
+        traj,
+        opts,
+        out,
+        frame,
+    }
+}
+
 fn find_box<'a>(mut data: &'a [u8], path: &[&str]) -> Option<&'a [u8]> {
     let (head, rest) = path.split_first()?;
     while data.len() >= 8 {
@@ -483,7 +498,7 @@ fn rendered_clip_has_right_frame_count_and_duration() {
         ..RenderOptions::default()
     };
     let mut seen = Vec::new();
-    let rep = render::render_to_file(&traj, &opts, &out, None, &mut |d, t| seen.push((d, t)))
+    let rep = render::render_to_file(job(&traj, &opts, &out, None), &mut |d, t| seen.push((d, t)))
         .expect("mp4");
     // 8 intervals of 0.05 s = 0.4 s at 40 fps: 17 frames.
     assert_eq!(rep.frames, 17);

@@ -6,7 +6,7 @@ use brickgrasp::config::{Config, PerceptionSource};
 use brickgrasp::env::Env;
 use brickgrasp::fsutil::write_atomic;
 use brickgrasp::perception::{visual, DepthSensor, Located};
-use brickgrasp::task::{self, PerceptionSummary, Task};
+use brickgrasp::task::{self, Drawn, PerceptionSummary, Task};
 use std::path::Path;
 
 /// The depth camera's pose errors on held-out episodes `0..episodes`, written to

@@ -210,7 +210,13 @@ pub fn run(args: &RenderArgs) -> Result<()> {
         ProgressStyle::with_template("render {bar:30} {pos}/{len} frames  {per_sec}  eta {eta}")
             .context("progress template")?,
     );
-    let report = render::render_to_file(&traj, &opts, &out, args.frame, &mut |done, total| {
+    let job = render::RenderJob {
+        traj: &traj,
+        opts: &opts,
+        out: &out,
+        frame: args.frame,
+    };
+    let report = render::render_to_file(job, &mut |done, total| {
         bar.set_length(total as u64);
         bar.set_position(done as u64);
     })?;
@@ -328,15 +334,15 @@ fn render_set(
                             return Ok(());
                         };
                         let out = dir.join(format!("{label}-ep{episode}.mp4"));
-                        let report = render::render_to_file_with(
-                            &mut renderer,
-                            &traj,
+                        let job = render::RenderJob {
+                            traj: &traj,
                             opts,
-                            &out,
-                            None,
-                            &mut |_, _| {},
-                        )
-                        .with_context(|| format!("rendering episode {episode}"))?;
+                            out: &out,
+                            frame: None,
+                        };
+                        let report =
+                            render::render_to_file_with(&mut renderer, job, &mut |_, _| {})
+                                .with_context(|| format!("rendering episode {episode}"))?;
                         let done = frames
                             .fetch_add(report.frames, std::sync::atomic::Ordering::Relaxed)
                             + report.frames;

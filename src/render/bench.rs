@@ -160,13 +160,13 @@ pub fn bench(
     };
     let ep_path = tmp.with_extension("episode.mp4");
     let t = Instant::now();
-    let report = super::render_to_file(
-        &episode,
-        &super::RenderOptions::default(),
-        &ep_path,
-        None,
-        &mut |_, _| {},
-    )?;
+    let job = super::RenderJob {
+        traj: &episode,
+        opts: &super::RenderOptions::default(),
+        out: &ep_path,
+        frame: None,
+    };
+    let report = super::render_to_file(job, &mut |_, _| {})?;
     let episode_s = t.elapsed().as_secs_f64();
     let _ = std::fs::remove_file(&ep_path);
 

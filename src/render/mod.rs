@@ -22,9 +22,10 @@
 //! ```no_run
 //! # fn main() -> brickgrasp::Result<()> {
 //! # let traj: brickgrasp::trajectory::Trajectory = unimplemented!();
-//! use brickgrasp::render::{render_to_file, RenderOptions};
+//! use brickgrasp::render::{render_to_file, RenderJob, RenderOptions};
 //! let opts = RenderOptions::default();
-//! let report = render_to_file(&traj, &opts, "clip.mp4".as_ref(), None, &mut |_, _| {})?;
+//! let job = RenderJob { traj: &traj, opts: &opts, out: "clip.mp4".as_ref(), frame: None };
+//! let report = render_to_file(job, &mut |_, _| {})?;
 //! println!("{} frames on {}", report.frames, report.adapter);
 //! # Ok(()) }
 //! ```
@@ -244,19 +245,27 @@ fn frames_to_draw(
     }
 }
 
-/// Render `traj` to `out`: a `.png` still (frame `frame`, or the last one) or an `.mp4`
-/// clip of every frame. `progress(done, total)` is called after each image.
+/// What to render: a recorded trajectory, how, and where to.
+#[derive(Clone, Copy)]
+pub struct RenderJob<'a> {
+    pub traj: &'a Trajectory,
+    pub opts: &'a RenderOptions,
+    /// A `.png` still or an `.mp4` clip of every frame.
+    pub out: &'a Path,
+    /// The frame a still shows (default: the last); a clip takes none.
+    pub frame: Option<usize>,
+}
+
+/// Render a job to its file on a renderer of its own. `progress(done, total)` is called
+/// after each image.
 pub fn render_to_file(
-    traj: &Trajectory,
-    opts: &RenderOptions,
-    out: &Path,
-    frame: Option<usize>,
+    job: RenderJob,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<RenderReport> {
     // Every request error is found before a device is opened.
-    let request = check_request(traj, opts, out, frame)?;
-    let mut renderer = Renderer::new(opts.width, opts.height)?;
-    draw_request(&mut renderer, traj, opts, out, request, progress)
+    let request = check_request(job)?;
+    let mut renderer = Renderer::new(job.opts.width, job.opts.height)?;
+    draw_request(&mut renderer, job, request, progress)
 }
 
 /// A render request that passed [`check_request`]: what to write and which frames.
@@ -270,17 +279,12 @@ struct CheckedRequest {
 
 /// The output kind, the frames to draw and a writable `out`, or the one error that names
 /// what is wrong with the request.
-fn check_request(
-    traj: &Trajectory,
-    opts: &RenderOptions,
-    out: &Path,
-    frame: Option<usize>,
-) -> Result<CheckedRequest> {
-    let kind = OutputKind::from_path(out)?;
-    check_trajectory(traj)?;
-    opts.camera.validate()?;
-    let (fps, picks) = frames_to_draw(traj, opts, kind, frame)?;
-    check_writable(out)?;
+fn check_request(job: RenderJob) -> Result<CheckedRequest> {
+    let kind = OutputKind::from_path(job.out)?;
+    check_trajectory(job.traj)?;
+    job.opts.camera.validate()?;
+    let (fps, picks) = frames_to_draw(job.traj, job.opts, kind, job.frame)?;
+    check_writable(job.out)?;
     Ok(CheckedRequest { kind, fps, picks })
 }
 
@@ -288,37 +292,31 @@ fn check_request(
 /// device: `render --episodes`).
 pub fn render_to_file_with(
     renderer: &mut Renderer,
-    traj: &Trajectory,
-    opts: &RenderOptions,
-    out: &Path,
-    frame: Option<usize>,
+    job: RenderJob,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<RenderReport> {
-    if renderer.size() != (opts.width, opts.height) {
+    let (width, height) = (job.opts.width, job.opts.height);
+    if renderer.size() != (width, height) {
+        let (have_w, have_h) = renderer.size();
         return Err(Error::InvalidArgument {
             name: "size",
-            reason: format!(
-                "{}x{} asked of a {}x{} renderer",
-                opts.width,
-                opts.height,
-                renderer.size().0,
-                renderer.size().1
-            ),
+            reason: format!("{width}x{height} asked of a {have_w}x{have_h} renderer"),
         });
     }
-    let request = check_request(traj, opts, out, frame)?;
-    draw_request(renderer, traj, opts, out, request, progress)
+    let request = check_request(job)?;
+    draw_request(renderer, job, request, progress)
 }
 
 /// Draw a checked request on `renderer` and write it to `out`.
 fn draw_request(
     renderer: &mut Renderer,
-    traj: &Trajectory,
-    opts: &RenderOptions,
-    out: &Path,
+    job: RenderJob,
     request: CheckedRequest,
     progress: &mut dyn FnMut(usize, usize),
 ) -> Result<RenderReport> {
+    let RenderJob {
+        traj, opts, out, ..
+    } = job;
     let CheckedRequest { kind, fps, picks } = request;
     let total = picks.len();
     let (mut render_s, mut encode_s) = (0.0, 0.0);
@@ -427,25 +425,57 @@ mod tests {
         let opts = RenderOptions::default();
         let dir = tempfile::tempdir().expect("tmp");
         let mut never = |_: usize, _: usize| panic!("nothing should render");
-        let e = render_to_file(&t, &opts, &dir.path().join("x.png"), Some(5), &mut never)
-            .expect_err("frame 5 of 5")
-            .to_string();
+        let e = render_to_file(
+            RenderJob {
+                traj: &t,
+                opts: &opts,
+                out: &dir.path().join("x.png"),
+                frame: Some(5),
+            },
+            &mut never,
+        )
+        .expect_err("frame 5 of 5")
+        .to_string();
         assert!(e.contains("frame 5"), "{e}");
         let odd = RenderOptions { width: 641, ..opts };
-        let e = render_to_file(&t, &odd, &dir.path().join("x.mp4"), None, &mut never)
-            .expect_err("odd width")
-            .to_string();
+        let e = render_to_file(
+            RenderJob {
+                traj: &t,
+                opts: &odd,
+                out: &dir.path().join("x.mp4"),
+                frame: None,
+            },
+            &mut never,
+        )
+        .expect_err("odd width")
+        .to_string();
         assert!(e.contains("641x480") && e.contains("even"), "{e}");
-        let e = render_to_file(&t, &opts, &dir.path().join("x.mp4"), Some(1), &mut never)
-            .expect_err("frame for a clip")
-            .to_string();
+        let e = render_to_file(
+            RenderJob {
+                traj: &t,
+                opts: &opts,
+                out: &dir.path().join("x.mp4"),
+                frame: Some(1),
+            },
+            &mut never,
+        )
+        .expect_err("frame for a clip")
+        .to_string();
         assert!(e.contains(".png"), "{e}");
         // A file where the folder should be.
         let blocker = dir.path().join("file");
         std::fs::write(&blocker, b"x").expect("write");
-        let e = render_to_file(&t, &opts, &blocker.join("x.png"), None, &mut never)
-            .expect_err("unwritable")
-            .to_string();
+        let e = render_to_file(
+            RenderJob {
+                traj: &t,
+                opts: &opts,
+                out: &blocker.join("x.png"),
+                frame: None,
+            },
+            &mut never,
+        )
+        .expect_err("unwritable")
+        .to_string();
         assert!(e.contains("file"), "{e}");
     }
 }

@@ -39,6 +39,18 @@ pub enum GripperCommand {
     Close,
 }
 
+impl GripperCommand {
+    /// What a policy's action asks of the gripper: its entry after the `dof` joint actions
+    /// closes when positive; an action without one opens.
+    pub fn from_action(action: &[f32], dof: usize) -> Self {
+        if action.get(dof).is_some_and(|a| *a > 0.0) {
+            GripperCommand::Close
+        } else {
+            GripperCommand::Open
+        }
+    }
+}
+
 /// The contact materials of the grasp world.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
 enum Material {

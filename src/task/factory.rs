@@ -6,7 +6,7 @@
 
 use super::grasp::{GraspEnv, GraspPolicy};
 use super::lay::{LayEnv, LayPolicy};
-use super::{IkPolicy, Perceived, ReachEnv, Target, Task, TaskOutcome};
+use super::{Drawn, IkPolicy, Perceived, ReachEnv, Target, Task, TaskOutcome};
 use crate::config::{Config, PerceptionSource, TaskKind};
 use crate::env::point::PointReach;
 use crate::env::{Env, Step, StepInfo};
@@ -90,15 +90,18 @@ impl Env for TaskEnv {
     }
 }
 
-impl Task for TaskEnv {
-    fn outcome(&self) -> TaskOutcome {
-        self.task().outcome()
-    }
+impl Drawn for TaskEnv {
     fn visual_bodies(&self) -> Vec<BodyVisual> {
         self.task().visual_bodies()
     }
     fn frame(&self, collision: bool) -> Frame {
         self.task().frame(collision)
+    }
+}
+
+impl Task for TaskEnv {
+    fn outcome(&self) -> TaskOutcome {
+        self.task().outcome()
     }
     fn perceived(&self) -> Option<&Perceived> {
         self.task().perceived()
@@ -118,6 +121,8 @@ impl Task for TaskEnv {
 }
 
 /// The point task draws nothing and adds nothing to the outcome record.
+impl Drawn for PointReach {}
+
 impl Task for PointReach {
     fn max_steps(&self) -> usize {
         PointReach::max_steps(self)

@@ -52,7 +52,7 @@ pub use outcome::{PhaseTables, TaskOutcome, TaskSummary};
 pub use perceive::Perceived;
 pub use perceive::{measure_perception, PerceptionOutcome, PerceptionSummary};
 pub use phase::PhaseSequence;
-pub use plugin::Task;
+pub use plugin::{Drawn, Task};
 pub(crate) use reach::step_info;
 pub use reach::{make_env, ReachEnv, UNSTABLE_REWARD};
 pub use record::record_episode;

@@ -21,3 +21,53 @@ pub trait PhaseSequence: Copy + PartialEq + 'static {
             .map_or(Self::ORDER[0], |i| Self::ORDER[i])
     }
 }
+
+/// Declares a task's phase enum, `Done` last: the enum (the first phase its default, names
+/// in kebab case for serde), `ALL` in order, `COUNT` (the phases an episode can be in,
+/// `Done` excluded), `index`, `name` and its [`PhaseSequence`]. The pick and the lay declare
+/// theirs with it, so the two cannot drift apart in what a phase offers.
+macro_rules! phase_enum {
+    (
+        $(#[$meta:meta])*
+        $vis:vis enum $name:ident {
+            $first:ident => $first_name:literal,
+            $($variant:ident => $variant_name:literal),+ $(,)?
+        }
+    ) => {
+        $(#[$meta])*
+        #[derive(
+            Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord,
+            serde::Serialize, serde::Deserialize,
+        )]
+        #[serde(rename_all = "kebab-case")]
+        $vis enum $name {
+            #[default]
+            $first,
+            $($variant),+
+        }
+
+        impl $name {
+            /// Every phase in order, `Done` last.
+            pub const ALL: [$name; 1 + [$($variant_name),+].len()] =
+                [$name::$first, $($name::$variant),+];
+            /// Phases an episode can be in (`Done` excluded).
+            pub const COUNT: usize = Self::ALL.len() - 1;
+
+            pub fn index(self) -> usize {
+                self as usize
+            }
+
+            pub fn name(self) -> &'static str {
+                match self {
+                    $name::$first => $first_name,
+                    $($name::$variant => $variant_name),+
+                }
+            }
+        }
+
+        impl $crate::task::phase::PhaseSequence for $name {
+            const ORDER: &'static [Self] = &$name::ALL;
+        }
+    };
+}
+pub(crate) use phase_enum;

@@ -8,21 +8,27 @@ use super::{Perceived, Target, TaskOutcome};
 use crate::env::Env;
 use crate::trajectory::{BodyVisual, Frame};
 
-/// A task's world. Every method has a default, for worlds that have no brick to draw
-/// or report on (the point task, a test's wrapper).
-pub trait Task: Env {
-    /// The task's own fields of the current episode's outcome record (final once the
-    /// episode has ended): the phase a pick reached, its lift and slip, ...
-    fn outcome(&self) -> TaskOutcome {
-        TaskOutcome::default()
-    }
+/// What a task's world shows the renderer: the bodies it draws and their poses at a step.
+/// Each task implements it in its `record.rs`; the defaults draw nothing (the point task,
+/// a test's wrapper).
+pub trait Drawn {
     /// Geometry of every body the renderer draws (empty: nothing to draw).
     fn visual_bodies(&self) -> Vec<BodyVisual> {
         Vec::new()
     }
-    /// The current state as a frame, bodies in [`Task::visual_bodies`] order.
+    /// The current state as a frame, bodies in [`Drawn::visual_bodies`] order.
     fn frame(&self, _collision: bool) -> Frame {
         Frame::default()
+    }
+}
+
+/// A task's world. Every method has a default, for worlds that have no brick to draw
+/// or report on (the point task, a test's wrapper).
+pub trait Task: Env + Drawn {
+    /// The task's own fields of the current episode's outcome record (final once the
+    /// episode has ended): the phase a pick reached, its lift and slip, ...
+    fn outcome(&self) -> TaskOutcome {
+        TaskOutcome::default()
     }
     /// What the depth camera found at the start of this episode (`None` without one).
     fn perceived(&self) -> Option<&Perceived> {

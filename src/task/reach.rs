@@ -4,7 +4,7 @@
 
 use super::perceive::{perceive, Perceived};
 use super::{action_scale, goal_to_pose, pose_to_goal, shape_action, GOAL_DIM};
-use super::{check_reachable, goal_observation, reward, rotation_error, Target};
+use super::{check_reachable, goal_observation, reward, rotation_error, Drawn, Target};
 use crate::config::{CollisionResponse, Config, TaskConfig};
 use crate::env::{Env, Step, StepInfo};
 use crate::error::{Error, Result};
@@ -477,12 +477,6 @@ impl Env for ReachEnv {
 }
 
 impl super::Task for ReachEnv {
-    fn visual_bodies(&self) -> Vec<crate::trajectory::BodyVisual> {
-        ReachEnv::visual_bodies(self)
-    }
-    fn frame(&self, collision: bool) -> crate::trajectory::Frame {
-        ReachEnv::frame(self, collision)
-    }
     fn perceived(&self) -> Option<&Perceived> {
         self.perceived.as_ref()
     }

@@ -1,6 +1,6 @@
 //! Record an episode of the reach task as a [`Trajectory`] for the renderer.
 
-use super::{ReachEnv, Task};
+use super::{Drawn, ReachEnv, Task};
 use crate::config::Config;
 use crate::error::{Error, Result};
 use crate::policy::Policy;
@@ -24,9 +24,9 @@ pub fn brick_visual(size_mm: [f64; 3], local: Pose) -> BodyVisual {
     }
 }
 
-impl ReachEnv {
+impl Drawn for ReachEnv {
     /// Geometry of every body this env draws: the robot's, then the brick.
-    pub fn visual_bodies(&self) -> Vec<BodyVisual> {
+    fn visual_bodies(&self) -> Vec<BodyVisual> {
         let mut bodies = self.robot().visual_bodies();
         // The brick frame is its base corner: the box sits half its size away.
         let local = Pose {
@@ -38,7 +38,7 @@ impl ReachEnv {
     }
 
     /// The current state as a frame (bodies in [`ReachEnv::visual_bodies`] order).
-    pub fn frame(&self, collision: bool) -> Frame {
+    fn frame(&self, collision: bool) -> Frame {
         let mut body_poses: Vec<Pose> = self
             .world()
             .body_poses()

@@ -48,6 +48,7 @@ pub use record::support_visual;
 pub use summary::GraspSummary;
 
 use super::perceive::{perceive, Perceived};
+use super::phase::phase_enum;
 use super::reach::{Drive, StepEnd};
 use super::{
     goal_observation, reward, rotation_error, PhaseSequence, ReachEnv, Target, Task, TaskOutcome,
@@ -58,7 +59,7 @@ use crate::error::Result;
 use crate::perception::DepthSensor;
 use crate::robot::Robot;
 use crate::sim::{GraspContacts, GripperCommand, World};
-use crate::trajectory::{BodyVisual, Frame};
+use crate::task::Drawn;
 use nalgebra::{Isometry3, Point3, Vector3};
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
@@ -66,49 +67,16 @@ use std::sync::Arc;
 /// Length of the grasp task's observation after the reach block.
 pub const GRASP_EXTRA_OBS: usize = Phase::COUNT + 2;
 
-/// The phases of a pick, in order; `Done` = the hold was completed.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum Phase {
-    #[default]
-    Reach,
-    Approach,
-    Close,
-    Lift,
-    Hold,
-    Done,
-}
-
-impl Phase {
-    /// Phases an episode can be in (Done excluded).
-    pub const COUNT: usize = 5;
-    pub const ALL: [Phase; 6] = [
-        Phase::Reach,
-        Phase::Approach,
-        Phase::Close,
-        Phase::Lift,
-        Phase::Hold,
-        Phase::Done,
-    ];
-
-    pub fn index(self) -> usize {
-        self as usize
+phase_enum! {
+    /// The phases of a pick, in order; `Done` = the hold was completed.
+    pub enum Phase {
+        Reach => "reach",
+        Approach => "approach",
+        Close => "close",
+        Lift => "lift",
+        Hold => "hold",
+        Done => "done",
     }
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Phase::Reach => "reach",
-            Phase::Approach => "approach",
-            Phase::Close => "close",
-            Phase::Lift => "lift",
-            Phase::Hold => "hold",
-            Phase::Done => "done",
-        }
-    }
-}
-
-impl PhaseSequence for Phase {
-    const ORDER: &'static [Self] = &Phase::ALL;
 }
 
 /// What one grasp episode did (filled in as it runs; final when it ends).
@@ -466,12 +434,7 @@ impl Env for GraspEnv {
         let delayed = self.randomizer.as_mut().map(|r| r.delay(action));
         let action = delayed.as_deref().unwrap_or(action);
         // The gripper's action follows the arm's, one per joint.
-        let close = action.get(self.reach.act_dim()).is_some_and(|a| *a > 0.0);
-        let gripper = if close {
-            GripperCommand::Close
-        } else {
-            GripperCommand::Open
-        };
+        let gripper = GripperCommand::from_action(action, self.reach.act_dim());
         let Drive {
             report,
             joint_limit,
@@ -553,12 +516,6 @@ impl Env for GraspEnv {
 impl Task for GraspEnv {
     fn outcome(&self) -> TaskOutcome {
         TaskOutcome::Grasp(self.episode)
-    }
-    fn visual_bodies(&self) -> Vec<BodyVisual> {
-        GraspEnv::visual_bodies(self)
-    }
-    fn frame(&self, collision: bool) -> Frame {
-        GraspEnv::frame(self, collision)
     }
     fn perceived(&self) -> Option<&Perceived> {
         self.perceived.as_ref()

@@ -2,6 +2,7 @@
 //! target triad, and the phase and grip force in the caption.
 
 use super::{GraspEnv, Phase};
+use crate::task::Drawn;
 use crate::trajectory::{BodyKind, BodyVisual, Frame, Geometry, Pose, VisualShape};
 
 /// Support colour (linear RGB): blued steel.
@@ -32,9 +33,9 @@ pub fn support_visual(boxes: &[crate::sim::SupportBox]) -> BodyVisual {
     }
 }
 
-impl GraspEnv {
+impl Drawn for GraspEnv {
     /// Geometry of every body this env draws: the robot's, the brick, the support.
-    pub fn visual_bodies(&self) -> Vec<BodyVisual> {
+    fn visual_bodies(&self) -> Vec<BodyVisual> {
         let mut bodies = self.reach.visual_bodies();
         let (_, boxes) = self.reach.world().support();
         bodies.push(support_visual(&boxes));
@@ -42,7 +43,7 @@ impl GraspEnv {
     }
 
     /// The current state as a frame (bodies in [`GraspEnv::visual_bodies`] order).
-    pub fn frame(&self, collision: bool) -> Frame {
+    fn frame(&self, collision: bool) -> Frame {
         let mut frame = self.reach.frame(collision);
         frame
             .body_poses

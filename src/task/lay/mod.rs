@@ -43,6 +43,7 @@ pub use summary::LaySummary;
 pub use wall::{placement_error, Slot, WallLayout};
 
 use super::grasp::{GraspEnv, Phase as PickPhase};
+use super::phase::phase_enum;
 use super::reach::{Drive, StepEnd};
 use super::{reward, rotation_error, Perceived, PhaseSequence, Target, Task, TaskOutcome};
 use crate::config::Config;
@@ -52,55 +53,21 @@ use crate::perception::DepthSensor;
 use crate::robot::Robot;
 use crate::seed::Rng;
 use crate::sim::GripperCommand;
-use crate::trajectory::{BodyVisual, Frame};
 use nalgebra::{Isometry3, Vector3};
 use rand::Rng as _;
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
 
-/// The phases of a lay, in order; `Done` = the settle was completed.
-#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
-#[serde(rename_all = "kebab-case")]
-pub enum LayPhase {
-    #[default]
-    Pick,
-    Carry,
-    Place,
-    Release,
-    Settle,
-    Done,
-}
-
-impl LayPhase {
-    /// Phases an episode can be in (Done excluded).
-    pub const COUNT: usize = 5;
-    pub const ALL: [LayPhase; 6] = [
-        LayPhase::Pick,
-        LayPhase::Carry,
-        LayPhase::Place,
-        LayPhase::Release,
-        LayPhase::Settle,
-        LayPhase::Done,
-    ];
-
-    pub fn index(self) -> usize {
-        self as usize
+phase_enum! {
+    /// The phases of a lay, in order; `Done` = the settle was completed.
+    pub enum LayPhase {
+        Pick => "pick",
+        Carry => "carry",
+        Place => "place",
+        Release => "release",
+        Settle => "settle",
+        Done => "done",
     }
-
-    pub fn name(self) -> &'static str {
-        match self {
-            LayPhase::Pick => "pick",
-            LayPhase::Carry => "carry",
-            LayPhase::Place => "place",
-            LayPhase::Release => "release",
-            LayPhase::Settle => "settle",
-            LayPhase::Done => "done",
-        }
-    }
-}
-
-impl PhaseSequence for LayPhase {
-    const ORDER: &'static [Self] = &LayPhase::ALL;
 }
 
 /// What one lay episode did (final once it has ended).
@@ -451,13 +418,7 @@ impl Env for LayEnv {
             return self.step_pick(action);
         }
         let (d_prev, _) = self.errors();
-        let dof = self.grasp.reach().act_dim();
-        let close = action.get(dof).is_some_and(|a| *a > 0.0);
-        let gripper = if close {
-            GripperCommand::Close
-        } else {
-            GripperCommand::Open
-        };
+        let gripper = GripperCommand::from_action(action, self.grasp.reach().act_dim());
         let Drive {
             report,
             joint_limit,
@@ -511,12 +472,6 @@ impl Env for LayEnv {
 impl Task for LayEnv {
     fn outcome(&self) -> TaskOutcome {
         TaskOutcome::Lay(self.episode)
-    }
-    fn visual_bodies(&self) -> Vec<BodyVisual> {
-        LayEnv::visual_bodies(self)
-    }
-    fn frame(&self, collision: bool) -> Frame {
-        LayEnv::frame(self, collision)
     }
     fn perceived(&self) -> Option<&Perceived> {
         Task::perceived(&self.grasp)

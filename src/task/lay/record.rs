@@ -6,15 +6,16 @@
 use super::{LayEnv, LayPhase};
 use crate::task::grasp::support_visual;
 use crate::task::record::brick_visual;
+use crate::task::Drawn;
 use crate::trajectory::{BodyVisual, Frame, Pose};
 use nalgebra::Isometry3;
 
 /// Where a brick not in the wall is drawn: well under the ground.
 const HIDDEN_M: f64 = -50.0;
 
-impl LayEnv {
+impl Drawn for LayEnv {
     /// Geometry of every body this env draws.
-    pub fn visual_bodies(&self) -> Vec<BodyVisual> {
+    fn visual_bodies(&self) -> Vec<BodyVisual> {
         let mut bodies = self.grasp.visual_bodies();
         let mut footing = support_visual(&self.layout.footing_boxes);
         footing.name = "footing".into();
@@ -33,7 +34,7 @@ impl LayEnv {
     }
 
     /// The current state as a frame (bodies in [`LayEnv::visual_bodies`] order).
-    pub fn frame(&self, collision: bool) -> Frame {
+    fn frame(&self, collision: bool) -> Frame {
         let mut frame = self.grasp.frame(collision);
         let world = self.grasp.world();
         frame

@@ -8,6 +8,7 @@ use crate::env::Env;
 use crate::error::Result;
 use crate::policy::Policy;
 use crate::robot::Robot;
+use crate::task::Drawn;
 use crate::trajectory::Frame;
 use nalgebra::Isometry3;
 use serde::{Deserialize, Serialize};
