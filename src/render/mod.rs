@@ -424,58 +424,29 @@ mod tests {
         let t = traj(5, 0.05);
         let opts = RenderOptions::default();
         let dir = tempfile::tempdir().expect("tmp");
-        let mut never = |_: usize, _: usize| panic!("nothing should render");
-        let e = render_to_file(
-            RenderJob {
+        // The request's error, which must come before anything is drawn.
+        let refusal = |opts: &RenderOptions, out: &Path, frame: Option<usize>| {
+            let job = RenderJob {
                 traj: &t,
-                opts: &opts,
-                out: &dir.path().join("x.png"),
-                frame: Some(5),
-            },
-            &mut never,
-        )
-        .expect_err("frame 5 of 5")
-        .to_string();
-        assert!(e.contains("frame 5"), "{e}");
+                opts,
+                out,
+                frame,
+            };
+            render_to_file(job, &mut |_, _| panic!("nothing should render"))
+                .expect_err("a bad request")
+                .to_string()
+        };
+        let e = refusal(&opts, &dir.path().join("x.png"), Some(5));
+        assert!(e.contains("frame 5"), "frame 5 of 5: {e}");
         let odd = RenderOptions { width: 641, ..opts };
-        let e = render_to_file(
-            RenderJob {
-                traj: &t,
-                opts: &odd,
-                out: &dir.path().join("x.mp4"),
-                frame: None,
-            },
-            &mut never,
-        )
-        .expect_err("odd width")
-        .to_string();
-        assert!(e.contains("641x480") && e.contains("even"), "{e}");
-        let e = render_to_file(
-            RenderJob {
-                traj: &t,
-                opts: &opts,
-                out: &dir.path().join("x.mp4"),
-                frame: Some(1),
-            },
-            &mut never,
-        )
-        .expect_err("frame for a clip")
-        .to_string();
-        assert!(e.contains(".png"), "{e}");
+        let e = refusal(&odd, &dir.path().join("x.mp4"), None);
+        assert!(e.contains("641x480") && e.contains("even"), "odd width: {e}");
+        let e = refusal(&opts, &dir.path().join("x.mp4"), Some(1));
+        assert!(e.contains(".png"), "a frame for a clip: {e}");
         // A file where the folder should be.
         let blocker = dir.path().join("file");
         std::fs::write(&blocker, b"x").expect("write");
-        let e = render_to_file(
-            RenderJob {
-                traj: &t,
-                opts: &opts,
-                out: &blocker.join("x.png"),
-                frame: None,
-            },
-            &mut never,
-        )
-        .expect_err("unwritable")
-        .to_string();
-        assert!(e.contains("file"), "{e}");
+        let e = refusal(&opts, &blocker.join("x.png"), None);
+        assert!(e.contains("file"), "unwritable: {e}");
     }
 }

@@ -145,32 +145,40 @@ pub const RESULTS_CSV_HEADER: &str = "algo,seeds,done_runs,episodes,final_runs,f
 pub fn results_csv(agg: &Aggregate) -> String {
     let mut s = format!("{RESULTS_CSV_HEADER}\n");
     for r in &agg.results {
-        let fs = r.final_success;
-        let hw = |m: Option<MeanCi>| m.map(|m| m.half_width).filter(|h| h.is_finite());
-        let (lo, hi) = interval(fs).unzip();
-        s.push_str(&csv_line(&[
-            &r.algo,
-            &r.seeds.len(),
-            &r.done_runs,
-            &r.episodes,
-            &r.final_runs,
-            &opt(fs.map(|m| m.mean), 6),
-            &opt(hw(fs), 6),
-            &opt(lo, 6),
-            &opt(hi, 6),
-            &opt(r.last_eval_success.map(|m| m.mean), 6),
-            &opt(hw(r.last_eval_success), 6),
-            &r.success_distance_mm.len(),
-            &r.test_rollouts,
-            &opt(r.median_distance_mm(), 4),
-            &opt(r.median_rotation_deg(), 4),
-            &opt(r.env_steps.map(|m| m.mean), 1),
-            &opt(r.wall_time_s.map(|m| m.mean), 3),
-            &opt(stats::median(&r.all_distance_mm), 4),
-            &opt(stats::median(&r.all_rotation_deg), 4),
-        ]));
+        let cells: Vec<String> = results_row(r).into_iter().map(|(_, cell)| cell).collect();
+        s.push_str(&cells.join(","));
+        s.push('\n');
     }
     s
+}
+
+/// One algorithm's cells of [`results_csv`], each beside the name of its column in
+/// [`RESULTS_CSV_HEADER`] (a test holds the two together).
+fn results_row(r: &AlgoResult) -> Vec<(&'static str, String)> {
+    let fs = r.final_success;
+    let hw = |m: Option<MeanCi>| m.map(|m| m.half_width).filter(|h| h.is_finite());
+    let (lo, hi) = interval(fs).unzip();
+    vec![
+        ("algo", r.algo.clone()),
+        ("seeds", r.seeds.len().to_string()),
+        ("done_runs", r.done_runs.to_string()),
+        ("episodes", r.episodes.to_string()),
+        ("final_runs", r.final_runs.to_string()),
+        ("final_success_mean", opt(fs.map(|m| m.mean), 6)),
+        ("final_success_ci_half", opt(hw(fs), 6)),
+        ("final_success_ci_lo", opt(lo, 6)),
+        ("final_success_ci_hi", opt(hi, 6)),
+        ("last_eval_success_mean", opt(r.last_eval_success.map(|m| m.mean), 6)),
+        ("last_eval_success_ci_half", opt(hw(r.last_eval_success), 6)),
+        ("successful_rollouts", r.success_distance_mm.len().to_string()),
+        ("test_rollouts", r.test_rollouts.to_string()),
+        ("median_distance_mm", opt(r.median_distance_mm(), 4)),
+        ("median_rotation_deg", opt(r.median_rotation_deg(), 4)),
+        ("env_steps_mean", opt(r.env_steps.map(|m| m.mean), 1)),
+        ("wall_time_s_mean", opt(r.wall_time_s.map(|m| m.mean), 3)),
+        ("median_distance_all_mm", opt(stats::median(&r.all_distance_mm), 4)),
+        ("median_rotation_all_deg", opt(stats::median(&r.all_rotation_deg), 4)),
+    ]
 }
 
 /// Header of [`curves_csv`].
@@ -198,4 +206,36 @@ pub fn curves_csv(agg: &Aggregate) -> String {
         }
     }
     s
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn results_rows_fill_the_header_columns_in_order() {
+        let r = AlgoResult {
+            algo: "sac".into(),
+            seeds: vec![1, 2],
+            done_runs: 2,
+            episodes: 40,
+            final_success: None,
+            final_runs: 0,
+            last_eval_success: None,
+            success_distance_mm: vec![3.0],
+            success_rotation_deg: vec![1.0],
+            all_distance_mm: vec![3.0, 50.0],
+            all_rotation_deg: vec![1.0, 9.0],
+            test_rollouts: 2,
+            env_steps: None,
+            wall_time_s: None,
+        };
+        let row = results_row(&r);
+        let names: Vec<&str> = row.iter().map(|(name, _)| *name).collect();
+        assert_eq!(names.join(","), RESULTS_CSV_HEADER);
+        let cells: Vec<&str> = row.iter().map(|(_, cell)| cell.as_str()).collect();
+        let line = cells.join(",");
+        // Blank where there is no value; the last two, over all rollouts.
+        assert_eq!(line, "sac,2,2,40,0,,,,,,,1,2,3.0000,1.0000,,,26.5000,5.0000");
+    }
 }

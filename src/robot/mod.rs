@@ -209,38 +209,36 @@ impl Robot {
         urdf::build(parsed, tcp_link, &mut meshes)
     }
 
-    /// Read the URDF file at `path` (meshes relative to its folder, `package://` through
-    /// `package_paths`, `ROS_PACKAGE_PATH`, `AMENT_PREFIX_PATH` and that folder).
-    pub fn from_urdf_file(
-        path: &std::path::Path,
-        tcp_link: &str,
-        package_paths: &[String],
-        mode: crate::config::MeshCollision,
-    ) -> crate::Result<Self> {
-        let (parsed, dir) = read_urdf(path)?;
-        Self::build(&parsed, tcp_link, MeshPaths::new(dir, package_paths), mode)
-    }
-
     /// Mark the named link pairs as never colliding; a name that is no link is an error.
     pub fn ignore_collisions(&mut self, pairs: &[[String; 2]]) -> crate::Result<()> {
         for (k, [a, b]) in pairs.iter().enumerate() {
             let body_of = |name: &str| {
-                self.bodies
-                    .iter()
-                    .position(|body| body.merged_links.iter().any(|l| l == name))
-                    .ok_or_else(|| {
-                        crate::Error::config(
-                            format!("robot.ignore_collision_pairs[{k}]"),
-                            format!("`{name}` is not a link of the robot"),
-                        )
-                    })
+                self.body_of_link(name).ok_or_else(|| {
+                    crate::Error::config(
+                        format!("robot.ignore_collision_pairs[{k}]"),
+                        format!("`{name}` is not a link of the robot"),
+                    )
+                })
             };
             let (i, j) = (body_of(a)?, body_of(b)?);
-            if i != j && !self.ignored_pairs.contains(&(i.min(j), i.max(j))) {
-                self.ignored_pairs.push((i.min(j), i.max(j)));
-            }
+            self.ignore_pair(i, j);
         }
         Ok(())
+    }
+
+    /// The body a URDF link was merged into.
+    fn body_of_link(&self, name: &str) -> Option<usize> {
+        self.bodies
+            .iter()
+            .position(|body| body.merged_links.iter().any(|l| l == name))
+    }
+
+    /// Keep bodies `i` and `j` from colliding (once; a body with itself is no pair).
+    fn ignore_pair(&mut self, i: usize, j: usize) {
+        let pair = (i.min(j), i.max(j));
+        if i != j && !self.ignored_pairs.contains(&pair) {
+            self.ignored_pairs.push(pair);
+        }
     }
 
     /// The bundled KR 50 R2500 with the bundled gripper on its flange.
@@ -281,19 +279,12 @@ impl Robot {
     /// Mark the pairs of `pairs` whose two links both exist as never colliding (MJCF
     /// excludes may name bodies a mounted gripper replaced).
     fn ignore_existing_pairs(&mut self, pairs: &[[String; 2]]) {
-        let body_of = |name: &str| {
-            self.bodies
-                .iter()
-                .position(|body| body.merged_links.iter().any(|l| l == name))
-        };
         let found: Vec<(usize, usize)> = pairs
             .iter()
-            .filter_map(|[a, b]| Some((body_of(a)?, body_of(b)?)))
+            .filter_map(|[a, b]| Some((self.body_of_link(a)?, self.body_of_link(b)?)))
             .collect();
         for (i, j) in found {
-            if i != j && !self.ignored_pairs.contains(&(i.min(j), i.max(j))) {
-                self.ignored_pairs.push((i.min(j), i.max(j)));
-            }
+            self.ignore_pair(i, j);
         }
     }
 
