@@ -95,14 +95,8 @@ pub struct AlgoResult {
     pub final_runs: usize,
     /// Success rate of each run's last periodic evaluation, across seeds.
     pub last_eval_success: Option<MeanCi>,
-    /// Final distances of successful test rollouts, all seeds pooled, mm.
-    pub success_distance_mm: Vec<f64>,
-    /// Final rotation errors of successful test rollouts, all seeds pooled, deg.
-    pub success_rotation_deg: Vec<f64>,
-    /// Final distances of every test rollout, successful or not, all seeds pooled, mm.
-    pub all_distance_mm: Vec<f64>,
-    /// Final rotation errors of every test rollout, all seeds pooled, deg.
-    pub all_rotation_deg: Vec<f64>,
+    /// Final errors of the test rollouts, all seeds pooled.
+    pub errors: FinalErrors,
     /// Test rollouts over all seeds.
     pub test_rollouts: usize,
     /// Env steps per run, across seeds.
@@ -111,29 +105,52 @@ pub struct AlgoResult {
     pub wall_time_s: Option<MeanCi>,
 }
 
-impl AlgoResult {
-    /// Median final distance of successful rollouts, mm.
-    pub fn median_distance_mm(&self) -> Option<f64> {
-        stats::median(&self.success_distance_mm)
+/// The final errors of test rollouts: distance, mm, and rotation, deg, one entry a
+/// rollout, of the successful ones and of all of them.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct FinalErrors {
+    pub success_mm: Vec<f64>,
+    pub success_deg: Vec<f64>,
+    pub all_mm: Vec<f64>,
+    pub all_deg: Vec<f64>,
+}
+
+impl FinalErrors {
+    /// Add a rollout's errors.
+    pub fn push(&mut self, distance_mm: f64, rotation_deg: f64, success: bool) {
+        if success {
+            self.success_mm.push(distance_mm);
+            self.success_deg.push(rotation_deg);
+        }
+        self.all_mm.push(distance_mm);
+        self.all_deg.push(rotation_deg);
     }
 
-    /// Median final rotation error of successful rollouts, deg.
-    pub fn median_rotation_deg(&self) -> Option<f64> {
-        stats::median(&self.success_rotation_deg)
+    /// Successful rollouts.
+    pub fn successes(&self) -> usize {
+        self.success_mm.len()
+    }
+
+    /// Medians over the successful rollouts, (mm, deg).
+    pub fn success_medians(&self) -> (Option<f64>, Option<f64>) {
+        (stats::median(&self.success_mm), stats::median(&self.success_deg))
+    }
+
+    /// Medians over every rollout, (mm, deg).
+    pub fn all_medians(&self) -> (Option<f64>, Option<f64>) {
+        (stats::median(&self.all_mm), stats::median(&self.all_deg))
     }
 
     /// The medians the table shows, (mm, deg, over all rollouts): of the successful
     /// rollouts, or of all of them where none succeeded (a blank says nothing about how
     /// far off the failures ended).
     pub fn shown_medians(&self) -> (Option<f64>, Option<f64>, bool) {
-        if self.success_distance_mm.is_empty() && !self.all_distance_mm.is_empty() {
-            (
-                stats::median(&self.all_distance_mm),
-                stats::median(&self.all_rotation_deg),
-                true,
-            )
+        if self.success_mm.is_empty() && !self.all_mm.is_empty() {
+            let (mm, deg) = self.all_medians();
+            (mm, deg, true)
         } else {
-            (self.median_distance_mm(), self.median_rotation_deg(), false)
+            let (mm, deg) = self.success_medians();
+            (mm, deg, false)
         }
     }
 }
@@ -141,9 +158,7 @@ impl AlgoResult {
 /// Final results of `runs` (one algorithm).
 pub fn algo_result(algo: &str, runs: &[&RunData]) -> Result<AlgoResult> {
     let mut final_rates = Vec::new();
-    let mut dist = Vec::new();
-    let mut rot = Vec::new();
-    let (mut all_dist, mut all_rot) = (Vec::new(), Vec::new());
+    let mut errors = FinalErrors::default();
     let mut test_rollouts = 0;
     for run in runs {
         if let Some(outcomes) = run.final_eval.as_ref().filter(|o| !o.is_empty()) {
@@ -152,12 +167,7 @@ pub fn algo_result(algo: &str, runs: &[&RunData]) -> Result<AlgoResult> {
             test_rollouts += outcomes.len();
             for o in outcomes.iter() {
                 let (d, r) = (f64::from(o.distance_mm), f64::from(o.rotation_deg));
-                if o.success {
-                    dist.push(d);
-                    rot.push(r);
-                }
-                all_dist.push(d);
-                all_rot.push(r);
+                errors.push(d, r, o.success);
             }
         }
     }
@@ -180,10 +190,7 @@ pub fn algo_result(algo: &str, runs: &[&RunData]) -> Result<AlgoResult> {
         final_success: stats::mean_ci(&final_rates, CI_LEVEL)?,
         final_runs: final_rates.len(),
         last_eval_success: stats::mean_ci(&last_eval, CI_LEVEL)?,
-        success_distance_mm: dist,
-        success_rotation_deg: rot,
-        all_distance_mm: all_dist,
-        all_rotation_deg: all_rot,
+        errors,
         test_rollouts,
         env_steps: stats::mean_ci(&steps, CI_LEVEL)?,
         wall_time_s: stats::mean_ci(&wall, CI_LEVEL)?,

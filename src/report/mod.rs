@@ -285,14 +285,14 @@ fn write_histograms(
             "final_distance.png",
             "Final distance to target",
             "mm",
-            (|r: &aggregate::AlgoResult| &r.success_distance_mm)
+            (|r: &aggregate::AlgoResult| &r.errors.success_mm)
                 as fn(&aggregate::AlgoResult) -> &Vec<f64>,
         ),
         (
             "final_rotation.png",
             "Final rotation error",
             "deg",
-            |r: &aggregate::AlgoResult| &r.success_rotation_deg,
+            |r: &aggregate::AlgoResult| &r.errors.success_deg,
         ),
     ] {
         let groups = agg

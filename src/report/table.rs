@@ -2,7 +2,7 @@
 //! as CSV.
 
 use super::aggregate::{Aggregate, AlgoResult, CI_LEVEL};
-use super::stats::{self, MeanCi};
+use super::stats::MeanCi;
 use crate::fsutil::csv_line;
 
 fn opt(v: Option<f64>, digits: usize) -> String {
@@ -66,8 +66,8 @@ pub fn markdown(agg: &Aggregate) -> String {
         } else {
             r.algo.clone()
         };
-        let successes = r.success_distance_mm.len();
-        let (median_mm, median_deg, of_all) = r.shown_medians();
+        let successes = r.errors.successes();
+        let (median_mm, median_deg, of_all) = r.errors.shown_medians();
         let of_all = |v: String| {
             if of_all && !v.is_empty() {
                 format!("{v} (all rollouts)")
@@ -158,6 +158,8 @@ fn results_row(r: &AlgoResult) -> Vec<(&'static str, String)> {
     let fs = r.final_success;
     let hw = |m: Option<MeanCi>| m.map(|m| m.half_width).filter(|h| h.is_finite());
     let (lo, hi) = interval(fs).unzip();
+    let (median_mm, median_deg) = r.errors.success_medians();
+    let (median_all_mm, median_all_deg) = r.errors.all_medians();
     vec![
         ("algo", r.algo.clone()),
         ("seeds", r.seeds.len().to_string()),
@@ -170,14 +172,14 @@ fn results_row(r: &AlgoResult) -> Vec<(&'static str, String)> {
         ("final_success_ci_hi", opt(hi, 6)),
         ("last_eval_success_mean", opt(r.last_eval_success.map(|m| m.mean), 6)),
         ("last_eval_success_ci_half", opt(hw(r.last_eval_success), 6)),
-        ("successful_rollouts", r.success_distance_mm.len().to_string()),
+        ("successful_rollouts", r.errors.successes().to_string()),
         ("test_rollouts", r.test_rollouts.to_string()),
-        ("median_distance_mm", opt(r.median_distance_mm(), 4)),
-        ("median_rotation_deg", opt(r.median_rotation_deg(), 4)),
+        ("median_distance_mm", opt(median_mm, 4)),
+        ("median_rotation_deg", opt(median_deg, 4)),
         ("env_steps_mean", opt(r.env_steps.map(|m| m.mean), 1)),
         ("wall_time_s_mean", opt(r.wall_time_s.map(|m| m.mean), 3)),
-        ("median_distance_all_mm", opt(stats::median(&r.all_distance_mm), 4)),
-        ("median_rotation_all_deg", opt(stats::median(&r.all_rotation_deg), 4)),
+        ("median_distance_all_mm", opt(median_all_mm, 4)),
+        ("median_rotation_all_deg", opt(median_all_deg, 4)),
     ]
 }
 
@@ -211,6 +213,7 @@ pub fn curves_csv(agg: &Aggregate) -> String {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::report::aggregate::FinalErrors;
 
     #[test]
     fn results_rows_fill_the_header_columns_in_order() {
@@ -222,10 +225,12 @@ mod tests {
             final_success: None,
             final_runs: 0,
             last_eval_success: None,
-            success_distance_mm: vec![3.0],
-            success_rotation_deg: vec![1.0],
-            all_distance_mm: vec![3.0, 50.0],
-            all_rotation_deg: vec![1.0, 9.0],
+            errors: FinalErrors {
+                success_mm: vec![3.0],
+                success_deg: vec![1.0],
+                all_mm: vec![3.0, 50.0],
+                all_deg: vec![1.0, 9.0],
+            },
             test_rollouts: 2,
             env_steps: None,
             wall_time_s: None,
