@@ -440,7 +440,10 @@ mod tests {
         assert!(e.contains("frame 5"), "frame 5 of 5: {e}");
         let odd = RenderOptions { width: 641, ..opts };
         let e = refusal(&odd, &dir.path().join("x.mp4"), None);
-        assert!(e.contains("641x480") && e.contains("even"), "odd width: {e}");
+        assert!(
+            e.contains("641x480") && e.contains("even"),
+            "odd width: {e}"
+        );
         let e = refusal(&opts, &dir.path().join("x.mp4"), Some(1));
         assert!(e.contains(".png"), "a frame for a clip: {e}");
         // A file where the folder should be.

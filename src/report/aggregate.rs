@@ -133,7 +133,10 @@ impl FinalErrors {
 
     /// Medians over the successful rollouts, (mm, deg).
     pub fn success_medians(&self) -> (Option<f64>, Option<f64>) {
-        (stats::median(&self.success_mm), stats::median(&self.success_deg))
+        (
+            stats::median(&self.success_mm),
+            stats::median(&self.success_deg),
+        )
     }
 
     /// Medians over every rollout, (mm, deg).

@@ -170,7 +170,10 @@ fn results_row(r: &AlgoResult) -> Vec<(&'static str, String)> {
         ("final_success_ci_half", opt(hw(fs), 6)),
         ("final_success_ci_lo", opt(lo, 6)),
         ("final_success_ci_hi", opt(hi, 6)),
-        ("last_eval_success_mean", opt(r.last_eval_success.map(|m| m.mean), 6)),
+        (
+            "last_eval_success_mean",
+            opt(r.last_eval_success.map(|m| m.mean), 6),
+        ),
         ("last_eval_success_ci_half", opt(hw(r.last_eval_success), 6)),
         ("successful_rollouts", r.errors.successes().to_string()),
         ("test_rollouts", r.test_rollouts.to_string()),
@@ -241,6 +244,9 @@ mod tests {
         let cells: Vec<&str> = row.iter().map(|(_, cell)| cell.as_str()).collect();
         let line = cells.join(",");
         // Blank where there is no value; the last two, over all rollouts.
-        assert_eq!(line, "sac,2,2,40,0,,,,,,,1,2,3.0000,1.0000,,,26.5000,5.0000");
+        assert_eq!(
+            line,
+            "sac,2,2,40,0,,,,,,,1,2,3.0000,1.0000,,,26.5000,5.0000"
+        );
     }
 }
