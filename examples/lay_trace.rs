@@ -73,6 +73,16 @@ fn main() -> anyhow::Result<()> {
                 .collect();
             let contacts = env.grasp().world().grasp_contacts();
             let brick_z = env.grasp().world().brick_pose().translation.z * 1000.0;
+            // The brick in its support's frame (the support is posed at the brick's start).
+            let (support, _) = env.grasp().world().support();
+            let in_support = (support.inverse() * env.grasp().world().brick_pose())
+                .translation
+                .vector
+                * 1000.0;
+            eprintln!(
+                "      in support mm [{:6.1} {:6.1} {:6.1}]",
+                in_support.x, in_support.y, in_support.z
+            );
             // Gravity and the brick's drift in the hand, in the TCP frame.
             let g = tcp.rotation.inverse() * nalgebra::Vector3::new(0.0, 0.0, -1.0);
             let drift = grip_ref.map_or(nalgebra::Vector3::zeros(), |r| {

@@ -70,7 +70,13 @@ pub struct LayConfig {
     pub release_height_mm: f64,
     /// Descent speed of the scripted policy, mm/s. Default 60.
     pub place_speed_mm_s: f64,
-    /// The carry ends within this distance of the pre-place pose, mm. Default 5.
+    /// The carry first takes the brick this far out of its support, along the support's
+    /// normal (0 = straight to the pre-place pose), mm. The pick's lift runs along world
+    /// z, which on a support tipped about x slides the brick along its bottom plate; a
+    /// carry turning from there pushed the brick out of the fingers. Default 100.
+    pub withdraw_mm: f64,
+    /// The carry ends within this distance of the pre-place pose (its withdrawal, of
+    /// the withdrawn pose), mm. Default 5.
     pub carry_tolerance_mm: f64,
     /// The descent ends within this distance of the release pose, mm. Default 0.5.
     pub place_tolerance_mm: f64,
@@ -111,6 +117,7 @@ impl Default for LayConfig {
             preplace_height_mm: 150.0,
             release_height_mm: 1.0,
             place_speed_mm_s: 60.0,
+            withdraw_mm: 100.0,
             carry_tolerance_mm: 5.0,
             place_tolerance_mm: 0.5,
             place_tolerance_deg: 0.2,
@@ -188,6 +195,7 @@ impl LayConfig {
                 mortar_restitution,
                 footing_margin_mm,
                 grasp_depth_mm,
+                withdraw_mm,
                 release_height_mm,
                 retreat_mm,
                 settle_s,

@@ -4,8 +4,11 @@
 //!
 //! 1. **pick**: the grasp task's reach, approach, close and lift (its hold is skipped);
 //!    done when the lift is;
-//! 2. **carry** to the pre-place pose: the TCP where the brick, as it lies in the hand
-//!    now, is `preplace_height_mm` above its slot; done within `carry_tolerance_mm`;
+//! 2. **carry** to the pre-place pose: first out of the support, `withdraw_mm` along its
+//!    normal (the pick's lift runs along world z, which on a tipped support slides the
+//!    brick along its bottom plate), then to the TCP where the brick, as it lies in the
+//!    hand now, is `preplace_height_mm` above its slot; each done within
+//!    `carry_tolerance_mm`;
 //! 3. **place**: descend until the brick is `release_height_mm` above its slot (the
 //!    target is planned again from the brick in the hand as the carry ends, as a machine
 //!    that measures the brick in its hand would); done within `place_tolerance_mm` /
@@ -118,6 +121,10 @@ pub struct LayEnv {
     slot: usize,
     laid_start: Vec<Vector3<f64>>,
     phase: LayPhase,
+    /// The carry's first target, out of the support along its normal, and whether it
+    /// has been reached.
+    withdraw: Isometry3<f64>,
+    withdrawn: bool,
     preplace: Isometry3<f64>,
     place: Isometry3<f64>,
     retreat: Isometry3<f64>,
@@ -154,6 +161,8 @@ impl LayEnv {
             slot: 0,
             laid_start: Vec::new(),
             phase: LayPhase::Pick,
+            withdraw: Isometry3::identity(),
+            withdrawn: false,
             preplace: Isometry3::identity(),
             place: Isometry3::identity(),
             retreat: Isometry3::identity(),
@@ -244,6 +253,7 @@ impl LayEnv {
     pub fn phase_target(&self) -> Isometry3<f64> {
         match self.phase {
             LayPhase::Pick => self.grasp.phase_target(),
+            LayPhase::Carry if !self.withdrawn => self.withdraw,
             LayPhase::Carry => self.preplace,
             LayPhase::Place | LayPhase::Release => self.place,
             LayPhase::Settle | LayPhase::Done => self.retreat,
@@ -289,6 +299,16 @@ impl LayEnv {
         self.retreat = up(lay.retreat_mm) * self.place;
     }
 
+    /// The carry's first target: the TCP as it is, moved `withdraw_mm` along the
+    /// support's normal (the way the approach came in).
+    fn plan_withdraw(&mut self) {
+        let tcp = self.grasp.reach().tcp_pose();
+        let (support, _) = self.grasp.world().support();
+        let out = support.rotation * Vector3::z() * (self.cfg.lay.withdraw_mm / 1000.0);
+        self.withdraw = Isometry3::from_parts((tcp.translation.vector + out).into(), tcp.rotation);
+        self.withdrawn = self.cfg.lay.withdraw_mm <= 0.0;
+    }
+
     fn with_phase(&self, mut obs: Vec<f32>) -> Vec<f32> {
         let mut one_hot = [0.0f32; LayPhase::COUNT];
         if let Some(x) = one_hot.get_mut(self.phase.index()) {
@@ -309,6 +329,11 @@ impl LayEnv {
         let (d_mm, deg) = (d * 1000.0, theta.to_degrees());
         let done = match self.phase {
             LayPhase::Pick | LayPhase::Done => false,
+            LayPhase::Carry if !self.withdrawn => {
+                // Out of the support: the carry goes on to the pre-place pose.
+                self.withdrawn = d_mm < lay.carry_tolerance_mm;
+                false
+            }
             LayPhase::Carry => d_mm < lay.carry_tolerance_mm,
             LayPhase::Place => d_mm < lay.place_tolerance_mm && deg < lay.place_tolerance_deg,
             LayPhase::Release => {
@@ -372,6 +397,7 @@ impl LayEnv {
         let picked = self.grasp.phase() >= PickPhase::Hold;
         let obs = if picked {
             self.phase = LayPhase::Carry;
+            self.plan_withdraw();
             self.plan_place();
             reward += self.cfg.task.success_reward as f32;
             self.observe()

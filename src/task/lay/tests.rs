@@ -179,3 +179,22 @@ fn bad_lay_config_is_one_line_naming_the_key() {
     let ok = Config::from_toml_str("[lay]\nbond = \"stack\"\ncourses = 2\n", "t.toml").expect("ok");
     assert_eq!(ok.lay.wall_size(), 10);
 }
+
+#[test]
+fn a_brick_lifted_along_a_tipped_support_is_withdrawn_before_the_carry() {
+    // Held-out episode 12: the support is tipped so far that the pick's lift (world z)
+    // slid the brick along its bottom plate, and the carry, turning from there, pushed it
+    // out of the fingers; the place then aimed at a brick on the ground.
+    let (mut cfg, robot) = lay_setup();
+    let seed = crate::seed::episode_seed(cfg.train.eval_seed, 12);
+    let mut lay = |cfg: &Config| {
+        let mut env = LayEnv::new(robot.clone(), cfg, seed).expect("env");
+        let mut policy = LayPolicy::new(robot.clone(), cfg);
+        run_episode(&mut env, &mut policy, None).expect("episode")
+    };
+    let laid = lay(&cfg);
+    assert!(laid.success, "{laid:?}");
+    cfg.lay.withdraw_mm = 0.0;
+    let lost = lay(&cfg);
+    assert!(!lost.success && lost.placement_mm > 100.0, "{lost:?}");
+}
