@@ -187,7 +187,7 @@ fn a_brick_lifted_along_a_tipped_support_is_withdrawn_before_the_carry() {
     // out of the fingers; the place then aimed at a brick on the ground.
     let (mut cfg, robot) = lay_setup();
     let seed = crate::seed::episode_seed(cfg.train.eval_seed, 12);
-    let mut lay = |cfg: &Config| {
+    let lay = |cfg: &Config| {
         let mut env = LayEnv::new(robot.clone(), cfg, seed).expect("env");
         let mut policy = LayPolicy::new(robot.clone(), cfg);
         run_episode(&mut env, &mut policy, None).expect("episode")
