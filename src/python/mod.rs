@@ -14,7 +14,7 @@ use crate::env::{Env, StepInfo};
 use crate::error::Error;
 use crate::render::{Camera, Overlays, Renderer};
 use crate::task::bounds::Bounds;
-use crate::task::{env_factory, Task, TaskEnv, GOAL_DIM};
+use crate::task::{env_factory, Drawn, Task, TaskEnv, GOAL_DIM};
 use numpy::ndarray::Array2;
 use numpy::{IntoPyArray, PyArray1, PyArray2, PyArray3, PyReadonlyArray1, PyReadonlyArray2};
 use pyo3::exceptions::{PyOSError, PyRuntimeError, PyValueError};
