@@ -1,7 +1,9 @@
 //! Trace one held-out episode of the scripted lay: every N control steps, the phase, the
 //! TCP's distance to the phase target, the brick's move in the hand since the lift ended
 //! (distance, turn, and as a vector in the TCP frame), the finger positions and pad forces,
-//! whether the arm or a finger touches, the brick's height, and gravity in the TCP frame.
+//! whether the arm or a finger touches, the brick's height, gravity in the TCP frame, and the
+//! brick's position in its support's frame (its start: a lift that stays near z = 0 there
+//! slides the brick along the support's plate).
 //! For finding where and why a brick is lost.
 //!
 //! ```sh
@@ -44,7 +46,7 @@ fn main() -> anyhow::Result<()> {
     let mut obs = env.reset();
     let mut grip_ref = None;
     let mut last_phase = env.phase();
-    println!("step phase    target_mm  in_hand_mm  in_hand_deg   fingers_mm  pad_N     touch  brick_z_mm  gravity_in_tcp       drift_in_tcp_mm");
+    println!("step phase    target_mm  in_hand_mm  in_hand_deg   fingers_mm  pad_N     touch  brick_z_mm  gravity_in_tcp       drift_in_tcp_mm          brick_in_support_mm");
     for step in 0.. {
         let action = policy.act(&obs, 1, true)?;
         let out = env.step(&action);
@@ -79,18 +81,13 @@ fn main() -> anyhow::Result<()> {
                 .translation
                 .vector
                 * 1000.0;
-            eprintln!(
-                "      in support mm [{:6.1} {:6.1} {:6.1}]",
-                in_support.x, in_support.y, in_support.z
-            );
             // Gravity and the brick's drift in the hand, in the TCP frame.
             let g = tcp.rotation.inverse() * nalgebra::Vector3::new(0.0, 0.0, -1.0);
             let drift = grip_ref.map_or(nalgebra::Vector3::zeros(), |r| {
                 (in_hand.translation.vector - r.translation.vector) * 1000.0
             });
-
             println!(
-                "{step:4} {:8} {:9.1} {:11.2} {:12.2}  {:>11}  {:4.0} {:4.0}  {:5}  {:7.1}  [{:5.2} {:5.2} {:5.2}]  [{:6.1} {:6.1} {:6.1}]",
+                "{step:4} {:8} {:9.1} {:11.2} {:12.2}  {:>11}  {:4.0} {:4.0}  {:5}  {:7.1}  [{:5.2} {:5.2} {:5.2}]  [{:6.1} {:6.1} {:6.1}]  [{:6.1} {:6.1} {:6.1}]",
                 phase.name(),
                 env.errors().0 * 1000.0,
                 moved_mm,
@@ -106,6 +103,9 @@ fn main() -> anyhow::Result<()> {
                 drift.x,
                 drift.y,
                 drift.z,
+                in_support.x,
+                in_support.y,
+                in_support.z,
             );
         }
         last_phase = phase;

@@ -305,7 +305,7 @@ impl LayEnv {
         let tcp = self.grasp.reach().tcp_pose();
         let (support, _) = self.grasp.world().support();
         let out = support.rotation * Vector3::z() * (self.cfg.lay.withdraw_mm / 1000.0);
-        self.withdraw = Isometry3::from_parts((tcp.translation.vector + out).into(), tcp.rotation);
+        self.withdraw = Isometry3::translation(out.x, out.y, out.z) * tcp;
         self.withdrawn = self.cfg.lay.withdraw_mm <= 0.0;
     }
 
