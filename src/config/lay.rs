@@ -75,9 +75,19 @@ pub struct LayConfig {
     /// z, which on a support tipped about x slides the brick along its bottom plate; a
     /// carry turning from there pushed the brick out of the fingers. Default 100.
     pub withdraw_mm: f64,
+    /// ... then rises this far along world z before it turns to the wall, mm: a
+    /// joint-space carry from a tool held sideways swept the brick back into its support
+    /// (held-out episode 0). Default 150.
+    pub rise_mm: f64,
     /// The carry ends within this distance of the pre-place pose (its withdrawal, of
     /// the withdrawn pose), mm. Default 5.
     pub carry_tolerance_mm: f64,
+    /// The place target is planned again at every control step of the descent from the
+    /// brick as it lies in the hand then, as a machine that watches the brick in its hand
+    /// (a wrist camera) would: the brick turns in a two-finger grip as the carry stops
+    /// (seen: 4.6 deg in the descent's first 8 steps), and a target planned once, as the
+    /// carry ends, laid it that far off. `false`: planned once. Default true.
+    pub place_tracks_brick: bool,
     /// The descent ends within this distance of the release pose, mm. Default 0.5.
     pub place_tolerance_mm: f64,
     /// ... and within this rotation, deg. Default 0.2.
@@ -118,7 +128,9 @@ impl Default for LayConfig {
             release_height_mm: 1.0,
             place_speed_mm_s: 60.0,
             withdraw_mm: 100.0,
+            rise_mm: 150.0,
             carry_tolerance_mm: 5.0,
+            place_tracks_brick: true,
             place_tolerance_mm: 0.5,
             place_tolerance_deg: 0.2,
             release_open_mm: 10.0,
@@ -196,6 +208,7 @@ impl LayConfig {
                 footing_margin_mm,
                 grasp_depth_mm,
                 withdraw_mm,
+                rise_mm,
                 release_height_mm,
                 retreat_mm,
                 settle_s,

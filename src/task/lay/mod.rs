@@ -10,9 +10,9 @@
 //!    hand now, is `preplace_height_mm` above its slot; each done within
 //!    `carry_tolerance_mm`;
 //! 3. **place**: descend until the brick is `release_height_mm` above its slot (the
-//!    target is planned again from the brick in the hand as the carry ends, as a machine
-//!    that measures the brick in its hand would); done within `place_tolerance_mm` /
-//!    `_deg`;
+//!    target is planned again from the brick in the hand as the carry ends, and with
+//!    `place_tracks_brick` at every step of the descent, as a machine that measures the
+//!    brick in its hand would); done within `place_tolerance_mm` / `_deg`;
 //! 4. **release**: open; done when both fingers have opened `release_open_mm`;
 //! 5. **settle**: the TCP retreats `retreat_mm` up while the brick settles; after
 //!    `settle_s` the episode ends and the brick is judged.
@@ -95,6 +95,10 @@ pub struct LayEpisode {
     /// The robot touched the wall or its footing, or the ground or itself.
     pub collided: bool,
     pub unstable: bool,
+    /// The brick left the hand in the carry or the place ([`DROPPED_STEPS`]): the
+    /// episode ended there.
+    #[serde(default)]
+    pub dropped: bool,
 }
 
 /// The success rule of a brick, from its record: the settle completed, no blow-up, at
@@ -107,6 +111,14 @@ pub fn is_laid(lay: &crate::config::LayConfig, e: &LayEpisode) -> bool {
         && e.wall_disturbance_mm <= lay.max_wall_disturbance_mm
         && e.brick_speed_mm_s < lay.rest_speed_mm_s
 }
+
+/// A brick that no finger has pressed with [`PAD_CONTACT_N`] for this many control steps
+/// in a row (0.25 s at 20 Hz) in the carry or the place has been dropped: the episode ends
+/// in the phase it was in. Not the brick's move in the hand: a held brick slid 60 mm along
+/// the pads in one carry (held-out episode 30) and was laid within tolerance.
+pub const DROPPED_STEPS: usize = 5;
+/// A finger presses the brick with at least this normal force, N (the grip is 100 N).
+pub const PAD_CONTACT_N: f64 = 1.0;
 
 /// One world of the lay task.
 pub struct LayEnv {
@@ -121,10 +133,13 @@ pub struct LayEnv {
     slot: usize,
     laid_start: Vec<Vector3<f64>>,
     phase: LayPhase,
-    /// The carry's first target, out of the support along its normal, and whether it
-    /// has been reached.
-    withdraw: Isometry3<f64>,
-    withdrawn: bool,
+    /// The carry's waypoints before the pre-place pose (out of the support along its
+    /// normal, then up), and how many of them have been reached.
+    carry_path: Vec<Isometry3<f64>>,
+    carry_leg: usize,
+    /// Control steps in a row, in the carry or the place, that no finger has pressed the
+    /// brick: at [`DROPPED_STEPS`] the hand has dropped it.
+    steps_without_grip: usize,
     preplace: Isometry3<f64>,
     place: Isometry3<f64>,
     retreat: Isometry3<f64>,
@@ -161,8 +176,9 @@ impl LayEnv {
             slot: 0,
             laid_start: Vec::new(),
             phase: LayPhase::Pick,
-            withdraw: Isometry3::identity(),
-            withdrawn: false,
+            carry_path: Vec::new(),
+            carry_leg: 0,
+            steps_without_grip: 0,
             preplace: Isometry3::identity(),
             place: Isometry3::identity(),
             retreat: Isometry3::identity(),
@@ -253,8 +269,10 @@ impl LayEnv {
     pub fn phase_target(&self) -> Isometry3<f64> {
         match self.phase {
             LayPhase::Pick => self.grasp.phase_target(),
-            LayPhase::Carry if !self.withdrawn => self.withdraw,
-            LayPhase::Carry => self.preplace,
+            LayPhase::Carry => *self
+                .carry_path
+                .get(self.carry_leg)
+                .unwrap_or(&self.preplace),
             LayPhase::Place | LayPhase::Release => self.place,
             LayPhase::Settle | LayPhase::Done => self.retreat,
         }
@@ -299,14 +317,41 @@ impl LayEnv {
         self.retreat = up(lay.retreat_mm) * self.place;
     }
 
-    /// The carry's first target: the TCP as it is, moved `withdraw_mm` along the
-    /// support's normal (the way the approach came in).
-    fn plan_withdraw(&mut self) {
+    /// The carry's waypoints before the pre-place pose: the TCP as it is, moved
+    /// `withdraw_mm` along the support's normal (the way the approach came in), then
+    /// `rise_mm` up, each leg left out where it is zero.
+    fn plan_carry_path(&mut self) {
+        let lay = &self.cfg.lay;
         let tcp = self.grasp.reach().tcp_pose();
         let (support, _) = self.grasp.world().support();
-        let out = support.rotation * Vector3::z() * (self.cfg.lay.withdraw_mm / 1000.0);
-        self.withdraw = Isometry3::translation(out.x, out.y, out.z) * tcp;
-        self.withdrawn = self.cfg.lay.withdraw_mm <= 0.0;
+        let legs = [
+            support.rotation * Vector3::z() * (lay.withdraw_mm / 1000.0),
+            Vector3::z() * (lay.rise_mm / 1000.0),
+        ];
+        self.carry_path.clear();
+        let mut at = tcp;
+        for leg in legs.iter().filter(|v| v.norm() > 0.0) {
+            at = Isometry3::translation(leg.x, leg.y, leg.z) * at;
+            self.carry_path.push(at);
+        }
+        self.carry_leg = 0;
+        self.steps_without_grip = 0;
+    }
+
+    /// Count this step towards a drop (in the carry and the place), and say whether the
+    /// brick has been out of the fingers [`DROPPED_STEPS`] steps in a row.
+    fn brick_dropped(&mut self) -> bool {
+        if !matches!(self.phase, LayPhase::Carry | LayPhase::Place) {
+            return false;
+        }
+        let pads = self.grasp.world().grasp_contacts().pad_force_n;
+        let gripped = pads.iter().any(|f| *f >= PAD_CONTACT_N);
+        self.steps_without_grip = if gripped {
+            0
+        } else {
+            self.steps_without_grip + 1
+        };
+        self.steps_without_grip >= DROPPED_STEPS
     }
 
     fn with_phase(&self, mut obs: Vec<f32>) -> Vec<f32> {
@@ -329,9 +374,11 @@ impl LayEnv {
         let (d_mm, deg) = (d * 1000.0, theta.to_degrees());
         let done = match self.phase {
             LayPhase::Pick | LayPhase::Done => false,
-            LayPhase::Carry if !self.withdrawn => {
-                // Out of the support: the carry goes on to the pre-place pose.
-                self.withdrawn = d_mm < lay.carry_tolerance_mm;
+            LayPhase::Carry if self.carry_leg < self.carry_path.len() => {
+                // A waypoint reached: the carry goes on to the next (or the pre-place pose).
+                if d_mm < lay.carry_tolerance_mm {
+                    self.carry_leg += 1;
+                }
                 false
             }
             LayPhase::Carry => d_mm < lay.carry_tolerance_mm,
@@ -397,7 +444,7 @@ impl LayEnv {
         let picked = self.grasp.phase() >= PickPhase::Hold;
         let obs = if picked {
             self.phase = LayPhase::Carry;
-            self.plan_withdraw();
+            self.plan_carry_path();
             self.plan_place();
             reward += self.cfg.task.success_reward as f32;
             self.observe()
@@ -453,6 +500,9 @@ impl Env for LayEnv {
         let c = &report.contacts;
         let collision = c.ground || c.self_collision || self.grasp.world().robot_touches_wall();
         self.episode.collided |= collision;
+        if self.phase == LayPhase::Place && self.cfg.lay.place_tracks_brick {
+            self.plan_place();
+        }
         let (d, theta) = self.errors();
         if report.unstable || !d.is_finite() {
             self.episode.unstable = true;
@@ -471,7 +521,9 @@ impl Env for LayEnv {
         let (cost_d, cost_r) = reward::cost_parts(task, d, theta);
         let reward = -cost_d - cost_r - reward::penalties(task, joint_limit, collision)
             + if advanced { task.success_reward } else { 0.0 };
-        let terminated = self.phase == LayPhase::Done;
+        let dropped = self.brick_dropped();
+        self.episode.dropped |= dropped;
+        let terminated = self.phase == LayPhase::Done || dropped;
         let truncated = !terminated && self.episode.steps >= self.cfg.lay.max_steps;
         let ended = terminated || truncated;
         if ended {

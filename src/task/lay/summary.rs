@@ -16,6 +16,7 @@ impl LayEpisode {
         "wall_disturbance_mm",
         "brick_speed_mm_s",
         "pick_phase",
+        "dropped",
     ];
 
     /// The values of [`LayEpisode::COLUMNS`].
@@ -28,6 +29,7 @@ impl LayEpisode {
             format!("{:.4}", self.wall_disturbance_mm),
             format!("{:.3}", self.brick_speed_mm_s),
             self.pick_phase.name().to_string(),
+            self.dropped.to_string(),
         ]
     }
 }

@@ -186,15 +186,54 @@ fn a_brick_lifted_along_a_tipped_support_is_withdrawn_before_the_carry() {
     // slid the brick along its bottom plate, and the carry, turning from there, pushed it
     // out of the fingers; the place then aimed at a brick on the ground.
     let (mut cfg, robot) = lay_setup();
-    let seed = crate::seed::episode_seed(cfg.train.eval_seed, 12);
-    let lay = |cfg: &Config| {
-        let mut env = LayEnv::new(robot.clone(), cfg, seed).expect("env");
-        let mut policy = LayPolicy::new(robot.clone(), cfg);
-        run_episode(&mut env, &mut policy, None).expect("episode")
-    };
-    let laid = lay(&cfg);
+    let laid = lay_held_out(&cfg, &robot, 12);
     assert!(laid.success, "{laid:?}");
+    // The rise after the withdrawal takes the brick out along world z, the way that
+    // slid it: both left out, the carry turns straight from the support.
     cfg.lay.withdraw_mm = 0.0;
-    let lost = lay(&cfg);
+    cfg.lay.rise_mm = 0.0;
+    let lost = lay_held_out(&cfg, &robot, 12);
     assert!(!lost.success && lost.placement_mm > 100.0, "{lost:?}");
+}
+
+/// Held-out episode `k` of the scripted lay under `cfg`.
+fn lay_held_out(cfg: &Config, robot: &Arc<Robot>, k: usize) -> LayEpisode {
+    let seed = crate::seed::episode_seed(cfg.train.eval_seed, k);
+    let mut env = LayEnv::new(robot.clone(), cfg, seed).expect("env");
+    let mut policy = LayPolicy::new(robot.clone(), cfg);
+    run_episode(&mut env, &mut policy, None).expect("episode")
+}
+
+#[test]
+fn a_brick_that_turns_in_the_hand_during_the_descent_is_laid_square() {
+    // Held-out episode 10: the brick turns in the grip as the carry stops and the
+    // descent starts, after a place target planned once has been fixed; it was laid
+    // 2.3 deg off (the tolerance is 1; seen first on episode 15, 4.6 deg in the descent's
+    // first 8 steps). Planned again at every step, the target follows the brick.
+    let (mut cfg, robot) = lay_setup();
+    let tracked = lay_held_out(&cfg, &robot, 10);
+    assert!(
+        tracked.success && tracked.placement_deg < 0.2,
+        "{tracked:?}"
+    );
+    cfg.lay.place_tracks_brick = false;
+    let once = lay_held_out(&cfg, &robot, 10);
+    assert!(
+        once.phase == LayPhase::Done && once.placement_deg > 1.0,
+        "{once:?}"
+    );
+}
+
+#[test]
+fn a_carry_from_a_sideways_grip_rises_clear_of_the_support_and_a_dropped_brick_ends_it() {
+    // Held-out episode 0 (the top course): the tool held sideways, the joint-space carry
+    // from the withdrawn pose swept the brick back into its support and out of the
+    // fingers; the place then chased a brick on the ground until the time limit.
+    let (mut cfg, robot) = lay_setup();
+    let risen = lay_held_out(&cfg, &robot, 0);
+    assert!(risen.success && !risen.dropped, "{risen:?}");
+    cfg.lay.rise_mm = 0.0;
+    let lost = lay_held_out(&cfg, &robot, 0);
+    assert!(lost.dropped && lost.phase == LayPhase::Carry, "{lost:?}");
+    assert!(lost.steps < cfg.lay.max_steps, "ends at the drop: {lost:?}");
 }
