@@ -181,10 +181,29 @@ pub struct Frame {
 /// A whole recorded episode.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct Trajectory {
-    /// Seconds between consecutive frames (the control period).
+    /// Seconds between consecutive frames as played (the control period; a sped-up
+    /// trajectory keeps it and skips frames).
     pub frame_dt: f32,
     pub bodies: Vec<BodyVisual>,
     pub frames: Vec<Frame>,
+}
+
+impl Trajectory {
+    /// Every `n`-th frame and the last, still [`Trajectory::frame_dt`] apart: the clip
+    /// runs `n` times faster than the episode (`n` <= 1 keeps every frame).
+    pub fn sped_up(mut self, n: usize) -> Trajectory {
+        if n <= 1 {
+            return self;
+        }
+        let last = self.frames.len().saturating_sub(1);
+        let mut i = 0usize;
+        self.frames.retain(|_| {
+            let keep = i.is_multiple_of(n) || i == last;
+            i += 1;
+            keep
+        });
+        self
+    }
 }
 
 impl Frame {
@@ -204,19 +223,45 @@ impl Frame {
         }
     }
 
-    /// The one-line caption drawn on the frame.
+    /// The caption in one line: [`Frame::status`], then the task's note.
     pub fn caption(&self) -> String {
-        let text = format!(
-            "step {:3}  dist {:7.1} mm  rot {:6.1} deg  {}",
-            self.step,
-            self.distance_mm,
-            self.rotation_deg,
-            if self.success { "SUCCESS" } else { "" }
-        );
+        let text = self.status();
         if self.note.is_empty() {
             text
         } else {
             format!("{}  {}", text.trim_end(), self.note)
         }
+    }
+
+    /// The caption's first line as drawn: step, distance and rotation to the target,
+    /// SUCCESS (the task's note is drawn on a second line below it).
+    pub fn status(&self) -> String {
+        format!(
+            "step {:3}  dist {:7.1} mm  rot {:6.1} deg  {}",
+            self.step,
+            self.distance_mm,
+            self.rotation_deg,
+            if self.success { "SUCCESS" } else { "" }
+        )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_sped_up_trajectory_keeps_every_nth_frame_and_the_last() {
+        let traj = Trajectory {
+            frame_dt: 0.05,
+            bodies: Vec::new(),
+            frames: (0..10).map(Frame::empty).collect(),
+        };
+        let steps = |t: &Trajectory| t.frames.iter().map(|f| f.step).collect::<Vec<_>>();
+        let fast = traj.clone().sped_up(4);
+        assert_eq!(steps(&fast), [0, 4, 8, 9]);
+        assert_eq!(fast.frame_dt, 0.05, "played at the same rate, so 4x faster");
+        assert_eq!(steps(&traj.clone().sped_up(1)), steps(&traj));
+        assert_eq!(steps(&traj.sped_up(20)), [0, 9]);
     }
 }

@@ -52,9 +52,20 @@ pub struct RenderArgs {
     /// Clips drawn at once with --episodes (default: the logical cores).
     #[arg(long, requires = "episodes")]
     pub jobs: Option<usize>,
+    /// The lay task's whole wall (`--task lay`), laid as `eval --wall` lays it: one clip
+    /// of every brick (default videos/wall.mp4), or the finished wall as a .png still.
+    #[arg(long, conflicts_with_all = ["episode", "episodes"])]
+    pub wall: bool,
+    /// Draw every Nth control step, so the clip runs N times faster than the arm
+    /// (default: 8 with --wall, else 1).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=1000))]
+    pub speedup: Option<u32>,
 }
 
 /// `A..B`, both ends included, A <= B.
+/// `--wall`'s default speed-up: the default wall's 12 bricks in about 20 s of clip.
+const WALL_SPEEDUP: usize = 8;
+
 fn episode_range(text: &str) -> std::result::Result<(usize, usize), String> {
     let (a, b) = text
         .split_once("..")
@@ -158,10 +169,20 @@ pub fn run(args: &RenderArgs) -> Result<()> {
         label: playing,
         ..
     } = crate::cli::eval::load_player(&args.source, run.as_deref())?;
+    let speedup = args
+        .speedup
+        .map_or(if args.wall { WALL_SPEEDUP } else { 1 }, |n| n as usize);
     // Without --eye/--look-at the view fits the task's region (a smaller arm's work
     // cell is drawn as large as the KR 50's).
     let opts = RenderOptions {
-        camera: camera(args, Camera::framing(&cfg.task)),
+        camera: camera(
+            args,
+            if cfg.task.kind == brickgrasp::config::TaskKind::Lay {
+                task::lay::WallLayout::new(&cfg.lay, cfg.task.brick_size_mm).view()
+            } else {
+                Camera::framing(&cfg.task)
+            },
+        ),
         ..opts
     };
     let label = Path::new(&name)
@@ -184,10 +205,13 @@ pub fn run(args: &RenderArgs) -> Result<()> {
             &opts,
         );
     }
-    let out = args
-        .out
-        .clone()
-        .unwrap_or_else(|| PathBuf::from(format!("videos/{label}-ep{}.mp4", args.episode)));
+    let out = args.out.clone().unwrap_or_else(|| {
+        PathBuf::from(if args.wall {
+            "videos/wall.mp4".to_string()
+        } else {
+            format!("videos/{label}-ep{}.mp4", args.episode)
+        })
+    });
     // Bad extension, odd size or a --frame for a clip: fail before the episode runs.
     let kind = OutputKind::from_path(&out)?;
     if kind == OutputKind::Mp4 && (!args.width.is_multiple_of(2) || !args.height.is_multiple_of(2))
@@ -203,8 +227,34 @@ pub fn run(args: &RenderArgs) -> Result<()> {
     }
 
     let seed = args.source.eval_seed(&cfg);
-    let traj = task::record_episode(&cfg, policy.as_mut(), seed, args.episode)
-        .with_context(|| format!("recording episode {} with {playing}", args.episode))?;
+    let (traj, what) = if args.wall {
+        if cfg.task.kind != brickgrasp::config::TaskKind::Lay {
+            bail!(
+                "--wall draws the lay task's wall: add --task lay (this is the {} task)",
+                cfg.task.kind.name()
+            );
+        }
+        let (traj, report) = task::lay::record_wall(&cfg, policy.as_mut(), seed, speedup)
+            .with_context(|| format!("laying the wall with {playing}"))?;
+        let what = format!(
+            "the wall with {playing}, {speedup}x: {} of {} bricks within tolerance, level {:.2} mm, plumb {:.2} mm",
+            report.laid_ok,
+            report.bricks.len(),
+            report.level_mm,
+            report.plumb_mm
+        );
+        (traj, what)
+    } else {
+        let traj = task::record_episode(&cfg, policy.as_mut(), seed, args.episode)
+            .with_context(|| format!("recording episode {} with {playing}", args.episode))?
+            .sped_up(speedup);
+        let what = format!(
+            "episode {} with {playing} ({} steps)",
+            args.episode,
+            traj.frames.last().map_or(0, |f| f.step)
+        );
+        (traj, what)
+    };
     let bar = ProgressBar::new(0);
     bar.set_style(
         ProgressStyle::with_template("render {bar:30} {pos}/{len} frames  {per_sec}  eta {eta}")
@@ -250,12 +300,7 @@ pub fn run(args: &RenderArgs) -> Result<()> {
             report.adapter
         ),
     }
-    println!(
-        "  episode {} with {playing} ({} steps): {}",
-        args.episode,
-        traj.frames.len().saturating_sub(1),
-        caption.trim_end()
-    );
+    println!("  {what}: {}", caption.trim_end());
     Ok(())
 }
 

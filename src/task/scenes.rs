@@ -25,7 +25,13 @@ pub fn brick_half_extents() -> [f32; 3] {
 }
 
 /// Names accepted by [`golden_scene`].
-pub const GOLDEN_SCENES: [&str; 4] = ["home", "reach", "ground_contact", "closed_grip"];
+pub const GOLDEN_SCENES: [&str; 5] = [
+    "home",
+    "reach",
+    "ground_contact",
+    "closed_grip",
+    "laid_course",
+];
 
 /// The arm's home angles, rad: upper arm up, forearm forward, tool pointing down.
 pub const HOME_Q: [f64; 6] = [0.0, -FRAC_PI_2, FRAC_PI_2, 0.0, FRAC_PI_2, 0.0];
@@ -162,8 +168,8 @@ fn closed_grip() -> Result<Trajectory> {
     })
 }
 
-/// The camera a golden scene is drawn with: the default view, or for `closed_grip` a
-/// close-up of the fingers on the brick.
+/// The camera a golden scene is drawn with: the default view, for `closed_grip` a
+/// close-up of the fingers on the brick, for `laid_course` the lay's view of the wall.
 pub fn golden_camera(name: &str) -> crate::render::Camera {
     match name {
         "closed_grip" => crate::render::Camera {
@@ -173,19 +179,71 @@ pub fn golden_camera(name: &str) -> crate::render::Camera {
             look_at: [1.40, 0.65, 0.42],
             fov_y_deg: 32.0,
         },
+        "laid_course" => {
+            // In front of the first course and above it: every brick and joint seen.
+            let cfg = lay_config();
+            let layout = super::lay::WallLayout::new(&cfg.lay, cfg.task.brick_size_mm);
+            let course: Vec<Vector3<f64>> = layout
+                .slots
+                .iter()
+                .filter(|s| s.course == 0)
+                .map(|s| layout.centre(&s.pose))
+                .collect();
+            let c = course.iter().sum::<Vector3<f64>>() / course.len().max(1) as f64;
+            let eye = c + layout.frame.rotation * Vector3::new(-0.3, -1.25, 0.7);
+            let f = |v: Vector3<f64>| [v.x as f32, v.y as f32, v.z as f32];
+            crate::render::Camera {
+                eye: f(eye),
+                look_at: f(c),
+                fov_y_deg: 40.0,
+            }
+        }
         _ => crate::render::Camera::default(),
     }
+}
+
+/// The default config with the lay task.
+fn lay_config() -> crate::config::Config {
+    let mut cfg = crate::config::Config::default();
+    cfg.task.kind = crate::config::TaskKind::Lay;
+    cfg
+}
+
+/// The lay task's world as an episode starts, the first course of the default wall laid
+/// at its slots (the footing, five bricks, the sixth to lay next), the arm at home and
+/// the source brick at the pose of world seed 0.
+fn laid_course() -> Result<Trajectory> {
+    let cfg = lay_config();
+    let robot = Arc::new(Robot::from_config(&cfg.robot)?);
+    let mut env = super::lay::LayEnv::new(robot, &cfg, 0)?;
+    let first_course: Vec<Isometry3<f64>> = env
+        .layout()
+        .slots
+        .iter()
+        .filter(|s| s.course == 0)
+        .map(|s| s.pose)
+        .collect();
+    env.set_next_wall(first_course);
+    crate::env::Env::reset(&mut env);
+    use super::Drawn;
+    Ok(Trajectory {
+        frame_dt: cfg.task.control_period_s as f32,
+        bodies: env.visual_bodies(),
+        frames: vec![env.frame(false)],
+    })
 }
 
 /// A one-frame trajectory for a golden-image test: `home` (arm at [`HOME_Q`], brick on
 /// the ground), `reach` (gripper 60 mm short of the grasp of a brick in the air, turned
 /// 35 deg about z and 25 deg about x), `ground_contact` (fingers pressed 15 mm into
-/// the ground, marked as a collision), or `closed_grip` (the grasp task's fingers closed
-/// on a brick in its support).
+/// the ground, marked as a collision), `closed_grip` (the grasp task's fingers closed
+/// on a brick in its support), or `laid_course` (the lay's first course laid at its
+/// slots).
 pub fn golden_scene(name: &str) -> Result<Trajectory> {
     let robot = Robot::load_default()?;
     let frame = match name {
         "closed_grip" => return closed_grip(),
+        "laid_course" => return laid_course(),
         "home" => {
             let brick = iso([1.5, 0.9, f64::from(brick_half_extents()[2])], 0.5, 0.0);
             scene_frame(&robot, &HOME_Q, &brick, &grasp_of(&brick), 0, false)

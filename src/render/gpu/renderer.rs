@@ -352,9 +352,23 @@ impl Renderer {
         if let Some(rect) = inset {
             inset_frame(&self.font, rect, w, h, &mut text);
         }
-        let caption = frame.caption();
-        let spans = caption_spans(&caption, frame.collision);
+        let status = frame.status();
+        let spans = caption_spans(&status, frame.collision);
         text.extend(layout_line(&self.font, &spans, w, h));
+        if !frame.note.is_empty() {
+            // The task's note on its own line: on one line a long one ran off the frame.
+            let note = [Span {
+                text: &frame.note,
+                color: [1.0, 1.0, 1.0, 1.0],
+            }];
+            text.extend(layout_line_at(
+                &self.font,
+                &note,
+                w,
+                h,
+                second_line_origin(&self.font, w, h),
+            ));
+        }
         self.text_vertices
             .write(device, queue, bytemuck::cast_slice(&text));
         Ok((
@@ -566,6 +580,16 @@ fn frame_of(traj: &Trajectory, frame_index: usize) -> Result<&Frame> {
                 traj.frames.len()
             ),
         })
+}
+
+/// Where the caption's second line (the task's note) starts: under the first line's
+/// panel (3 px of padding a side at scale 1), pixels, y down.
+fn second_line_origin(font: &BitmapFont, width: u32, height: u32) -> (f32, f32) {
+    let s = text_scale(width, height) as f32;
+    (
+        4.0 * s,
+        4.0 * s + font.glyph_h as f32 * s + 6.0 * s + 2.0 * s,
+    )
 }
 
 /// The caption in white up to SUCCESS, which is green, and CONTACT in red after it on

@@ -41,7 +41,7 @@ mod summary;
 pub mod wall;
 
 pub use policy::LayPolicy;
-pub use run::{lay_wall, run_episode, WallBrick, WallReport};
+pub use run::{lay_wall, record_wall, run_episode, WallBrick, WallReport};
 pub use summary::LaySummary;
 pub use wall::{placement_error, Slot, WallLayout};
 

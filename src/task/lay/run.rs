@@ -9,7 +9,7 @@ use crate::error::Result;
 use crate::policy::Policy;
 use crate::robot::Robot;
 use crate::task::Drawn;
-use crate::trajectory::Frame;
+use crate::trajectory::{Frame, Trajectory};
 use nalgebra::Isometry3;
 use serde::{Deserialize, Serialize};
 use std::sync::Arc;
@@ -99,12 +99,13 @@ pub fn run_episode(
 
 /// Lay the whole wall of `cfg` with `policy`: slot `i` from the source pose of held-out
 /// episode `i` of `eval_seed`, on the wall as the bricks before it came to rest (a brick
-/// that failed is left where it lies). `frame` sees every step of every brick.
+/// that failed is left where it lies). `frame` sees every step of every brick, with the
+/// brick's index.
 pub fn lay_wall(
     cfg: &Config,
     policy: &mut dyn Policy,
     eval_seed: u64,
-    mut frame: Option<&mut (dyn FnMut(Frame) + '_)>,
+    mut frame: Option<&mut (dyn FnMut(usize, Frame) + '_)>,
 ) -> Result<WallReport> {
     let robot = Arc::new(Robot::from_config(&cfg.robot)?);
     let mut laid: Vec<Isometry3<f64>> = Vec::new();
@@ -117,7 +118,10 @@ pub fn lay_wall(
     for i in 0..size {
         let mut env = LayEnv::new(robot.clone(), cfg, crate::seed::episode_seed(eval_seed, i))?;
         env.set_next_wall(laid.clone());
-        let episode = run_episode(&mut env, policy, frame.as_deref_mut())?;
+        let episode = match frame.as_deref_mut() {
+            Some(f) => run_episode(&mut env, policy, Some(&mut |fr: Frame| f(i, fr)))?,
+            None => run_episode(&mut env, policy, None)?,
+        };
         simulated_s += episode.steps as f64 * cfg.task.control_period_s;
         let mut now = env.grasp().world().laid_brick_poses();
         now.push(env.grasp().world().brick_pose());
@@ -183,4 +187,49 @@ pub fn lay_wall(
         plumb_mm,
         simulated_s,
     })
+}
+
+/// The whole wall of [`lay_wall`] as one trajectory for the renderer, with its figures:
+/// every `speedup`-th control step of every brick, played a control period apart (the
+/// clip runs `speedup` times faster than the arm), and the last step of each brick, so
+/// every brick's result is seen and the clip ends on the finished wall.
+pub fn record_wall(
+    cfg: &Config,
+    policy: &mut dyn Policy,
+    eval_seed: u64,
+    speedup: usize,
+) -> Result<(Trajectory, WallReport)> {
+    let speedup = speedup.max(1);
+    let robot = Arc::new(Robot::from_config(&cfg.robot)?);
+    // Every brick's env draws the same bodies (the layout is the config's).
+    let bodies = LayEnv::new(robot, cfg, crate::seed::episode_seed(eval_seed, 0))?.visual_bodies();
+    let mut frames: Vec<Frame> = Vec::new();
+    // The latest frame not drawn, and (brick, frames seen of it).
+    let mut pending: Option<Frame> = None;
+    let mut at = (usize::MAX, 0usize);
+    let report = {
+        let mut keep = |brick: usize, frame: Frame| {
+            if brick != at.0 {
+                frames.extend(pending.take());
+                at = (brick, 0);
+            }
+            if at.1.is_multiple_of(speedup) {
+                frames.push(frame);
+                pending = None;
+            } else {
+                pending = Some(frame);
+            }
+            at.1 += 1;
+        };
+        lay_wall(cfg, policy, eval_seed, Some(&mut keep))?
+    };
+    frames.extend(pending);
+    Ok((
+        Trajectory {
+            frame_dt: cfg.task.control_period_s as f32,
+            bodies,
+            frames,
+        },
+        report,
+    ))
 }

@@ -237,3 +237,35 @@ fn a_carry_from_a_sideways_grip_rises_clear_of_the_support_and_a_dropped_brick_e
     assert!(lost.dropped && lost.phase == LayPhase::Carry, "{lost:?}");
     assert!(lost.steps < cfg.lay.max_steps, "ends at the drop: {lost:?}");
 }
+
+#[test]
+fn the_recorded_wall_shows_every_brick_sped_up_and_ends_on_the_finished_wall() {
+    let (cfg, robot) = lay_setup();
+    let mut policy = LayPolicy::new(robot, &cfg);
+    let speedup = 8;
+    let (traj, report) =
+        record_wall(&cfg, &mut policy, cfg.train.eval_seed, speedup).expect("wall");
+    let steps: usize = report.bricks.iter().map(|b| b.episode.steps + 1).sum();
+    // Every 8th frame of each brick's episode (its reset included), and its last.
+    let most = report
+        .bricks
+        .iter()
+        .map(|b| (b.episode.steps + 1).div_ceil(speedup) + 1)
+        .sum::<usize>();
+    assert!(
+        traj.frames.len() <= most && traj.frames.len() >= steps / speedup,
+        "{}",
+        traj.frames.len()
+    );
+    for k in 1..=report.bricks.len() {
+        let tag = format!("BRICK {k}/{}", report.bricks.len());
+        assert!(
+            traj.frames.iter().any(|f| f.note.starts_with(&tag)),
+            "{tag}"
+        );
+    }
+    let last = traj.frames.last().expect("frames");
+    assert!(last.note.starts_with("BRICK 12/12  DONE"), "{}", last.note);
+    assert_eq!(last.success, report.bricks[11].episode.success);
+    assert_eq!(traj.bodies.len(), last.body_poses.len());
+}

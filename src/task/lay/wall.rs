@@ -91,6 +91,28 @@ impl WallLayout {
         (pose * Point3::from(self.brick_half_extents)).coords
     }
 
+    /// The view a lay is drawn from: the wall's face from in front and to the side of its
+    /// first brick, a little above, the arm and the source behind it; the wall in the
+    /// frame's upper middle, clear of the close-up inset (bottom right).
+    pub fn view(&self) -> crate::render::Camera {
+        let n = self.slots.len().max(1) as f64;
+        let centre = self
+            .slots
+            .iter()
+            .map(|s| self.centre(&s.pose))
+            .sum::<Vector3<f64>>()
+            / n;
+        // Offsets in the wall's frame (x along the wall, y across it, z up), m.
+        let at = centre + self.frame.rotation * Vector3::new(0.05, 0.4, -0.03);
+        let eye = centre + self.frame.rotation * Vector3::new(-1.3, -2.75, 1.67);
+        let f = |v: Vector3<f64>| [v.x as f32, v.y as f32, v.z as f32];
+        crate::render::Camera {
+            eye: f(eye),
+            look_at: f(at),
+            fov_y_deg: 44.0,
+        }
+    }
+
     /// A base-corner pose turned half a turn about the brick's vertical axis through its
     /// centre: the same place in the wall.
     pub fn turned(&self, pose: &Isometry3<f64>) -> Isometry3<f64> {
