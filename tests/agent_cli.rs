@@ -293,6 +293,28 @@ fn a_run_trained_on_the_pick_is_evaluated_as_a_pick() {
         assert!(e.contains("train.init_from") && e.contains(says), "{e}");
         assert_eq!(e.trim_end().lines().count(), 1, "{e}");
     }
+    // The lay builds on the pick: its observation is the pick's and its phase one-hot.
+    let lay = tmp.path().join("lay");
+    let o = train_small(
+        &lay,
+        &[
+            "--task",
+            "lay",
+            "--init-from",
+            &run_s,
+            "--steps",
+            "100",
+            "--worlds",
+            "2",
+            "--threads",
+            "1",
+        ],
+    );
+    let stdout = common::success_stdout(&o);
+    assert!(
+        stdout.contains("grasp task") && stdout.contains("lay: failures by phase"),
+        "{stdout}"
+    );
 }
 
 #[test]

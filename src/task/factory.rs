@@ -147,9 +147,12 @@ pub fn reference_policy(cfg: &Config) -> Result<Box<dyn Policy>> {
 }
 
 /// Whether what an agent learnt on `from` carries over to `to` as its start: the same
-/// task, or the reach into the pick (whose observation and action extend the reach's).
+/// task, or a task whose observation and action extend `from`'s at their ends: the reach
+/// into the pick (the pick adds its phase block and the gripper), the reach or the pick
+/// into the lay (which adds its phase one-hot to the pick's).
 pub fn builds_on(from: TaskKind, to: TaskKind) -> bool {
-    from == to || (from, to) == (TaskKind::Reach, TaskKind::Grasp)
+    use TaskKind::{Grasp, Lay, Reach};
+    from == to || matches!((from, to), (Reach, Grasp) | (Reach, Lay) | (Grasp, Lay))
 }
 
 /// `policy`, trained on `trained_on`, as a player of `cfg`'s task. A policy plays the
