@@ -318,6 +318,110 @@ pub fn grasp_physics(cfg: &Config, repeats: usize) -> Result<GraspPhysicsFigures
     })
 }
 
+/// Timings of the lay's world with its wall full but for the slot laid, against the
+/// reach world over the same motion.
+#[derive(Clone, Debug, Serialize)]
+pub struct LayPhysicsFigures {
+    pub dt_s: f32,
+    pub solver_iterations: usize,
+    /// Held-out episode whose scripted lay was replayed.
+    pub episode: usize,
+    /// Bricks already in the wall (every slot but the one laid).
+    pub laid_bricks: usize,
+    /// Physics steps replayed per repeat.
+    pub physics_steps: usize,
+    /// Median microseconds per physics step: the reach world (fixed brick, no support, no
+    /// wall) driven through the lay's joint targets.
+    pub reach_world_us: f64,
+    /// The same for the lay world (the grasp world with the footing and the laid,
+    /// dynamic bricks on their mortar beds, the fingers gripping the carried brick).
+    pub lay_world_us: f64,
+}
+
+/// Replay one scripted lay of the last slot, the wall full but for it (the first of
+/// held-out episodes 0..10 that lays its brick), in a reach world and in the lay's world
+/// built as the episode was, with the same dt and solver iterations; time every step.
+pub fn lay_physics(cfg: &Config, repeats: usize) -> Result<LayPhysicsFigures> {
+    use crate::task::lay::{LayEnv, LayPolicy, WallLayout};
+    let mut cfg = cfg.clone();
+    cfg.task.kind = crate::config::TaskKind::Lay;
+    let robot = Arc::new(Robot::from_config(&cfg.robot)?);
+    let half = cfg.task.brick_half_extents_m().map(|h| h as f32);
+    let substeps = cfg.substeps();
+    let layout = WallLayout::new(&cfg.lay, cfg.task.brick_size_mm);
+    let full: Vec<_> = layout
+        .slots
+        .iter()
+        .take(layout.slots.len().saturating_sub(1))
+        .map(|s| s.pose)
+        .collect();
+    // The lay's world at the start of episode `k`, as the whole-wall run builds it.
+    let start = |k: usize| -> Result<(LayEnv, Vec<f32>)> {
+        let mut env = LayEnv::new(
+            robot.clone(),
+            &cfg,
+            crate::seed::episode_seed(cfg.train.eval_seed, k),
+        )?;
+        env.set_next_wall(full.clone());
+        let obs = env.reset();
+        Ok((env, obs))
+    };
+    let mut chosen = None;
+    for k in 0..10 {
+        let (mut env, mut obs) = start(k)?;
+        let mut policy = LayPolicy::new(robot.clone(), &cfg);
+        let q0 = env.grasp().world().joint_angles();
+        let brick = env.grasp().target().brick;
+        let mut script = Vec::new();
+        loop {
+            let action = crate::policy::Policy::act(&mut policy, &obs, 1, true)?;
+            let step = env.step(&action);
+            let world = env.grasp().world();
+            script.push((world.joint_targets().to_vec(), world.gripper_command()));
+            obs = step.obs;
+            if step.terminated || step.truncated {
+                break;
+            }
+        }
+        if env.episode().success {
+            chosen = Some((k, q0, brick, script));
+            break;
+        }
+    }
+    let Some((episode, q0, brick, script)) = chosen else {
+        return Err(crate::Error::Unreachable(
+            "no scripted lay of held-out episodes 0..10 laid the wall's last brick".into(),
+        ));
+    };
+    let (mut reach, mut lay) = (Vec::new(), Vec::new());
+    for _ in 0..repeats.max(1) {
+        let mut world = World::new(&robot, &cfg.sim, &q0, &brick, half, None)?;
+        let t = Instant::now();
+        for (targets, _) in &script {
+            world.step(targets, substeps);
+        }
+        reach.push(t.elapsed().as_secs_f64() * 1e6 / (script.len() * substeps) as f64);
+
+        let (mut env, _) = start(episode)?;
+        let world = env.world_mut();
+        let t = Instant::now();
+        for (targets, command) in &script {
+            world.set_gripper(*command);
+            world.step(targets, substeps);
+        }
+        lay.push(t.elapsed().as_secs_f64() * 1e6 / (script.len() * substeps) as f64);
+    }
+    Ok(LayPhysicsFigures {
+        dt_s: cfg.sim.dt,
+        solver_iterations: cfg.sim.solver_iterations,
+        episode,
+        laid_bricks: full.len(),
+        physics_steps: script.len() * substeps,
+        reach_world_us: median(&mut reach),
+        lay_world_us: median(&mut lay),
+    })
+}
+
 /// Whether a larger value of a figure is better (a rate) or worse (a time), read from
 /// its name; `None` for a count or a setting.
 fn larger_is_better(name: &str) -> Option<bool> {

@@ -29,7 +29,7 @@ pub struct BenchArgs {
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
-    /// Figures to leave out, a comma list of: grasp, env, update, render.
+    /// Figures to leave out, a comma list of: grasp, lay, env, update, render.
     #[arg(long, value_delimiter = ',')]
     pub skip: Vec<String>,
     /// An earlier `bench --json` output: print each timed figure of this run beside it
@@ -127,7 +127,7 @@ fn run_train(args: &BenchArgs, cfg: &brickgrasp::config::Config) -> Result<()> {
 }
 
 /// The parts of the plain bench that `--skip` can leave out.
-const SKIPPABLE: [&str; 4] = ["grasp", "env", "update", "render"];
+const SKIPPABLE: [&str; 5] = ["grasp", "lay", "env", "update", "render"];
 
 pub fn run(args: &BenchArgs) -> Result<()> {
     let cfg = crate::cli::config::load(args.config.as_deref())?;
@@ -173,6 +173,11 @@ pub fn run(args: &BenchArgs) -> Result<()> {
     } else {
         bench::grasp_physics(&cfg, args.repeats).map_err(|e| e.to_string())
     };
+    let lay = if skip("lay") {
+        Err("skipped".to_string())
+    } else {
+        bench::lay_physics(&cfg, args.repeats).map_err(|e| e.to_string())
+    };
     let mut envs = Vec::new();
     for &w in args.worlds.iter().filter(|_| !skip("env")) {
         if w == 0 {
@@ -208,6 +213,7 @@ pub fn run(args: &BenchArgs) -> Result<()> {
         "robot": robot,
         "physics": physics,
         "grasp_physics": grasp.as_ref().ok(),
+        "lay_physics": lay.as_ref().ok(),
         "env": envs,
         "update": update,
         "render": render.as_ref().ok(),
@@ -248,6 +254,18 @@ pub fn run(args: &BenchArgs) -> Result<()> {
             grasp.grasp_world_gripping_us
         ),
         Err(why) => println!("physics, the scripted pick: not measured ({why})"),
+    }
+    match &lay {
+        Ok(lay) => println!(
+            "physics, the scripted lay of held-out episode {} on a wall of {} bricks ({} steps): reach world {:.1} us, lay world {:.1} us per step ({:.2}x)",
+            lay.episode,
+            lay.laid_bricks,
+            lay.physics_steps,
+            lay.reach_world_us,
+            lay.lay_world_us,
+            lay.lay_world_us / lay.reach_world_us
+        ),
+        Err(why) => println!("physics, the scripted lay: not measured ({why})"),
     }
     for e in &envs {
         println!(
