@@ -284,41 +284,25 @@ fn insert_arm_joints(
     robot: &Robot,
     bodies: &[RigidBodyHandle],
     values: &[f64],
-    still: &[usize],
     (stiffness, damping): (f32, f32),
 ) -> Result<Vec<MultibodyJointHandle>> {
     let mut joints = Vec::with_capacity(robot.joints.len());
     for (j, joint) in robot.joints.iter().enumerate() {
-        let axis_dir = joint.axis.into_inner();
-        let frame_rot = frame_with_x_along(&axis_dir);
-        let target = values[j];
-        // A still joint is welded at its value: the value goes into its frame.
-        let welded_at = match (still.contains(&j), joint.kind) {
-            (false, _) => Isometry3::identity(),
-            (true, JointKind::Revolute) => Isometry3::rotation(axis_dir * target),
-            (true, JointKind::Prismatic) => Isometry3::translation(
-                axis_dir.x * target,
-                axis_dir.y * target,
-                axis_dir.z * target,
-            ),
-        };
-        let frame1 =
-            joint.origin * welded_at * Isometry3::from_parts(Translation3::identity(), frame_rot);
+        let frame_rot = frame_with_x_along(&joint.axis.into_inner());
+        let frame1 = joint.origin * Isometry3::from_parts(Translation3::identity(), frame_rot);
         let frame2 = Isometry3::from_parts(Translation3::identity(), frame_rot);
         let (axes, axis) = match joint.kind {
-            _ if still.contains(&j) => (JointAxesMask::all(), JointAxis::LinX),
             JointKind::Revolute => (JointAxesMask::LOCKED_REVOLUTE_AXES, JointAxis::AngX),
             JointKind::Prismatic => (JointAxesMask::LOCKED_PRISMATIC_AXES, JointAxis::LinX),
         };
+        let target = values[j];
         let mut builder = GenericJointBuilder::new(axes)
             .local_frame1(to_glam_pose(&frame1))
             .local_frame2(to_glam_pose(&frame2))
-            .contacts_enabled(false);
-        if !still.contains(&j) {
-            builder = builder.motor_position(axis, target as f32, stiffness, damping);
-            if joint.lower.is_finite() && joint.upper.is_finite() {
-                builder = builder.limits(axis, [joint.lower as f32, joint.upper as f32]);
-            }
+            .contacts_enabled(false)
+            .motor_position(axis, target as f32, stiffness, damping);
+        if joint.lower.is_finite() && joint.upper.is_finite() {
+            builder = builder.limits(axis, [joint.lower as f32, joint.upper as f32]);
         }
         let handle = physics
             .insert_multibody_joint(bodies[joint.parent], bodies[joint.child], builder.build())
@@ -338,11 +322,8 @@ fn displace_arm_joints(
     robot: &Robot,
     joints: &[MultibodyJointHandle],
     values: &[f64],
-    still: &[usize],
 ) {
-    let displaced = |(j, value): &(usize, &f64)| {
-        !still.contains(j) && (robot.arm_joints.contains(j) || **value != 0.0)
-    };
+    let displaced = |(j, value): &(usize, &f64)| robot.arm_joints.contains(j) || **value != 0.0;
     for (j, &value) in values.iter().enumerate().filter(displaced) {
         if let Some((mb, link)) = physics.multibody_joints.get_mut(joints[j]) {
             if let Some(l) = mb.link_mut(link) {
@@ -350,28 +331,6 @@ fn displace_arm_joints(
             }
         }
     }
-}
-
-/// The joints nothing moves in a world: not an arm joint, not in `driven` (the grasp
-/// world's fingers), and not following (through `<mimic>`) one that moves. They are
-/// welded at their values, with no generalised coordinate: the multibody's mass matrix
-/// and its factorisation grow with the coordinates, and the reach world's two fingers,
-/// which it never moves, cost a quarter of its step (benches/mujoco_compare.py).
-fn still_joints(robot: &Robot, driven: &[usize]) -> Vec<usize> {
-    let moves = |mut j: usize| {
-        // A mimic chain is at most as long as the robot has joints.
-        for _ in 0..=robot.joints.len() {
-            if robot.arm_joints.contains(&j) || driven.contains(&j) {
-                return true;
-            }
-            match robot.joints.get(j).and_then(|joint| joint.mimic) {
-                Some(m) => j = m.leader,
-                None => return false,
-            }
-        }
-        false
-    };
-    (0..robot.joints.len()).filter(|&j| !moves(j)).collect()
 }
 
 /// The robot's `<mimic>` joints whose motors track their leader (those in `driven`
@@ -469,9 +428,8 @@ impl World {
         robot.apply_mimics(&mut values, driven);
         let bodies = insert_arm_bodies(&mut physics, robot, &values);
         let gains = (sim.motor_stiffness, damping);
-        let still = still_joints(robot, driven);
-        let joints = insert_arm_joints(&mut physics, robot, &bodies, &values, &still, gains)?;
-        displace_arm_joints(&mut physics, robot, &joints, &values, &still);
+        let joints = insert_arm_joints(&mut physics, robot, &bodies, &values, gains)?;
+        displace_arm_joints(&mut physics, robot, &joints, &values);
         if let Some((mb, _)) = joints
             .first()
             .and_then(|h| physics.multibody_joints.get_mut(*h))
@@ -497,10 +455,7 @@ impl World {
                 .then(|| IgnoredPairs(robot.ignored_pairs.clone())),
             grasp: None,
             wall: None,
-            followers: followers(robot, driven)
-                .into_iter()
-                .filter(|f| !still.contains(&f.index))
-                .collect(),
+            followers: followers(robot, driven),
         })
     }
 
