@@ -62,10 +62,10 @@ pub struct RenderArgs {
     pub speedup: Option<u32>,
 }
 
-/// `A..B`, both ends included, A <= B.
 /// `--wall`'s default speed-up: the default wall's 12 bricks in about 20 s of clip.
 const WALL_SPEEDUP: usize = 8;
 
+/// `A..B`, both ends included, A <= B.
 fn episode_range(text: &str) -> std::result::Result<(usize, usize), String> {
     let (a, b) = text
         .split_once("..")
