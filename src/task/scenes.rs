@@ -169,7 +169,7 @@ fn closed_grip() -> Result<Trajectory> {
 }
 
 /// The camera a golden scene is drawn with: the default view, for `closed_grip` a
-/// close-up of the fingers on the brick, for `laid_course` the lay's view of the wall.
+/// close-up of the fingers on the brick, for `laid_course` a close view of the wall's first course.
 pub fn golden_camera(name: &str) -> crate::render::Camera {
     match name {
         "closed_grip" => crate::render::Camera {
@@ -180,23 +180,8 @@ pub fn golden_camera(name: &str) -> crate::render::Camera {
             fov_y_deg: 32.0,
         },
         "laid_course" => {
-            // In front of the first course and above it: every brick and joint seen.
             let cfg = lay_config();
-            let layout = super::lay::WallLayout::new(&cfg.lay, cfg.task.brick_size_mm);
-            let course: Vec<Vector3<f64>> = layout
-                .slots
-                .iter()
-                .filter(|s| s.course == 0)
-                .map(|s| layout.centre(&s.pose))
-                .collect();
-            let c = course.iter().sum::<Vector3<f64>>() / course.len().max(1) as f64;
-            let eye = c + layout.frame.rotation * Vector3::new(-0.3, -1.25, 0.7);
-            let f = |v: Vector3<f64>| [v.x as f32, v.y as f32, v.z as f32];
-            crate::render::Camera {
-                eye: f(eye),
-                look_at: f(c),
-                fov_y_deg: 40.0,
-            }
+            super::lay::WallLayout::new(&cfg.lay, cfg.task.brick_size_mm).course_view(0)
         }
         _ => crate::render::Camera::default(),
     }

@@ -95,21 +95,47 @@ impl WallLayout {
     /// first brick, a little above, the arm and the source behind it; the wall in the
     /// frame's upper middle, clear of the close-up inset (bottom right).
     pub fn view(&self) -> crate::render::Camera {
-        let n = self.slots.len().max(1) as f64;
-        let centre = self
+        self.camera_on(
+            |_| true,
+            Vector3::new(0.05, 0.4, -0.03),
+            Vector3::new(-1.3, -2.75, 1.67),
+            44.0,
+        )
+    }
+
+    /// A close view of one course: from in front of it and above, every brick and head
+    /// joint of it seen.
+    pub fn course_view(&self, course: usize) -> crate::render::Camera {
+        self.camera_on(
+            |s| s.course == course,
+            Vector3::zeros(),
+            Vector3::new(-0.3, -1.25, 0.7),
+            40.0,
+        )
+    }
+
+    /// A camera on the centre of the slots `pick` keeps, looking at it moved by `look`
+    /// and seen from it moved by `eye` (both in the wall's frame: x along the wall, y
+    /// across it, z up; m), with a vertical field of view of `fov_y_deg`.
+    fn camera_on(
+        &self,
+        pick: impl Fn(&Slot) -> bool,
+        look: Vector3<f64>,
+        eye: Vector3<f64>,
+        fov_y_deg: f32,
+    ) -> crate::render::Camera {
+        let centres: Vec<Vector3<f64>> = self
             .slots
             .iter()
+            .filter(|s| pick(s))
             .map(|s| self.centre(&s.pose))
-            .sum::<Vector3<f64>>()
-            / n;
-        // Offsets in the wall's frame (x along the wall, y across it, z up), m.
-        let at = centre + self.frame.rotation * Vector3::new(0.05, 0.4, -0.03);
-        let eye = centre + self.frame.rotation * Vector3::new(-1.3, -2.75, 1.67);
+            .collect();
+        let centre = centres.iter().sum::<Vector3<f64>>() / centres.len().max(1) as f64;
         let f = |v: Vector3<f64>| [v.x as f32, v.y as f32, v.z as f32];
         crate::render::Camera {
-            eye: f(eye),
-            look_at: f(at),
-            fov_y_deg: 44.0,
+            eye: f(centre + self.frame.rotation * eye),
+            look_at: f(centre + self.frame.rotation * look),
+            fov_y_deg,
         }
     }
 
