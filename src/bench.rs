@@ -237,6 +237,24 @@ pub struct GraspPhysicsFigures {
     pub grasp_world_gripping_us: f64,
 }
 
+/// Replay a recorded motion (each control step's motor targets and gripper command) in
+/// `world`, the gripper commands too where `gripper`; the microseconds per physics step.
+fn replay_us(
+    world: &mut World,
+    script: &[(Vec<f64>, crate::sim::GripperCommand)],
+    substeps: usize,
+    gripper: bool,
+) -> f64 {
+    let start = Instant::now();
+    for (targets, command) in script {
+        if gripper {
+            world.set_gripper(*command);
+        }
+        world.step(targets, substeps);
+    }
+    start.elapsed().as_secs_f64() * 1e6 / (script.len() * substeps).max(1) as f64
+}
+
 /// Replay one scripted pick (the first of held-out episodes 0..10 that completes the hold)
 /// in a reach world and in a grasp world built at the same brick pose, with the same dt
 /// and solver iterations, and time every physics step.
@@ -286,11 +304,7 @@ pub fn grasp_physics(cfg: &Config, repeats: usize) -> Result<GraspPhysicsFigures
     let (mut reach, mut grasp, mut gripping) = (Vec::new(), Vec::new(), Vec::new());
     for _ in 0..repeats.max(1) {
         let mut world = World::new(&robot, &cfg.sim, &q0, &brick, half, None)?;
-        let start = Instant::now();
-        for (targets, _) in &script {
-            world.step(targets, substeps);
-        }
-        reach.push(start.elapsed().as_secs_f64() * 1e6 / (script.len() * substeps) as f64);
+        reach.push(replay_us(&mut world, &script, substeps, false));
 
         let mut world = World::new(&robot, &cfg.sim, &q0, &brick, half, Some(&cfg.grasp))?;
         let (mut closed_s, mut closed_n) = (0.0, 0usize);
@@ -396,20 +410,10 @@ pub fn lay_physics(cfg: &Config, repeats: usize) -> Result<LayPhysicsFigures> {
     let (mut reach, mut lay) = (Vec::new(), Vec::new());
     for _ in 0..repeats.max(1) {
         let mut world = World::new(&robot, &cfg.sim, &q0, &brick, half, None)?;
-        let t = Instant::now();
-        for (targets, _) in &script {
-            world.step(targets, substeps);
-        }
-        reach.push(t.elapsed().as_secs_f64() * 1e6 / (script.len() * substeps) as f64);
+        reach.push(replay_us(&mut world, &script, substeps, false));
 
         let (mut env, _) = start(episode)?;
-        let world = env.world_mut();
-        let t = Instant::now();
-        for (targets, command) in &script {
-            world.set_gripper(*command);
-            world.step(targets, substeps);
-        }
-        lay.push(t.elapsed().as_secs_f64() * 1e6 / (script.len() * substeps) as f64);
+        lay.push(replay_us(env.world_mut(), &script, substeps, true));
     }
     Ok(LayPhysicsFigures {
         dt_s: cfg.sim.dt,
